@@ -1,0 +1,1 @@
+"""PX4-like software-in-the-loop UAV simulator that speaks MAVLink and flies the paper NMPC."""
