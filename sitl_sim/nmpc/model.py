@@ -137,7 +137,7 @@ class ParamLayout:
 
     @property
     def size(self) -> int:
-        return self.qdu.stop
+        return int(self.qdu.stop)
 
     def pack(
         self,
