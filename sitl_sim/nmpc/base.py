@@ -46,17 +46,19 @@ class NmpcSolver(ABC):
         self.config = config
         self.layout = ParamLayout(config.horizon)
         lo, hi = config.bounds()
-        self._u_lo = np.asarray(lo).reshape(config.horizon, NU)
-        self._u_hi = np.asarray(hi).reshape(config.horizon, NU)
+        self._u_lo = np.asarray(lo)
+        self._u_hi = np.asarray(hi)
+        self._u_hover = config.u_hover
+        self._hover_seq = np.tile(self._u_hover, config.horizon)
         self._u_seq: FloatArray | None = None
+        """Last input sequence, stacked (3 N)."""
         self.last_status = SolveStatus(STATUS_CONVERGED, 0, "not solved yet", False)
 
     @property
     def predicted_inputs(self) -> FloatArray:
         """Input sequence (N, 3) of the last solve (hover before the first)."""
-        if self._u_seq is None:
-            return self._hover_sequence()
-        return self._u_seq.copy()
+        seq = self._hover_seq if self._u_seq is None else self._u_seq
+        return seq.reshape(self.config.horizon, NU).copy()
 
     def reset(self) -> None:
         """Forget the warm start."""
@@ -70,42 +72,34 @@ class NmpcSolver(ABC):
         x_ref: FloatArray,
         weights: NmpcWeights | None = None,
     ) -> FloatArray:
-        """First optimal input (3,) for state x0, last applied input, reference (N, 8)."""
-        x0 = np.asarray(x0, dtype=np.float64).reshape(NX)
-        u_prev = np.asarray(u_prev, dtype=np.float64).reshape(NU)
-        x_ref = np.asarray(x_ref, dtype=np.float64).reshape(self.config.horizon, NX)
-        if not (np.isfinite(x0).all() and np.isfinite(u_prev).all() and np.isfinite(x_ref).all()):
-            return self._fall_back(STATUS_INVALID_INPUT, 0, "non-finite x0, u_prev or x_ref")
+        """First optimal input (3,) for state x0 (8,), last applied input (3,), x_ref (N, 8)."""
+        if np.shape(x_ref) != (self.config.horizon, NX):
+            raise ValueError(f"x_ref must have shape ({self.config.horizon}, {NX})")
         w = weights if weights is not None else self.config.weights
-        p = self.layout.pack(x0, u_prev, x_ref, self.config.u_hover, w)
-        raw = self._solve_raw(p, self._warm_start())
-        if raw.u_seq is None or not np.isfinite(raw.u_seq).all():
+        p = self.layout.pack(x0, u_prev, x_ref, self._u_hover, w)
+        if not np.isfinite(p).all():
+            return self._fall_back(STATUS_INVALID_INPUT, 0, "non-finite x0, u_prev or x_ref")
+        raw = self._solve_raw(p, self._shifted())
+        if raw.u_seq is None or raw.u_seq.shape != self._u_lo.shape:
             return self._fall_back(STATUS_FAILED, raw.iterations, raw.message)
-        u_seq = np.clip(raw.u_seq.reshape(self.config.horizon, NU), self._u_lo, self._u_hi)
-        self._u_seq = u_seq
+        if not np.isfinite(raw.u_seq).all():
+            return self._fall_back(STATUS_FAILED, raw.iterations, raw.message)
+        self._u_seq = np.minimum(np.maximum(raw.u_seq, self._u_lo), self._u_hi)
         status = STATUS_CONVERGED if raw.converged else STATUS_NOT_CONVERGED
         self.last_status = SolveStatus(status, raw.iterations, raw.message, False)
-        first: FloatArray = u_seq[0].copy()
-        return first
+        return self._u_seq[:NU].copy()
 
     @abstractmethod
     def _solve_raw(self, p: FloatArray, u_guess: FloatArray) -> RawSolution:
-        """Solve for parameter vector p from the stacked guess (3 N)."""
-
-    def _hover_sequence(self) -> FloatArray:
-        return np.tile(self.config.u_hover, (self.config.horizon, 1))
+        """Solve for parameter vector p from the stacked guess (3 N); u_seq stacked (3 N)."""
 
     def _shifted(self) -> FloatArray:
+        """Warm start: the last sequence shifted one stage, last stage repeated (3 N)."""
         if self._u_seq is None:
-            return self._hover_sequence()
-        return np.vstack([self._u_seq[1:], self._u_seq[-1:]])
-
-    def _warm_start(self) -> FloatArray:
-        return self._shifted().reshape(-1)
+            return self._hover_seq.copy()
+        return np.concatenate([self._u_seq[NU:], self._u_seq[-NU:]])
 
     def _fall_back(self, status: str, iterations: int, message: str) -> FloatArray:
-        u_seq = self._shifted()
-        self._u_seq = u_seq
+        self._u_seq = self._shifted()
         self.last_status = SolveStatus(status, iterations, message, True)
-        first: FloatArray = u_seq[0].copy()
-        return first
+        return self._u_seq[:NU].copy()

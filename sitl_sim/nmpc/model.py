@@ -22,6 +22,7 @@ For N = 20 that is 8 + 3 + 160 + 3 + 8 + 3 + 3 = 188 values.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import casadi as cs
 import numpy as np
@@ -78,15 +79,16 @@ class NmpcConfig:
     thrust_min_mps2: float = 0.0
     thrust_max_mps2: float = THRUST_MAX_G * PlantParams().gravity_mps2
     angle_max_rad: float = ANGLE_LIMIT_RAD
-    open_tolerance: float = 1e-5
+    open_tolerance: float = 1e-4
     """PANOC fixed-point-residual tolerance of the OpEn backend."""
     open_max_iterations: int = 500
+    open_lbfgs_memory: int = 10
     open_max_duration_us: int = 20_000
     ipopt_tolerance: float = 1e-10
 
     @property
     def u_hover(self) -> FloatArray:
-        """Hover input [g, 0, 0], the paper's u_ref."""
+        """Hover input [g, 0, 0], the paper's u_ref (a new array on each call)."""
         return np.array([self.plant.gravity_mps2, 0.0, 0.0])
 
     def bounds(self) -> tuple[list[float], list[float]]:
@@ -102,40 +104,40 @@ class ParamLayout:
 
     horizon: int
 
-    @property
+    @cached_property
     def x0(self) -> slice:
         return slice(0, NX)
 
-    @property
+    @cached_property
     def u_prev(self) -> slice:
         return slice(NX, NX + NU)
 
-    @property
+    @cached_property
     def x_ref(self) -> slice:
         start = NX + NU
         return slice(start, start + NX * self.horizon)
 
-    @property
+    @cached_property
     def u_ref(self) -> slice:
         start = self.x_ref.stop
         return slice(start, start + NU)
 
-    @property
+    @cached_property
     def qx(self) -> slice:
         start = self.u_ref.stop
         return slice(start, start + NX)
 
-    @property
+    @cached_property
     def qu(self) -> slice:
         start = self.qx.stop
         return slice(start, start + NU)
 
-    @property
+    @cached_property
     def qdu(self) -> slice:
         start = self.qu.stop
         return slice(start, start + NU)
 
-    @property
+    @cached_property
     def size(self) -> int:
         return int(self.qdu.stop)
 

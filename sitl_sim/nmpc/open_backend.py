@@ -44,6 +44,7 @@ def problem_key(config: NmpcConfig) -> str:
         config.bounds(),
         config.open_tolerance,
         config.open_max_iterations,
+        config.open_lbfgs_memory,
         config.open_max_duration_us,
     )
     parts = [
@@ -83,6 +84,7 @@ def _generate(config: NmpcConfig, build_dir: Path, name: str) -> None:
         og.config.SolverConfiguration()
         .with_tolerance(config.open_tolerance)
         .with_max_inner_iterations(config.open_max_iterations)
+        .with_lbfgs_memory(config.open_lbfgs_memory)
         .with_max_duration_micros(config.open_max_duration_us)
     )
     builder = og.builder.OpEnOptimizerBuilder(problem, meta, build_config, solver_config)
