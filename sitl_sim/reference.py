@@ -114,6 +114,8 @@ class PathReference:
         segments = np.diff(self.waypoints_m, axis=0)
         self._seg_len_m = np.linalg.norm(segments, axis=1)
         self._seg_dir = segments / np.maximum(self._seg_len_m, MIN_SEGMENT_M)[:, None]
+        if segments.shape[0] == 0:  # a single waypoint: hold it
+            self._seg_dir = np.zeros((1, 3))
         self._seg_start_m = np.concatenate([[0.0], np.cumsum(self._seg_len_m)])
         self.start_time_s = float(start_time_s)
         self.profile = TrapezoidProfile(self.length_m, float(cruise_speed_mps), max_accel_mps2)

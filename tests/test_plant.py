@@ -86,7 +86,7 @@ def _manoeuvre(rate_hz: float) -> np.ndarray:
     plant = Plant(PARAMS, rate_hz)
     x0 = state(pz=5.0, vx=1.0, vy=-0.5, vz=0.3, roll=0.3, pitch=-0.4)
     u = np.array([[1.3 * G, -0.5, 0.5]])
-    return plant.run(x0, u, int(round(rate_hz * 1.0)))[0]
+    return plant.run(x0, u, round(rate_hz))[0]
 
 
 def test_rk4_converges_with_fourth_order() -> None:

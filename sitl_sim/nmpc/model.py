@@ -43,8 +43,11 @@ PAPER_QU = (3.0, 10.0, 10.0)
 """Input weight diag(Qu) of the paper, Section IV."""
 PAPER_QDU = (3.0, 15.0, 15.0)
 """Input-change weight diag(Q_du) of the paper, Section IV."""
-MODEL_RK4_SUBSTEPS = 2
-"""RK4 sub-steps per Ts in the prediction model (5)."""
+MODEL_RK4_SUBSTEPS = 1
+"""RK4 sub-steps per Ts in the prediction model (5). One step is enough here: the fastest
+time constant is tau = 0.5 s = 10 Ts, so RK4's local error is ~(Ts/tau)^5/120 ~ 1e-7 relative;
+2 sub-steps gave the same closed loop (RMS 0.0422 m on the smooth flight) at ~1.6x the
+solve time (bench/nmpc.py)."""
 ANGLE_LIMIT_RAD = 0.5
 """Bound on |roll_ref| and |pitch_ref|, rad (nmpc.md)."""
 THRUST_MAX_G = 2.0
