@@ -1,0 +1,57 @@
+"""``gcs tui MISSION.toml [--connect URL] [--speed K]``: the operator console.
+
+Like ``gcs fly`` it starts the simulator for the mission's agents itself when no ``--connect``
+is given, and stops it on exit. Textual is imported only here and in :mod:`gcs.tui`.
+"""
+
+from __future__ import annotations
+
+import argparse
+from typing import Any
+
+from gcs.mission import load_mission
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``gcs tui``."""
+    p = subparsers.add_parser(
+        "tui",
+        help="the operator console (Textual)",
+        description=(
+            "Operator console: map, fleet table, cost matrix and event log; plan, assign, "
+            "upload, go, hold, land, return to launch and abort by key or command palette "
+            "(ctrl+p). Without --connect it starts sitl-sim for the mission's agents."
+        ),
+    )
+    p.add_argument("mission", help="mission file (TOML)")
+    p.add_argument(
+        "--connect",
+        metavar="URL",
+        help="fly vehicles that are already running, e.g. udpin:0.0.0.0:14550",
+    )
+    p.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        metavar="K",
+        help="simulation speed factor of the embedded simulator (default 1)",
+    )
+    p.add_argument("--no-link", action="store_true", help="plan only: no simulator, no vehicles")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Load the mission (bad input fails before the screen opens), then run the console."""
+    from gcs.errors import GcsError
+    from gcs.tui.app import GcsApp
+
+    mission = load_mission(args.mission)
+    if args.speed <= 0:
+        raise GcsError(f"--speed must be > 0, got {args.speed:g}")
+    backend = None
+    if not args.no_link:
+        from gcs.tui.core_adapter import CoreBackend
+
+        backend = CoreBackend(mission, connect=args.connect, speed=args.speed)
+    app = GcsApp(mission.path, backend)
+    app.run()
+    return 0

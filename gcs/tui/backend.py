@@ -1,0 +1,51 @@
+"""What the TUI needs from the ground-station core's link side, as one small protocol.
+
+:mod:`gcs.tui.core_adapter` implements it over the real core (link layer, fleet, simulator
+launcher). Every method may block (MAVLink round trips) and is called from a worker thread;
+every failure is raised as a :class:`gcs.errors.GcsError`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol
+
+from gcs.plan_types import PlanResult
+from gcs.tui.view_models import LogEntry, VehicleView
+
+LogSink = Callable[[LogEntry], None]
+"""Thread-safe callback for progress lines and vehicle events."""
+
+
+class FleetBackend(Protocol):
+    """The vehicles, as the TUI drives them."""
+
+    def start(self, log: LogSink) -> None:
+        """Start the simulator if embedded, connect and wait for every vehicle."""
+
+    def vehicles(self) -> list[VehicleView]:
+        """The current state of every known vehicle (cheap, non-blocking)."""
+
+    def drain_events(self) -> list[LogEntry]:
+        """Vehicle events since the last call: STATUSTEXT, links lost and back, crashes."""
+
+    def upload(self, plan: PlanResult, log: LogSink) -> str:
+        """Upload each assigned agent's path to its vehicle; returns a one-line result."""
+
+    def go(self, log: LogSink) -> str:
+        """Arm, take off and start every uploaded mission together."""
+
+    def hold(self, log: LogSink) -> str:
+        """Every vehicle holds where it is."""
+
+    def return_to_launch(self, log: LogSink) -> str:
+        """Every vehicle returns to its launch point."""
+
+    def land(self, log: LogSink) -> str:
+        """Every vehicle lands where it is."""
+
+    def abort(self, log: LogSink) -> str:
+        """Stop every mission (hold) and land every vehicle now."""
+
+    def close(self) -> None:
+        """Disconnect, and stop the simulator if this backend started it."""

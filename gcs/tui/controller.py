@@ -1,0 +1,236 @@
+"""The only place the TUI calls the ground-station core.
+
+Slow work (loading a map, planning, every MAVLink round trip) runs in Textual thread workers;
+results come back to the widgets as messages (:mod:`gcs.tui.messages`). Widgets never see
+sockets, pymavlink or planner internals.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+from textual.app import App
+from textual.message import Message
+
+from gcs.errors import GcsError
+from gcs.mission import Mission, Objective, load_mission
+from gcs.plan_types import PlanResult
+from gcs.tui.backend import FleetBackend
+from gcs.tui.messages import ActionFinished, LogLines, MissionLoaded, PlanReady, Telemetry
+from gcs.tui.view_models import LogEntry, LogLevel, MapModel, Vec3, VehicleView
+
+TELEMETRY_PERIOD_S = 0.2
+"""Widgets are refreshed at 5 Hz whatever the vehicles stream."""
+
+LINK_ACTIONS = ("upload", "go", "hold", "return_to_launch", "land", "abort")
+SAFETY_ACTIONS = ("hold", "return_to_launch", "land", "abort")
+
+
+def map_model_of(mission: Mission) -> MapModel:
+    """The map view's model of a mission's world (built by the planner's VoxelWorld)."""
+    from gcs.world import VoxelWorld
+
+    world = VoxelWorld.from_spec(mission.world)
+    return MapModel(
+        occupancy=world.occupancy,
+        origin_m=world.origin_m,
+        resolution_m=world.resolution_m,
+        starts_m={a.id: a.start_m for a in mission.agents},
+        goals_m={g.id: g.position_m for g in mission.goals},
+    )
+
+
+def plan_for(
+    mission: Mission, objective: Objective, starts_m: dict[str, Vec3] | None = None
+) -> PlanResult:
+    """Full cost matrix, assignment with the given objective and paths (as ``gcs plan``)."""
+    from gcs.plan import plan_mission
+
+    m = replace(mission, planner=replace(mission.planner, objective=objective))
+    return plan_mission(m, full_matrix=True, starts_m=starts_m)
+
+
+class Controller:
+    """Owns the mission, the plan and the backend; runs every action in a worker."""
+
+    def __init__(self, app: App[Any], backend: FleetBackend | None) -> None:
+        self.app = app
+        self.backend = backend
+        self.mission: Mission | None = None
+        self.plan: PlanResult | None = None
+        self.objective: Objective = "sum"
+        self.connected = False
+        self.latest: tuple[VehicleView, ...] = ()
+        self._busy = threading.Lock()
+        self._stop = threading.Event()
+
+    # -- plumbing -----------------------------------------------------------------------
+    def post(self, message: Message) -> None:
+        """Thread-safe delivery to the app."""
+        self.app.post_message(message)
+
+    def log(self, level: LogLevel, text: str, sysid: int | None = None) -> None:
+        """Thread-safe log line."""
+        self.post(LogLines((LogEntry(level, text, sysid),)))
+
+    def _sink(self, entry: LogEntry) -> None:
+        self.post(LogLines((entry,)))
+
+    def _run(self, name: str, fn: Callable[[], str | None], exclusive: bool = True) -> None:
+        """Run fn in a thread worker; log its start, result or error, post ActionFinished."""
+
+        def body() -> None:
+            if exclusive and not self._busy.acquire(blocking=False):
+                self.log("warn", f"{name}: busy, another action is still running")
+                self.post(ActionFinished(name, False, "busy"))
+                return
+            t0 = time.monotonic()
+            try:
+                detail = fn() or ""
+            except GcsError as exc:
+                self.log("error", f"{name} failed: {exc}")
+                self.post(ActionFinished(name, False, str(exc)))
+            except Exception as exc:  # a bug must not take the console (and the fleet) down
+                self.log("error", f"{name} failed: {type(exc).__name__}: {exc}")
+                self.post(ActionFinished(name, False, str(exc)))
+            else:
+                took = time.monotonic() - t0
+                self.log("ok", f"{name}: {detail} ({took:.2f} s)" if detail else f"{name}: done")
+                self.post(ActionFinished(name, True, detail))
+            finally:
+                if exclusive:
+                    self._busy.release()
+
+        self.app.run_worker(body, name=name, group=name, thread=True, exit_on_error=False)
+
+    # -- mission and planning -----------------------------------------------------------
+    def open_mission(self, path: str | Path) -> None:
+        """Load a mission file and build its map."""
+
+        def job() -> str:
+            self.log("info", f"open: reading {path}")
+            mission = load_mission(path)
+            model = map_model_of(mission)
+            self.mission, self.plan = mission, None
+            self.objective = mission.planner.objective
+            self.post(MissionLoaded(mission, model))
+            nx, ny, nz = model.shape
+            counts = f"{len(mission.agents)} agents, {len(mission.goals)} goals"
+            return f"{mission.name}: {counts}, {nx}x{ny}x{nz} voxels"
+
+        self._run("open", job)
+
+    def plan_mission(self, objective: Objective | None = None, from_current: bool = False) -> None:
+        """Plan and assign (optionally from the vehicles' current positions)."""
+        name = "re-plan" if from_current else ("assign" if objective else "plan")
+
+        def job() -> str:
+            mission = self._need_mission()
+            obj: Objective = objective or self.objective
+            starts = self.current_starts() if from_current else None
+            if from_current and not starts:
+                raise GcsError("no vehicle position known yet: connect first")
+            self.log("info", f"{name}: D*+ costs and {obj} assignment ...")
+            plan = plan_for(mission, obj, starts)
+            self.plan, self.objective = plan, obj
+            self.post(PlanReady(plan, obj))
+            pairs = ", ".join(f"{plan.agents[i]}-{plan.goals[j]}" for i, j in plan.assignment.pairs)
+            return f"{pairs}; total {plan.assignment.total_cost:.4f}"
+
+        self._run(name, job)
+
+    def current_starts(self) -> dict[str, Vec3]:
+        """Current world position of every agent whose vehicle reports one."""
+        return {v.agent: v.p_world_m for v in self.latest if v.agent and v.p_world_m is not None}
+
+    def _need_mission(self) -> Mission:
+        if self.mission is None:
+            raise GcsError("no mission loaded (press o to open one)")
+        return self.mission
+
+    # -- vehicles -----------------------------------------------------------------------
+    def connect(self) -> None:
+        """Start the backend (simulator, link, discovery), then stream telemetry."""
+        if self.backend is None:
+            self.log("warn", "no vehicle link: planning only")
+            return
+        backend = self.backend
+
+        def job() -> str:
+            backend.start(self._sink)
+            self.connected = True
+            self._start_telemetry()
+            return f"{len(backend.vehicles())} vehicles"
+
+        self._run("connect", job, exclusive=False)
+
+    def command(self, action: str) -> None:
+        """Run one link action (upload, go, hold, return_to_launch, land, abort)."""
+        assert action in LINK_ACTIONS, action
+        label = action.replace("_", " ")
+
+        def job() -> str:
+            backend = self._need_backend()
+            self.log("info", f"{label} ...")
+            if action == "upload":
+                if self.plan is None:
+                    raise GcsError("nothing to upload: plan first (p)")
+                return backend.upload(self.plan, self._sink)
+            result: str = getattr(backend, action)(self._sink)
+            return result
+
+        # hold / land / abort never wait behind an upload
+        self._run(label, job, exclusive=action not in SAFETY_ACTIONS)
+
+    def _need_backend(self) -> FleetBackend:
+        if self.backend is None or not self.connected:
+            raise GcsError("no vehicles connected")
+        return self.backend
+
+    def _start_telemetry(self) -> None:
+        backend = self.backend
+        assert backend is not None
+
+        def loop() -> None:
+            while not self._stop.wait(TELEMETRY_PERIOD_S):
+                try:
+                    views = tuple(self.enrich(backend.vehicles()))
+                    events = tuple(backend.drain_events())
+                except GcsError as exc:
+                    self.log("error", f"telemetry: {exc}")
+                    continue
+                self.latest = views
+                self.post(Telemetry(views))
+                if events:
+                    self.post(LogLines(events))
+
+        self.app.run_worker(loop, name="telemetry", group="telemetry", thread=True)
+
+    def enrich(self, views: Sequence[VehicleView]) -> list[VehicleView]:
+        """Fill in goal and straight-line distance to go from the plan where the core has none."""
+        if self.plan is None or self.mission is None:
+            return list(views)
+        goals = {g.id: g.position_m for g in self.mission.goals}
+        out = []
+        for v in views:
+            goal = v.goal or (self.plan.goal_of(v.agent) if v.agent else None)
+            dist = v.dist_to_go_m
+            if dist is None and goal is not None and v.p_world_m is not None:
+                dist = math.dist(v.p_world_m, goals[goal])
+            out.append(replace(v, goal=goal, dist_to_go_m=dist))
+        return out
+
+    def close(self) -> None:
+        """Stop the telemetry loop and the backend (and with it the simulator)."""
+        self._stop.set()
+        if self.backend is not None:
+            try:
+                self.backend.close()
+            except GcsError as exc:
+                self.log("error", f"close: {exc}")

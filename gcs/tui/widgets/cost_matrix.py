@@ -1,0 +1,76 @@
+"""The cost matrix (Table I) with the chosen cells highlighted and the total (Table II)."""
+
+from __future__ import annotations
+
+import math
+
+from rich.console import Group, RenderableType
+from rich.table import Table
+from rich.text import Text
+from textual.containers import ScrollableContainer
+from textual.widgets import Static
+
+from gcs.plan_types import PlanResult
+from gcs.tui.palette import agent_colour
+
+CHOSEN_STYLE = "bold black on #87d75f"
+
+
+def cell_text(value: float, exact: bool, chosen: bool) -> Text:
+    """One entry: four decimals as Table I, '∞' when unreachable, '≥' for a lower bound."""
+    if not math.isfinite(value):
+        return Text("∞", style="dim red", justify="right")
+    body = f"{value:.4f}" if exact else f"≥{value:.1f}"
+    style = CHOSEN_STYLE if chosen else ("" if exact else "dim")
+    return Text(body, style=style, justify="right")
+
+
+def matrix_table(plan: PlanResult, objective: str) -> RenderableType:
+    """The rich renderable: the matrix and a summary line."""
+    chosen = set(plan.assignment.pairs)
+    table = Table(box=None, pad_edge=False, padding=(0, 1), show_edge=False)
+    table.add_column("", style="bold", no_wrap=True)
+    for g in plan.goals:
+        table.add_column(g, justify="right", no_wrap=True)
+    for i, aid in enumerate(plan.agents):
+        cells = [
+            cell_text(float(plan.cost_matrix[i, j]), bool(plan.cost_exact[i, j]), (i, j) in chosen)
+            for j in range(len(plan.goals))
+        ]
+        table.add_row(Text(aid, style=f"bold {agent_colour(plan.agents, aid)}"), *cells)
+    a = plan.assignment
+    summary = Text.assemble(
+        ("total ", "bold"),
+        (f"{a.total_cost:.4f}", "bold green"),
+        f"  max {a.max_cost:.4f}  ({objective})",
+    )
+    lines: list[RenderableType] = [table, summary]
+    if a.unassigned_agents:
+        idle = ", ".join(plan.agents[i] for i in a.unassigned_agents)
+        lines.append(Text(f"no goal: {idle}", style="yellow"))
+    if a.unserved_goals:
+        unserved = ", ".join(plan.goals[j] for j in a.unserved_goals)
+        lines.append(Text(f"unserved: {unserved}", style="bold red"))
+    return Group(*lines)
+
+
+class CostMatrix(ScrollableContainer):
+    """Scrollable panel holding the matrix (16 x 16 fits by scrolling)."""
+
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.plan: PlanResult | None = None
+        self._body = Static(Text("press p to plan", style="dim"), id="cost-body")
+
+    def compose(self):  # type: ignore[no-untyped-def]
+        yield self._body
+
+    def show(self, plan: PlanResult | None, objective: str = "sum") -> None:
+        """Show a plan's matrix and assignment, or the placeholder."""
+        self.plan = plan
+        if plan is None:
+            self._body.update(Text("press p to plan", style="dim"))
+            self.border_title = "Cost matrix"
+            return
+        self._body.update(matrix_table(plan, objective))
+        self.border_title = f"Cost matrix {len(plan.agents)}x{len(plan.goals)}"

@@ -1,0 +1,88 @@
+"""The fleet table: one row per vehicle; a row turns red when its link goes quiet."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from rich.text import Text
+from textual.widgets import DataTable
+
+from gcs.tui.palette import QUIET_STYLE, agent_colour
+from gcs.tui.view_models import VehicleView
+
+COLUMNS: tuple[tuple[str, str], ...] = (
+    ("sysid", "id"),
+    ("agent", "agent"),
+    ("mode", "mode"),
+    ("armed", "arm"),
+    ("battery", "batt"),
+    ("position", "x, y, z (m)"),
+    ("goal", "goal"),
+    ("dist", "to go"),
+    ("link", "link"),
+)
+
+
+def _fmt_opt(value: float | None, fmt: str) -> str:
+    return "-" if value is None else format(value, fmt)
+
+
+def vehicle_cells(v: VehicleView) -> list[str]:
+    """Plain cell texts of one vehicle, in column order."""
+    pos = "-" if v.p_world_m is None else "{:+5.1f},{:+5.1f},{:+4.1f}".format(*v.p_world_m)
+    mode = "CRASHED" if v.crashed else v.mode
+    return [
+        str(v.sysid),
+        v.agent or "-",
+        mode,
+        "yes" if v.armed else "no",
+        _fmt_opt(v.battery_pct, ".0f") + ("%" if v.battery_pct is not None else ""),
+        pos,
+        v.goal or "-",
+        _fmt_opt(v.dist_to_go_m, ".1f"),
+        f"{v.link_age_s:.1f}s",
+    ]
+
+
+class FleetTable(DataTable[Text]):
+    """DataTable of vehicles keyed by system id; cells are updated in place."""
+
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id, cursor_type="row", zebra_stripes=False)
+        self.agents: tuple[str, ...] = ()
+        self.quiet_sysids: set[int] = set()
+
+    def on_mount(self) -> None:
+        for key, label in COLUMNS:
+            self.add_column(label, key=key)
+
+    def set_agents(self, agents: Sequence[str]) -> None:
+        """The mission's agent ids (to colour each row's agent column); clears the rows."""
+        self.agents = tuple(agents)
+        self.clear()
+        self.quiet_sysids = set()
+
+    def update_vehicles(self, vehicles: Sequence[VehicleView]) -> None:
+        """Add new vehicles and update the cells of known ones."""
+        for v in sorted(vehicles, key=lambda v: v.sysid):
+            cells = self._styled(v)
+            key = str(v.sysid)
+            if key not in self.rows:
+                self.add_row(*cells, key=key)
+                continue
+            row = self.get_row(key)
+            for (col, _), new, old in zip(COLUMNS, cells, row, strict=True):
+                if new != old:
+                    self.update_cell(key, col, new)
+        self.quiet_sysids = {v.sysid for v in vehicles if v.quiet}
+
+    def _styled(self, v: VehicleView) -> list[Text]:
+        texts = [Text(c) for c in vehicle_cells(v)]
+        if v.quiet or v.crashed:
+            for t in texts:
+                t.stylize(QUIET_STYLE)
+        else:
+            texts[1].stylize(f"bold {agent_colour(self.agents, v.agent)}")
+            if v.armed:
+                texts[3].stylize("bold yellow")
+        return texts

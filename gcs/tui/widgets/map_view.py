@@ -1,0 +1,188 @@
+"""The map panel: top-down occupancy at an altitude slice, paths, goals and live vehicles."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import ClassVar
+
+from rich.style import Style
+from rich.text import Text
+from textual.binding import Binding, BindingType
+from textual.widget import Widget
+
+from gcs.plan_types import PlanResult
+from gcs.tui.palette import QUIET_STYLE, agent_colour, vehicle_label
+from gcs.tui.view_models import MapModel, Vec3, VehicleView
+from gcs.tui.widgets.map_render import (
+    GOAL_COLOUR,
+    GOAL_GLYPH,
+    START_GLYPH,
+    Marker,
+    Viewport,
+    base_colours,
+    fit_viewport,
+    marker_cells,
+    row_text,
+)
+
+ZOOM_STEP = 1.5
+PAN_FRACTION = 0.25
+
+
+class MapView(Widget, can_focus=True):
+    """Top-down map; keys change the slice ([ ]), zoom (+ -), pan (arrows) and fit (0)."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("right_square_bracket", "slice(1)", "Up", key_display="]"),
+        Binding("left_square_bracket", "slice(-1)", "Down", key_display="["),
+        Binding("plus,equals_sign", "zoom(1)", "Zoom+", show=False),
+        Binding("minus", "zoom(-1)", "Zoom-", show=False),
+        Binding("0", "fit", "Fit", show=False),
+        Binding("left", "pan(-1, 0)", show=False),
+        Binding("right", "pan(1, 0)", show=False),
+        Binding("up", "pan(0, 1)", show=False),
+        Binding("down", "pan(0, -1)", show=False),
+    ]
+
+    def __init__(self, *, id: str | None = None) -> None:
+        super().__init__(id=id)
+        self.model: MapModel | None = None
+        self.slice_k = 0
+        self.view: Viewport | None = None
+        """None: fit the whole grid to the panel."""
+        self._paths: list[tuple[str, Sequence[Vec3]]] = []
+        self._agents: tuple[str, ...] = ()
+        self._goal_of: dict[str, str] = {}
+        self._vehicles: tuple[VehicleView, ...] = ()
+        self._cache_key: object = None
+        self._cache_rows: list[Text] = []
+        self._cache_colours: object = None
+
+    # -- inputs -------------------------------------------------------------------------
+    def set_model(self, model: MapModel, agents: Sequence[str], k: int | None = None) -> None:
+        """Show a new map (a mission was loaded); the slice defaults to the agents' height."""
+        self.model, self._agents = model, tuple(agents)
+        starts = list(model.starts_m.values())
+        if k is None:
+            z = sum(p[2] for p in starts) / len(starts) if starts else model.origin_m[2]
+            k = model.slice_of(z)
+        self.slice_k, self.view = k, None
+        self._paths, self._goal_of, self._vehicles = [], {}, ()
+        self._changed()
+
+    def set_plan(self, plan: PlanResult | None) -> None:
+        """Draw every assigned agent's planned path in its colour."""
+        self._paths, self._goal_of = [], {}
+        if plan is not None:
+            for aid, path in plan.paths.items():
+                colour = agent_colour(self._agents, aid)
+                self._paths.append((colour, self._path_points(path.voxels)))
+                self._goal_of[aid] = path.goal
+        self._cache_key = None
+        self.refresh()
+
+    def set_vehicles(self, vehicles: Sequence[VehicleView]) -> None:
+        """Move the live markers (cheap: only rows with markers are redrawn)."""
+        self._vehicles = tuple(vehicles)
+        self.refresh()
+
+    # -- actions ------------------------------------------------------------------------
+    def action_slice(self, delta: int) -> None:
+        """Move the altitude slice up or down one voxel layer."""
+        if self.model is not None:
+            self.slice_k = max(0, min(self.model.shape[2] - 1, self.slice_k + delta))
+            self._changed()
+
+    def action_zoom(self, direction: int) -> None:
+        """Zoom in (1) or out (-1) about the view centre."""
+        view = self._current_view()
+        if view is not None:
+            scale = view.vox_per_px / ZOOM_STEP if direction > 0 else view.vox_per_px * ZOOM_STEP
+            self.view = Viewport(view.center_vox, min(max(scale, 0.05), 64.0))
+            self._changed()
+
+    def action_pan(self, dx: int, dy: int) -> None:
+        """Pan a quarter of the panel east/west (dx) or north/south (dy)."""
+        view = self._current_view()
+        if view is not None:
+            w, h = self._size_cells()
+            cx = view.center_vox[0] + dx * PAN_FRACTION * w * view.vox_per_px
+            cy = view.center_vox[1] + dy * PAN_FRACTION * 2 * h * view.vox_per_px
+            self.view = Viewport((cx, cy), view.vox_per_px)
+            self._changed()
+
+    def action_fit(self) -> None:
+        """Show the whole grid again."""
+        self.view = None
+        self._changed()
+
+    # -- drawing ------------------------------------------------------------------------
+    def render(self) -> Text:
+        if self.model is None:
+            return Text("no mission loaded", style="dim")
+        cols, rows = self._size_cells()
+        view = self._current_view()
+        assert view is not None
+        key = (self.slice_k, view, cols, rows, id(self.model))
+        if key != self._cache_key:
+            colours = base_colours(self.model, self.slice_k, view, cols, rows, self._paths)
+            self._cache_colours = colours
+            self._cache_rows = [row_text(colours, r, {}) for r in range(rows)]
+            self._cache_key = key
+        cells = marker_cells(self.model, view, cols, rows, self._markers())
+        lines = list(self._cache_rows)
+        for r in {r for _, r in cells}:
+            glyphs = {c: m for (c, rr), m in cells.items() if rr == r}
+            lines[r] = row_text(self._cache_colours, r, glyphs)  # type: ignore[arg-type]
+        return Text("\n", end="").join(lines)
+
+    def _markers(self) -> list[Marker]:
+        assert self.model is not None
+        out: list[Marker] = []
+        for aid, p in self.model.starts_m.items():
+            colour = agent_colour(self._agents, aid)
+            out.append(Marker(p, START_GLYPH, Style(color=colour, bold=True)))
+        for gid, p in self.model.goals_m.items():
+            served_by = [a for a, g in self._goal_of.items() if g == gid]
+            colour = agent_colour(self._agents, served_by[0]) if served_by else GOAL_COLOUR
+            out.append(Marker(p, GOAL_GLYPH, Style(color=colour, bold=True)))
+        for v in self._vehicles:
+            if v.p_world_m is None:
+                continue
+            style = Style.parse(QUIET_STYLE) if v.quiet or v.crashed else None
+            if style is None:
+                style = Style(color="black", bgcolor=agent_colour(self._agents, v.agent), bold=True)
+            out.append(Marker(v.p_world_m, vehicle_label(v.sysid), style))
+        return out
+
+    def _path_points(self, voxels: Sequence[tuple[int, int, int]]) -> list[Vec3]:
+        assert self.model is not None
+        o, r = self.model.origin_m, self.model.resolution_m
+        return [tuple(o[a] + (v[a] + 0.5) * r for a in range(3)) for v in voxels]  # type: ignore[misc]
+
+    def _size_cells(self) -> tuple[int, int]:
+        return max(1, self.size.width), max(1, self.size.height)
+
+    def _current_view(self) -> Viewport | None:
+        if self.model is None:
+            return None
+        if self.view is None:
+            return fit_viewport(self.model, *self._size_cells())
+        return self.view
+
+    def _changed(self) -> None:
+        self._cache_key = None
+        self._update_title()
+        self.refresh()
+
+    def _update_title(self) -> None:
+        if self.model is None:
+            self.border_title = "Map"
+            return
+        nz = self.model.shape[2]
+        z = self.model.slice_alt_m(self.slice_k)
+        self.border_title = f"Map z {z:+.1f} m [{self.slice_k + 1}/{nz}]"
+        self.border_subtitle = f"{GOAL_GLYPH} goal {START_GLYPH} start"
+
+    def on_resize(self) -> None:
+        self._cache_key = None
