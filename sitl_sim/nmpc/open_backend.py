@@ -31,6 +31,8 @@ from sitl_sim.nmpc.model import FloatArray, NmpcConfig
 OUTPUT_TAIL_CHARS = 4000
 """How much of cargo's output a SolverBuildError carries."""
 CARGO_TIMEOUT_S = 1800.0
+OPEN_CRATE_VERSION = "0.12.0"
+"""Version requirement of the optimization_engine crate (cargo caret: >= 0.12.0, < 0.13)."""
 _MODULES: dict[str, ModuleType] = {}
 
 
@@ -52,6 +54,7 @@ def problem_key(config: NmpcConfig) -> str:
         Path(model.__file__).read_text(),
         Path(__file__).read_text(),
         version("opengen"),
+        OPEN_CRATE_VERSION,
         version("casadi"),
         sys.implementation.cache_tag,
     ]
@@ -78,6 +81,7 @@ def _generate(config: NmpcConfig, build_dir: Path, name: str) -> None:
         og.config.BuildConfiguration()
         .with_build_directory(str(build_dir))
         .with_build_mode("release")
+        .with_open_version(OPEN_CRATE_VERSION)
         .with_build_python_bindings()
     )
     solver_config = (
@@ -101,9 +105,9 @@ def _cargo() -> str:
     raise SolverBuildError("cargo not found on PATH nor in ~/.cargo/bin: install Rust")
 
 
-def _run_cargo(crate_dir: Path) -> None:
+def _run_cargo(crate_dir: Path, target_dir: Path) -> None:
     env = dict(os.environ)
-    env["CARGO_TARGET_DIR"] = str(cargo_target_dir())
+    env["CARGO_TARGET_DIR"] = str(target_dir)
     env["PYO3_PYTHON"] = sys.executable
     cmd = [_cargo(), "build", "--release"]
     try:
@@ -120,8 +124,9 @@ def _run_cargo(crate_dir: Path) -> None:
 def build_solver(config: NmpcConfig, out_dir: Path, name: str) -> None:
     """Generate and compile the solver into ``out_dir/<name>.so``."""
     _generate(config, out_dir, name)
-    _run_cargo(out_dir / name / f"python_bindings_{name}")
-    built = cargo_target_dir() / "release" / f"lib{name}.so"
+    target_dir = cargo_target_dir()
+    _run_cargo(out_dir / name / f"python_bindings_{name}", target_dir)
+    built = target_dir / "release" / f"lib{name}.so"
     if not built.is_file():
         raise SolverBuildError(f"cargo succeeded but {built} is missing")
     shutil.copyfile(built, out_dir / f"{name}.so")
