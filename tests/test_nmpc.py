@@ -99,6 +99,9 @@ def test_inputs_stay_within_bounds_on_an_extreme_reference(open_solver: NmpcSolv
     assert np.all(seq >= lo - 1e-12)
     assert np.all(seq <= hi + 1e-12)
     np.testing.assert_allclose(u0, seq[0])
+    predicted = open_solver.predicted_states(hover_state())
+    assert predicted.shape == (N, NX)
+    assert predicted[-1, 2] > 1.5  # the plan climbs
     assert u0[0] == pytest.approx(CONFIG.thrust_max_mps2, rel=1e-3)  # climbing hard
 
 

@@ -4,10 +4,18 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from sitl_sim.nmpc.model import FloatArray, NmpcConfig, NmpcWeights, ParamLayout
+from sitl_sim.nmpc.model import (
+    FloatArray,
+    NmpcConfig,
+    NmpcWeights,
+    ParamLayout,
+    predict,
+    step_function,
+)
 from sitl_sim.plant import NU, NX
 
 STATUS_CONVERGED = "converged"
@@ -51,6 +59,7 @@ class NmpcSolver(ABC):
         self._u_hover = config.u_hover
         self._hover_seq = np.tile(self._u_hover, config.horizon)
         self._u_seq: FloatArray | None = None
+        self._step_function: Any = None
         """Last input sequence, stacked (3 N)."""
         self.last_status = SolveStatus(STATUS_CONVERGED, 0, "not solved yet", False)
 
@@ -59,6 +68,12 @@ class NmpcSolver(ABC):
         """Input sequence (N, 3) of the last solve (hover before the first)."""
         seq = self._hover_seq if self._u_seq is None else self._u_seq
         return seq.reshape(self.config.horizon, NU).copy()
+
+    def predicted_states(self, x0: FloatArray) -> FloatArray:
+        """States x_1..x_N (N, 8) the model predicts from x0 under ``predicted_inputs``."""
+        if self._step_function is None:
+            self._step_function = step_function(self.config)
+        return predict(x0, self.predicted_inputs, self.config, self._step_function)
 
     def reset(self) -> None:
         """Forget the warm start."""

@@ -219,14 +219,21 @@ def symbols(config: NmpcConfig) -> tuple[cs.SX, cs.SX]:
     return u, p
 
 
-def predict(x0: FloatArray, u_seq: FloatArray, config: NmpcConfig) -> FloatArray:
-    """Predicted states x_1..x_N (N, 8) of the model (5) for inputs u_seq (N, 3)."""
+def step_function(config: NmpcConfig) -> cs.Function:
+    """Numeric x_{k+1} = f(x_k, u_k) of eq. (5) as a CasADi function."""
     x_sym = cs.SX.sym("x", NX)
     u_sym = cs.SX.sym("u", NU)
-    f = cs.Function("f", [x_sym, u_sym], [discrete_dynamics(x_sym, u_sym, config)])
+    return cs.Function("f", [x_sym, u_sym], [discrete_dynamics(x_sym, u_sym, config)])
+
+
+def predict(
+    x0: FloatArray, u_seq: FloatArray, config: NmpcConfig, f: cs.Function | None = None
+) -> FloatArray:
+    """Predicted states x_1..x_N (N, 8) of the model (5) for inputs u_seq (N, 3)."""
+    step = f if f is not None else step_function(config)
     x = np.asarray(x0, dtype=np.float64)
     out = np.empty((len(u_seq), NX))
     for j, u_j in enumerate(u_seq):
-        x = np.asarray(f(x, u_j)).reshape(-1)
+        x = np.asarray(step(x, u_j)).reshape(-1)
         out[j] = x
     return out
