@@ -1,0 +1,128 @@
+"""COMMAND_LONG with COMMAND_ACK, retries, and the PX4 commands the ground station uses.
+
+A command is sent, then its COMMAND_ACK awaited for ``timeout_s``; without an answer it is
+sent again (confirmation incremented) up to ``retries`` times. An ACK with a result other
+than ACCEPTED raises :class:`CommandDenied` naming the MAV_RESULT; IN_PROGRESS extends the
+wait. No answer at all raises :class:`LinkError`: "denied" and "no answer" never mix.
+"""
+
+from __future__ import annotations
+
+import time
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs.errors import CommandDenied, LinkError
+from gcs.link.connection import GCS_SYSTEM_ID, Link
+
+MAV_CMD_NAV_RETURN_TO_LAUNCH = 20
+MAV_CMD_NAV_LAND = 21
+MAV_CMD_DO_SET_MODE = 176
+MAV_CMD_MISSION_START = 300
+MAV_CMD_COMPONENT_ARM_DISARM = 400
+MAV_CMD_SET_MESSAGE_INTERVAL = 511
+MAV_RESULT_ACCEPTED = 0
+MAV_RESULT_IN_PROGRESS = 5
+MAV_RESULT_UNSUPPORTED = 3
+CUSTOM_MODE_ENABLED = 1
+PX4_MAIN_AUTO = 4
+PX4_AUTO_LOITER = 3
+PX4_AUTO_MISSION = 4
+PX4_AUTO_RTL = 5
+PX4_AUTO_LAND = 6
+
+
+def result_name(result: int) -> str:
+    """MAV_RESULT value as its enum name."""
+    entry = mavlink2.enums["MAV_RESULT"].get(result)
+    return entry.name if entry is not None else f"MAV_RESULT_{result}"
+
+
+def command_name(command: int) -> str:
+    """MAV_CMD value as its enum name."""
+    entry = mavlink2.enums["MAV_CMD"].get(command)
+    return entry.name if entry is not None else f"MAV_CMD_{command}"
+
+
+def send_command(
+    link: Link,
+    sysid: int,
+    command: int,
+    params: tuple[float, ...] = (),
+    *,
+    timeout_s: float = 0.5,
+    retries: int = 3,
+) -> None:
+    """Send COMMAND_LONG to component 1 of a vehicle and wait for an ACCEPTED ack."""
+    p = [float(v) for v in params] + [0.0] * (7 - len(params))
+    with link.subscribe(sysid, ["COMMAND_ACK"]) as sub:
+        for attempt in range(retries + 1):
+            link.send(sysid, link.mav.command_long_encode(sysid, 1, command, attempt, *p))
+            deadline = time.monotonic() + timeout_s
+            while (left := deadline - time.monotonic()) > 0:
+                ack = sub.get(left)
+                if ack is None or ack.command != command or not _for_us(ack):
+                    continue
+                if ack.result == MAV_RESULT_IN_PROGRESS:
+                    deadline = time.monotonic() + timeout_s
+                    continue
+                if ack.result != MAV_RESULT_ACCEPTED:
+                    raise CommandDenied(
+                        f"system id {sysid} denied {command_name(command)}: "
+                        f"{result_name(ack.result)}"
+                    )
+                return
+    raise LinkError(
+        f"system id {sysid} did not answer {command_name(command)} "
+        f"({retries + 1} tries, {timeout_s:g} s each)"
+    )
+
+
+def _for_us(ack: object) -> bool:
+    target = getattr(ack, "target_system", 0)
+    return target in (0, GCS_SYSTEM_ID)
+
+
+def arm(link: Link, sysid: int) -> None:
+    """Arm a vehicle."""
+    send_command(link, sysid, MAV_CMD_COMPONENT_ARM_DISARM, (1.0,))
+
+
+def disarm(link: Link, sysid: int) -> None:
+    """Disarm a vehicle."""
+    send_command(link, sysid, MAV_CMD_COMPONENT_ARM_DISARM, (0.0,))
+
+
+def set_px4_mode(link: Link, sysid: int, main: int, sub: int = 0) -> None:
+    """DO_SET_MODE with a PX4 main and sub mode."""
+    send_command(link, sysid, MAV_CMD_DO_SET_MODE, (CUSTOM_MODE_ENABLED, main, sub))
+
+
+def start_mission(link: Link, sysid: int) -> None:
+    """MISSION_START from item 0; AUTO.MISSION mode if the vehicle lacks the command."""
+    try:
+        send_command(link, sysid, MAV_CMD_MISSION_START, (0.0, 0.0))
+    except CommandDenied as exc:
+        if result_name(MAV_RESULT_UNSUPPORTED) not in str(exc):
+            raise
+        set_px4_mode(link, sysid, PX4_MAIN_AUTO, PX4_AUTO_MISSION)
+
+
+def hold(link: Link, sysid: int) -> None:
+    """Hold position (AUTO.LOITER)."""
+    set_px4_mode(link, sysid, PX4_MAIN_AUTO, PX4_AUTO_LOITER)
+
+
+def land(link: Link, sysid: int) -> None:
+    """Land where the vehicle is."""
+    send_command(link, sysid, MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, float("nan")) + (0.0,) * 3)
+
+
+def return_to_launch(link: Link, sysid: int) -> None:
+    """Return to the launch position and land."""
+    send_command(link, sysid, MAV_CMD_NAV_RETURN_TO_LAUNCH)
+
+
+def set_message_interval(link: Link, sysid: int, msg_id: int, interval_s: float) -> None:
+    """SET_MESSAGE_INTERVAL for one message id."""
+    send_command(link, sysid, MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval_s * 1e6))

@@ -1,0 +1,289 @@
+"""UDP MAVLink 2 endpoints, vehicle discovery, routing by system id, and subscriptions.
+
+Concurrency: one receive thread per UDP socket. It parses datagrams with pymavlink's
+MAVLink 2 parser, updates each vehicle's :class:`VehicleState`, writes the packet to that
+vehicle's .tlog and hands it to subscribers (thread-safe queues). Commands and mission
+transfers run in the caller's thread (several at once for a fleet) and block on their own
+subscription. Threads rather than asyncio: pymavlink is synchronous, and the TUI calls the
+same blocking core from Textual thread workers.
+
+Every packet sent names one vehicle: it goes only to the address that vehicle's packets come
+from, and is logged to that vehicle's .tlog. URLs: ``udpin:HOST:PORT`` (listen; learn each
+vehicle's address from its packets; several vehicles may share it), ``udpout:HOST:PORT``
+(send to a fixed address); ``udp:`` means ``udpin:`` and ``udpin://HOST:PORT`` is accepted too.
+"""
+
+from __future__ import annotations
+
+import queue
+import socket
+import threading
+import time
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager, suppress
+from dataclasses import dataclass
+from typing import Any
+
+from pymavlink.dialects.v20 import common as mavlink2
+
+from gcs.errors import LinkError
+from gcs.frames import GeoOrigin
+from gcs.link.tlog import TlogWriter
+from gcs.link.vehicle_state import MAV_TYPE_GCS, VehicleSnapshot, VehicleState
+
+GCS_SYSTEM_ID = 255
+GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl
+_RX_POLL_S = 0.2
+
+TlogFactory = Callable[[int], TlogWriter | None]
+
+
+@dataclass(frozen=True)
+class EndpointUrl:
+    """A parsed connection URL."""
+
+    kind: str
+    host: str
+    port: int
+
+    @staticmethod
+    def parse(url: str) -> EndpointUrl:
+        """Parse ``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` (``udp:`` = ``udpin:``)."""
+        text = url.strip().replace("://", ":")
+        parts = text.split(":")
+        if len(parts) != 3 or parts[0] not in ("udp", "udpin", "udpout"):
+            raise LinkError(f"bad connection URL {url!r}: expected udpin:HOST:PORT or udpout:...")
+        try:
+            port = int(parts[2])
+        except ValueError:
+            raise LinkError(f"bad connection URL {url!r}: port is not a number") from None
+        if not 0 < port < 65536:
+            raise LinkError(f"bad connection URL {url!r}: port out of range")
+        kind = "udpout" if parts[0] == "udpout" else "udpin"
+        return EndpointUrl(kind, parts[1] or "0.0.0.0", port)
+
+
+class _Endpoint:
+    """One UDP socket with its own parser."""
+
+    def __init__(self, url: EndpointUrl) -> None:
+        self.url = url
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.settimeout(_RX_POLL_S)
+        self.fixed_addr: tuple[str, int] | None = None
+        try:
+            if url.kind == "udpin":
+                self.sock.bind((url.host, url.port))
+            else:
+                self.fixed_addr = (url.host, url.port)
+                self.sock.bind(("0.0.0.0", 0))
+        except OSError as exc:
+            self.sock.close()
+            raise LinkError(
+                f"cannot open {url.kind}:{url.host}:{url.port}: {exc.strerror}"
+            ) from None
+        self.parser = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+        self.parser.robust_parsing = True
+
+
+class Subscription:
+    """Messages of some types from one vehicle, queued for one waiting thread."""
+
+    def __init__(self, sysid: int, types: frozenset[str]) -> None:
+        self.sysid = sysid
+        self.types = types
+        self._queue: queue.Queue[Any] = queue.Queue()
+
+    def offer(self, sysid: int, msg: Any) -> None:
+        if sysid == self.sysid and msg.get_type() in self.types:
+            self._queue.put(msg)
+
+    def get(self, timeout_s: float) -> Any | None:
+        """Next message, or None after timeout_s."""
+        try:
+            return self._queue.get(timeout=max(0.0, timeout_s))
+        except queue.Empty:
+            return None
+
+
+class Link:
+    """The ground station's MAVLink link to a fleet."""
+
+    def __init__(
+        self,
+        urls: Sequence[str],
+        geo: GeoOrigin,
+        *,
+        tlog_factory: TlogFactory | None = None,
+    ) -> None:
+        self._geo = geo
+        self._tlog_factory = tlog_factory
+        self._lock = threading.Lock()
+        self._send_lock = threading.Lock()
+        self._stop = threading.Event()
+        self._vehicles: dict[int, VehicleState] = {}
+        self._tlogs: dict[int, TlogWriter | None] = {}
+        self._routes: dict[int, tuple[_Endpoint, tuple[str, int]]] = {}
+        self._subs: list[Subscription] = []
+        self.mav = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+        self._endpoints: list[_Endpoint] = []
+        try:
+            for url in urls:
+                self._endpoints.append(_Endpoint(EndpointUrl.parse(url)))
+        except LinkError:
+            self.close()
+            raise
+        self._threads = [
+            threading.Thread(target=self._rx_loop, args=(ep,), daemon=True, name=f"rx-{ep.url}")
+            for ep in self._endpoints
+        ]
+        for t in self._threads:
+            t.start()
+        for ep in self._endpoints:
+            if ep.fixed_addr is not None:
+                self._send_heartbeat(ep, ep.fixed_addr)
+
+    # --- vehicles -------------------------------------------------------------------------
+    def sysids(self) -> list[int]:
+        """System ids of the vehicles heard so far, sorted."""
+        with self._lock:
+            return sorted(self._vehicles)
+
+    def vehicle(self, sysid: int) -> VehicleState:
+        """The state of one vehicle (LinkError if never heard)."""
+        with self._lock:
+            state = self._vehicles.get(sysid)
+        if state is None:
+            raise LinkError(f"no vehicle with system id {sysid} on the link")
+        return state
+
+    def snapshot(self, sysid: int) -> VehicleSnapshot:
+        """Frozen state of one vehicle."""
+        return self.vehicle(sysid).snapshot()
+
+    def wait_for_vehicles(
+        self, sysids: Sequence[int], timeout_s: float, *, poll: Callable[[], None] | None = None
+    ) -> None:
+        """Block until a heartbeat from each system id; LinkError naming the missing ones."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            heard = set(self.sysids())
+            missing = [s for s in sysids if s not in heard]
+            if not missing:
+                return
+            if time.monotonic() >= deadline:
+                names = ", ".join(str(s) for s in missing)
+                others = sorted(heard - set(sysids))
+                extra = f" (heard only {', '.join(map(str, others))})" if others else ""
+                raise LinkError(
+                    f"no heartbeat from system id(s) {names} after {timeout_s:g} s{extra}"
+                )
+            if poll is not None:
+                poll()
+            time.sleep(0.05)
+
+    # --- sending --------------------------------------------------------------------------
+    def send(self, sysid: int, msg: Any) -> None:
+        """Send one message to one vehicle (to the address its packets come from)."""
+        with self._lock:
+            route = self._routes.get(sysid)
+            tlog = self._tlogs.get(sysid)
+        if route is None:
+            raise LinkError(f"no route to system id {sysid}: never heard from it")
+        endpoint, addr = route
+        with self._send_lock:
+            buf = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256
+            try:
+                endpoint.sock.sendto(buf, addr)
+            except OSError as exc:
+                raise LinkError(f"send to system id {sysid} failed: {exc.strerror}") from None
+        if tlog is not None:
+            tlog.write(buf)
+
+    def _send_heartbeat(self, endpoint: _Endpoint, addr: tuple[str, int]) -> None:
+        msg = self.mav.heartbeat_encode(MAV_TYPE_GCS, 8, 0, 0, 4)  # MAV_AUTOPILOT_INVALID
+        with self._send_lock:
+            buf = msg.pack(self.mav)
+            self.mav.seq = (self.mav.seq + 1) % 256
+            with suppress(OSError):
+                endpoint.sock.sendto(buf, addr)
+
+    def send_gcs_heartbeats(self) -> None:
+        """One GCS heartbeat to every known vehicle (call at about 1 Hz)."""
+        for sysid in self.sysids():
+            self.send(sysid, self.mav.heartbeat_encode(MAV_TYPE_GCS, 8, 0, 0, 4))
+
+    @contextmanager
+    def subscribe(self, sysid: int, types: Sequence[str]) -> Iterator[Subscription]:
+        """Queue messages of the given types from one vehicle while the block runs."""
+        sub = Subscription(sysid, frozenset(types))
+        with self._lock:
+            self._subs.append(sub)
+        try:
+            yield sub
+        finally:
+            with self._lock:
+                self._subs.remove(sub)
+
+    # --- receiving ------------------------------------------------------------------------
+    def _rx_loop(self, endpoint: _Endpoint) -> None:
+        while not self._stop.is_set():
+            try:
+                data, addr = endpoint.sock.recvfrom(65535)
+            except TimeoutError:
+                continue
+            except OSError:
+                if self._stop.is_set():
+                    return
+                continue
+            try:
+                msgs = endpoint.parser.parse_buffer(data) or []
+            except Exception:  # pymavlink raises bare MAVError on garbage
+                continue
+            for msg in msgs:
+                if msg.get_type() != "BAD_DATA":
+                    self._dispatch(endpoint, addr, msg)
+
+    def _dispatch(self, endpoint: _Endpoint, addr: tuple[str, int], msg: Any) -> None:
+        sysid = msg.get_srcSystem()
+        now = time.monotonic()
+        with self._lock:
+            state = self._vehicles.get(sysid)
+            if state is None:
+                if not _is_vehicle_heartbeat(msg):
+                    return
+                state = self._vehicles[sysid] = VehicleState(sysid, self._geo)
+                self._tlogs[sysid] = self._tlog_factory(sysid) if self._tlog_factory else None
+            self._routes[sysid] = (endpoint, endpoint.fixed_addr or addr)
+            tlog = self._tlogs.get(sysid)
+            subs = list(self._subs)
+        if tlog is not None:
+            tlog.write(msg.get_msgbuf())
+        state.apply(msg, now)
+        for sub in subs:
+            sub.offer(sysid, msg)
+
+    def close(self) -> None:
+        """Stop the receive threads, close the sockets and the .tlog files."""
+        self._stop.set()
+        for t in getattr(self, "_threads", []):
+            t.join(timeout=2.0)
+        for ep in self._endpoints:
+            ep.sock.close()
+        with self._lock:
+            for tlog in self._tlogs.values():
+                if tlog is not None:
+                    tlog.close()
+
+    def __enter__(self) -> Link:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def _is_vehicle_heartbeat(msg: Any) -> bool:
+    return bool(
+        msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != MAV_TYPE_GCS
+    )

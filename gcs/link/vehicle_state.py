@@ -1,0 +1,181 @@
+"""Per-vehicle state, updated from received MAVLink messages, read as frozen snapshots.
+
+The receive thread calls :meth:`VehicleState.apply` for every message of one system id;
+everyone else reads :meth:`VehicleState.snapshot` (a frozen copy) and :meth:`track_since`.
+Position is in the world frame (x east, y north, z up), converted from GLOBAL_POSITION_INT
+with the mission's geodetic origin through :mod:`gcs.frames` (frame-independent of where the
+vehicle's local NED origin is).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import deque
+from dataclasses import dataclass, replace
+from typing import Any
+
+from gcs.frames import GeoOrigin, from_degE7
+
+Vec3 = tuple[float, float, float]
+
+MAV_STATE_EMERGENCY = 6
+MAV_TYPE_GCS = 6
+LANDED_STATES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
+_PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD"}
+_PX4_MAIN |= {7: "STABILIZED", 8: "RATTITUDE"}
+_PX4_AUTO = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
+_TRACK_MIN_STEP_M = 0.02
+_TRACK_MAX_GAP_S = 1.0
+
+
+def px4_mode_name(custom_mode: int) -> str:
+    """PX4 custom_mode ((main << 16) | (sub << 24)) as "AUTO.MISSION", "OFFBOARD", ..."""
+    main = (custom_mode >> 16) & 0xFF
+    sub = (custom_mode >> 24) & 0xFF
+    name = _PX4_MAIN.get(main, f"MODE{main}")
+    if main == 4:
+        return f"AUTO.{_PX4_AUTO.get(sub, str(sub))}"
+    return name
+
+
+@dataclass(frozen=True)
+class TrackSample:
+    """One recorded position of a vehicle."""
+
+    t_wall_s: float
+    """Ground-station monotonic time of reception, seconds."""
+    t_boot_s: float
+    """Vehicle's time since boot (simulated time for sitl_sim), seconds."""
+    p_world_m: Vec3
+    """Position, world frame, metres."""
+    mission_seq: int
+    """Mission item the vehicle was flying to (MISSION_CURRENT), -1 before any."""
+
+
+@dataclass(frozen=True)
+class VehicleSnapshot:
+    """What is known of one vehicle at one instant."""
+
+    sysid: int
+    mode: str = "UNKNOWN"
+    custom_mode: int = 0
+    armed: bool = False
+    system_status: int = 0
+    crashed: bool = False
+    landed_state: str = "UNDEFINED"
+    p_world_m: Vec3 | None = None
+    v_world_mps: Vec3 | None = None
+    battery_remaining_pct: int = -1
+    battery_voltage_v: float = 0.0
+    mission_seq: int = -1
+    mission_total: int = 0
+    last_reached_seq: int = -1
+    heartbeats: int = 0
+    last_heard_s: float = 0.0
+    """Monotonic time of the last message from this vehicle."""
+    last_heartbeat_s: float = 0.0
+    """Monotonic time of the last heartbeat."""
+
+    def age_s(self, now_s: float | None = None) -> float:
+        """Seconds since the last heartbeat (inf if none yet)."""
+        if self.heartbeats == 0:
+            return float("inf")
+        return (time.monotonic() if now_s is None else now_s) - self.last_heartbeat_s
+
+    @property
+    def on_ground(self) -> bool:
+        """Landed state ON_GROUND, or disarmed when the vehicle does not report it."""
+        if self.landed_state == "UNDEFINED":
+            return not self.armed
+        return self.landed_state == "ON_GROUND"
+
+
+class VehicleState:
+    """Mutable state of one vehicle; thread-safe."""
+
+    def __init__(self, sysid: int, geo: GeoOrigin, statustext_maxlen: int = 200) -> None:
+        self._geo = geo
+        self._lock = threading.Lock()
+        self._snap = VehicleSnapshot(sysid=sysid)
+        self._track: list[TrackSample] = []
+        self.statustexts: deque[tuple[float, int, str]] = deque(maxlen=statustext_maxlen)
+
+    def snapshot(self) -> VehicleSnapshot:
+        """A frozen copy of the current state."""
+        with self._lock:
+            return self._snap
+
+    def track_since(self, index: int) -> list[TrackSample]:
+        """Track samples from ``index`` on (pass len of what you already have)."""
+        with self._lock:
+            return self._track[index:]
+
+    def drain_statustexts(self) -> list[tuple[float, int, str]]:
+        """STATUSTEXTs received since the last call: (monotonic time, severity, text)."""
+        with self._lock:
+            out = list(self.statustexts)
+            self.statustexts.clear()
+            return out
+
+    def apply(self, msg: Any, now_s: float | None = None) -> None:
+        """Update from one received message of this vehicle."""
+        now = time.monotonic() if now_s is None else now_s
+        handler = getattr(self, "_on_" + msg.get_type().lower(), None)
+        with self._lock:
+            self._snap = replace(self._snap, last_heard_s=now)
+            if handler is not None:
+                handler(msg, now)
+
+    def _set(self, **changes: Any) -> None:
+        self._snap = replace(self._snap, **changes)
+
+    def _on_heartbeat(self, msg: Any, now: float) -> None:
+        if msg.get_srcComponent() != 1 or msg.type == MAV_TYPE_GCS:
+            return
+        s = self._snap
+        self._set(
+            mode=px4_mode_name(msg.custom_mode),
+            custom_mode=msg.custom_mode,
+            armed=bool(msg.base_mode & 128),
+            system_status=msg.system_status,
+            crashed=s.crashed or msg.system_status == MAV_STATE_EMERGENCY,
+            heartbeats=s.heartbeats + 1,
+            last_heartbeat_s=now,
+        )
+
+    def _on_global_position_int(self, msg: Any, now: float) -> None:
+        p = self._geo.global_to_world(from_degE7(msg.lat), from_degE7(msg.lon), msg.alt / 1000.0)
+        p_world = (float(p[0]), float(p[1]), float(p[2]))
+        v_world = (msg.vy / 100.0, msg.vx / 100.0, -msg.vz / 100.0)
+        self._set(p_world_m=p_world, v_world_mps=v_world)
+        self._record(now, msg.time_boot_ms / 1000.0, p_world)
+
+    def _record(self, now: float, t_boot_s: float, p: Vec3) -> None:
+        seq = self._snap.mission_seq
+        if self._track:
+            last = self._track[-1]
+            step = sum((a - b) ** 2 for a, b in zip(p, last.p_world_m, strict=True)) ** 0.5
+            fresh = step >= _TRACK_MIN_STEP_M or now - last.t_wall_s >= _TRACK_MAX_GAP_S
+            if not fresh and seq == last.mission_seq:
+                return
+        self._track.append(TrackSample(now, t_boot_s, p, seq))
+
+    def _on_sys_status(self, msg: Any, now: float) -> None:
+        self._set(
+            battery_remaining_pct=msg.battery_remaining,
+            battery_voltage_v=msg.voltage_battery / 1000.0,
+        )
+
+    def _on_extended_sys_state(self, msg: Any, now: float) -> None:
+        self._set(landed_state=LANDED_STATES.get(msg.landed_state, "UNDEFINED"))
+
+    def _on_mission_current(self, msg: Any, now: float) -> None:
+        total = getattr(msg, "total", 0)
+        self._set(mission_seq=msg.seq, mission_total=total if total != 0xFFFF else 0)
+
+    def _on_mission_item_reached(self, msg: Any, now: float) -> None:
+        self._set(last_reached_seq=msg.seq)
+
+    def _on_statustext(self, msg: Any, now: float) -> None:
+        self.statustexts.append((now, msg.severity, str(msg.text)))
