@@ -1,0 +1,48 @@
+"""``gcs export``: each vehicle's assigned mission as a QGroundControl .plan or WPL 110 file."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``gcs export``."""
+    p = subparsers.add_parser(
+        "export",
+        help="write each vehicle's mission as a QGroundControl .plan or WPL 110 file",
+        description=(
+            "Plan and assign the mission, then write each assigned agent's mission (take-off, "
+            "the simplified waypoints in the global frame, land at the goal) as "
+            "<agent>.plan (QGroundControl JSON) or <agent>.waypoints (QGC WPL 110)."
+        ),
+    )
+    p.add_argument("mission", type=Path, help="mission file (TOML)")
+    p.add_argument("--format", choices=["plan", "waypoints"], default="plan", dest="fmt")
+    p.add_argument("--out", type=Path, default=Path("."), help="output folder (default .)")
+    p.add_argument("--allow-partial", action="store_true", help="export the reachable goals")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Export; returns the exit code."""
+    from gcs.core.mission_build import build_vehicle_mission
+    from gcs.interchange import write_mission_files
+    from gcs.mission import load_mission
+    from gcs.plan import plan_mission
+
+    mission = load_mission(args.mission)
+    plan = plan_mission(mission, full_matrix=False, allow_partial=args.allow_partial)
+    geo, flight = mission.world.geo_origin, mission.flight
+    agents = {a.id: a for a in mission.agents}
+    goals = {g.id: g for g in mission.goals}
+    for aid, path in plan.paths.items():
+        start = agents[aid].start_m
+        vm = build_vehicle_mission(path, start, goals[path.goal].position_m, flight, geo)
+        home = geo.world_to_global(start)  # type: ignore[arg-type]
+        (target,) = write_mission_files(
+            args.out, aid, vm.items, home, flight.cruise_speed_mps, formats=(args.fmt,)
+        )
+        print(f"{aid} -> {path.goal}: {target}", file=sys.stdout)
+    return 0

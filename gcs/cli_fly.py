@@ -1,0 +1,88 @@
+"""``gcs fly``: plan, assign, upload and fly a mission on simulated or real vehicles.
+
+Exit codes: 0 every assigned vehicle reached its goal and landed; 1 the flight failed
+(a vehicle missing, refused a mission or command, crashed, was lost, or a timeout); 2 bad
+input (mission file, mission-file to fly, unreachable goal without --allow-partial).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from gcs.errors import AssignmentError, MissionError, PlanningError
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register ``gcs fly``."""
+    p = subparsers.add_parser(
+        "fly",
+        help="plan, upload and fly a mission on simulated or real vehicles",
+        description=(
+            "Plan and assign the mission (D*+ and Hungarian), upload each vehicle's path, fly "
+            "them and write a run folder (plan.json, .tlog per vehicle, events.jsonl, "
+            "report.json, report.png, .plan/.waypoints). Without --connect it starts sitl-sim."
+        ),
+    )
+    p.add_argument("mission", type=Path, help="mission file (TOML)")
+    p.add_argument(
+        "--connect", metavar="URL", help="fly running vehicles, e.g. udpin:0.0.0.0:14550"
+    )
+    p.add_argument("--speed", type=float, default=1.0, help="simulation speed-up (embedded sim)")
+    p.add_argument("--port-offset", type=int, default=0, help="port offset K of the embedded sim")
+    p.add_argument("--out", type=Path, help="run folder (default runs/<timestamp>/)")
+    p.add_argument("--json", action="store_true", help="print the report object as JSON")
+    p.add_argument("--allow-partial", action="store_true", help="fly the goals that can be reached")
+    p.add_argument("--timeout", type=float, metavar="S", help="wall-clock limit of the flight")
+    p.add_argument("--connect-timeout", type=float, metavar="S", help="wait this long for vehicles")
+    p.add_argument("--mission-file", type=Path, help="fly this .plan/.waypoints on one vehicle")
+    p.add_argument("--go-on", action="store_true", help="keep flying when a vehicle is lost")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Fly; returns the exit code."""
+    from gcs.core.events import EventBus
+    from gcs.core.flight import Flight, FlyOptions
+    from gcs.fly_view import make_view
+    from gcs.interchange import read_mission_file
+    from gcs.mission import load_mission
+    from gcs.run_folder import json_safe
+
+    if args.speed <= 0 or (args.timeout is not None and args.timeout <= 0):
+        print("gcs: error: --speed and --timeout must be > 0", file=sys.stderr)
+        return 2
+    mission = load_mission(args.mission)
+    if args.mission_file is not None:
+        read_mission_file(args.mission_file)  # bad input fails here, before anything starts
+    options = FlyOptions(
+        connect=args.connect,
+        speed=args.speed,
+        out=args.out,
+        allow_partial=args.allow_partial,
+        timeout_s=args.timeout,
+        connect_timeout_s=args.connect_timeout,
+        port_offset=args.port_offset,
+        mission_file=args.mission_file,
+        go_on_after_fault=args.go_on,
+    )
+    bus = EventBus()
+    view = make_view(sys.stderr if args.json else sys.stdout)
+    bus.subscribe(view)
+    try:
+        outcome = Flight(mission, options, bus).run()
+    finally:
+        view.close()
+    if args.json and outcome.report is not None:
+        print(json.dumps(json_safe(outcome.report), indent=2))
+    out = sys.stderr if args.json else sys.stdout
+    if outcome.report is not None:
+        print(f"report: {outcome.run_dir / 'report.json'}", file=out)
+    print(f"run folder: {outcome.run_dir}", file=out)
+    if outcome.error is not None:
+        print(f"gcs: error: {outcome.error}", file=sys.stderr)
+        bad_input = (MissionError, PlanningError, AssignmentError)
+        return 2 if isinstance(outcome.error, bad_input) else 1
+    return 0 if outcome.success else 1

@@ -1,0 +1,193 @@
+"""Typed events of the ground-station core, and the bus that delivers them.
+
+The core emits; ``gcs fly`` prints them, the run folder journals them (JSON lines) and the
+TUI turns them into Textual messages. Callbacks run in the emitting thread and must be quick
+and thread-safe.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+Vec3 = tuple[float, float, float]
+
+
+@dataclass(frozen=True)
+class Event:
+    """Base of every core event."""
+
+    kind: ClassVar[str] = "event"
+    t_unix_s: float = field(default_factory=time.time, kw_only=True)
+    """Wall-clock time of the event, seconds since the Unix epoch."""
+
+    def to_json(self) -> dict[str, Any]:
+        """One journal line: {"t": ..., "event": kind, fields...}."""
+        data = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        data.pop("t_unix_s")
+        return {"t": round(self.t_unix_s, 6), "event": self.kind, **data}
+
+
+@dataclass(frozen=True)
+class Info(Event):
+    """A progress message for the operator (simulator output, a stage starting)."""
+
+    kind: ClassVar[str] = "info"
+    message: str
+
+
+@dataclass(frozen=True)
+class Alert(Event):
+    """Something went wrong but the flight goes on."""
+
+    kind: ClassVar[str] = "warning"
+    message: str
+
+
+@dataclass(frozen=True)
+class VehiclesConnected(Event):
+    """Every expected vehicle sent a heartbeat."""
+
+    kind: ClassVar[str] = "vehicles_connected"
+    sysid_of: dict[str, int]
+    """Agent id -> system id."""
+
+
+@dataclass(frozen=True)
+class PlanReady(Event):
+    """Planning and assignment are done."""
+
+    kind: ClassVar[str] = "plan_ready"
+    assignment: dict[str, str]
+    """Agent id -> goal id."""
+    total_cost: float
+    unserved_goals: tuple[str, ...]
+    unassigned_agents: tuple[str, ...]
+    unreachable_goals: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class MissionUploaded(Event):
+    """A vehicle accepted its mission."""
+
+    kind: ClassVar[str] = "mission_uploaded"
+    agent: str
+    sysid: int
+    items: int
+    retries: int
+
+
+@dataclass(frozen=True)
+class CommandResult(Event):
+    """Result of an operator action on one vehicle."""
+
+    kind: ClassVar[str] = "command_result"
+    action: str
+    agent: str
+    sysid: int
+    ok: bool
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class Progress(Event):
+    """Periodic state of one vehicle in flight."""
+
+    kind: ClassVar[str] = "progress"
+    agent: str
+    sysid: int
+    mode: str
+    armed: bool
+    landed_state: str
+    mission_seq: int
+    distance_to_go_m: float
+    p_world_m: Vec3 | None
+
+
+@dataclass(frozen=True)
+class GoalReached(Event):
+    """A vehicle came within the acceptance radius of its goal."""
+
+    kind: ClassVar[str] = "goal_reached"
+    agent: str
+    goal: str
+    distance_m: float
+
+
+@dataclass(frozen=True)
+class Landed(Event):
+    """A vehicle is on the ground and disarmed after flying."""
+
+    kind: ClassVar[str] = "landed"
+    agent: str
+    sysid: int
+
+
+@dataclass(frozen=True)
+class StatusText(Event):
+    """A STATUSTEXT from a vehicle."""
+
+    kind: ClassVar[str] = "statustext"
+    sysid: int
+    severity: int
+    text: str
+
+
+@dataclass(frozen=True)
+class VehicleCrashed(Event):
+    """A vehicle reports MAV_STATE_EMERGENCY (a crash)."""
+
+    kind: ClassVar[str] = "vehicle_crashed"
+    agent: str
+    sysid: int
+
+
+@dataclass(frozen=True)
+class VehicleLost(Event):
+    """A vehicle stopped sending heartbeats."""
+
+    kind: ClassVar[str] = "vehicle_lost"
+    agent: str
+    sysid: int
+    silent_s: float
+
+
+@dataclass(frozen=True)
+class FlightEnded(Event):
+    """The flight is over."""
+
+    kind: ClassVar[str] = "flight_ended"
+    success: bool
+    reason: str
+
+
+Listener = Callable[[Event], None]
+
+
+class EventBus:
+    """Delivers events to every subscribed listener, in order, from any thread."""
+
+    def __init__(self) -> None:
+        self._listeners: list[Listener] = []
+        self._lock = threading.RLock()
+
+    def subscribe(self, listener: Listener) -> None:
+        """Add a listener."""
+        with self._lock:
+            self._listeners.append(listener)
+
+    def unsubscribe(self, listener: Listener) -> None:
+        """Remove a listener."""
+        with self._lock:
+            self._listeners.remove(listener)
+
+    def emit(self, event: Event) -> None:
+        """Deliver one event to every listener."""
+        with self._lock:
+            listeners = list(self._listeners)
+            for listener in listeners:
+                listener(event)

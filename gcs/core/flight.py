@@ -1,0 +1,213 @@
+"""One whole flight, as ``gcs fly`` runs it: run folder, simulator, connect, plan, upload,
+go, monitor, and (whatever happens) the report. Ctrl-C holds then lands every vehicle."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from gcs.core import events as ev
+from gcs.core.fleet import FleetCore
+from gcs.core.mission_build import mission_from_items
+from gcs.core.monitor import VehicleRun
+from gcs.errors import GcsError
+from gcs.mission import Goal, Mission
+from gcs.run_folder import RunFolder
+
+
+@dataclass(frozen=True)
+class FlyOptions:
+    """Options of ``gcs fly``."""
+
+    connect: str | None = None
+    """Connection URL(s), comma-separated; None starts sitl-sim (the embedded default)."""
+    speed: float = 1.0
+    """Simulation speed-up of the embedded simulator."""
+    out: Path | None = None
+    """Run folder (None: runs/<timestamp>/)."""
+    allow_partial: bool = False
+    """Fly the reachable goals when some cannot be reached."""
+    timeout_s: float | None = None
+    """Wall-clock limit of the flight phase (None: the mission's timeout / speed)."""
+    connect_timeout_s: float | None = None
+    """How long to wait for every vehicle (None: 180 s embedded, 30 s with --connect)."""
+    port_offset: int = 0
+    """Port offset K of the embedded simulator."""
+    mission_file: Path | None = None
+    """Fly this .plan / .waypoints on the first agent's vehicle instead of planning."""
+    go_on_after_fault: bool = False
+    """Keep flying the others when a vehicle crashes or is lost (default: land them)."""
+
+
+@dataclass
+class FlightOutcome:
+    """What a flight ended with."""
+
+    success: bool
+    reason: str
+    run_dir: Path
+    report: dict[str, Any] | None = None
+    error: GcsError | None = None
+    stage: str = ""
+    """Stage an error happened in: connect, plan, upload, go, fly ("" if none)."""
+
+
+class Flight:
+    """Runs one flight; call :meth:`run` once."""
+
+    def __init__(self, mission: Mission, options: FlyOptions, bus: ev.EventBus) -> None:
+        self.mission = mission
+        self.options = options
+        self.bus = bus
+        self.core = FleetCore(mission, bus)
+        self.folder = RunFolder.create(options.out)
+        self._sim: Any = None
+
+    def run(self) -> FlightOutcome:
+        """Fly; every output is written whatever happens (errors are in the outcome)."""
+        self.folder.open_journal()
+        self.bus.subscribe(self.folder.journal)
+        outcome = FlightOutcome(False, "not started", self.folder.path)
+        stage = "connect"
+        try:
+            self._connect()
+            stage = "plan"
+            self._plan()
+            stage = "upload"
+            self.core.upload(self._file_items())
+            stage = "go"
+            self.core.go()
+            stage = "fly"
+            outcome.success, outcome.reason = self._monitor()
+            stage = ""
+        except KeyboardInterrupt:
+            outcome.reason = "interrupted by the operator"
+            self._interrupted()
+        except GcsError as exc:
+            outcome.reason, outcome.error, outcome.stage = str(exc), exc, stage
+            if stage in ("go", "fly"):
+                self._safe_abort()
+        finally:
+            self.bus.emit(ev.FlightEnded(success=outcome.success, reason=outcome.reason))
+            outcome.report = self._write_outputs(outcome)
+            self.core.close()
+            self._stop_sim()
+            self.folder.close()
+        return outcome
+
+    # --- stages ---------------------------------------------------------------------------
+    def _connect(self) -> None:
+        opts, n = self.options, len(self.mission.agents)
+        if opts.connect is None:
+            from gcs.sim_launcher import start_simulator
+
+            self.bus.emit(ev.Info(message=f"starting sitl-sim for {n} vehicle(s)"))
+            self._sim = start_simulator(
+                self.mission,
+                speed=opts.speed,
+                port_offset=opts.port_offset,
+                log_dir=self.folder.path,
+                on_line=lambda line: self.bus.emit(ev.Info(message=f"sitl-sim: {line}")),
+            )
+            urls, timeout_s = self._sim.urls, opts.connect_timeout_s or 180.0
+        else:
+            urls = [u for u in opts.connect.split(",") if u.strip()]
+            timeout_s = opts.connect_timeout_s or 30.0
+        agent_of = {s: a for a, s in _sysids(self.mission).items()}
+        name_of = lambda sysid: f"{agent_of.get(sysid, 'vehicle')}_sys{sysid}"  # noqa: E731
+        self.core.connect(
+            urls,
+            timeout_s,
+            tlog_factory=self.folder.tlog_factory(name_of),
+            poll=self._sim.check_alive if self._sim else None,
+        )
+
+    def _plan(self) -> None:
+        if self.options.mission_file is not None:
+            self._adopt_file()
+            return
+        plan = self.core.plan(allow_partial=self.options.allow_partial)
+        self.folder.write_json("plan.json", plan.to_json())
+        self._export_missions()
+
+    def _adopt_file(self) -> None:
+        from gcs.interchange import read_mission_file
+
+        path = self.options.mission_file
+        assert path is not None
+        items = tuple(read_mission_file(path))
+        run = next(iter(self.core.runs.values()))
+        geo = self.mission.world.geo_origin
+        run.mission = mission_from_items(run.agent.id, path.stem, items, geo)
+        run.goal = Goal(path.stem, run.mission.goal_m)
+        self.bus.emit(ev.Info(message=f"flying {path} ({len(items)} items) on {run.agent.id}"))
+
+    def _file_items(self) -> dict[str, Any] | None:
+        if self.options.mission_file is None:
+            return None
+        return {a: m.items for a, m in self.core.missions().items()}
+
+    def _export_missions(self) -> None:
+        from gcs.interchange import write_mission_files
+
+        home = self.mission.world.geo_origin
+        for aid, m in self.core.missions().items():
+            start = self.core.runs[aid].agent.start_m
+            write_mission_files(
+                self.folder.path / "missions", aid, m.items, home.world_to_global(start),  # type: ignore[arg-type]
+                self.mission.flight.cruise_speed_mps,
+            )  # fmt: skip
+
+    def _monitor(self) -> tuple[bool, str]:
+        opts = self.options
+        limit_s = opts.timeout_s or self.mission.flight.timeout_s / max(opts.speed, 1e-6)
+        done = self.core.wait(self.core.done, limit_s, on_fault=self._on_fault)
+        if not done:
+            self.bus.emit(ev.Alert(message=f"flight timed out after {limit_s:g} s: landing"))
+            self._safe_abort()
+            return False, f"timed out after {limit_s:g} s"
+        if self.core.succeeded():
+            return True, "every assigned vehicle reached its goal and landed"
+        faulted = [r.agent.id for r in self.core.assigned_runs() if r.crashed or r.lost]
+        return False, f"vehicle(s) {', '.join(faulted)} crashed or were lost"
+
+    def _on_fault(self, run: VehicleRun) -> None:
+        what = "crashed" if run.crashed else "was lost (no heartbeat)"
+        self.bus.emit(ev.Alert(message=f"{run.agent.id} (system id {run.sysid}) {what}"))
+        if not self.options.go_on_after_fault:
+            self.bus.emit(ev.Alert(message="landing every other vehicle"))
+            self.core.land_all()
+
+    def _interrupted(self) -> None:
+        self.bus.emit(ev.Alert(message="interrupted: every vehicle holds, then lands"))
+        try:
+            self._safe_abort()
+        except KeyboardInterrupt:
+            self.bus.emit(ev.Alert(message="second interrupt: not waiting for the landing"))
+
+    def _safe_abort(self) -> None:
+        if self.core.link is None:
+            return
+        self.core.abort()
+        wait_s = max(20.0, 60.0 / max(self.options.speed, 1.0))
+        if not self.core.wait(self.core.all_landed, wait_s):
+            self.bus.emit(ev.Alert(message=f"not every vehicle landed within {wait_s:g} s"))
+
+    def _stop_sim(self) -> None:
+        if self._sim is not None:
+            self._sim.stop()
+
+    # --- outputs --------------------------------------------------------------------------
+    def _write_outputs(self, outcome: FlightOutcome) -> dict[str, Any] | None:
+        if not self.core.runs:
+            return None
+        from gcs.core.reporting import write_report
+
+        return write_report(self.core, self.folder, outcome.success, outcome.reason)
+
+
+def _sysids(mission: Mission) -> dict[str, int]:
+    from gcs.core.fleet import expected_sysids
+
+    return expected_sysids(mission)

@@ -1,0 +1,126 @@
+"""Watching one vehicle fly its mission: goal reached, landed, crashed, lost (no I/O here).
+
+:class:`VehicleRun` is fed snapshots and new track samples by the fleet core and returns the
+events they imply. Goal reached: the 3D distance to the goal is within the acceptance
+radius while the vehicle flies to (or has just passed) the goal item, before it lands.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from gcs.core import events as ev
+from gcs.core.mission_build import VehicleMission, distance_to_go_m
+from gcs.link.vehicle_state import TrackSample, VehicleSnapshot
+from gcs.mission import Agent, Goal
+from gcs.plan_types import PathPlan
+
+AIRBORNE_STATES = ("IN_AIR", "TAKEOFF", "LANDING")
+
+
+@dataclass
+class VehicleRun:
+    """One agent's vehicle through a flight."""
+
+    agent: Agent
+    sysid: int
+    goal: Goal | None = None
+    path: PathPlan | None = None
+    mission: VehicleMission | None = None
+    track_len: int = 0
+    started_wall_s: float | None = None
+    airborne: bool = False
+    goal_distance_m: float = math.inf
+    goal_reached: bool = False
+    landed: bool = False
+    crashed: bool = False
+    lost: bool = False
+    t_start_boot_s: float | None = None
+    t_end_boot_s: float | None = None
+    last_boot_s: float | None = None
+    distance_to_go: float = math.inf
+    events: list[ev.Event] = field(default_factory=list)
+
+    @property
+    def assigned(self) -> bool:
+        """True when the vehicle has a goal to fly to."""
+        return self.mission is not None
+
+    @property
+    def finished(self) -> bool:
+        """Done flying: goal reached and landed, or out of the flight (crashed, lost)."""
+        return (self.goal_reached and self.landed) or self.crashed or self.lost
+
+    def update(
+        self,
+        snap: VehicleSnapshot,
+        samples: list[TrackSample],
+        acceptance_m: float,
+        heartbeat_timeout_s: float,
+        now_s: float,
+    ) -> list[ev.Event]:
+        """Take new state and samples; return the events they cause."""
+        out: list[ev.Event] = []
+        self.track_len += len(samples)
+        if samples:
+            self.last_boot_s = samples[-1].t_boot_s
+        if self.started_wall_s is not None and self.mission is not None:
+            self._watch_goal(samples, acceptance_m, out)
+            self._watch_landing(snap, out)
+            self.distance_to_go = distance_to_go_m(self.mission, snap.p_world_m, snap.mission_seq)
+        if snap.crashed and not self.crashed:
+            self.crashed = True
+            out.append(ev.VehicleCrashed(agent=self.agent.id, sysid=self.sysid))
+        silent_s = snap.age_s(now_s)
+        if silent_s > heartbeat_timeout_s and not self.lost:
+            self.lost = True
+            out.append(ev.VehicleLost(agent=self.agent.id, sysid=self.sysid, silent_s=silent_s))
+        return out
+
+    def _watch_goal(
+        self, samples: list[TrackSample], acceptance_m: float, out: list[ev.Event]
+    ) -> None:
+        assert self.mission is not None and self.started_wall_s is not None
+        for s in samples:
+            if s.t_wall_s < self.started_wall_s or s.mission_seq < self.mission.goal_seq:
+                continue
+            if self.landed:
+                return
+            d = math.dist(s.p_world_m, self.mission.goal_m)
+            self.goal_distance_m = min(self.goal_distance_m, d)
+            if d <= acceptance_m and not self.goal_reached:
+                self.goal_reached = True
+                out.append(
+                    ev.GoalReached(agent=self.agent.id, goal=self.mission.goal, distance_m=d)
+                )
+
+    def _watch_landing(self, snap: VehicleSnapshot, out: list[ev.Event]) -> None:
+        if not self.airborne and snap.armed and snap.landed_state in AIRBORNE_STATES:
+            self.airborne = True
+            self.t_start_boot_s = self.last_boot_s
+        if self.airborne and not self.landed and snap.on_ground:
+            self.landed = True
+            self.t_end_boot_s = self.last_boot_s
+            out.append(ev.Landed(agent=self.agent.id, sysid=self.sysid))
+
+    def progress(self, snap: VehicleSnapshot) -> ev.Progress:
+        """A progress event for the operator."""
+        return ev.Progress(
+            agent=self.agent.id,
+            sysid=self.sysid,
+            mode=snap.mode,
+            armed=snap.armed,
+            landed_state=snap.landed_state,
+            mission_seq=snap.mission_seq,
+            distance_to_go_m=self.distance_to_go,
+            p_world_m=snap.p_world_m,
+        )
+
+    @property
+    def flight_time_s(self) -> float | None:
+        """Vehicle time from take-off to landing (simulated seconds for sitl_sim)."""
+        if self.t_start_boot_s is None:
+            return None
+        end = self.t_end_boot_s if self.t_end_boot_s is not None else self.last_boot_s
+        return None if end is None else end - self.t_start_boot_s

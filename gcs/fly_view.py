@@ -1,0 +1,132 @@
+"""What ``gcs fly`` shows while it flies: rich progress bars on a terminal, plain lines else.
+
+One bar per assigned vehicle (distance flown of the planned route, distance to go, mode);
+every other core event is printed as one line.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import time
+from typing import Any, TextIO
+
+from gcs.core import events as ev
+
+_PLAIN_PROGRESS_PERIOD_S = 2.0
+
+
+def describe(event: ev.Event) -> str | None:
+    """One line for an event (None for those shown otherwise or not at all)."""
+    if isinstance(event, ev.Info | ev.Alert):
+        return event.message if isinstance(event, ev.Info) else f"WARNING: {event.message}"
+    if isinstance(event, ev.VehiclesConnected):
+        return "vehicles: " + ", ".join(f"{a}=sys{s}" for a, s in event.sysid_of.items())
+    if isinstance(event, ev.PlanReady):
+        pairs = ", ".join(f"{a}->{g}" for a, g in event.assignment.items())
+        line = f"assignment: {pairs} (total cost {event.total_cost:.4f})"
+        if event.unserved_goals:
+            line += f"; unserved goals: {', '.join(event.unserved_goals)}"
+        if event.unassigned_agents:
+            line += f"; agents without a goal: {', '.join(event.unassigned_agents)}"
+        return line
+    if isinstance(event, ev.MissionUploaded):
+        return f"{event.agent}: mission of {event.items} items accepted ({event.retries} retries)"
+    if isinstance(event, ev.CommandResult):
+        return None if event.ok else f"{event.agent}: {event.action} failed: {event.message}"
+    if isinstance(event, ev.GoalReached):
+        return f"{event.agent}: reached {event.goal} ({event.distance_m:.3f} m)"
+    if isinstance(event, ev.Landed):
+        return f"{event.agent}: landed"
+    if isinstance(event, ev.StatusText):
+        return f"sys{event.sysid}: {event.text}"
+    if isinstance(event, ev.VehicleCrashed):
+        return f"{event.agent} (sys{event.sysid}): CRASHED"
+    if isinstance(event, ev.VehicleLost):
+        return f"{event.agent} (sys{event.sysid}): no heartbeat for {event.silent_s:.1f} s"
+    if isinstance(event, ev.FlightEnded):
+        return f"flight {'succeeded' if event.success else 'failed'}: {event.reason}"
+    return None
+
+
+class PlainView:
+    """Event lines and a progress line per vehicle every few seconds."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self.stream = stream
+        self._last: dict[str, float] = {}
+
+    def __call__(self, event: ev.Event) -> None:
+        if isinstance(event, ev.Progress):
+            now = time.monotonic()
+            if now - self._last.get(event.agent, 0.0) < _PLAIN_PROGRESS_PERIOD_S:
+                return
+            self._last[event.agent] = now
+            line = f"{event.agent}: {event.mode}, {_fmt_m(event.distance_to_go_m)} to go"
+        else:
+            line = describe(event) or ""
+        if line:
+            print(line, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        """Nothing to release."""
+
+
+class RichView:
+    """rich progress bars (one per vehicle) with event lines above them."""
+
+    def __init__(self, stream: TextIO) -> None:
+        from rich.console import Console
+        from rich.progress import BarColumn, Progress, TextColumn
+
+        self.console = Console(file=stream)
+        self.progress = Progress(
+            TextColumn("{task.fields[agent]:<6}"),
+            BarColumn(),
+            TextColumn("{task.fields[to_go]:>9} to go"),
+            TextColumn("{task.fields[mode]}"),
+            console=self.console,
+            transient=False,
+        )
+        self._tasks: dict[str, Any] = {}
+        self._totals: dict[str, float] = {}
+        self.progress.start()
+
+    def __call__(self, event: ev.Event) -> None:
+        if isinstance(event, ev.Progress):
+            self._update(event)
+            return
+        line = describe(event)
+        if line:
+            self.progress.console.print(line, markup=False, highlight=False)
+
+    def _update(self, event: ev.Progress) -> None:
+        dtg = event.distance_to_go_m
+        if event.agent not in self._tasks:
+            total = dtg if math.isfinite(dtg) and dtg > 0 else 1.0
+            self._totals[event.agent] = total
+            self._tasks[event.agent] = self.progress.add_task(
+                event.agent, total=total, agent=event.agent, to_go="", mode=""
+            )
+        total = self._totals[event.agent]
+        done = total - dtg if math.isfinite(dtg) else 0.0
+        self.progress.update(
+            self._tasks[event.agent],
+            completed=max(0.0, min(total, done)),
+            to_go=_fmt_m(dtg),
+            mode=event.mode,
+        )
+
+    def close(self) -> None:
+        """Stop the live display."""
+        self.progress.stop()
+
+
+def make_view(stream: TextIO | None = None) -> PlainView | RichView:
+    """Rich bars on a terminal, plain lines otherwise."""
+    out = stream or sys.stderr
+    return RichView(out) if out.isatty() else PlainView(out)
+
+
+def _fmt_m(value: float) -> str:
+    return f"{value:.2f} m" if math.isfinite(value) else "?"

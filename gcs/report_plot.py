@@ -1,0 +1,75 @@
+"""report.png: flown 3D trajectories with starts and goals, and a top view over the
+obstacles (like the paper's Fig. 4). Matplotlib with the Agg backend: no display needed."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import numpy as np
+
+from gcs.mission import Mission
+from gcs.report import FlownTrack
+from gcs.world import OCCUPIED, VoxelWorld
+
+
+def plot_report(
+    path: Path,
+    mission: Mission,
+    world: VoxelWorld,
+    tracks: Mapping[str, FlownTrack],
+    planned_m: Mapping[str, Sequence[tuple[float, float, float]]],
+) -> Path:
+    """Draw and save the figure; returns its path."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig = plt.figure(figsize=(13, 6), dpi=110)
+    ax3 = fig.add_subplot(1, 2, 1, projection="3d")
+    ax2 = fig.add_subplot(1, 2, 2)
+    _top_view_obstacles(ax2, world)
+    colours = plt.get_cmap("tab10")
+    for n, agent in enumerate(mission.agents):
+        c = colours(n % 10)
+        track = tracks.get(agent.id)
+        if track is not None and len(track.p_world_m):
+            p = track.p_world_m
+            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=1.6, label=agent.id)
+            ax2.plot(p[:, 0], p[:, 1], color=c, lw=1.6, label=agent.id)
+        plan = planned_m.get(agent.id)
+        if plan:
+            q = np.asarray(plan)
+            ax2.plot(q[:, 0], q[:, 1], color=c, lw=0.8, ls="--", alpha=0.7)
+        sx, sy, sz = agent.start_m
+        ax3.scatter([sx], [sy], [sz], color="black", s=25)
+        ax2.scatter([sx], [sy], color="black", s=25, zorder=5)
+    gx, gy, gz = (np.array([g.position_m[k] for g in mission.goals]) for k in range(3))
+    ax3.scatter(gx, gy, gz, color="red", marker="*", s=140)
+    ax2.scatter(gx, gy, color="red", marker="*", s=140, zorder=6)
+    for g in mission.goals:
+        ax2.annotate(g.id, g.position_m[:2], textcoords="offset points", xytext=(5, 5))
+    lo, hi = mission.world.bounds_min_m, mission.world.bounds_max_m
+    ax3.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), zlim=(lo[2], hi[2]))
+    ax3.set(xlabel="x east [m]", ylabel="y north [m]", zlabel="z up [m]", title="Flown paths")
+    ax2.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal")
+    ax2.set(xlabel="x east [m]", ylabel="y north [m]", title="Top view (dashed: planned)")
+    ax2.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def _top_view_obstacles(ax: object, world: VoxelWorld) -> None:
+    occupied = world.occupancy == OCCUPIED
+    walls_only = occupied[:, :, occupied.mean(axis=(0, 1)) < 0.9]  # drop floor/ceiling layers
+    column = walls_only.any(axis=2).T
+    nx, ny, _ = world.shape
+    x0, y0, _ = world.origin_m
+    r = world.resolution_m
+    extent = (x0, x0 + nx * r, y0, y0 + ny * r)
+    ax.imshow(  # type: ignore[attr-defined]
+        column, origin="lower", extent=extent, cmap="Greys", vmin=0, vmax=1.6, alpha=0.8
+    )

@@ -1,0 +1,98 @@
+"""The run folder of one flight, written as the flight goes and never overwritten.
+
+Layout: ``plan.json`` (the ``gcs plan --json`` object), ``<agent>_sys<id>.tlog`` per vehicle,
+``events.jsonl`` (one JSON object per core event, flushed line by line), ``missions/``
+(each vehicle's mission as .plan and .waypoints), ``report.json`` and ``report.png``.
+JSON files are written to a temporary name and renamed, so a crash never leaves half a file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+from collections.abc import Callable
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+from gcs.core.events import Event
+from gcs.errors import GcsError
+from gcs.link.connection import TlogFactory
+from gcs.link.tlog import TlogWriter
+
+
+class RunFolderError(GcsError):
+    """The run folder cannot be created or would overwrite an earlier run."""
+
+
+def json_safe(value: Any) -> Any:
+    """Replace non-finite floats with None and tuples with lists, recursively."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {str(k): json_safe(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [json_safe(v) for v in value]
+    return value
+
+
+class RunFolder:
+    """One flight's output folder."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._journal: TextIO | None = None
+        self._lock = threading.Lock()
+
+    @classmethod
+    def create(cls, out: Path | None, base: Path = Path("runs")) -> RunFolder:
+        """Make ``out`` (must be absent or empty) or ``base/<UTC timestamp>``."""
+        if out is not None:
+            if out.exists() and (not out.is_dir() or any(out.iterdir())):
+                raise RunFolderError(f"{out} already exists and is not empty: not overwriting it")
+            path = out
+        else:
+            stamp = datetime.now(UTC).strftime("%Y%m%d-%H%M%S")
+            path, n = base / stamp, 1
+            while path.exists():
+                path, n = base / f"{stamp}-{n}", n + 1
+        try:
+            path.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise RunFolderError(f"cannot create run folder {path}: {exc.strerror}") from None
+        return cls(path)
+
+    def tlog_factory(self, name_of: Callable[[int], str]) -> TlogFactory:
+        """A factory the link calls for each new vehicle: ``<name>.tlog`` in this folder."""
+        return lambda sysid: TlogWriter(self.path / f"{name_of(sysid)}.tlog")
+
+    def write_json(self, name: str, obj: Any) -> Path:
+        """Write one JSON file atomically (temporary file, then rename); refuses to overwrite."""
+        target = self.path / name
+        if target.exists():
+            raise RunFolderError(f"{target} already exists: not overwriting it")
+        target.parent.mkdir(parents=True, exist_ok=True)
+        tmp = target.with_name(target.name + ".tmp")
+        tmp.write_text(json.dumps(json_safe(obj), indent=2) + "\n", encoding="utf-8")
+        os.replace(tmp, target)
+        return target
+
+    def open_journal(self) -> None:
+        """Start (or continue) the events journal."""
+        self._journal = (self.path / "events.jsonl").open("a", encoding="utf-8")
+
+    def journal(self, event: Event) -> None:
+        """Append one event as a JSON line and flush (an EventBus listener)."""
+        with self._lock:
+            if self._journal is None or self._journal.closed:
+                return
+            self._journal.write(json.dumps(json_safe(event.to_json())) + "\n")
+            self._journal.flush()
+
+    def close(self) -> None:
+        """Close the journal."""
+        with self._lock:
+            if self._journal is not None:
+                self._journal.close()
