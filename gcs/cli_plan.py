@@ -1,0 +1,138 @@
+"""``gcs plan MISSION``: cost matrix (Table I), assignment (Table II), paths and timings."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from rich.console import Console
+from rich.table import Table
+
+from gcs.costmodel import cell_costs
+from gcs.mission import load_mission
+from gcs.plan import plan_mission
+from gcs.plan_types import PlanResult
+from gcs.world import VoxelWorld
+
+FULL_MATRIX_MAX_PAIRS = 400
+"""Default mode: the full matrix up to this many agent-goal pairs, lazy exact beyond."""
+
+
+def add_parser(subparsers: Any) -> None:
+    """Register the ``plan`` sub-command."""
+    p = subparsers.add_parser(
+        "plan",
+        help="cost matrix (D*+), assignment (Hungarian) and paths of a mission",
+        description=(
+            "Plan a mission: D*+ cost of every agent-goal pair (like Table I of the paper), "
+            "the optimal assignment (Table II), each agent's path and the time per stage."
+        ),
+    )
+    p.add_argument("mission", help="mission file (.toml)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of tables")
+    mode = p.add_mutually_exclusive_group()
+    mode.add_argument(
+        "--full-matrix",
+        dest="full",
+        action="store_true",
+        default=None,
+        help=f"exact cost of every pair (default up to {FULL_MATRIX_MAX_PAIRS} pairs)",
+    )
+    mode.add_argument(
+        "--lazy",
+        dest="full",
+        action="store_false",
+        help="exact costs only for pairs the assignment can pick, lower bounds elsewhere",
+    )
+    p.add_argument("--allow-partial", action="store_true", help="assign what can be served")
+    p.add_argument("--export-grid", metavar="FILE.npz", type=Path, help="write the voxel grid")
+    p.add_argument("--export-octomap", metavar="FILE.bt", type=Path, help="write the map as .bt")
+
+
+def run(args: argparse.Namespace) -> int:
+    """Plan, print, export."""
+    t0 = time.perf_counter()
+    mission = load_mission(args.mission)
+    load_s = time.perf_counter() - t0
+    pairs = len(mission.agents) * len(mission.goals)
+    full = args.full if args.full is not None else pairs <= FULL_MATRIX_MAX_PAIRS
+    world = VoxelWorld.from_spec(mission.world)
+    result = plan_mission(mission, full_matrix=full, world=world, allow_partial=args.allow_partial)
+    result.timings_s["load"] = load_s
+    mode = "full" if full else "lazy"
+    if args.export_grid is not None:
+        world.save_npz(args.export_grid, cell_costs(world.occupancy, mission.planner))
+    if args.export_octomap is not None:
+        from gcs.octomap_io import write_bt_grid
+
+        write_bt_grid(args.export_octomap, world.occupancy, world.origin_m, world.resolution_m)
+    if args.json:
+        out = result.to_json()
+        out["mode"] = mode
+        out["objective"] = mission.planner.objective
+        print(json.dumps(out))
+    else:
+        import sys
+
+        width = None if sys.stdout.isatty() else max(100, 18 + 13 * len(result.goals))
+        _print_tables(result, mission.planner.objective, mode, pairs, Console(width=width))
+    return 0
+
+
+def _cell(value: float, exact: bool) -> str:
+    if math.isinf(value):
+        return "unreachable"
+    return f"{value:.4f}" if exact else f"[dim]>= {value:.1f}[/dim]"
+
+
+def _print_tables(result: PlanResult, objective: str, mode: str, pairs: int, con: Console) -> None:
+    searched = int(result.cost_exact.sum())
+    why = f"{pairs} pairs" + (f" <= {FULL_MATRIX_MAX_PAIRS}" if mode == "full" else "")
+    con.print(f"cost matrix: [bold]{mode}[/bold] ({why}; {searched} of {pairs} entries exact)")
+    t1 = Table(title="Cost matrix of UAVs approaching tasks (D*+ cost, voxel units)")
+    t1.add_column("Agent \\ Target")
+    for g in result.goals:
+        t1.add_column(g, justify="right")
+    for i, a in enumerate(result.agents):
+        t1.add_row(
+            a,
+            *(
+                _cell(result.cost_matrix[i, j], result.cost_exact[i, j])
+                for j in range(len(result.goals))
+            ),
+        )
+    con.print(t1)
+    t2 = Table(
+        title="Assignment result "
+        + ("(Hungarian, minimum total)" if objective == "sum" else "(bottleneck, then total)")
+    )
+    for col in ("Agent", "Target", "Cost", "Length m", "Clearance m", "Waypoints"):
+        t2.add_column(col, justify="left" if col in ("Agent", "Target") else "right")
+    for aid, p in result.paths.items():
+        t2.add_row(
+            aid,
+            p.goal,
+            f"{p.cost:.4f}",
+            f"{p.length_m:.2f}",
+            f"{p.min_clearance_m:.2f}",
+            str(len(p.waypoints_m)),
+        )
+    con.print(t2)
+    asg = result.assignment
+    con.print(
+        f"total cost: [bold]{asg.total_cost:.4f}[/bold]   largest single cost: {asg.max_cost:.4f}"
+    )
+    if asg.unassigned_agents:
+        con.print(
+            "unassigned agents (more agents than goals): "
+            + ", ".join(result.agents[i] for i in asg.unassigned_agents)
+        )
+    if asg.unserved_goals:
+        con.print("unserved goals: " + ", ".join(result.goals[j] for j in asg.unserved_goals))
+    con.print(
+        "timings: " + "  ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings_s.items())
+    )

@@ -1,0 +1,118 @@
+"""The agent-goal D*+ cost matrix: full (one search per row or column) or lazy exact.
+
+Full: one multi-target Dijkstra per agent, or per goal when goals are fewer (edge costs
+are symmetric), never one search per pair.
+
+Lazy exact: start from admissible lower bounds (``2 x octile distance`` plus half the
+excess cell value of the start and goal voxels), solve the assignment on them, compute the
+exact cost (A*) of every picked pair that is still a bound, and repeat until every picked
+pair is exact. Then the assignment is optimal for the true costs, because every other
+assignment costs at least its bound sum (for the bottleneck objective: its bound maximum).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.plan_types import Assignment
+from gcs.search import SQRT2, SQRT3, astar_pairs, multi_target_costs, voxel_ids
+
+Solver = Callable[[NDArray[np.float64]], Assignment]
+
+
+@dataclass
+class CostMatrix:
+    """Costs between start voxels (rows) and goal voxels (columns), voxel units."""
+
+    costs: NDArray[np.float64]
+    """inf where unreachable; the lower bound where ``exact`` is False."""
+    exact: NDArray[np.bool_]
+    """Which entries are exact D*+ costs."""
+    paths: dict[tuple[int, int], NDArray[np.int64]] = field(default_factory=dict)
+    """Voxel-id paths found on the way, by (row, column)."""
+    searches: int = 0
+    """Number of searches run."""
+    expanded: int = 0
+    """Voxels expanded over all searches."""
+    rounds: int = 0
+    """Assignment rounds of the lazy mode (0 for the full matrix)."""
+
+
+def lower_bounds(
+    cost: NDArray[np.float64], starts: NDArray[np.int64], goals: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """Admissible bounds of the D*+ cost between every start and goal voxel, (A, G)."""
+    s = np.asarray(starts, dtype=np.int64)[:, None, :]
+    g = np.asarray(goals, dtype=np.int64)[None, :, :]
+    d = np.sort(np.abs(s - g), axis=2)  # ascending: c <= b <= a
+    c, b, a = d[..., 0], d[..., 1], d[..., 2]
+    octile = SQRT3 * c + SQRT2 * (b - c) + (a - b)
+    cs = cost[s[..., 0], s[..., 1], s[..., 2]]
+    cg = cost[g[..., 0], g[..., 1], g[..., 2]]
+    bound = 2.0 * octile + 0.5 * (cs - 1.0) + 0.5 * (cg - 1.0)
+    same = np.all(d == 0, axis=2)
+    return np.asarray(np.where(same, 0.0, bound), dtype=np.float64)
+
+
+def full_matrix(
+    cost: NDArray[np.float64], starts: NDArray[np.int64], goals: NDArray[np.int64]
+) -> CostMatrix:
+    """Exact cost of every pair: multi-target Dijkstra from the smaller side."""
+    sid = voxel_ids(cost.shape, starts)  # type: ignore[arg-type]
+    gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
+    if len(sid) <= len(gid):
+        m, expanded = multi_target_costs(cost, sid, gid)
+    else:
+        mt, expanded = multi_target_costs(cost, gid, sid)
+        m = np.ascontiguousarray(mt.T)
+    return CostMatrix(m, np.ones(m.shape, dtype=bool), {}, min(len(sid), len(gid)), expanded)
+
+
+def exact_pairs(
+    cost: NDArray[np.float64],
+    starts: NDArray[np.int64],
+    goals: NDArray[np.int64],
+    pairs: list[tuple[int, int]],
+    matrix: CostMatrix,
+) -> None:
+    """A* for the given (row, column) pairs; writes costs, paths and counters into matrix."""
+    if not pairs:
+        return
+    rows = np.array([p[0] for p in pairs], dtype=np.int64)
+    cols = np.array([p[1] for p in pairs], dtype=np.int64)
+    src = voxel_ids(cost.shape, starts[rows])  # type: ignore[arg-type]
+    dst = voxel_ids(cost.shape, goals[cols])  # type: ignore[arg-type]
+    costs, paths, expanded = astar_pairs(cost, src, dst)
+    matrix.costs[rows, cols] = costs
+    matrix.exact[rows, cols] = True
+    for q, pair in enumerate(pairs):
+        if len(paths[q]):
+            matrix.paths[pair] = paths[q]
+    matrix.searches += len(pairs)
+    matrix.expanded += expanded
+
+
+def lazy_matrix(
+    cost: NDArray[np.float64],
+    starts: NDArray[np.int64],
+    goals: NDArray[np.int64],
+    solve: Solver,
+    max_rounds: int = 10000,
+) -> tuple[CostMatrix, Assignment]:
+    """Optimal assignment with exact costs for every picked pair, bounds elsewhere."""
+    st = np.asarray(starts, dtype=np.int64)
+    gl = np.asarray(goals, dtype=np.int64)
+    bounds = lower_bounds(cost, st, gl)
+    matrix = CostMatrix(bounds, np.zeros(bounds.shape, dtype=bool))
+    for _ in range(max_rounds):
+        matrix.rounds += 1
+        assignment = solve(matrix.costs)
+        todo = [p for p in assignment.pairs if not matrix.exact[p]]
+        if not todo:
+            return matrix, assignment
+        exact_pairs(cost, st, gl, todo, matrix)
+    raise RuntimeError("lazy cost matrix did not converge")  # unreachable: each round adds pairs
