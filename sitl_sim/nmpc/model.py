@@ -167,10 +167,11 @@ class ParamLayout:
 def continuous_dynamics(x: cs.SX, u: cs.SX, params: PlantParams) -> cs.SX:
     """Eq. (4) symbolically: the same model as ``sitl_sim.plant.dynamics``."""
     roll, pitch, thrust = x[6], x[7], u[0]
+    thrust_cos_roll = thrust * cs.cos(roll)
     acc = cs.vertcat(
-        thrust * cs.cos(roll) * cs.sin(pitch) - params.drag_x_per_s * x[3],
+        thrust_cos_roll * cs.sin(pitch) - params.drag_x_per_s * x[3],
         -thrust * cs.sin(roll) - params.drag_y_per_s * x[4],
-        thrust * cs.cos(roll) * cs.cos(pitch) - params.gravity_mps2 - params.drag_z_per_s * x[5],
+        thrust_cos_roll * cs.cos(pitch) - params.gravity_mps2 - params.drag_z_per_s * x[5],
     )
     att = cs.vertcat(
         (params.roll_gain * u[1] - roll) / params.roll_tau_s,
