@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Protocol
 
+from gcs.mission import Mission
 from gcs.plan_types import PlanResult
 from gcs.tui.view_models import LogEntry, VehicleView
 
@@ -22,6 +23,9 @@ class FleetBackend(Protocol):
 
     def start(self, log: LogSink) -> None:
         """Start the simulator if embedded, connect and wait for every vehicle."""
+
+    def adopt_mission(self, mission: Mission) -> None:
+        """Fly another mission with the connected vehicles; GcsError if they do not match it."""
 
     def vehicles(self) -> list[VehicleView]:
         """The current state of every known vehicle (cheap, non-blocking)."""

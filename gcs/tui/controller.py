@@ -116,6 +116,8 @@ class Controller:
         def job() -> str:
             self.log("info", f"open: reading {path}")
             mission = load_mission(path)
+            if self.backend is not None and self.mission is not None:
+                self.backend.adopt_mission(mission)
             model = map_model_of(mission)
             self.mission, self.plan = mission, None
             self.objective = mission.planner.objective

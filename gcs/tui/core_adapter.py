@@ -7,13 +7,15 @@ embedded simulator (:mod:`gcs.sim_launcher`) when no ``--connect`` URL is given.
 from __future__ import annotations
 
 import math
+import socket
 import threading
 from collections import deque
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from gcs.core import events as ev
-from gcs.core.fleet import FleetCore
+from gcs.core.fleet import FleetCore, expected_sysids
 from gcs.errors import LinkError
 from gcs.mission import Mission
 from gcs.plan_types import PlanResult
@@ -21,7 +23,29 @@ from gcs.tui.backend import LogSink
 from gcs.tui.view_models import LogEntry, LogLevel, VehicleView
 
 CONNECT_TIMEOUT_S = 30.0
+EMBEDDED_CONNECT_TIMEOUT_S = 120.0
+"""The first start of sitl-sim may build the NMPC solver (about a minute)."""
+SIM_PORTS = (14540, 14580)
+"""PX4 SITL's per-vehicle ports (API link out, vehicle in), shifted by the port offset."""
 _SEVERITY_LEVEL: dict[int, LogLevel] = {0: "error", 1: "error", 2: "error", 3: "error", 4: "warn"}
+
+
+def _udp_free(port: int) -> bool:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        try:
+            sock.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def free_port_offset(n_vehicles: int, start: int = 0, step: int = 100) -> int:
+    """The first port offset whose simulator and ground-station ports are all free."""
+    for offset in range(start, start + 40 * step, step):
+        ports = [base + offset + i for base in SIM_PORTS for i in range(n_vehicles)]
+        if all(_udp_free(p) for p in [*ports, 14550 + offset]):
+            return offset
+    raise LinkError("no free UDP port range for the simulator")
 
 
 def entry_of(event: ev.Event) -> LogEntry | None:
@@ -61,10 +85,21 @@ def entry_of(event: ev.Event) -> LogEntry | None:
 class CoreBackend:
     """:class:`gcs.tui.backend.FleetBackend` over FleetCore, the link layer and sitl-sim."""
 
-    def __init__(self, mission: Mission, *, connect: str | None, speed: float = 1.0) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        *,
+        connect: str | None,
+        speed: float = 1.0,
+        port_offset: int | None = None,
+        log_dir: Path | None = None,
+    ) -> None:
         self.mission = mission
         self.connect_url = connect
         self.speed = speed
+        self.port_offset = port_offset
+        """None: the first free offset (a multiple of 100, so tests can run in parallel)."""
+        self.log_dir = log_dir
         self.core = FleetCore(mission)
         self.core.bus.subscribe(self._on_event)
         self.sim: Any = None
@@ -75,16 +110,28 @@ class CoreBackend:
     # -- lifecycle ----------------------------------------------------------------------
     def start(self, log: LogSink) -> None:
         """Start sitl-sim unless connecting to running vehicles, then wait for them."""
+        poll = None
         if self.connect_url is None:
-            from gcs.sim_launcher import start_simulator
+            from gcs.sim_launcher import SimProcess, api_urls
 
-            log(LogEntry("info", f"starting sitl-sim for {len(self.mission.agents)} agents ..."))
-            self.sim = start_simulator(self.mission, speed=self.speed)
-            urls = list(self.sim.urls)
+            n = len(self.mission.agents)
+            offset = self.port_offset if self.port_offset is not None else free_port_offset(n)
+            log(LogEntry("info", f"starting sitl-sim for {n} agents at speed {self.speed:g} ..."))
+            self.sim = SimProcess(
+                self.mission.path,
+                speed=self.speed,
+                port_offset=offset,
+                log_dir=self.log_dir,
+                on_line=lambda line: self._events.append(LogEntry("info", f"sitl-sim: {line}")),
+            ).start()
+            urls = api_urls(n, offset)
+            poll = self.sim.check_alive
+            timeout_s = EMBEDDED_CONNECT_TIMEOUT_S
         else:
             urls = [self.connect_url]
+            timeout_s = CONNECT_TIMEOUT_S
         log(LogEntry("info", f"waiting for vehicles on {', '.join(urls)} ..."))
-        self.core.connect(urls, CONNECT_TIMEOUT_S)
+        self.core.connect(urls, timeout_s, poll=poll)
 
     def close(self) -> None:
         """Close the link and stop the simulator (idempotent)."""
@@ -96,6 +143,27 @@ class CoreBackend:
         finally:
             if self.sim is not None:
                 self.sim.stop()
+
+    def adopt_mission(self, mission: Mission) -> None:
+        """Switch to another mission for the same fleet (same agents and system ids)."""
+        if mission == self.mission:
+            return
+        old, new = expected_sysids(self.mission), expected_sysids(mission)
+        if old != new:
+            raise LinkError(
+                f"{mission.path} needs vehicles {new}, but {old} are connected: "
+                f"restart gcs tui with {mission.path}"
+            )
+        if self.sim is not None and mission.world != self.mission.world:
+            raise LinkError(
+                f"the embedded simulator flies the world of {self.mission.path}: "
+                f"restart gcs tui with {mission.path}"
+            )
+        agents = {a.id: a for a in mission.agents}
+        self.mission = self.core.mission = mission
+        for aid, run in self.core.runs.items():
+            run.agent = agents[aid]
+            run.goal = run.path = run.mission = None
 
     # -- state --------------------------------------------------------------------------
     def vehicles(self) -> list[VehicleView]:

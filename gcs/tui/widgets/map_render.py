@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from rich.segment import Segment
 from rich.style import Style
 from rich.text import Text
 
@@ -164,18 +165,42 @@ def marker_cells(
     return cells
 
 
-def row_text(colours: NDArray[np.object_], row: int, glyphs: dict[int, Marker]) -> Text:
-    """One terminal row: half blocks, with marker glyphs (by column) on top."""
-    text = Text(no_wrap=True, overflow="crop", end="")
+_STYLE_CACHE: dict[tuple[str, str], Style] = {}
+
+
+def _half_block(top: str, bottom: str) -> Style:
+    key = (top, bottom)
+    style = _STYLE_CACHE.get(key)
+    if style is None:
+        style = _STYLE_CACHE[key] = Style(color=top, bgcolor=bottom)
+    return style
+
+
+def row_segments(
+    colours: NDArray[np.object_], row: int, glyphs: dict[int, Marker]
+) -> list[Segment]:
+    """One terminal row as segments: runs of equal half blocks, marker glyphs on top."""
     top_row, bottom_row = colours[2 * row], colours[2 * row + 1]
+    segments: list[Segment] = []
+    run_style: Style | None = None
+    run_len = 0
     for col in range(colours.shape[1]):
         marker = glyphs.get(col)
-        if marker is None:
-            text.append("▀", Style(color=top_row[col], bgcolor=bottom_row[col]))
-        else:
-            base = Style(bgcolor=bottom_row[col])
-            text.append(marker.glyph, base + marker.style)
-    return text
+        if marker is not None:
+            if run_len:
+                segments.append(Segment("▀" * run_len, run_style))
+                run_len, run_style = 0, None
+            segments.append(Segment(marker.glyph, Style(bgcolor=bottom_row[col]) + marker.style))
+            continue
+        style = _half_block(top_row[col], bottom_row[col])
+        if style is not run_style and run_len:
+            segments.append(Segment("▀" * run_len, run_style))
+            run_len = 0
+        run_style = style
+        run_len += 1
+    if run_len:
+        segments.append(Segment("▀" * run_len, run_style))
+    return segments
 
 
 def render_map(
@@ -190,8 +215,11 @@ def render_map(
     """The whole map as rich Text (paths are (colour, world points) pairs)."""
     colours = base_colours(model, k, view, cols, rows, paths)
     cells = marker_cells(model, view, cols, rows, markers)
-    lines = []
+    text = Text(no_wrap=True, overflow="crop", end="")
     for row in range(rows):
         glyphs = {c: m for (c, r), m in cells.items() if r == row}
-        lines.append(row_text(colours, row, glyphs))
-    return Text("\n", end="").join(lines)
+        for seg in row_segments(colours, row, glyphs):
+            text.append(seg.text, seg.style)
+        if row < rows - 1:
+            text.append("\n")
+    return text

@@ -5,9 +5,13 @@ from __future__ import annotations
 from collections.abc import Sequence
 from typing import ClassVar
 
+import numpy as np
+from numpy.typing import NDArray
+from rich.segment import Segment
 from rich.style import Style
-from rich.text import Text
 from textual.binding import Binding, BindingType
+from textual.geometry import Region
+from textual.strip import Strip
 from textual.widget import Widget
 
 from gcs.plan_types import PlanResult
@@ -22,7 +26,7 @@ from gcs.tui.widgets.map_render import (
     base_colours,
     fit_viewport,
     marker_cells,
-    row_text,
+    row_segments,
 )
 
 ZOOM_STEP = 1.5
@@ -55,8 +59,10 @@ class MapView(Widget, can_focus=True):
         self._goal_of: dict[str, str] = {}
         self._vehicles: tuple[VehicleView, ...] = ()
         self._cache_key: object = None
-        self._cache_rows: list[Text] = []
-        self._cache_colours: object = None
+        self._paths_version = 0
+        self._colours: NDArray[np.object_] | None = None
+        self._base_rows: list[Strip] = []
+        self._marker_rows: dict[int, Strip] = {}
 
     # -- inputs -------------------------------------------------------------------------
     def set_model(self, model: MapModel, agents: Sequence[str], k: int | None = None) -> None:
@@ -78,13 +84,13 @@ class MapView(Widget, can_focus=True):
                 colour = agent_colour(self._agents, aid)
                 self._paths.append((colour, self._path_points(path.voxels)))
                 self._goal_of[aid] = path.goal
-        self._cache_key = None
+        self._paths_version += 1
         self.refresh()
 
     def set_vehicles(self, vehicles: Sequence[VehicleView]) -> None:
         """Move the live markers (cheap: only rows with markers are redrawn)."""
         self._vehicles = tuple(vehicles)
-        self.refresh()
+        self._refresh_markers()
 
     # -- actions ------------------------------------------------------------------------
     def action_slice(self, delta: int) -> None:
@@ -116,25 +122,53 @@ class MapView(Widget, can_focus=True):
         self.view = None
         self._changed()
 
-    # -- drawing ------------------------------------------------------------------------
-    def render(self) -> Text:
-        if self.model is None:
-            return Text("no mission loaded", style="dim")
+    # -- drawing (line API: cached strips, only rows with markers are rebuilt) ---------
+    def render_line(self, y: int) -> Strip:
         cols, rows = self._size_cells()
+        if self.model is None:
+            text = "no mission loaded" if y == 0 else ""
+            return Strip([Segment(text.ljust(cols)[:cols], Style(dim=True))], cols)
+        self._ensure_base(cols, rows)
+        strip = self._marker_rows.get(y)
+        if strip is None:
+            strip = self._base_rows[y] if 0 <= y < len(self._base_rows) else Strip.blank(cols)
+        return strip
+
+    def _ensure_base(self, cols: int, rows: int) -> None:
+        assert self.model is not None
+        view = self._current_view()
+        key = (self.slice_k, view, cols, rows, id(self.model), self._paths_version)
+        if key == self._cache_key:
+            return
+        assert view is not None
+        colours = base_colours(self.model, self.slice_k, view, cols, rows, self._paths)
+        self._colours = colours
+        self._base_rows = [Strip(row_segments(colours, r, {}), cols) for r in range(rows)]
+        self._cache_key = key
+        self._marker_rows = self._build_marker_rows(cols, rows)
+
+    def _build_marker_rows(self, cols: int, rows: int) -> dict[int, Strip]:
+        assert self.model is not None and self._colours is not None
         view = self._current_view()
         assert view is not None
-        key = (self.slice_k, view, cols, rows, id(self.model))
-        if key != self._cache_key:
-            colours = base_colours(self.model, self.slice_k, view, cols, rows, self._paths)
-            self._cache_colours = colours
-            self._cache_rows = [row_text(colours, r, {}) for r in range(rows)]
-            self._cache_key = key
         cells = marker_cells(self.model, view, cols, rows, self._markers())
-        lines = list(self._cache_rows)
-        for r in {r for _, r in cells}:
-            glyphs = {c: m for (c, rr), m in cells.items() if rr == r}
-            lines[r] = row_text(self._cache_colours, r, glyphs)  # type: ignore[arg-type]
-        return Text("\n", end="").join(lines)
+        by_row: dict[int, dict[int, Marker]] = {}
+        for (c, r), m in cells.items():
+            by_row.setdefault(r, {})[c] = m
+        return {r: Strip(row_segments(self._colours, r, g), cols) for r, g in by_row.items()}
+
+    def _refresh_markers(self) -> None:
+        """Rebuild the marker rows and repaint only the rows that changed."""
+        if self.model is None or self._cache_key is None or self._colours is None:
+            self.refresh()
+            return
+        cols, rows = self._size_cells()
+        old = self._marker_rows
+        new = self._build_marker_rows(cols, rows)
+        self._marker_rows = new
+        for r in set(old) | set(new):
+            if old.get(r) is None or new.get(r) is None or old[r] != new[r]:
+                self.refresh(Region(0, r, cols, 1))
 
     def _markers(self) -> list[Marker]:
         assert self.model is not None
@@ -186,3 +220,4 @@ class MapView(Widget, can_focus=True):
 
     def on_resize(self) -> None:
         self._cache_key = None
+        self.refresh()
