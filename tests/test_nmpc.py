@@ -61,7 +61,7 @@ def test_open_agrees_with_ipopt_on_a_step(
     u_open = open_solver.solve(x0, u_hover, step_reference())
     u_ipopt = ipopt_solver.solve(x0, u_hover, step_reference())
     assert ipopt_solver.last_status.status == "converged"
-    assert np.all(np.abs(u_open - u_ipopt) <= 1e-2 * INPUT_RANGE)
+    assert np.all(np.abs(u_open - u_ipopt) <= 1e-3 * INPUT_RANGE)
 
 
 def test_open_agrees_with_ipopt_along_a_smooth_flight(
@@ -73,7 +73,7 @@ def test_open_agrees_with_ipopt_along_a_smooth_flight(
         solver.reset()
         runs.append(fly(solver, Plant(CONFIG.plant, 200.0), reference, hover_state(), 60))
     u_gap = np.abs(runs[0].inputs - runs[1].inputs).max(axis=0)
-    assert np.all(u_gap <= 2e-3 * INPUT_RANGE)
+    assert np.all(u_gap <= 5e-4 * INPUT_RANGE)
     path_gap_m = np.linalg.norm(runs[0].states[:, 0:3] - runs[1].states[:, 0:3], axis=1)
     assert path_gap_m.max() < 1e-3
     assert runs[0].tracking_error_m().max() < 0.2
