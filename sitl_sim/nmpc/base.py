@@ -18,6 +18,8 @@ from sitl_sim.nmpc.model import (
 )
 from sitl_sim.plant import NU, NX
 
+STATUS_NOT_SOLVED = "not_solved"
+"""No solve since construction or reset()."""
 STATUS_CONVERGED = "converged"
 STATUS_NOT_CONVERGED = "not_converged"
 """The solver stopped early (iterations or time); its finite iterate is used."""
@@ -59,9 +61,9 @@ class NmpcSolver(ABC):
         self._u_hover = config.u_hover
         self._hover_seq = np.tile(self._u_hover, config.horizon)
         self._u_seq: FloatArray | None = None
-        self._step_function: Any = None
         """Last input sequence, stacked (3 N)."""
-        self.last_status = SolveStatus(STATUS_CONVERGED, 0, "not solved yet", False)
+        self._step_function: Any = None
+        self.last_status = SolveStatus(STATUS_NOT_SOLVED, 0, "not solved yet", False)
 
     @property
     def predicted_inputs(self) -> FloatArray:
@@ -78,7 +80,7 @@ class NmpcSolver(ABC):
     def reset(self) -> None:
         """Forget the warm start."""
         self._u_seq = None
-        self.last_status = SolveStatus(STATUS_CONVERGED, 0, "reset", False)
+        self.last_status = SolveStatus(STATUS_NOT_SOLVED, 0, "reset", False)
 
     def solve(
         self,
