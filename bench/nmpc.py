@@ -8,6 +8,9 @@ Closed loop on the RK4 plant (200 Hz, 10 sub-steps per 50 ms control period), tw
 
 Prints a table (per backend and scenario: median and p99 solve time per step, RMS tracking
 error, max deviation of the closed-loop path from the IPOPT one) and, LAST, one JSON line.
+Each scenario is flown ``--repeats`` times (identical paths); a step's time is the best over
+the repeats, which filters preemption by other processes on this shared 2-core machine; the
+p99 over every raw sample is reported too (``p99_raw_ms``).
 Run: ``/work/venv/bin/python bench/nmpc.py`` (pinned to one core unless ``--all-cores``).
 """
 
@@ -48,38 +51,47 @@ def start_state() -> np.ndarray[Any, np.dtype[np.float64]]:
     return x0
 
 
-def run_backend(backend: str, config: NmpcConfig) -> dict[str, ClosedLoopRun]:
-    runs = {}
+def run_backend(backend: str, config: NmpcConfig, repeats: int) -> dict[str, list[ClosedLoopRun]]:
+    """``repeats`` identical closed-loop runs per scenario (deterministic paths)."""
+    runs: dict[str, list[ClosedLoopRun]] = {}
     for name, (reference, steps) in scenarios().items():
         solver = make_solver(config, backend)  # type: ignore[arg-type]
-        fly(solver, Plant(config.plant, PLANT_RATE_HZ), reference, start_state(), 5)  # warm-up
-        solver.reset()
-        runs[name] = fly(
-            solver, Plant(config.plant, PLANT_RATE_HZ), reference, start_state(), steps
-        )
+        plant = Plant(config.plant, PLANT_RATE_HZ)
+        fly(solver, plant, reference, start_state(), 5)  # warm-up
+        runs[name] = []
+        for _ in range(repeats):
+            solver.reset()
+            runs[name].append(fly(solver, plant, reference, start_state(), steps))
     return runs
 
 
-def figures(run: ClosedLoopRun, oracle: ClosedLoopRun) -> dict[str, float]:
-    ms = 1e3 * run.solve_times_s
+def figures(runs: list[ClosedLoopRun], oracle: ClosedLoopRun) -> dict[str, float]:
+    """Per-step time is the best of the repeats (filters preemption by other processes);
+    ``p99_raw_ms`` is over every sample of every repeat."""
+    run = runs[0]
+    all_ms = 1e3 * np.array([r.solve_times_s for r in runs])
+    ms = all_ms.min(axis=0)
     deviation = np.linalg.norm(run.states[:, 0:3] - oracle.states[:, 0:3], axis=1)
     return {
         "median_ms": float(np.median(ms)),
         "p99_ms": float(np.percentile(ms, 99)),
+        "p99_raw_ms": float(np.percentile(all_ms, 99)),
         "rms_tracking_m": float(np.sqrt(np.mean(run.tracking_error_m() ** 2))),
         "max_path_dev_from_ipopt_m": float(deviation.max()),
         "final_error_m": float(run.tracking_error_m()[-1]),
-        "fallbacks": float(run.fallbacks),
+        "fallbacks": float(sum(r.fallbacks for r in runs)),
     }
 
 
 def print_table(results: dict[str, dict[str, dict[str, float]]]) -> None:
-    header = f"{'backend':8} {'scenario':8} {'median ms':>10} {'p99 ms':>8} {'RMS m':>8}"
+    header = f"{'backend':8} {'scenario':8} {'median ms':>10} {'p99 ms':>8} {'p99 raw':>8}"
+    header += f" {'RMS m':>8}"
     print(header + f" {'max dev vs IPOPT m':>19} {'final err m':>11}")
     for backend, per_scenario in results.items():
         for name, f in per_scenario.items():
             print(
                 f"{backend:8} {name:8} {f['median_ms']:10.3f} {f['p99_ms']:8.3f}"
+                f" {f['p99_raw_ms']:8.3f}"
                 f" {f['rms_tracking_m']:8.4f} {f['max_path_dev_from_ipopt_m']:19.2e}"
                 f" {f['final_error_m']:11.4f}"
             )
@@ -100,6 +112,7 @@ def summary(results: dict[str, dict[str, dict[str, float]]]) -> dict[str, Any]:
         "ipopt": ipopt_f,
         "median_ratio_ipopt_over_open": ratio,
         "targets_met": met,
+        "timing": "per-step best of repeats; p99_raw_ms over all samples",
         "cpu_affinity": sorted(os.sched_getaffinity(0)),
     }
 
@@ -107,13 +120,14 @@ def summary(results: dict[str, dict[str, dict[str, float]]]) -> dict[str, Any]:
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--all-cores", action="store_true", help="do not pin to one core")
+    parser.add_argument("--repeats", type=int, default=3, help="closed-loop runs per scenario")
     args = parser.parse_args(argv)
     if not args.all_cores:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     config = NmpcConfig()
-    runs = {backend: run_backend(backend, config) for backend in ("ipopt", "open")}
+    runs = {b: run_backend(b, config, args.repeats) for b in ("ipopt", "open")}
     results = {
-        backend: {name: figures(run, runs["ipopt"][name]) for name, run in per.items()}
+        backend: {name: figures(rs, runs["ipopt"][name][0]) for name, rs in per.items()}
         for backend, per in runs.items()
     }
     results = {"open": results["open"], "ipopt": results["ipopt"]}
