@@ -105,3 +105,20 @@ def degE7(value_deg: float) -> int:
 def from_degE7(value: int) -> float:
     """MAVLink's integer 1e-7 degrees to degrees."""
     return value / 1e7
+
+
+def world_attitude_to_ned(
+    roll_rad: float, pitch_rad: float, yaw_world_rad: float
+) -> tuple[float, float, float]:
+    """Plant attitude (body x forward, y left, z up; positive pitch tilts thrust towards +x)
+    to NED/FRD Euler angles (roll, pitch, yaw) as MAVLink's ATTITUDE reports them: the roll
+    keeps its sign, the pitch flips (nose-down is negative in FRD), yaw goes through
+    ``world_yaw_to_ned_yaw``."""
+    return roll_rad, -pitch_rad, world_yaw_to_ned_yaw(yaw_world_rad)
+
+
+def world_rates_to_ned(
+    roll_rate_rps: float, pitch_rate_rps: float, yaw_rate_rps: float
+) -> tuple[float, float, float]:
+    """Body rates of the plant's FLU body frame to FRD body rates (p, q, r)."""
+    return roll_rate_rps, -pitch_rate_rps, -yaw_rate_rps
