@@ -49,7 +49,10 @@ class FleetCore:
         self.bus = bus or ev.EventBus()
         self.link: Link | None = None
         self.plan_result: PlanResult | None = None
-        self.runs: dict[str, VehicleRun] = {}
+        sysid_of = expected_sysids(mission)
+        self.runs: dict[str, VehicleRun] = {
+            a.id: VehicleRun(a, sysid_of[a.id]) for a in mission.agents
+        }
         self._last_progress: dict[str, float] = {}
         self._last_gcs_heartbeat = 0.0
 
@@ -66,7 +69,6 @@ class FleetCore:
         sysid_of = expected_sysids(self.mission)
         self.link = Link(urls, self.mission.world.geo_origin, tlog_factory=tlog_factory)
         self.link.wait_for_vehicles(list(sysid_of.values()), timeout_s, poll=poll)
-        self.runs = {a.id: VehicleRun(a, sysid_of[a.id]) for a in self.mission.agents}
         self.bus.emit(ev.VehiclesConnected(sysid_of=sysid_of))
         return sysid_of
 
@@ -270,8 +272,8 @@ class FleetCore:
             self.link.close()
 
 
-def _arm(link: Link, sysid: int, patience_s: float = 10.0) -> None:
-    """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (not ready yet)."""
+def _arm(link: Link, sysid: int, patience_s: float = 180.0) -> None:
+    """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (solver still building)."""
     deadline = time.monotonic() + patience_s
     while True:
         try:

@@ -69,11 +69,11 @@ class Flight:
         self.folder.open_journal()
         self.bus.subscribe(self.folder.journal)
         outcome = FlightOutcome(False, "not started", self.folder.path)
-        stage = "connect"
+        stage = "plan"
         try:
-            self._connect()
-            stage = "plan"
             self._plan()
+            stage = "connect"
+            self._connect()
             stage = "upload"
             self.core.upload(self._file_items())
             stage = "go"
@@ -103,11 +103,13 @@ class Flight:
             from gcs.sim_launcher import start_simulator
 
             self.bus.emit(ev.Info(message=f"starting sitl-sim for {n} vehicle(s)"))
+            sim_dir = self.folder.path / "sim"
+            sim_dir.mkdir(exist_ok=True)
             self._sim = start_simulator(
                 self.mission,
                 speed=opts.speed,
                 port_offset=opts.port_offset,
-                log_dir=self.folder.path,
+                log_dir=sim_dir,
                 on_line=lambda line: self.bus.emit(ev.Info(message=f"sitl-sim: {line}")),
             )
             urls, timeout_s = self._sim.urls, opts.connect_timeout_s or 180.0
@@ -200,7 +202,7 @@ class Flight:
 
     # --- outputs --------------------------------------------------------------------------
     def _write_outputs(self, outcome: FlightOutcome) -> dict[str, Any] | None:
-        if not self.core.runs:
+        if self.core.link is None:
             return None
         from gcs.core.reporting import write_report
 

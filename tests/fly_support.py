@@ -1,0 +1,51 @@
+"""Helpers of the gcs fly tests: run the real CLI, read a run folder, start sitl-sim."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parents[1]
+DATA = ROOT / "tests" / "data"
+PAPER = ROOT / "missions" / "paper_4uav.toml"
+
+
+def gcs(*args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess[str]:
+    """Run the ``gcs`` command line in a child process."""
+    return subprocess.run(
+        [sys.executable, "-m", "gcs.cli", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        cwd=ROOT,
+    )
+
+
+def tlog_messages(path: Path) -> list[Any]:
+    """Every message of a .tlog, read with pymavlink's mavlogfile."""
+    from pymavlink import mavutil
+
+    log = mavutil.mavlogfile(str(path))
+    out = []
+    while (msg := log.recv_match()) is not None:
+        out.append(msg)
+    log.close()
+    return out
+
+
+def load_run(run_dir: Path) -> dict[str, Any]:
+    """report.json, plan.json and the events journal of a run folder."""
+    events = [json.loads(line) for line in (run_dir / "events.jsonl").read_text().splitlines()]
+    return {
+        "report": json.loads((run_dir / "report.json").read_text()),
+        "plan": json.loads((run_dir / "plan.json").read_text()),
+        "events": events,
+    }
+
+
+def assert_no_traceback(proc: subprocess.CompletedProcess[str]) -> None:
+    """Bad input and failures print one line, never a traceback."""
+    assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout, proc.stderr
