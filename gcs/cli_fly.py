@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from gcs.errors import AssignmentError, MissionError, PlanningError
+from gcs.errors import AssignmentError, LinkError, MissionError, PlanningError
 
 
 def add_parser(subparsers: Any) -> None:
@@ -48,6 +48,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.core.flight import Flight, FlyOptions
     from gcs.fly_view import make_view
     from gcs.interchange import read_mission_file
+    from gcs.link.connection import EndpointUrl
     from gcs.mission import load_mission
     from gcs.run_folder import json_safe
 
@@ -57,6 +58,13 @@ def run(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     if args.mission_file is not None:
         read_mission_file(args.mission_file)  # bad input fails here, before anything starts
+    try:
+        for url in (args.connect or "").split(","):
+            if url.strip():
+                EndpointUrl.parse(url)
+    except LinkError as exc:
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return 2
     options = FlyOptions(
         connect=args.connect,
         speed=args.speed,

@@ -1,0 +1,105 @@
+"""`gcs fly` failures: clear one-line messages, the right exit code, outputs still written."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run
+
+from gcs.sim_launcher import SimProcess
+
+
+def test_vehicle_that_never_appears_is_named(tmp_path: Path) -> None:
+    """A 2-vehicle sim, a 3-agent mission: system id 3 never sends a heartbeat."""
+    with SimProcess(DATA / "fly_2v2g.toml", speed=20, port_offset=1000, log_dir=tmp_path):
+        proc = gcs(
+            "fly", str(DATA / "fly_3v2g.toml"), "--connect", "udpin:127.0.0.1:15550",
+            "--connect-timeout", "3", "--out", str(tmp_path / "run"),
+        )  # fmt: skip
+    assert_no_traceback(proc)
+    assert proc.returncode == 1
+    assert "no heartbeat from system id(s) 3 after 3 s" in proc.stderr
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    assert report["success"] is False and "system id(s) 3" in report["reason"]
+
+
+def test_unreachable_goal_is_reported_before_anything_starts(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = gcs(
+        "fly", str(DATA / "fly_unreachable.toml"), "--out", str(out), "--port-offset", "1100"
+    )
+    assert_no_traceback(proc)
+    assert proc.returncode == 2
+    assert "T2 cannot be reached" in proc.stderr and "--allow-partial" in proc.stderr
+    assert not (out / "sim").exists()  # the simulator was never started
+
+
+def test_allow_partial_flies_the_reachable_goals(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = gcs(
+        "fly", str(DATA / "fly_unreachable.toml"), "--allow-partial", "--speed", "20",
+        "--port-offset", "1200", "--timeout", "90", "--out", str(out), "--json",
+    )  # fmt: skip
+    assert_no_traceback(proc)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    report = json.loads(proc.stdout)
+    run = load_run(out)
+    assert run["plan"]["unserved_goals"] == ["T2"]
+    ready = next(e for e in run["events"] if e["event"] == "plan_ready")
+    assert ready["unreachable_goals"] == ["T2"]
+    flown = [v for v in report["vehicles"] if v["goal"] is not None]
+    assert [v["goal"] for v in flown] == ["T1"]
+    assert flown[0]["goal_reached"] and flown[0]["final_distance_to_goal_m"] <= 0.4
+
+
+def test_bad_mission_files_exit_2_without_traceback(tmp_path: Path) -> None:
+    broken = tmp_path / "broken.toml"
+    broken.write_text("[world\nbounds_min_m = 3\n")
+    garbage = tmp_path / "garbage.plan"
+    garbage.write_text("this is not a plan")
+    cases = [
+        (["fly", str(broken)], "broken.toml"),
+        (["fly", str(tmp_path / "missing.toml")], "missing.toml"),
+        (["fly", str(DATA / "fly_2v2g.toml"), "--mission-file", str(garbage)], "garbage.plan"),
+        (["fly", str(DATA / "fly_2v2g.toml"), "--speed", "0"], "--speed"),
+        (["fly", str(DATA / "fly_2v2g.toml"), "--connect", "tcp:1.2.3.4"], "tcp:1.2.3.4"),
+    ]
+    for args, needle in cases:
+        proc = gcs(*args)
+        assert_no_traceback(proc)
+        assert proc.returncode == 2, (args, proc.stderr)
+        assert "gcs: error:" in proc.stderr and needle in proc.stderr, proc.stderr
+
+
+def test_ctrl_c_holds_then_lands_and_writes_every_output(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "4",
+         "--port-offset", "1300", "--out", str(out)],
+        cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    journal = out / "events.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline:
+        if journal.exists() and '"action": "start"' in journal.read_text():
+            break
+        time.sleep(0.1)
+    time.sleep(1.0)  # in the air
+    proc.send_signal(signal.SIGINT)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert "Traceback" not in stderr, stderr
+    assert proc.returncode == 1
+    run = load_run(out)
+    assert run["report"]["reason"] == "interrupted by the operator"
+    actions = [(e["action"], e["ok"]) for e in run["events"] if e["event"] == "command_result"]
+    assert ("hold", True) in actions and ("land", True) in actions
+    assert actions.index(("hold", True)) < actions.index(("land", True))
+    for v in run["report"]["vehicles"]:
+        assert v["landed"] and not v["goal_reached"], v
+    assert (out / "report.png").exists() and len(list(out.glob("*.tlog"))) == 2
+    assert f"report: {out / 'report.json'}" in stdout
