@@ -28,7 +28,15 @@ from gcs.tui.view_models import LogEntry, LogLevel, MapModel, Vec3, VehicleView
 TELEMETRY_PERIOD_S = 0.2
 """Widgets are refreshed at 5 Hz whatever the vehicles stream."""
 
-LINK_ACTIONS = ("upload", "go", "hold", "return_to_launch", "land", "abort")
+LINK_ACTIONS = {
+    "upload": "upload",
+    "go": "go",
+    "hold": "hold",
+    "return_to_launch": "return to launch",
+    "land": "land",
+    "abort": "abort all",
+}
+"""Backend method -> the action's name in the log."""
 SAFETY_ACTIONS = ("hold", "return_to_launch", "land", "abort")
 
 
@@ -175,7 +183,7 @@ class Controller:
     def command(self, action: str) -> None:
         """Run one link action (upload, go, hold, return_to_launch, land, abort)."""
         assert action in LINK_ACTIONS, action
-        label = action.replace("_", " ")
+        label = LINK_ACTIONS[action]
 
         def job() -> str:
             backend = self._need_backend()

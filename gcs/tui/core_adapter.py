@@ -177,9 +177,8 @@ class CoreBackend:
         for aid, run in self.core.runs.items():
             snap = link.snapshot(run.sysid)
             battery = snap.battery_remaining_pct
-            dist = (
-                run.distance_to_go if run.assigned and math.isfinite(run.distance_to_go) else None
-            )
+            d = run.goal_distance_m if run.goal_reached else run.distance_to_go
+            dist = d if run.assigned and math.isfinite(d) else None
             out.append(
                 VehicleView(
                     sysid=run.sysid,
@@ -193,6 +192,7 @@ class CoreBackend:
                     link_age_s=snap.age_s(),
                     landed=snap.on_ground,
                     crashed=run.crashed or snap.crashed,
+                    goal_reached=run.goal_reached,
                 )
             )
         return out

@@ -44,6 +44,9 @@ class VehicleView:
     """Landed state (EXTENDED_SYS_STATE), None when unknown."""
     crashed: bool = False
     """The vehicle reported an emergency (crash)."""
+    goal_reached: bool = False
+    """The vehicle came within the acceptance radius of its goal (dist_to_go_m is then the
+    closest approach)."""
 
     @property
     def quiet(self) -> bool:

@@ -30,7 +30,10 @@ def _fmt_opt(value: float | None, fmt: str) -> str:
 def vehicle_cells(v: VehicleView) -> list[str]:
     """Plain cell texts of one vehicle, in column order."""
     pos = "-" if v.p_world_m is None else "{:+5.1f},{:+5.1f},{:+4.1f}".format(*v.p_world_m)
-    mode = "CRASHED" if v.crashed else v.mode
+    mode = "CRASHED" if v.crashed else v.mode.removeprefix("AUTO.")
+    to_go = _fmt_opt(v.dist_to_go_m, ".1f")
+    if v.goal_reached:
+        to_go = "✓" + _fmt_opt(v.dist_to_go_m, ".2f")
     return [
         str(v.sysid),
         v.agent or "-",
@@ -39,7 +42,7 @@ def vehicle_cells(v: VehicleView) -> list[str]:
         _fmt_opt(v.battery_pct, ".0f") + ("%" if v.battery_pct is not None else ""),
         pos,
         v.goal or "-",
-        _fmt_opt(v.dist_to_go_m, ".1f"),
+        to_go,
         f"{v.link_age_s:.1f}s",
     ]
 
@@ -73,7 +76,7 @@ class FleetTable(DataTable[Text]):
             row = self.get_row(key)
             for (col, _), new, old in zip(COLUMNS, cells, row, strict=True):
                 if new != old:
-                    self.update_cell(key, col, new)
+                    self.update_cell(key, col, new, update_width=True)
         self.quiet_sysids = {v.sysid for v in vehicles if v.quiet}
 
     def _styled(self, v: VehicleView) -> list[Text]:

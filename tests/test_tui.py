@@ -1,0 +1,292 @@
+"""Pilot tests of ``gcs tui`` driving real sitl-sim processes over loopback, accelerated.
+
+Plan shows the cost matrix and the assignment; go makes the vehicles move on the map and in
+the fleet table; abort asks first and then lands them (at 80 x 24). A vehicle that stops
+sending (its simulator worker process is stopped with SIGSTOP) turns its row red, and back
+when it talks again (at 200 x 60, flying vehicles that run with ``--connect``).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import math
+import os
+import signal
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+from rich.console import Group
+from rich.table import Table
+from rich.text import Text
+
+from gcs.mission import load_mission
+from gcs.sim_launcher import SimProcess
+from gcs.tui.app import GcsApp
+from gcs.tui.confirm import ConfirmAbort
+from gcs.tui.core_adapter import CoreBackend, free_port_offset
+from gcs.tui.palette import QUIET_STYLE
+from gcs.tui.widgets.cost_matrix import CHOSEN_STYLE, CostMatrix
+from gcs.tui.widgets.event_log import EventLog
+from gcs.tui.widgets.fleet_table import FleetTable
+from gcs.tui.widgets.map_view import MapView
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "missions" / "paper_4uav.toml"
+CONNECT_S = 150.0  # the very first sitl-sim start may build the NMPC solver
+
+
+def port_offset(n: int) -> int:
+    """A free PX4 port range, away from the default one and from parallel tests."""
+    return free_port_offset(n, start=3000 + (os.getpid() % 40) * 100)
+
+
+async def wait_until(pilot: Any, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not cond():
+        if time.monotonic() > deadline:
+            log = "\n".join(pilot.app.query_one(EventLog).plain_lines[-25:])
+            raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}\n{log}")
+        await pilot.pause(0.1)
+
+
+def finished(app: GcsApp, action: str) -> tuple[str, bool, str] | None:
+    return next((h for h in app.history if h[0] == action), None)
+
+
+async def run_action(pilot: Any, key: str, action: str, timeout_s: float) -> None:
+    """Press a key and wait for the action to succeed."""
+    app: GcsApp = pilot.app
+    app.history.clear()
+    await pilot.press(key)
+    await wait_until(pilot, lambda: finished(app, action) is not None, timeout_s, action)
+    result = finished(app, action)
+    assert result is not None and result[1], f"{action} failed: {result}"
+
+
+def map_labels(map_view: MapView) -> dict[str, tuple[int, int]]:
+    """Cell of every vehicle label (digits) on the rendered map."""
+    found: dict[str, tuple[int, int]] = {}
+    for y in range(map_view.size.height):
+        text = map_view.render_line(y).text
+        for x, ch in enumerate(text):
+            if ch.isdigit():
+                found[ch] = (x, y)
+    return found
+
+
+def assert_panels_fit(app: GcsApp, n_vehicles: int) -> None:
+    """Every panel is on screen with room for its content; all fleet rows are visible."""
+    screen = app.screen.region
+    for widget_id in ("map", "costs", "log", "fleet"):
+        region = app.query_one(f"#{widget_id}").region
+        assert region.width >= 10 and region.height >= 3, (widget_id, region)
+        assert screen.contains_region(region), (widget_id, region, screen)
+    fleet = app.query_one(FleetTable)
+    assert fleet.region.height >= n_vehicles + 3  # header, rows, border
+    assert fleet.virtual_size.width <= fleet.region.width  # no hidden column
+
+
+def chosen_cells(costs: CostMatrix) -> set[tuple[int, int]]:
+    """(agent, goal) of every highlighted entry of the shown matrix."""
+    content = costs.query_one("#cost-body").content  # type: ignore[attr-defined]
+    assert isinstance(content, Group)
+    table = content.renderables[0]
+    assert isinstance(table, Table)
+    out = set()
+    for j, column in enumerate(table.columns[1:]):
+        for i, cell in enumerate(column._cells):
+            if isinstance(cell, Text) and cell.style == CHOSEN_STYLE:
+                out.add((i, j))
+    return out
+
+
+def test_plan_go_abort_at_80x24() -> None:
+    asyncio.run(_plan_go_abort())
+
+
+async def _plan_go_abort() -> None:
+    mission = load_mission(PAPER)
+    backend = CoreBackend(mission, connect=None, speed=2.0, port_offset=port_offset(4))
+    app = GcsApp(mission.path, backend)
+    async with app.run_test(size=(80, 24)) as pilot:
+        await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
+        assert finished(app, "connect") == ("connect", True, "4 vehicles")
+        await wait_until(pilot, lambda: len(app.controller.latest) == 4, 10, "telemetry")
+        assert_panels_fit(app, 4)
+
+        # plan: the cost matrix with the assignment highlighted and the total
+        await run_action(pilot, "p", "plan", 120)
+        plan = app.controller.plan
+        assert plan is not None
+        costs = app.query_one(CostMatrix)
+        assert costs.plan is plan
+        assert chosen_cells(costs) == set(plan.assignment.pairs)
+        assert len(plan.assignment.pairs) == 4
+        body = costs.query_one("#cost-body").content  # type: ignore[attr-defined]
+        assert f"{plan.assignment.total_cost:.4f}" in str(body.renderables[1])
+        assert costs.virtual_size.width <= costs.region.width  # 4 x 4 fits at 80 columns
+
+        # upload and go: vehicles move on the map and in the table
+        table = app.query_one(FleetTable)
+        map_view = app.query_one(MapView)
+        before_cells = map_labels(map_view)
+        assert sorted(before_cells) == ["1", "2", "3", "4"]
+        before_pos = {k: str(table.get_row(k)[5]) for k in ("1", "2", "3", "4")}
+        await run_action(pilot, "u", "upload", 30)
+        await run_action(pilot, "g", "go", 30)
+        starts = {a.id: a.start_m for a in mission.agents}
+
+        def all_moved() -> bool:
+            vs = app.controller.latest
+            return all(v.p_world_m and math.dist(v.p_world_m, starts[v.agent]) > 1.0 for v in vs)
+
+        await wait_until(pilot, all_moved, 30, "every vehicle 1 m from its start")
+        await pilot.pause(0.5)
+        after_cells = map_labels(map_view)
+        assert all(after_cells[k] != before_cells[k] for k in before_cells), after_cells
+        assert all(str(table.get_row(k)[5]) != before_pos[k] for k in before_pos)
+        assert {str(table.get_row(k)[6]) for k in before_pos} == {g.id for g in mission.goals}
+
+        # abort asks first; "n" cancels and nothing is sent
+        await pilot.press("x")
+        assert isinstance(app.screen, ConfirmAbort)
+        await pilot.press("n")
+        assert not isinstance(app.screen, ConfirmAbort)
+        assert finished(app, "abort all") is None
+        assert any("abort all: cancelled" in line for line in app.query_one(EventLog).plain_lines)
+        assert any(v.armed for v in app.controller.latest)
+
+        # "y" aborts: hold, then land, every vehicle
+        await pilot.press("x")
+        assert isinstance(app.screen, ConfirmAbort)
+        app.history.clear()
+        await pilot.press("y")
+        await wait_until(pilot, lambda: finished(app, "abort all") is not None, 30, "abort")
+        assert finished(app, "abort all") == (
+            "abort all",
+            True,
+            "every vehicle told to hold and land",
+        )
+
+        def all_down() -> bool:
+            return all(v.landed and not v.armed for v in app.controller.latest)
+
+        await wait_until(pilot, all_down, 60, "every vehicle landed and disarmed")
+        lines = app.query_one(EventLog).plain_lines
+        for a in mission.agents:
+            assert any(f"{a.id}: land ok" in line for line in lines), a.id
+
+
+TWO_AGENTS = """
+name = "two"
+[world]
+bounds_min_m = [-4.0, -4.0, 0.0]
+bounds_max_m = [4.0, 4.0, 2.4]
+resolution_m = 0.4
+[[world.obstacles]]
+kind = "box"
+min_m = [-0.8, -0.8, 0.0]
+max_m = [0.8, 0.8, 2.4]
+[[agents]]
+id = "A1"
+start_m = [-3.0, -3.0, 0.2]
+[[agents]]
+id = "A2"
+start_m = [3.0, -3.0, 0.2]
+[[goals]]
+id = "T1"
+position_m = [-3.0, 3.0, 1.0]
+[[goals]]
+id = "T2"
+position_m = [3.0, 3.0, 1.0]
+"""
+
+
+def child_pids(pid: int) -> list[int]:
+    """Direct children of a process (from /proc)."""
+    out = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        if ppid == pid:
+            out.append(int(entry.name))
+    return out
+
+
+def worker_pids(sim: SimProcess) -> list[int]:
+    """The simulator's vehicle worker processes (not multiprocessing's resource tracker)."""
+    assert sim._proc is not None
+    pids = []
+    for pid in child_pids(sim._proc.pid):
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
+        if b"resource_tracker" not in cmdline:
+            pids.append(pid)
+    return sorted(pids)
+
+
+@pytest.fixture
+def two_vehicle_sim(tmp_path: Path) -> Iterator[tuple[Path, int, SimProcess]]:
+    """Two vehicles in two worker processes (one each), started outside the TUI."""
+    mission_path = tmp_path / "two.toml"
+    mission_path.write_text(TWO_AGENTS)
+    offset = port_offset(2)
+    sim = SimProcess(
+        mission_path, speed=2.0, port_offset=offset, extra_args=["--workers", "2"]
+    ).start()
+    try:
+        yield mission_path, offset, sim
+    finally:
+        sim.stop()
+
+
+def test_quiet_link_turns_row_red_at_200x60(
+    two_vehicle_sim: tuple[Path, int, SimProcess],
+) -> None:
+    asyncio.run(_quiet_link(*two_vehicle_sim))
+
+
+async def _quiet_link(mission_path: Path, offset: int, sim: SimProcess) -> None:
+    mission = load_mission(mission_path)
+    backend = CoreBackend(mission, connect=f"udpin:127.0.0.1:{14550 + offset}")
+    app = GcsApp(mission.path, backend)
+    async with app.run_test(size=(200, 60)) as pilot:
+        await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
+        assert finished(app, "connect") == ("connect", True, "2 vehicles")
+        table = app.query_one(FleetTable)
+        await wait_until(pilot, lambda: table.row_count == 2, 10, "two rows")
+        assert_panels_fit(app, 2)
+        assert app.query_one(MapView).region.width >= 100
+        assert table.quiet_sysids == set()
+
+        workers = worker_pids(sim)
+        assert len(workers) == 2, workers
+        os.kill(workers[0], signal.SIGSTOP)
+        try:
+            await wait_until(pilot, lambda: bool(table.quiet_sysids), 15, "a quiet row")
+            await pilot.pause(0.5)
+            assert len(table.quiet_sysids) == 1  # one worker, one vehicle
+            (quiet,) = table.quiet_sysids
+            talking = ({1, 2} - {quiet}).pop()
+            red = Text("x", style=QUIET_STYLE).style
+            assert all(cell.spans[0].style == red for cell in table.get_row(str(quiet)))
+            assert not any(
+                cell.spans and cell.spans[0].style == red for cell in table.get_row(str(talking))
+            )
+            log = app.query_one(EventLog)
+
+            def lost_lines() -> list[str]:
+                return [x for x in log.plain_lines if "link lost" in x]
+
+            await wait_until(pilot, lambda: bool(lost_lines()), 10, "a link-lost log line")
+            assert [f"[{quiet}]" in x for x in lost_lines()] == [True]
+        finally:
+            os.kill(workers[0], signal.SIGCONT)
+        await wait_until(pilot, lambda: not table.quiet_sysids, 15, "the row back to normal")
