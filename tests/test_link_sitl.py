@@ -1,0 +1,116 @@
+"""The link layer against a real sitl-sim: state, commands, missions, .tlog (loopback UDP)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fly_support import DATA, tlog_messages
+from mavsdk_support import heartbeat_sender
+
+from gcs.core.items import MissionItem
+from gcs.errors import CommandDenied, LinkError, MissionRejected
+from gcs.frames import degE7
+from gcs.link import Link, TlogWriter, commands
+from gcs.link.mission_upload import download_mission, upload_all, upload_mission
+from gcs.mission import load_mission
+from gcs.sim_launcher import SimProcess, api_urls
+
+MISSION = DATA / "fly_2v2g.toml"
+OFFSET = 1400
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """Where the link writes its .tlog files."""
+    return tmp_path_factory.mktemp("link")
+
+
+@pytest.fixture(scope="module")
+def link(logs: Path) -> Iterator[Link]:
+    """Two sitl-sim vehicles, and a link on their API ports with a .tlog each."""
+    mission = load_mission(MISSION)
+    with SimProcess(MISSION, speed=10, port_offset=OFFSET, log_dir=logs):
+        lk = Link(
+            api_urls(2, OFFSET),
+            mission.world.geo_origin,
+            tlog_factory=lambda sysid: TlogWriter(logs / f"sys{sysid}.tlog"),
+        )
+        lk.wait_for_vehicles([1, 2], 60.0)
+        yield lk
+        lk.close()
+
+
+def _items(n: int, lat_offset_e7: int) -> list[MissionItem]:
+    mission = load_mission(MISSION)
+    lat, lon, alt = mission.world.geo_origin.world_to_global((-2.2, -2.6, 1.0))  # type: ignore[arg-type]
+    return [
+        MissionItem(k, 22 if k == 0 else 16, lat_e7=degE7(lat) + lat_offset_e7 + 50 * k,
+                    lon_e7=degE7(lon), alt_m=alt + 0.1 * k, current=k == 0)
+        for k in range(n)
+    ]  # fmt: skip
+
+
+def test_state_is_decoded_in_the_world_frame(link: Link) -> None:
+    mission = load_mission(MISSION)
+    time.sleep(0.5)
+    for sysid, agent in zip((1, 2), mission.agents, strict=True):
+        snap = link.snapshot(sysid)
+        assert snap.heartbeats >= 1 and snap.age_s() < 2.0
+        assert snap.mode.startswith("AUTO.") and not snap.armed and not snap.crashed
+        assert snap.on_ground and snap.p_world_m is not None
+        assert max(abs(a - b) for a, b in zip(snap.p_world_m, agent.start_m, strict=True)) < 0.05
+
+
+def test_concurrent_uploads_reach_the_right_vehicle(link: Link) -> None:
+    one, two = _items(5, 0), _items(8, 1000)
+    retries = upload_all(link, {1: one, 2: two})
+    assert set(retries) == {1, 2}
+    for sysid, sent in ((1, one), (2, two)):
+        got = download_mission(link, sysid)
+        assert len(got) == len(sent)
+        assert all(a.same_content(b) for a, b in zip(got, sent, strict=True)), sysid
+
+
+def test_rejected_mission_names_the_result(link: Link) -> None:
+    bad = [MissionItem(0, 16, lat_e7=95 * 10**7, lon_e7=0, alt_m=10.0, current=True)]
+    with pytest.raises(MissionRejected, match=r"system id 1 rejected the mission: MAV_MISSION_"):
+        upload_mission(link, 1, bad)
+
+
+def test_denied_and_unsupported_commands_are_not_no_answer(link: Link) -> None:
+    with pytest.raises(CommandDenied, match="MAV_CMD_NAV_LAND: MAV_RESULT_DENIED"):
+        commands.land(link, 2)  # on the ground
+    with pytest.raises(CommandDenied, match="MAV_RESULT_UNSUPPORTED"):
+        commands.send_command(link, 2, 31999)
+    commands.hold(link, 1)
+    deadline = time.monotonic() + 3.0
+    while link.snapshot(1).mode != "AUTO.LOITER" and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert link.snapshot(1).mode == "AUTO.LOITER"
+
+
+def test_a_vehicle_that_never_answers_is_a_link_error() -> None:
+    mission = load_mission(MISSION)
+    with Link(["udpin:127.0.0.1:15490"], mission.world.geo_origin) as silent:
+        with heartbeat_sender(15490, sysid=9):
+            silent.wait_for_vehicles([9], 5.0)
+            t0 = time.monotonic()
+            with pytest.raises(LinkError, match="did not answer") as info:
+                commands.arm(silent, 9)
+        assert not isinstance(info.value, CommandDenied)
+        assert 1.9 < time.monotonic() - t0 < 3.0  # 4 tries of 0.5 s
+        with pytest.raises(LinkError, match=r"system id\(s\) 4, 5"):
+            silent.wait_for_vehicles([9, 4, 5], 0.3)
+
+
+def test_tlog_holds_both_directions_per_vehicle(link: Link, logs: Path) -> None:
+    commands.set_message_interval(link, 2, 33, 0.1)
+    time.sleep(0.3)
+    for sysid in (1, 2):
+        msgs = tlog_messages(logs / f"sys{sysid}.tlog")
+        assert {m.get_srcSystem() for m in msgs} == {sysid, 255}
+        sent = [m for m in msgs if m.get_srcSystem() == 255]
+        assert sent and all(getattr(m, "target_system", sysid) == sysid for m in sent)
