@@ -139,3 +139,19 @@ def test_connect_to_a_separately_started_sim(tmp_path: Path) -> None:
     report = json.loads(proc.stdout)
     _check_reached(report, mission)
     _check_tlogs(tmp_path / "run", {"A1_sys1.tlog": 1, "A2_sys2.tlog": 2})
+
+
+def test_fly_a_qgc_plan_file_on_one_vehicle(tmp_path: Path) -> None:
+    mission = DATA / "fly_2v2g.toml"
+    exported = tmp_path / "export"
+    assert gcs("export", str(mission), "--format", "plan", "--out", str(exported)).returncode == 0
+    plan_file = exported / "A2.plan"
+    report = _fly(
+        mission, tmp_path / "run", "--mission-file", str(plan_file),
+        "--port-offset", "1500", "--timeout", "60",
+    )  # fmt: skip
+    flown = {v["agent"]: v for v in report["vehicles"]}
+    assert flown["A1"]["goal"] == "A2" and flown["A2"]["goal"] is None
+    assert flown["A1"]["goal_reached"] and flown["A1"]["landed"]
+    t2 = next(g for g in load_mission(mission).goals if g.id == "T2").position_m
+    assert flown["A1"]["goal_position_m"] == pytest.approx(list(t2), abs=0.02)
