@@ -71,14 +71,46 @@ def risk_layer(
     return _risk_kernel(occupied, int(radius_vox), float(unknown_cost))  # type: ignore[no-any-return]
 
 
+@numba.njit(cache=True, nogil=True)
+def _cell_kernel(
+    occ: NDArray[np.int8], r: int, u: float, occupied_value: float
+) -> NDArray[np.float64]:
+    """Cell values in one array: base value (1, U or occupied) plus the risk maximum."""
+    nx, ny, nz = occ.shape
+    cost = np.empty((nx, ny, nz), dtype=np.float64)
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                s = occ[i, j, k]
+                cost[i, j, k] = occupied_value if s == 1 else (u if s == -1 else 1.0)
+    table = np.zeros(3 * r * r + 1, dtype=np.float64)
+    for d2 in range(3 * r * r + 1):
+        table[d2] = math.floor(u / (d2 + 2.0))
+    occupied = occ == 1
+    for i in range(nx):
+        for j in range(ny):
+            for k in range(nz):
+                if r == 0 or not occupied[i, j, k] or _interior(occupied, i, j, k):
+                    continue
+                for a in range(max(0, i - r), min(nx, i + r + 1)):
+                    for b in range(max(0, j - r), min(ny, j + r + 1)):
+                        for c in range(max(0, k - r), min(nz, k + r + 1)):
+                            s = occ[a, b, c]
+                            if s == 1:
+                                continue
+                            v = table[(a - i) ** 2 + (b - j) ** 2 + (c - k) ** 2]
+                            v += u if s == -1 else 1.0
+                            if v > cost[a, b, c]:
+                                cost[a, b, c] = v
+    return cost
+
+
 def cell_costs(occupancy: NDArray[np.int8], planner: PlannerSpec) -> NDArray[np.float64]:
     """D*+ cell values, float64 (nx, ny, nz); inf where impassable (occupied, default mode)."""
-    u = float(planner.unknown_cost)
-    cost = risk_layer(occupancy, planner.risk_radius_vox, u)
-    cost += np.where(occupancy == -1, u, 1.0)
     occupied_value = REFERENCE_OCCUPIED_COST if planner.occupied == "reference" else np.inf
-    cost[occupancy == 1] = occupied_value
-    return cost
+    occ = np.ascontiguousarray(occupancy, dtype=np.int8)
+    r = int(planner.risk_radius_vox)
+    return _cell_kernel(occ, r, float(planner.unknown_cost), occupied_value)  # type: ignore[no-any-return]
 
 
 def edge_cost(c_a: float, c_b: float, step_vox: float) -> float:

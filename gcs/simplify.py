@@ -1,7 +1,7 @@
 """Flyable waypoints from a voxel path: line-of-sight shortcuts that keep the path as safe.
 
 A shortcut from waypoint a to a later voxel b of the raw path is taken only when every voxel
-the straight segment crosses (sampled every 1/8 voxel) is inside the grid, passable, has a
+the straight segment touches (its closed cube, so edges and corners count) is passable, has a
 clearance no smaller than the raw path's minimum clearance, and is either plain free space
 (cell value 1: no risk, not unknown) or a voxel of the raw path itself. So the simplified
 path never gets closer to an obstacle than the raw path did, and never enters a risk (or
@@ -15,6 +15,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 SAMPLES_PER_VOXEL = 8
+_OFFSETS = np.array(
+    [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)], dtype=np.int64
+)
 
 
 def path_length_m(voxels: NDArray[np.int64], resolution_m: float) -> float:
@@ -35,19 +38,45 @@ class _SegmentCheck:
     ) -> None:
         self.cost = cost.reshape(-1)
         self.clearance = clearance_m.reshape(-1)
+        self.cost_shape = cost.shape
         self.shape = np.asarray(cost.shape, dtype=np.int64)
         self.strides = np.array([cost.shape[1] * cost.shape[2], cost.shape[2], 1], dtype=np.int64)
         self.floor = path_clearance_m(voxels, clearance_m) - 1e-6
         self.raw_ids = np.unique(voxels @ self.strides)
 
-    def ok(self, a: NDArray[np.int64], b: NDArray[np.int64]) -> bool:
-        """May the straight segment between two voxel centres replace the raw path?"""
+    def crossed(self, a: NDArray[np.int64], b: NDArray[np.int64]) -> NDArray[np.int64]:
+        """Flat ids of every voxel whose closed cube the segment between two centres touches.
+
+        Candidates are the neighbours of the voxels of samples every 1/8 voxel; each is
+        kept when the segment meets its cube (slab test, edges and corners included).
+        """
         n = int(np.max(np.abs(b - a))) * SAMPLES_PER_VOXEL + 1
         t = np.linspace(0.0, 1.0, n)[:, None]
-        vox = np.floor((a + 0.5) + t * (b - a)).astype(np.int64)
-        if np.any(vox < 0) or np.any(vox >= self.shape):
-            return False
-        ids = np.unique(vox @ self.strides)
+        p0 = a + 0.5
+        d = (b - a).astype(np.float64)
+        base = np.unique(np.floor(p0 + t * d).astype(np.int64) @ self.strides)
+        base_vox = np.stack(np.unravel_index(base, self.cost_shape), axis=1)
+        cand = (base_vox[:, None, :] + _OFFSETS[None, :, :]).reshape(-1, 3)
+        cand = cand[np.all((cand >= 0) & (cand < self.shape), axis=1)]
+        cand = np.unique(cand @ self.strides)
+        vox = np.stack(np.unravel_index(cand, self.cost_shape), axis=1).astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t1 = (vox - p0) / d
+            t2 = (vox + 1.0 - p0) / d
+        lo = np.where(
+            d == 0, np.where((vox <= p0) & (p0 <= vox + 1.0), -np.inf, np.inf), np.minimum(t1, t2)
+        )
+        hi = np.where(
+            d == 0, np.where((vox <= p0) & (p0 <= vox + 1.0), np.inf, -np.inf), np.maximum(t1, t2)
+        )
+        tmin = np.maximum(lo.max(axis=1), 0.0)
+        tmax = np.minimum(hi.min(axis=1), 1.0)
+        touched: NDArray[np.int64] = cand[tmin <= tmax + 1e-9]
+        return touched
+
+    def ok(self, a: NDArray[np.int64], b: NDArray[np.int64]) -> bool:
+        """May the straight segment between two voxel centres replace the raw path?"""
+        ids = self.crossed(a, b)
         c = self.cost[ids]
         if not np.all(np.isfinite(c)) or np.any(self.clearance[ids] < self.floor):
             return False

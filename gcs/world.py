@@ -130,14 +130,9 @@ class VoxelWorld:
         :meth:`invalidate` after editing ``occupancy``.
         """
         if self._clearance is None:
-            from scipy.ndimage import distance_transform_edt
+            from gcs.clearance import clearance_grid
 
-            occupied = self.occupancy == OCCUPIED
-            if not occupied.any():
-                self._clearance = np.full(self.shape, np.inf, dtype=np.float32)
-            else:
-                d = distance_transform_edt(~occupied, sampling=self.resolution_m)
-                self._clearance = d.astype(np.float32)
+            self._clearance = clearance_grid(self.occupancy == OCCUPIED, self.resolution_m)
         return self._clearance
 
     def invalidate(self) -> None:

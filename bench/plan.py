@@ -1,0 +1,218 @@
+"""Benchmark of planning and assignment (issue 2).
+
+1. The paper scenario (missions/paper_4uav.toml), end to end (world build, D*+ costs, full
+   cost matrix, Hungarian assignment, paths with simplification and clearance): median of
+   repeats in a warm process, plus the first (cold) call.
+2. 100 agents x 100 goals on a generated city-block map of 200 x 200 x 50 = 2e6 voxels,
+   lazy exact evaluation (optimal assignment, exact cost for every assigned pair), with the
+   working memory (peak RSS above the level before planning, sampled every 2 ms, and the
+   tracemalloc peak of Python/numpy allocations) in bytes per voxel.
+3. The paper's way on the same map, in the same run: N x N separate pair searches as in
+   Algorithm 1 (our A* kernel, one thread), timed on a random sample of pairs and
+   extrapolated to all N x N pairs (labelled so).
+
+Prints a table and, LAST, one JSON line. Run: ``/work/venv/bin/python bench/plan.py``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import threading
+import time
+import tracemalloc
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gcs.citymap import generate_city
+from gcs.costmodel import cell_costs
+from gcs.mission import Agent, FlightSpec, Goal, Mission, PlannerSpec, WorldSpec, load_mission
+from gcs.plan import plan_mission
+from gcs.search import astar_pairs, voxel_ids
+
+ROOT = Path(__file__).resolve().parent.parent
+TARGET_PAPER_S = 0.050
+TARGET_CITY_S = 10.0
+TARGET_BYTES_PER_VOXEL = 64.0
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as fh:
+        return int(fh.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+class PeakRss:
+    """Samples the resident set size in a thread; ``peak`` is the highest value seen."""
+
+    def __init__(self, period_s: float = 0.002) -> None:
+        self.period_s = period_s
+        self.base = _rss_bytes()
+        self.peak = self.base
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            self.peak = max(self.peak, _rss_bytes())
+            time.sleep(self.period_s)
+
+    def __enter__(self) -> PeakRss:
+        self._thread.start()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.peak = max(self.peak, _rss_bytes())
+
+
+def bench_paper(repeats: int) -> dict[str, Any]:
+    mission = load_mission(ROOT / "missions" / "paper_4uav.toml")
+    t0 = time.perf_counter()
+    first = plan_mission(mission)
+    cold = time.perf_counter() - t0
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        result = plan_mission(mission)
+        times.append(time.perf_counter() - t0)
+    pairs = [(result.agents[i], result.goals[j]) for i, j in result.assignment.pairs]
+    assert first.assignment.pairs == result.assignment.pairs
+    return {
+        "paper_end_to_end_s": statistics.median(times),
+        "paper_first_call_s": cold,
+        "paper_total_cost": result.assignment.total_cost,
+        "paper_assignment": [f"{a}-{g}" for a, g in pairs],
+    }
+
+
+def city_mission(n: int, seed: int) -> tuple[Mission, Any]:
+    city = generate_city((200, 200, 50), 1.0, seed=seed, n_agents=n, n_goals=n)
+    spec = WorldSpec((0.0, 0.0, 0.0), (200.0, 200.0, 50.0), 1.0)
+    agents = tuple(Agent(f"A{i + 1}", p) for i, p in enumerate(city.starts_m))
+    goals = tuple(Goal(f"T{i + 1}", p) for i, p in enumerate(city.goals_m))
+    mission = Mission(
+        ROOT / "bench" / "city.toml", spec, PlannerSpec(), FlightSpec(), agents, goals
+    )
+    return mission, city
+
+
+def bench_city(n: int, seed: int, sample: int) -> dict[str, Any]:
+    mission, city = city_mission(n, seed)
+    world = city.world
+    nvox = int(np.prod(world.shape))
+    tracemalloc.start()
+    with PeakRss() as rss:
+        t0 = time.perf_counter()
+        result = plan_mission(mission, full_matrix=False, world=world)
+        elapsed = time.perf_counter() - t0
+    _, traced_peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assigned_exact = all(bool(result.cost_exact[i, j]) for i, j in result.assignment.pairs)
+    # the paper's way: one search per agent-goal pair (Algorithm 1), sampled and extrapolated
+    cost = cell_costs(world.occupancy, mission.planner)
+    rng = np.random.default_rng(seed + 1)
+    rows, cols = rng.integers(0, n, sample), rng.integers(0, n, sample)
+    starts = np.array([world.voxel_of(a.start_m) for a in mission.agents])
+    goals = np.array([world.voxel_of(g.position_m) for g in mission.goals])
+    src = voxel_ids(world.shape, starts[rows])
+    dst = voxel_ids(world.shape, goals[cols])
+    t0 = time.perf_counter()
+    astar_pairs(cost, src, dst, threads=1)
+    per_pair = (time.perf_counter() - t0) / sample
+    occupied = float(np.mean(world.occupancy == 1))
+    return {
+        "city_voxels": nvox,
+        "city_occupied_fraction": occupied,
+        "city_agents": n,
+        "city_goals": n,
+        "city_lazy_s": elapsed,
+        "city_timings_s": result.timings_s,
+        "city_exact_pairs": int(result.cost_exact.sum()),
+        "city_assigned_pairs_exact": assigned_exact,
+        "city_total_cost": result.assignment.total_cost,
+        "city_bytes_per_voxel_rss": (rss.peak - rss.base) / nvox,
+        "city_bytes_per_voxel_traced": traced_peak / nvox,
+        "paper_way_sample_pairs": sample,
+        "paper_way_per_pair_s": per_pair,
+        "paper_way_extrapolated_s": per_pair * n * n,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=30, help="paper scenario repeats")
+    ap.add_argument("--agents", type=int, default=100, help="agents = goals on the city map")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--sample", type=int, default=100, help="pairs timed for the paper's way")
+    args = ap.parse_args()
+    out = bench_paper(args.repeats)
+    out.update(bench_city(args.agents, args.seed, args.sample))
+    out["targets"] = {
+        "paper_end_to_end_s": TARGET_PAPER_S,
+        "city_lazy_s": TARGET_CITY_S,
+        "bytes_per_voxel": TARGET_BYTES_PER_VOXEL,
+    }
+    out["met"] = {
+        "paper": out["paper_end_to_end_s"] < TARGET_PAPER_S,
+        "city": out["city_lazy_s"] < TARGET_CITY_S and out["city_assigned_pairs_exact"],
+        "memory": out["city_bytes_per_voxel_rss"] < TARGET_BYTES_PER_VOXEL,
+    }
+    _table(out)
+    print(json.dumps(out))
+
+
+def _table(o: dict[str, Any]) -> None:
+    n = o["city_agents"]
+    rows = [
+        (
+            "paper scenario, end to end (median, warm)",
+            f"{o['paper_end_to_end_s'] * 1e3:.1f} ms",
+            "< 50 ms",
+        ),
+        ("paper scenario, first call (cold caches)", f"{o['paper_first_call_s'] * 1e3:.1f} ms", ""),
+        (
+            "paper assignment / total cost",
+            f"{' '.join(o['paper_assignment'])} / {o['paper_total_cost']:.4f}",
+            "",
+        ),
+        (
+            f"city {o['city_voxels']:.2e} voxels "
+            f"({100 * o['city_occupied_fraction']:.1f} % occ.), {n}x{n} lazy exact",
+            f"{o['city_lazy_s']:.2f} s",
+            "< 10 s",
+        ),
+        (
+            "  exact pairs searched / all assigned exact",
+            f"{o['city_exact_pairs']} / {o['city_assigned_pairs_exact']}",
+            "",
+        ),
+        ("  stages", " ".join(f"{k} {v:.2f}" for k, v in o["city_timings_s"].items()), ""),
+        (
+            "  working memory, peak RSS above start",
+            f"{o['city_bytes_per_voxel_rss']:.1f} B/voxel",
+            "< 64",
+        ),
+        (
+            "  working memory, tracemalloc peak",
+            f"{o['city_bytes_per_voxel_traced']:.1f} B/voxel",
+            "",
+        ),
+        (
+            f"paper's way: {n}x{n} pair searches "
+            f"(EXTRAPOLATED from {o['paper_way_sample_pairs']} timed)",
+            f"{o['paper_way_extrapolated_s']:.1f} s",
+            f"{o['paper_way_per_pair_s'] * 1e3:.1f} ms/pair, 1 thread",
+        ),
+    ]
+    w = max(len(r[0]) for r in rows)
+    for name, value, note in rows:
+        print(f"{name:<{w}}  {value:<28} {note}")
+
+
+if __name__ == "__main__":
+    main()
