@@ -27,7 +27,7 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--connect",
         metavar="URL",
-        help="fly vehicles that are already running, e.g. udpin:0.0.0.0:14550",
+        help="fly vehicles that are already running, e.g. udpin:0.0.0.0:14550 (comma-separated)",
     )
     p.add_argument(
         "--speed",
@@ -47,6 +47,11 @@ def run(args: argparse.Namespace) -> int:
     mission = load_mission(args.mission)
     if args.speed <= 0:
         raise GcsError(f"--speed must be > 0, got {args.speed:g}")
+    if args.connect is not None:
+        from gcs.link.connection import EndpointUrl
+
+        for url in args.connect.split(","):
+            EndpointUrl.parse(url)
     backend = None
     if not args.no_link:
         from gcs.tui.core_adapter import CoreBackend

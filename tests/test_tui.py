@@ -9,9 +9,18 @@ when it talks again (at 200 x 60, flying vehicles that run with ``--connect``).
 from __future__ import annotations
 
 import asyncio
+import contextlib
+import fcntl
 import math
 import os
+import pty
+import re
+import select
 import signal
+import struct
+import subprocess
+import sys
+import termios
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -290,3 +299,78 @@ async def _quiet_link(mission_path: Path, offset: int, sim: SimProcess) -> None:
         finally:
             os.kill(workers[0], signal.SIGCONT)
         await wait_until(pilot, lambda: not table.quiet_sysids, 15, "the row back to normal")
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["/nonexistent/m.toml"], "no such file"),
+        ([str(PAPER), "--speed", "0"], "--speed must be > 0"),
+        ([str(PAPER), "--connect", "tcp:1"], "bad connection URL"),
+    ],
+)
+def test_cli_bad_input_exits_2_without_traceback(args: list[str], message: str) -> None:
+    proc = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "tui", *args], capture_output=True, text=True, timeout=60
+    )
+    assert proc.returncode == 2
+    assert message in proc.stderr
+    assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_cli_starts_the_simulator_and_stops_it_on_quit() -> None:
+    """``gcs tui MISSION`` in a real terminal (a pty): vehicles appear, q quits, sim is gone."""
+    pid, fd = pty.fork()
+    if pid == 0:  # the child: the real console script
+        os.environ.update(COLUMNS="100", LINES="30", TERM="xterm-256color")
+        os.execv(
+            sys.executable, [sys.executable, "-m", "gcs.cli", "tui", str(PAPER), "--speed", "4"]
+        )
+    fcntl.ioctl(fd, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
+    try:
+        deadline = time.monotonic() + CONNECT_S
+        screen = _PtyReader(fd)
+        sims: list[int] = []
+        while time.monotonic() < deadline:
+            sims = [
+                p for p in child_pids(pid) if b"sitl" in Path(f"/proc/{p}/cmdline").read_bytes()
+            ]
+            rows = screen.read()
+            if sims and "connect: 4 vehicles" in rows:
+                break
+        else:
+            raise AssertionError(f"gcs tui did not connect; simulators {sims}")
+        os.write(fd, b"q")
+        _, status = _wait_exit(pid, 30)
+        assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
+        assert not any(Path(f"/proc/{p}").exists() for p in sims)  # the simulator is stopped
+    finally:
+        with contextlib.suppress(ProcessLookupError, ChildProcessError):
+            os.kill(pid, signal.SIGTERM)
+            os.waitpid(pid, 0)
+        os.close(fd)
+
+
+class _PtyReader:
+    """Everything the console wrote to its terminal, ANSI codes stripped."""
+
+    def __init__(self, fd: int) -> None:
+        self.fd = fd
+        self.raw = ""
+
+    def read(self) -> str:
+        ready, _, _ = select.select([self.fd], [], [], 0.2)
+        if ready:
+            with contextlib.suppress(OSError):
+                self.raw += os.read(self.fd, 65536).decode("utf-8", "replace")
+        return re.sub(r"\x1b\[[0-9;?]*[A-Za-z]", "", self.raw)
+
+
+def _wait_exit(pid: int, timeout_s: float) -> tuple[int, int]:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        done, status = os.waitpid(pid, os.WNOHANG)
+        if done:
+            return done, status
+        time.sleep(0.1)
+    raise AssertionError("gcs tui did not exit after q")

@@ -16,6 +16,7 @@ from typing import Any
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore, expected_sysids
+from gcs.core.monitor import VehicleRun
 from gcs.errors import LinkError
 from gcs.mission import Mission
 from gcs.plan_types import PlanResult
@@ -128,7 +129,7 @@ class CoreBackend:
             poll = self.sim.check_alive
             timeout_s = EMBEDDED_CONNECT_TIMEOUT_S
         else:
-            urls = [self.connect_url]
+            urls = [u.strip() for u in self.connect_url.split(",")]
             timeout_s = CONNECT_TIMEOUT_S
         log(LogEntry("info", f"waiting for vehicles on {', '.join(urls)} ..."))
         self.core.connect(urls, timeout_s, poll=poll)
@@ -221,19 +222,20 @@ class CoreBackend:
         return f"{len(missions)} missions accepted"
 
     def _adopt(self, plan: PlanResult) -> None:
-        """Missions start at each path's first waypoint (the current position after a re-plan)."""
+        """Fresh flight watches; missions start where the vehicle hovers after a re-plan."""
         takeoff = self.mission.flight.takeoff_alt_m
         link = self.core.link
-        for aid, run in self.core.runs.items():
-            path = plan.paths.get(aid)
+        for aid, run in list(self.core.runs.items()):
             original = next(a for a in self.mission.agents if a.id == aid)
             start = original.start_m
-            if link is not None and path is not None:
+            if link is not None and aid in plan.paths:
                 snap = link.snapshot(run.sysid)
                 if snap.p_world_m is not None and not snap.on_ground:
                     x, y, z = snap.p_world_m
-                    start = (x, y, z - takeoff)  # the take-off item lands where it hovers
-            run.agent = replace(original, start_m=start)
+                    start = (x, y, z - takeoff)  # the take-off item is where it hovers
+            fresh = VehicleRun(replace(original, start_m=start), run.sysid)
+            fresh.track_len, fresh.crashed = run.track_len, run.crashed
+            self.core.runs[aid] = fresh
         self.core.set_plan(plan)
 
     def go(self, log: LogSink) -> str:
