@@ -8,6 +8,7 @@ may build the NMPC solver for about a minute, and says so).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import shutil
 import signal
@@ -121,23 +122,22 @@ class SimProcess:
             raise SimLaunchError(f"sitl-sim exited with code {self._proc.returncode}: {tail}")
 
     def stop(self, timeout_s: float = 10.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL; returns the exit code."""
+        """SIGINT to the simulator (it stops its workers), then SIGTERM, then SIGKILL of its
+        process group; returns the exit code."""
         proc = self._proc
         if proc is None:
             return None
         for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0)):
             if proc.poll() is not None:
                 break
-            try:
-                os.killpg(proc.pid, sig)
-            except (ProcessLookupError, PermissionError):
-                break
+            proc.send_signal(sig)
             try:
                 proc.wait(timeout=wait_s)
             except subprocess.TimeoutExpired:
                 continue
         if proc.poll() is None:
-            proc.kill()
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(proc.pid, signal.SIGKILL)
             proc.wait(timeout=5.0)
         if self._reader is not None:
             self._reader.join(timeout=2.0)

@@ -9,8 +9,13 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
 from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run
 
+from gcs.core.items import MissionItem
+from gcs.frames import degE7
+from gcs.interchange import write_qgc_plan
+from gcs.mission import load_mission
 from gcs.sim_launcher import SimProcess
 
 
@@ -103,3 +108,48 @@ def test_ctrl_c_holds_then_lands_and_writes_every_output(tmp_path: Path) -> None
         assert v["landed"] and not v["goal_reached"], v
     assert (out / "report.png").exists() and len(list(out.glob("*.tlog"))) == 2
     assert f"report: {out / 'report.json'}" in stdout
+
+
+def test_crash_in_flight_is_reported(tmp_path: Path) -> None:
+    """A hand-made .plan that flies into the pillar: the vehicle crashes, the flight fails."""
+    mission = load_mission(DATA / "fly_2v2g.toml")
+    geo = mission.world.geo_origin
+    points = [(-2.2, -2.6, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, 1.0)]
+    items = []
+    for seq, (command, p) in enumerate(zip((22, 16, 21), points, strict=True)):
+        lat, lon, alt = geo.world_to_global(np.array(p))
+        items.append(MissionItem(seq, command, lat_e7=degE7(lat), lon_e7=degE7(lon), alt_m=alt))
+    plan = write_qgc_plan(tmp_path / "into_pillar.plan", items, geo.world_to_global(np.zeros(3)))
+    out = tmp_path / "run"
+    proc = gcs(
+        "fly", str(DATA / "fly_2v2g.toml"), "--mission-file", str(plan), "--speed", "20",
+        "--port-offset", "1700", "--timeout", "60", "--out", str(out), "--json",
+    )  # fmt: skip
+    assert_no_traceback(proc)
+    assert proc.returncode == 1
+    report = json.loads(proc.stdout)
+    crashed = {v["agent"]: v["crashed"] for v in report["vehicles"]}
+    assert crashed == {"A1": True, "A2": False}
+    assert report["reason"] == "vehicle(s) A1 crashed or were lost"
+    kinds = [e["event"] for e in load_run_events(out)]
+    assert "vehicle_crashed" in kinds
+    assert any(k == "statustext" for k in kinds)
+
+
+def test_timeout_lands_every_vehicle_and_fails(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    proc = gcs(
+        "fly", str(DATA / "fly_2v2g.toml"), "--speed", "1", "--timeout", "1.5",
+        "--port-offset", "1800", "--out", str(out), "--json",
+    )  # fmt: skip
+    assert_no_traceback(proc)
+    assert proc.returncode == 1
+    report = json.loads(proc.stdout)
+    assert report["reason"] == "timed out after 1.5 s"
+    assert all(v["landed"] and not v["goal_reached"] for v in report["vehicles"])
+
+
+def load_run_events(run_dir: Path) -> list[dict]:
+    """The events journal of a run folder without plan.json (a flown .plan file)."""
+    lines = (run_dir / "events.jsonl").read_text().splitlines()
+    return [json.loads(line) for line in lines]

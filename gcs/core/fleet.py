@@ -176,7 +176,16 @@ class FleetCore:
 
     # --- operator actions -----------------------------------------------------------------
     def _flying(self) -> list[str]:
-        return [a for a, r in self.runs.items() if not r.lost and not r.crashed and not r.landed]
+        """Agents whose vehicle is armed or off the ground, and still answering."""
+        link = self._link()
+        out = []
+        for aid, r in self.runs.items():
+            if r.lost or r.crashed or r.sysid not in link.sysids():
+                continue
+            snap = link.snapshot(r.sysid)
+            if snap.armed or not snap.on_ground:
+                out.append(aid)
+        return out
 
     def hold_all(self) -> None:
         """Every vehicle in the air holds its position."""
@@ -217,9 +226,11 @@ class FleetCore:
                 self.bus.emit(ev.StatusText(sysid=run.sysid, severity=severity, text=text))
             snap = state.snapshot()
             samples = state.track_since(run.track_len)
-            for event in run.update(snap, samples, acc, HEARTBEAT_TIMEOUT_S, now):
+            happened = run.update(snap, samples, acc, HEARTBEAT_TIMEOUT_S, now)
+            for event in happened:
                 self.bus.emit(event)
-            if run.assigned and now - self._last_progress.get(aid, 0.0) >= _PROGRESS_PERIOD_S:
+            due = now - self._last_progress.get(aid, 0.0) >= _PROGRESS_PERIOD_S
+            if run.assigned and (due or happened):
                 self._last_progress[aid] = now
                 self.bus.emit(run.progress(snap))
 

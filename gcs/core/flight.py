@@ -110,7 +110,7 @@ class Flight:
                 speed=opts.speed,
                 port_offset=opts.port_offset,
                 log_dir=sim_dir,
-                on_line=lambda line: self.bus.emit(ev.Info(message=f"sitl-sim: {line}")),
+                on_line=lambda line: self.bus.emit(ev.Info(message=_sim_line(line))),
             )
             urls, timeout_s = self._sim.urls, opts.connect_timeout_s or 180.0
         else:
@@ -213,3 +213,7 @@ def _sysids(mission: Mission) -> dict[str, int]:
     from gcs.core.fleet import expected_sysids
 
     return expected_sysids(mission)
+
+
+def _sim_line(line: str) -> str:
+    return line if line.startswith("sitl-sim") else f"sitl-sim: {line}"

@@ -68,7 +68,11 @@ class VehicleRun:
         if self.started_wall_s is not None and self.mission is not None:
             self._watch_goal(samples, acceptance_m, out)
             self._watch_landing(snap, out)
-            self.distance_to_go = distance_to_go_m(self.mission, snap.p_world_m, snap.mission_seq)
+            self.distance_to_go = (
+                0.0
+                if self.goal_reached
+                else distance_to_go_m(self.mission, snap.p_world_m, snap.mission_seq)
+            )
         if snap.crashed and not self.crashed:
             self.crashed = True
             out.append(ev.VehicleCrashed(agent=self.agent.id, sysid=self.sysid))
