@@ -1,20 +1,22 @@
 """Layout of the operator console pinned by SVG snapshots (pytest-textual-snapshot).
 
-Deterministic content: no simulator, the real plan of missions/paper_4uav.toml (plan_mission
-is deterministic), fixed vehicle states and a fixed log clock. Update the pinned files with
+Deterministic content: no simulator, a real plan of missions/paper_4uav.toml (computed by
+plan_mission once and stored in tests/data, so that planner changes do not move the pinned
+layout), fixed vehicle states and a fixed log clock. Update the pinned files with
 ``pytest tests/test_tui_snapshot.py --snapshot-update`` after an intended layout change.
 """
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 
 from gcs.mission import load_mission
-from gcs.plan import plan_mission
-from gcs.plan_types import PlanResult
+from gcs.plan_types import Assignment, PathPlan, PlanResult
 from gcs.tui.app import GcsApp
 from gcs.tui.controller import map_model_of
 from gcs.tui.messages import LogLines, MissionLoaded, PlanReady, Telemetry
@@ -23,9 +25,41 @@ from gcs.tui.view_models import LogEntry, VehicleView
 MISSION = Path(__file__).resolve().parents[1] / "missions" / "paper_4uav.toml"
 
 
+PLAN_JSON = Path(__file__).resolve().parent / "data" / "tui_plan_paper_4uav.json"
+
+
+def plan_from_json(data: dict[str, Any]) -> PlanResult:
+    """A PlanResult from its ``gcs plan --json`` object."""
+    agents, goals = tuple(data["agents"]), tuple(data["goals"])
+    matrix = np.array([[np.inf if v is None else v for v in row] for row in data["cost_matrix"]])
+    pairs = tuple((agents.index(a["agent"]), goals.index(a["goal"])) for a in data["assignment"])
+    chosen = [float(matrix[i, j]) for i, j in pairs]
+    assignment = Assignment(
+        pairs,
+        float(data["total_cost"]),
+        max(chosen),
+        tuple(agents.index(a) for a in data["unassigned_agents"]),
+        tuple(goals.index(g) for g in data["unserved_goals"]),
+    )
+    paths = {
+        aid: PathPlan(
+            aid,
+            p["goal"],
+            p["cost"],
+            tuple(tuple(v) for v in p["voxels"]),
+            tuple(tuple(w) for w in p["waypoints_m"]),
+            p["length_m"],
+            p["min_clearance_m"],
+        )
+        for aid, p in data["paths"].items()
+    }
+    exact = np.array(data["cost_exact"], dtype=bool)
+    return PlanResult(agents, goals, matrix, exact, assignment, paths)  # type: ignore[arg-type]
+
+
 @pytest.fixture(scope="module")
 def paper_plan() -> PlanResult:
-    return plan_mission(load_mission(MISSION), full_matrix=True)
+    return plan_from_json(json.loads(PLAN_JSON.read_text()))
 
 
 def fixed_vehicles(plan: PlanResult) -> tuple[VehicleView, ...]:

@@ -25,6 +25,22 @@ def cell_text(value: float, exact: bool, chosen: bool) -> Text:
     return Text(body, style=style, justify="right")
 
 
+def matrix_width(plan: PlanResult) -> int:
+    """Cells the matrix needs at full precision (so wide matrices scroll, never truncate)."""
+    label = max(len(a) for a in plan.agents)
+    widths = [
+        max(
+            len(g),
+            *(
+                len(cell_text(float(plan.cost_matrix[i, j]), bool(plan.cost_exact[i, j]), False))
+                for i in range(len(plan.agents))
+            ),
+        )
+        for j, g in enumerate(plan.goals)
+    ]
+    return label + sum(w + 2 for w in widths)
+
+
 def matrix_table(plan: PlanResult, objective: str) -> RenderableType:
     """The rich renderable: the matrix and a summary line."""
     chosen = set(plan.assignment.pairs)
@@ -70,7 +86,9 @@ class CostMatrix(ScrollableContainer):
         self.plan = plan
         if plan is None:
             self._body.update(Text("press p to plan", style="dim"))
+            self._body.styles.width = "auto"
             self.border_title = "Cost matrix"
             return
+        self._body.styles.width = max(matrix_width(plan), 36)
         self._body.update(matrix_table(plan, objective))
         self.border_title = f"Cost matrix {len(plan.agents)}x{len(plan.goals)}"

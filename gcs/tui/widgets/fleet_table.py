@@ -6,6 +6,7 @@ from collections.abc import Sequence
 
 from rich.text import Text
 from textual.widgets import DataTable
+from textual.widgets.data_table import ColumnKey
 
 from gcs.tui.palette import QUIET_STYLE, agent_colour
 from gcs.tui.view_models import VehicleView
@@ -27,6 +28,13 @@ def _fmt_opt(value: float | None, fmt: str) -> str:
     return "-" if value is None else format(value, fmt)
 
 
+def _link_age(age_s: float) -> str:
+    """Whole seconds (fewer cell updates at 5 Hz); "-" before the first heartbeat."""
+    if age_s == float("inf"):
+        return "-"
+    return "<1s" if age_s < 1.0 else f"{age_s:.0f}s"
+
+
 def vehicle_cells(v: VehicleView) -> list[str]:
     """Plain cell texts of one vehicle, in column order."""
     pos = "-" if v.p_world_m is None else "{:+5.1f},{:+5.1f},{:+4.1f}".format(*v.p_world_m)
@@ -43,7 +51,7 @@ def vehicle_cells(v: VehicleView) -> list[str]:
         pos,
         v.goal or "-",
         to_go,
-        f"{v.link_age_s:.1f}s",
+        _link_age(v.link_age_s),
     ]
 
 
@@ -76,7 +84,8 @@ class FleetTable(DataTable[Text]):
             row = self.get_row(key)
             for (col, _), new, old in zip(COLUMNS, cells, row, strict=True):
                 if new != old:
-                    self.update_cell(key, col, new, update_width=True)
+                    wider = new.cell_len > self.columns[ColumnKey(col)].content_width
+                    self.update_cell(key, col, new, update_width=wider)
         self.quiet_sysids = {v.sysid for v in vehicles if v.quiet}
 
     def _styled(self, v: VehicleView) -> list[Text]:
