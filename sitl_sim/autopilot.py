@@ -18,7 +18,7 @@ import numpy as np
 
 from gcs.frames import GeoOrigin
 from sitl_sim.ground import GroundModel
-from sitl_sim.guidance import Descend, Goto, Hold, Task, Velocity, goto_or_hold
+from sitl_sim.guidance import Descend, Hold, Task, Velocity, goto_or_hold
 from sitl_sim.mission_items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
@@ -428,9 +428,7 @@ class Autopilot:
     ) -> None:
         """A valid SET_POSITION_TARGET_* (already checked): keeps the stream alive."""
         self._sp_wall = wall
-        changed = not (
-            _same(pos_m, self._sp_pos) and _same(vel_mps, self._sp_vel)
-        )
+        changed = not (_same(pos_m, self._sp_pos) and _same(vel_mps, self._sp_vel))
         if changed:
             self._sp_pos, self._sp_vel = pos_m, vel_mps
             self._sp_gen += 1
@@ -458,7 +456,9 @@ class Autopilot:
         self._task = task
 
     # -- the loop --------------------------------------------------------------------------
-    def control(self, t: float, wall: float, x: FloatArray, n: int, dt_s: float) -> FloatArray | None:
+    def control(
+        self, t: float, wall: float, x: FloatArray, n: int, dt_s: float
+    ) -> FloatArray | None:
         """The NMPC reference (n, 8) for this tick, or None when the motors are idle."""
         self._p = x[0:3].copy()
         if self.mode is FlightMode.OFFBOARD and not self.crashed:

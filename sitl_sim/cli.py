@@ -41,7 +41,10 @@ def build_parser() -> argparse.ArgumentParser:
     src.add_argument("--mission", type=Path, help="mission TOML: one vehicle per agent")
     src.add_argument("--vehicles", type=int, help="number of vehicles without a mission")
     p.add_argument(
-        "--start-m", action="append", default=[], metavar="X,Y,Z",
+        "--start-m",
+        action="append",
+        default=[],
+        metavar="X,Y,Z",
         help="start position of the next vehicle, world metres (repeat per vehicle)",
     )
     p.add_argument("--speed", type=float, default=1.0, help="simulated time per wall second")
@@ -88,7 +91,11 @@ def make_config(args: argparse.Namespace) -> SimConfig:
             raise ConfigError("--start-m cannot be combined with --mission")
         starts = [a.start_m for a in mission.agents]
         sysids = [a.sysid if a.sysid is not None else i + 1 for i, a in enumerate(mission.agents)]
-        origin, flight, floor = mission.world.origin_lla, mission.flight, mission.world.bounds_min_m[2]
+        origin, flight, floor = (
+            mission.world.origin_lla,
+            mission.flight,
+            mission.world.bounds_min_m[2],
+        )
         mission_path = str(args.mission)
     else:
         n = args.vehicles
@@ -135,7 +142,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         config = make_config(args)
-        workers = args.workers if args.workers is not None else default_workers(len(config.vehicles))
+        workers = (
+            args.workers if args.workers is not None else default_workers(len(config.vehicles))
+        )
         if not 1 <= workers <= len(config.vehicles):
             raise ConfigError(f"--workers must be in 1..{len(config.vehicles)}, got {workers}")
         if args.log_dir is not None:

@@ -82,8 +82,10 @@ class SimClock:
     @property
     def time_boot_ms(self) -> int:
         """Simulated time since boot, ms (MAVLink time_boot_ms)."""
-        return (self.tick * 1000) // round(self.rates.control_hz) if self._whole_hz else int(
-            self.sim_time_s * 1000.0
+        return (
+            (self.tick * 1000) // round(self.rates.control_hz)
+            if self._whole_hz
+            else int(self.sim_time_s * 1000.0)
         )
 
     @property

@@ -86,10 +86,7 @@ def _takeoff(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     alt = cmd.params[6]
     if not math.isfinite(alt) or (cmd.frame is None and alt == 0.0):
         return v.autopilot.takeoff(t, None)
-    if cmd.frame in RELATIVE_FRAMES:
-        z = float(v.autopilot.home_m[2]) + alt
-    else:
-        z = alt - v.origin.alt_m
+    z = float(v.autopilot.home_m[2]) + alt if cmd.frame in RELATIVE_FRAMES else alt - v.origin.alt_m
     if abs(z) > 1e4:
         return MAV_RESULT_DENIED
     return v.autopilot.takeoff(t, z)
@@ -178,7 +175,16 @@ def send_autopilot_version(v: Vehicle) -> None:
     zeros8 = [0] * 8
     v.send(
         v.mav.autopilot_version_encode(
-            CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, zeros8, zeros8, zeros8, 0x26AC, 0x0011,
+            CAPABILITIES,
+            FLIGHT_SW_VERSION,
+            0,
+            0,
+            0,
+            zeros8,
+            zeros8,
+            zeros8,
+            0x26AC,
+            0x0011,
             0x5171_0000 + v.sysid,
         )
     )

@@ -15,6 +15,8 @@ from sitl_sim.reference import HoldReference, PathReference
 
 LAND_TARGET_BELOW_GROUND_M = 0.2
 """A descent aims this far below the ground so that the vehicle settles on it, m."""
+TABLE_SLACK_ROWS = 2
+"""Extra rows past the end of a path's precomputed table, rows."""
 
 
 class Task:
@@ -62,11 +64,36 @@ class Goto(Task):
         speed_mps: float,
         accel_mps2: float,
         t0_s: float,
-        radius_m: float,
+        radius_m: float | None,
     ) -> None:
         super().__init__(target_m, radius_m)
         pts = np.vstack([np.asarray(start_m, dtype=np.float64), self.target_m])
         self._ref = PathReference(pts, speed_mps, accel_mps2, t0_s)
+        self.t0_s = t0_s
+        self._table: FloatArray | None = None
+        self._table_dt = 0.0
+
+    def horizon(self, t_s: float, n: int, dt_s: float) -> FloatArray:
+        """Rows of a table sampled once on the tick grid (the reference is a pure function
+        of time and tasks start on ticks): a slice instead of a numpy evaluation per tick."""
+        k = (t_s - self.t0_s) / dt_s
+        k_int = round(k)
+        if abs(k - k_int) > 1e-6 or k_int < 0:
+            return self._ref.horizon(t_s, n, dt_s)
+        table = self._table_for(dt_s, n)
+        idx = np.minimum(np.arange(k_int + 1, k_int + n + 1), len(table) - 1)
+        rows: FloatArray = table[idx]
+        return rows
+
+    def _table_for(self, dt_s: float, n: int) -> FloatArray:
+        if self._table is None or self._table_dt != dt_s:
+            ref = self._ref
+            assert isinstance(ref, PathReference)
+            rows = int(np.ceil((ref.end_time_s - self.t0_s) / dt_s)) + TABLE_SLACK_ROWS
+            times: FloatArray = self.t0_s + dt_s * np.arange(rows + 1, dtype=np.float64)
+            self._table = ref.states_at(times)
+            self._table_dt = dt_s
+        return self._table
 
     @property
     def end_time_s(self) -> float:
@@ -80,7 +107,12 @@ class Descend(Goto):
     """Go straight down below the ground; done once the vehicle has landed."""
 
     def __init__(
-        self, start_m: FloatArray, ground_z_m: float, speed_mps: float, accel_mps2: float, t0_s: float
+        self,
+        start_m: FloatArray,
+        ground_z_m: float,
+        speed_mps: float,
+        accel_mps2: float,
+        t0_s: float,
     ) -> None:
         target = np.asarray(start_m, dtype=np.float64).copy()
         target[2] = ground_z_m - LAND_TARGET_BELOW_GROUND_M
@@ -100,7 +132,7 @@ def goto_or_hold(
     speed_mps: float,
     accel_mps2: float,
     t0_s: float,
-    radius_m: float,
+    radius_m: float | None,
 ) -> Task:
     """A Goto, or a Hold when start and target coincide."""
     if float(np.linalg.norm(np.asarray(target_m) - np.asarray(start_m))) < 1e-6:

@@ -17,6 +17,7 @@ Hook points for later layers:
 
 from __future__ import annotations
 
+import contextlib
 import heapq
 import socket
 import struct
@@ -111,10 +112,8 @@ class MavEndpoint:
             self._sendto(data, addr)
 
     def _sendto(self, data: bytes, addr: Address) -> None:
-        try:
+        with contextlib.suppress(OSError):  # nobody listening / buffer full: the packet is lost
             self.sock.sendto(data, addr)
-        except OSError:
-            pass  # nobody listening / buffer full: UDP semantics, the packet is lost
 
     # -- receiving -------------------------------------------------------------------------
     def receive(self) -> list[Any]:

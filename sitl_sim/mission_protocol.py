@@ -115,10 +115,10 @@ class MissionProtocol:
             return
         count = int(msg.count)
         up = self.upload
-        if up is not None and up.partner == partner and up.mission_type == mtype:
-            if up.count == count and up.expected == 0:
-                self._request(up)  # a re-sent MISSION_COUNT: answer again, do not restart
-                return
+        same = up is not None and (up.partner, up.mission_type, up.count) == (partner, mtype, count)
+        if same and up is not None and up.expected == 0:
+            self._request(up)  # a re-sent MISSION_COUNT: answer again, do not restart
+            return
         if count > MAX_ITEMS:
             self._ack(partner, MAV_MISSION_NO_SPACE, mtype)
             return
@@ -132,9 +132,18 @@ class MissionProtocol:
 
     def _on_item_int(self, msg: Any, partner: Partner) -> None:
         item = MissionItem(
-            int(msg.seq), int(msg.frame), int(msg.command), int(msg.current),
-            int(msg.autocontinue), float(msg.param1), float(msg.param2), float(msg.param3),
-            float(msg.param4), int(msg.x), int(msg.y), float(msg.z),
+            int(msg.seq),
+            int(msg.frame),
+            int(msg.command),
+            int(msg.current),
+            int(msg.autocontinue),
+            float(msg.param1),
+            float(msg.param2),
+            float(msg.param3),
+            float(msg.param4),
+            int(msg.x),
+            int(msg.y),
+            float(msg.z),
             int(getattr(msg, "mission_type", 0)),
         )
         self._on_item(item, partner)
@@ -146,9 +155,18 @@ class MissionProtocol:
                 self._fail(MAV_MISSION_INVALID_PARAM5_X)
             return
         item = MissionItem(
-            int(msg.seq), int(msg.frame), int(msg.command), int(msg.current),
-            int(msg.autocontinue), float(msg.param1), float(msg.param2), float(msg.param3),
-            float(msg.param4), degE7(lat), degE7(lon), float(msg.z),
+            int(msg.seq),
+            int(msg.frame),
+            int(msg.command),
+            int(msg.current),
+            int(msg.autocontinue),
+            float(msg.param1),
+            float(msg.param2),
+            float(msg.param3),
+            float(msg.param4),
+            degE7(lat),
+            degE7(lon),
+            float(msg.z),
             int(getattr(msg, "mission_type", 0)),
         )
         self._on_item(item, partner)
@@ -231,8 +249,21 @@ class MissionProtocol:
         current = int(mtype == MISSION_TYPE_MISSION and seq == self._current_seq())
         self._send(
             self._mav.mission_item_int_encode(
-                partner[0], partner[1], it.seq, it.frame, it.command, current, it.autocontinue,
-                it.param1, it.param2, it.param3, it.param4, it.x, it.y, it.z, mtype,
+                partner[0],
+                partner[1],
+                it.seq,
+                it.frame,
+                it.command,
+                current,
+                it.autocontinue,
+                it.param1,
+                it.param2,
+                it.param3,
+                it.param4,
+                it.x,
+                it.y,
+                it.z,
+                mtype,
             )
         )
 

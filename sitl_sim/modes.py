@@ -65,9 +65,7 @@ _LABELS = {
     FlightMode.OFFBOARD: "OFFBOARD",
 }
 
-RC_ONLY_MAIN_MODES = frozenset(
-    {MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_ACRO, MAIN_STABILIZED}
-)
+RC_ONLY_MAIN_MODES = frozenset({MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_ACRO, MAIN_STABILIZED})
 """Main modes that need a remote control (a simulated vehicle has none: PX4 rejects them)."""
 
 

@@ -97,10 +97,10 @@ class Worker:
     def load_solvers(self) -> None:
         """Build or load one NMPC solver per vehicle (runs in a thread)."""
         try:
-            from sitl_sim.nmpc import NmpcConfig, make_solver
+            from sitl_sim.nmpc import Backend, NmpcConfig, make_solver
 
             cfg = NmpcConfig()
-            backend = "ipopt" if self.config.backend == "ipopt" else "open"
+            backend: Backend = "ipopt" if self.config.backend == "ipopt" else "open"
             self.solvers = [make_solver(cfg, backend) for _ in self.vehicles]
         except Exception as exc:
             self.solver_error = f"NMPC solver unavailable: {exc}"
@@ -317,7 +317,7 @@ class Supervisor:
     def _watch(self) -> int:
         while not self._signalled:
             time.sleep(STOP_POLL_S)
-            if self._dead_worker() is not None:
+            if not self._signalled and self._dead_worker() is not None:
                 return self._report_dead()
         return 0
 

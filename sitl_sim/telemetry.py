@@ -101,12 +101,16 @@ class StreamScheduler:
 
 def heartbeat(v: Vehicle) -> Any:
     ap = v.autopilot
-    state = MAV_STATE_EMERGENCY if ap.crashed else (
-        MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY
+    state = (
+        MAV_STATE_EMERGENCY if ap.crashed else (MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY)
     )
     return v.mav.heartbeat_encode(
-        MAV_TYPE_QUADROTOR, MAV_AUTOPILOT_PX4, base_mode(ap.armed, ap.mode), ap.mode.custom_mode,
-        state, 3,
+        MAV_TYPE_QUADROTOR,
+        MAV_AUTOPILOT_PX4,
+        base_mode(ap.armed, ap.mode),
+        ap.mode.custom_mode,
+        state,
+        3,
     )
 
 
@@ -121,8 +125,19 @@ def sys_status(v: Vehicle) -> Any:
     volts = BATTERY_EMPTY_V + frac * (BATTERY_FULL_V - BATTERY_EMPTY_V)
     current_ca = 1000 if v.autopilot.flying else 50
     return v.mav.sys_status_encode(
-        SENSORS | PREARM_CHECK, SENSORS | PREARM_CHECK, health, 200, round(volts * 1000),
-        current_ca, round(frac * 100), 0, 0, 0, 0, 0, 0,
+        SENSORS | PREARM_CHECK,
+        SENSORS | PREARM_CHECK,
+        health,
+        200,
+        round(volts * 1000),
+        current_ca,
+        round(frac * 100),
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
     )
 
 
@@ -132,9 +147,7 @@ def battery_status(v: Vehicle) -> Any:
     cell_mv = round(volts * 1000 / 4)
     cells = [cell_mv] * 4 + [65535] * 6
     current_ca = 1000 if v.autopilot.flying else 50
-    return v.mav.battery_status_encode(
-        0, 1, 1, 2500, cells, current_ca, -1, -1, round(frac * 100)
-    )
+    return v.mav.battery_status_encode(0, 1, 1, 2500, cells, current_ca, -1, -1, round(frac * 100))
 
 
 def attitude(v: Vehicle) -> Any:
@@ -147,7 +160,12 @@ def local_position_ned(v: Vehicle) -> Any:
     p = world_to_ned(v.x[0:3])
     vel = world_to_ned(v.x[3:6])
     return v.mav.local_position_ned_encode(
-        v.time_boot_ms, float(p[0]), float(p[1]), float(p[2]), float(vel[0]), float(vel[1]),
+        v.time_boot_ms,
+        float(p[0]),
+        float(p[1]),
+        float(p[2]),
+        float(vel[0]),
+        float(vel[1]),
         float(vel[2]),
     )
 
@@ -157,8 +175,15 @@ def global_position_int(v: Vehicle) -> Any:
     vel = world_to_ned(v.x[3:6])
     rel_mm = round((float(v.x[2]) - float(v.autopilot.home_m[2])) * 1000)
     return v.mav.global_position_int_encode(
-        v.time_boot_ms, degE7(lat), degE7(lon), round(alt * 1000), rel_mm,
-        _cm(vel[0]), _cm(vel[1]), _cm(vel[2]), 9000,
+        v.time_boot_ms,
+        degE7(lat),
+        degE7(lon),
+        round(alt * 1000),
+        rel_mm,
+        _cm(vel[0]),
+        _cm(vel[1]),
+        _cm(vel[2]),
+        9000,
     )
 
 
@@ -171,8 +196,17 @@ def home_position(v: Vehicle) -> Any:
     lat, lon, alt = v.origin.world_to_global(home)
     ned = world_to_ned(home)
     return v.mav.home_position_encode(
-        degE7(lat), degE7(lon), round(alt * 1000), float(ned[0]), float(ned[1]), float(ned[2]),
-        [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, v.time_boot_ms * 1000,
+        degE7(lat),
+        degE7(lon),
+        round(alt * 1000),
+        float(ned[0]),
+        float(ned[1]),
+        float(ned[2]),
+        [1.0, 0.0, 0.0, 0.0],
+        0.0,
+        0.0,
+        0.0,
+        v.time_boot_ms * 1000,
     )
 
 

@@ -212,12 +212,17 @@ class Vehicle:
         handler(msg, t, wall)
 
     def _on_command_long(self, msg: Any, t: float, wall: float) -> None:
-        params = tuple(float(getattr(msg, f"param{i}")) for i in range(1, 8))
-        self._run_command(msg, commands.Command(int(msg.command), params, None), t, wall)  # type: ignore[arg-type]
+        params = (
+            float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4),
+            float(msg.param5), float(msg.param6), float(msg.param7),
+        )  # fmt: skip
+        self._run_command(msg, commands.Command(int(msg.command), params, None), t, wall)
 
     def _on_command_int(self, msg: Any, t: float, wall: float) -> None:
-        p = [float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4)]
-        params = (*p, float(msg.x), float(msg.y), float(msg.z))
+        params = (
+            float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4),
+            float(msg.x), float(msg.y), float(msg.z),
+        )  # fmt: skip
         self._run_command(msg, commands.Command(int(msg.command), params, int(msg.frame)), t, wall)
 
     def _run_command(self, msg: Any, cmd: commands.Command, t: float, wall: float) -> None:
@@ -311,7 +316,7 @@ class Vehicle:
     # time ---------------------------------------------------------------------------------
     def _on_timesync(self, msg: Any, t: float, wall: float) -> None:
         if int(msg.tc1) == 0:
-            now_ns = int(round(self.sim_time_s * 1e9))
+            now_ns = round(self.sim_time_s * 1e9)
             self.send(self.mav.timesync_encode(now_ns, int(msg.ts1)))
 
     def _on_ping(self, msg: Any, t: float, wall: float) -> None:

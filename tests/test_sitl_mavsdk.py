@@ -13,10 +13,10 @@ from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mavsdk.plugins.offboard import PositionNedYaw
+from sitl_helpers import SimHandle, port_offset, start_sim
 
 from gcs.frames import GeoOrigin, degE7
 from gcs.mission import DEFAULT_ORIGIN_LLA
-from sitl_helpers import SimHandle, port_offset, start_sim
 
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 STARTS = [(0.0, 0.0, 0.0), (4.0, 0.0, 0.0)]
@@ -43,8 +43,21 @@ def mission_items(points: list[tuple[float, float, float]]) -> list[MissionItem]
         lat, lon, _ = ORIGIN.world_to_global(p)
         command = 22 if seq == 0 else (21 if seq == len(points) - 1 else 16)
         items.append(
-            MissionItem(seq, 6, command, int(seq == 0), 1, 0.0, 0.0, 0.0, math.nan,
-                        degE7(lat), degE7(lon), float(p[2]), 0)
+            MissionItem(
+                seq,
+                6,
+                command,
+                int(seq == 0),
+                1,
+                0.0,
+                0.0,
+                0.0,
+                math.nan,
+                degE7(lat),
+                degE7(lon),
+                float(p[2]),
+                0,
+            )
         )
     return items
 
