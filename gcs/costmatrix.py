@@ -1,7 +1,8 @@
 """The agent-goal D*+ cost matrix: full (one search per row or column) or lazy exact.
 
-Full: one multi-target Dijkstra per agent, or per goal when goals are fewer (edge costs
-are symmetric), never one search per pair.
+Full: one multi-target search per agent, or per goal when goals are fewer (edge costs
+are symmetric), never one search per pair. Pairs in different connected regions of the
+passable grid are unreachable without any search (a connected-component labelling).
 
 Lazy exact: start from admissible lower bounds (``2 x octile distance`` plus half the
 excess cell value of the start and goal voxels), solve the assignment on them, compute the
@@ -18,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs.errors import PlanningError
 from gcs.plan_types import Assignment
 from gcs.search import SQRT2, SQRT3, astar_pairs, multi_target_costs, voxel_ids
 
@@ -58,18 +60,44 @@ def lower_bounds(
     return np.asarray(np.where(same, 0.0, bound), dtype=np.float64)
 
 
+def components(
+    cost: NDArray[np.float64], starts: NDArray[np.int64], goals: NDArray[np.int64]
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Label of the 26-connected passable region holding each start and each goal.
+
+    Pairs in different regions are unreachable: no search has to flood a region to
+    find that out.
+    """
+    from scipy.ndimage import label
+
+    labels, _ = label(np.isfinite(cost), structure=np.ones((3, 3, 3), dtype=bool))
+    s, g = np.asarray(starts).reshape(-1, 3), np.asarray(goals).reshape(-1, 3)
+    return (
+        labels[s[:, 0], s[:, 1], s[:, 2]].astype(np.int64),
+        labels[g[:, 0], g[:, 1], g[:, 2]].astype(np.int64),
+    )
+
+
 def full_matrix(
     cost: NDArray[np.float64], starts: NDArray[np.int64], goals: NDArray[np.int64]
 ) -> CostMatrix:
-    """Exact cost of every pair: multi-target Dijkstra from the smaller side."""
+    """Exact cost of every pair: multi-target searches from the smaller side, per region."""
     sid = voxel_ids(cost.shape, starts)  # type: ignore[arg-type]
     gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
-    if len(sid) <= len(gid):
-        m, expanded = multi_target_costs(cost, sid, gid)
-    else:
-        mt, expanded = multi_target_costs(cost, gid, sid)
-        m = np.ascontiguousarray(mt.T)
-    return CostMatrix(m, np.ones(m.shape, dtype=bool), {}, min(len(sid), len(gid)), expanded)
+    s_lab, g_lab = components(cost, starts, goals)
+    m = np.full((len(sid), len(gid)), np.inf)
+    expanded = searches = 0
+    for region in np.intersect1d(s_lab, g_lab):
+        rows, cols = np.flatnonzero(s_lab == region), np.flatnonzero(g_lab == region)
+        if len(rows) <= len(cols):
+            sub, e = multi_target_costs(cost, sid[rows], gid[cols])
+        else:
+            sub_t, e = multi_target_costs(cost, gid[cols], sid[rows])
+            sub = sub_t.T
+        m[np.ix_(rows, cols)] = sub
+        expanded += e
+        searches += min(len(rows), len(cols))
+    return CostMatrix(m, np.ones(m.shape, dtype=bool), {}, searches, expanded)
 
 
 def exact_pairs(
@@ -107,7 +135,10 @@ def lazy_matrix(
     st = np.asarray(starts, dtype=np.int64)
     gl = np.asarray(goals, dtype=np.int64)
     bounds = lower_bounds(cost, st, gl)
-    matrix = CostMatrix(bounds, np.zeros(bounds.shape, dtype=bool))
+    s_lab, g_lab = components(cost, st, gl)
+    apart = s_lab[:, None] != g_lab[None, :]
+    bounds[apart] = np.inf  # exact: different regions
+    matrix = CostMatrix(bounds, apart.copy())
     for _ in range(max_rounds):
         matrix.rounds += 1
         assignment = solve(matrix.costs)
@@ -115,4 +146,4 @@ def lazy_matrix(
         if not todo:
             return matrix, assignment
         exact_pairs(cost, st, gl, todo, matrix)
-    raise RuntimeError("lazy cost matrix did not converge")  # unreachable: each round adds pairs
+    raise PlanningError("lazy cost matrix did not converge")  # unreachable: each round adds pairs

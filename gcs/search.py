@@ -122,14 +122,26 @@ def _rekey(hf, hg, hn, pos, size, tc, alive, nyz, ny, nz):  # type: ignore[no-un
 
 
 @numba.njit(cache=True, nogil=True)
-def _search(cost, shape, src, targets, use_h, ws, gen, heap):  # type: ignore[no-untyped-def]
+def _find(sorted_ids, v):  # type: ignore[no-untyped-def]
+    """Index of v in a sorted array, or -1."""
+    lo, hi = 0, len(sorted_ids)
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if sorted_ids[mid] < v:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo if lo < len(sorted_ids) and sorted_ids[lo] == v else -1
+
+
+@numba.njit(cache=True, nogil=True)
+def _search(cost, shape, src, targets, use_h, g, parent, stamp, pos, gen, hf, hg, hn):  # type: ignore[no-untyped-def]
     """One search from src until every (sorted, distinct) target is settled.
 
     use_h: A* with the heuristic min over unsettled targets of 2 x octile (re-keyed each
-    time a target is settled); otherwise Dijkstra. Returns (heap arrays, expanded count).
+    time a target is settled); otherwise Dijkstra. Returns (hf, hg, hn, expanded): the
+    heap arrays (grown if needed) and the number of voxels expanded.
     """
-    g, parent, stamp, pos = ws
-    hf, hg, hn = heap
     nx, ny, nz = shape[0], shape[1], shape[2]
     nyz = ny * nz
     off, length = _offsets()
@@ -150,8 +162,8 @@ def _search(cost, shape, src, targets, use_h, ws, gen, heap):  # type: ignore[no
             _sift_down(hf, hg, hn, pos, 0, size)
         pos[v] = _CLOSED
         expanded += 1
-        t = np.searchsorted(targets, v)
-        if t < len(targets) and targets[t] == v:
+        t = _find(targets, v)
+        if t >= 0:
             remaining -= 1
             alive[t] = False
             if use_h and remaining > 0:
@@ -183,7 +195,7 @@ def _search(cost, shape, src, targets, use_h, ws, gen, heap):  # type: ignore[no
                 g[w], parent[w] = gw, v
                 hf[slot], hg[slot], hn[slot] = gw + h, gw, w
                 _sift_up(hf, hg, hn, pos, slot)
-    return (hf, hg, hn), expanded
+    return hf, hg, hn, expanded
 
 
 @numba.njit(cache=True, nogil=True)
@@ -195,73 +207,110 @@ def _grow(hf, hg, hn):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, nogil=True)
-def _workspace(nvox):  # type: ignore[no-untyped-def]
-    ws = (
-        np.empty(nvox, np.float64),
-        np.empty(nvox, np.int32),
-        np.zeros(nvox, np.int32),
-        np.empty(nvox, np.int32),
-    )
-    heap = (np.empty(4096, np.float64), np.empty(4096, np.float64), np.empty(4096, np.int32))
-    return ws, heap
+def _settled(g, stamp, pos, gen, voxels):  # type: ignore[no-untyped-def]
+    """Costs of the given voxels in the last search (inf where not settled)."""
+    out = np.empty(len(voxels), np.float64)
+    for q in range(len(voxels)):
+        v = voxels[q]
+        out[q] = g[v] if stamp[v] == gen and pos[v] == _CLOSED else np.inf
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
-def _settled_cost(g, stamp, pos, gen, v):  # type: ignore[no-untyped-def]
-    if stamp[v] == gen and pos[v] == _CLOSED:
-        return g[v]
-    return np.inf
+def _trace(parent, target):  # type: ignore[no-untyped-def]
+    """Voxel ids from the source to target along the parent links."""
+    n, v = 0, target
+    while v >= 0:
+        n += 1
+        v = parent[v]
+    path = np.empty(n, np.int64)
+    v = target
+    for q in range(n - 1, -1, -1):
+        path[q] = v
+        v = parent[v]
+    return path
 
 
-@numba.njit(cache=True, nogil=True)
-def multi_target_kernel(cost, shape, sources, targets, use_h):  # type: ignore[no-untyped-def]
-    """Costs (len(sources), len(targets)) of multi-target searches; inf where unreachable."""
-    ws, heap = _workspace(len(cost))
-    g, _parent, stamp, pos = ws
-    distinct = np.unique(targets)
+class Workspace:
+    """Per-thread search arrays (20 bytes per voxel), reused across searches via the stamp."""
+
+    def __init__(self, nvox: int) -> None:
+        self.g = np.empty(nvox, np.float64)
+        self.parent = np.empty(nvox, np.int32)
+        self.stamp = np.zeros(nvox, np.int32)
+        self.pos = np.empty(nvox, np.int32)
+        self.heap = (
+            np.empty(4096, np.float64),
+            np.empty(4096, np.float64),
+            np.empty(4096, np.int32),
+        )
+        self.gen = 0
+        self.expanded = 0
+
+    def run(
+        self,
+        cost: NDArray[np.float64],
+        shape: NDArray[np.int64],
+        src: int,
+        targets: NDArray[np.int64],
+        use_h: bool,
+    ) -> NDArray[np.float64]:
+        """One search; costs of the sorted distinct targets (inf where unreachable)."""
+        self.gen += 1
+        hf, hg, hn, expanded = _search(
+            cost,
+            shape,
+            src,
+            targets,
+            use_h,
+            self.g,
+            self.parent,
+            self.stamp,
+            self.pos,
+            self.gen,
+            *self.heap,
+        )
+        self.heap = (hf, hg, hn)
+        self.expanded += int(expanded)
+        return _settled(self.g, self.stamp, self.pos, self.gen, targets)  # type: ignore[no-any-return]
+
+    def path_to(self, target: int) -> NDArray[np.int64]:
+        """Path of the last search to a settled target."""
+        return _trace(self.parent, target)  # type: ignore[no-any-return]
+
+
+def multi_target_kernel(
+    cost: NDArray[np.float64],
+    shape: NDArray[np.int64],
+    sources: NDArray[np.int64],
+    targets: NDArray[np.int64],
+    use_h: bool,
+) -> tuple[NDArray[np.float64], int]:
+    """Costs (len(sources), len(targets)) of multi-target searches, one thread; expanded."""
+    ws = Workspace(len(cost))
+    distinct, inverse = np.unique(targets, return_inverse=True)
     out = np.empty((len(sources), len(targets)), np.float64)
-    expanded = 0
-    for s in range(len(sources)):
-        gen = s + 1
-        heap, e = _search(cost, shape, sources[s], distinct, use_h, ws, gen, heap)
-        expanded += e
-        for t in range(len(targets)):
-            out[s, t] = _settled_cost(g, stamp, pos, gen, targets[t])
-    return out, expanded
+    for s, src in enumerate(sources):
+        out[s] = ws.run(cost, shape, int(src), distinct, use_h)[inverse]
+    return out, ws.expanded
 
 
-@numba.njit(cache=True, nogil=True)
-def astar_kernel(cost, shape, sources, targets):  # type: ignore[no-untyped-def]
-    """A* for each (sources[p], targets[p]): costs, flat paths (voxel ids) and their offsets."""
-    ws, heap = _workspace(len(cost))
-    g, parent, stamp, pos = ws
-    n = len(sources)
-    costs = np.empty(n, np.float64)
-    offsets = np.zeros(n + 1, np.int64)
-    flat = np.empty(1024, np.int64)
-    expanded = 0
+def astar_kernel(
+    cost: NDArray[np.float64],
+    shape: NDArray[np.int64],
+    sources: NDArray[np.int64],
+    targets: NDArray[np.int64],
+) -> tuple[NDArray[np.float64], list[NDArray[np.int64]], int]:
+    """A* for each (sources[p], targets[p]), one thread: costs, paths, expanded."""
+    ws = Workspace(len(cost))
+    costs = np.empty(len(sources), np.float64)
+    paths: list[NDArray[np.int64]] = []
     one = np.empty(1, np.int64)
-    for p in range(n):
-        gen = p + 1
-        one[0] = targets[p]
-        heap, e = _search(cost, shape, sources[p], one, True, ws, gen, heap)
-        expanded += e
-        costs[p] = _settled_cost(g, stamp, pos, gen, targets[p])
-        start = offsets[p]
-        m = 0
-        if costs[p] < np.inf:
-            v = targets[p]
-            while v >= 0:
-                if start + m == len(flat):
-                    bigger = np.empty(2 * len(flat), np.int64)
-                    bigger[: len(flat)] = flat
-                    flat = bigger
-                flat[start + m] = v
-                m += 1
-                v = parent[v]
-            flat[start : start + m] = flat[start : start + m][::-1].copy()
-        offsets[p + 1] = start + m
-    return costs, flat[: offsets[n]].copy(), offsets, expanded
+    for p, (src, dst) in enumerate(zip(sources, targets, strict=True)):
+        one[0] = dst
+        costs[p] = ws.run(cost, shape, int(src), one, True)[0]
+        paths.append(ws.path_to(int(dst)) if costs[p] < np.inf else np.zeros(0, np.int64))
+    return costs, paths, ws.expanded
 
 
 SMALL_GRID_VOXELS = 100_000
@@ -312,7 +361,7 @@ def multi_target_costs(
     def work(idx: NDArray[np.int64]) -> int:
         rows, expanded = multi_target_kernel(flat, shape, src[idx], tgt, use_h)
         out[idx] = rows
-        return int(expanded)
+        return expanded
 
     return out, _run(work, chunks)
 
@@ -332,11 +381,11 @@ def astar_pairs(
     chunks = _chunks(len(src), threads or default_threads(len(flat)))
 
     def work(idx: NDArray[np.int64]) -> int:
-        c, fl, offs, expanded = astar_kernel(flat, shape, src[idx], tgt[idx])
+        c, found, expanded = astar_kernel(flat, shape, src[idx], tgt[idx])
         costs[idx] = c
         for q, p in enumerate(idx):
-            paths[int(p)] = fl[offs[q] : offs[q + 1]]
-        return int(expanded)
+            paths[int(p)] = found[q]
+        return expanded
 
     return costs, paths, _run(work, chunks)
 

@@ -11,13 +11,13 @@ last the goal voxel's.
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 from numpy.typing import NDArray
 
+from gcs.search import _find
+
 SAMPLES_PER_VOXEL = 8
-_OFFSETS = np.array(
-    [(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1)], dtype=np.int64
-)
 
 
 def path_length_m(voxels: NDArray[np.int64], resolution_m: float) -> float:
@@ -32,56 +32,64 @@ def path_clearance_m(voxels: NDArray[np.int64], clearance_m: NDArray[np.float32]
     return float(np.min(clearance_m[v[:, 0], v[:, 1], v[:, 2]])) if len(v) else float("inf")
 
 
-class _SegmentCheck:
-    def __init__(
-        self, voxels: NDArray[np.int64], cost: NDArray[np.float64], clearance_m: NDArray[np.float32]
-    ) -> None:
-        self.cost = cost.reshape(-1)
-        self.clearance = clearance_m.reshape(-1)
-        self.cost_shape = cost.shape
-        self.shape = np.asarray(cost.shape, dtype=np.int64)
-        self.strides = np.array([cost.shape[1] * cost.shape[2], cost.shape[2], 1], dtype=np.int64)
-        self.floor = path_clearance_m(voxels, clearance_m) - 1e-6
-        self.raw_ids = np.unique(voxels @ self.strides)
+@numba.njit(cache=True, nogil=True)
+def _touches(v0, v1, v2, p0, d):  # type: ignore[no-untyped-def]
+    """Does the segment p0 + t d, t in [0, 1], meet the closed unit cube at (v0, v1, v2)?"""
+    tmin, tmax = 0.0, 1.0
+    for ax in range(3):
+        lo = (v0, v1, v2)[ax]
+        if d[ax] == 0.0:
+            if p0[ax] < lo or p0[ax] > lo + 1.0:
+                return False
+            continue
+        t1 = (lo - p0[ax]) / d[ax]
+        t2 = (lo + 1.0 - p0[ax]) / d[ax]
+        tmin = max(tmin, min(t1, t2))
+        tmax = min(tmax, max(t1, t2))
+    return tmin <= tmax + 1e-9
 
-    def crossed(self, a: NDArray[np.int64], b: NDArray[np.int64]) -> NDArray[np.int64]:
-        """Flat ids of every voxel whose closed cube the segment between two centres touches.
 
-        Candidates are the neighbours of the voxels of samples every 1/8 voxel; each is
-        kept when the segment meets its cube (slab test, edges and corners included).
-        """
-        n = int(np.max(np.abs(b - a))) * SAMPLES_PER_VOXEL + 1
-        t = np.linspace(0.0, 1.0, n)[:, None]
-        p0 = a + 0.5
-        d = (b - a).astype(np.float64)
-        base = np.unique(np.floor(p0 + t * d).astype(np.int64) @ self.strides)
-        base_vox = np.stack(np.unravel_index(base, self.cost_shape), axis=1)
-        cand = (base_vox[:, None, :] + _OFFSETS[None, :, :]).reshape(-1, 3)
-        cand = cand[np.all((cand >= 0) & (cand < self.shape), axis=1)]
-        cand = np.unique(cand @ self.strides)
-        vox = np.stack(np.unravel_index(cand, self.cost_shape), axis=1).astype(np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            t1 = (vox - p0) / d
-            t2 = (vox + 1.0 - p0) / d
-        lo = np.where(
-            d == 0, np.where((vox <= p0) & (p0 <= vox + 1.0), -np.inf, np.inf), np.minimum(t1, t2)
+@numba.njit(cache=True, nogil=True)
+def _segment_ok(cost, clearance, a, b, floor, raw_ids):  # type: ignore[no-untyped-def]
+    """Every voxel the segment between centres a and b touches is an allowed voxel.
+
+    Candidates are the 27-neighbourhoods of the voxels of samples every 1/8 voxel; a
+    candidate the segment touches must be passable, keep the clearance floor and be plain
+    free space (cell value 1) or a voxel of the raw path (raw_ids, sorted).
+    """
+    nx, ny, nz = cost.shape
+    p0 = np.empty(3)
+    d = np.empty(3)
+    span = 0
+    for ax in range(3):
+        p0[ax] = a[ax] + 0.5
+        d[ax] = b[ax] - a[ax]
+        span = max(span, abs(b[ax] - a[ax]))
+    n = span * 8 + 1
+    last = (-9, -9, -9)
+    for s in range(n):
+        t = s / (n - 1) if n > 1 else 0.0
+        c = (
+            int(np.floor(p0[0] + t * d[0])),
+            int(np.floor(p0[1] + t * d[1])),
+            int(np.floor(p0[2] + t * d[2])),
         )
-        hi = np.where(
-            d == 0, np.where((vox <= p0) & (p0 <= vox + 1.0), np.inf, -np.inf), np.maximum(t1, t2)
-        )
-        tmin = np.maximum(lo.max(axis=1), 0.0)
-        tmax = np.minimum(hi.min(axis=1), 1.0)
-        touched: NDArray[np.int64] = cand[tmin <= tmax + 1e-9]
-        return touched
-
-    def ok(self, a: NDArray[np.int64], b: NDArray[np.int64]) -> bool:
-        """May the straight segment between two voxel centres replace the raw path?"""
-        ids = self.crossed(a, b)
-        c = self.cost[ids]
-        if not np.all(np.isfinite(c)) or np.any(self.clearance[ids] < self.floor):
-            return False
-        extra = ids[c > 1.0]
-        return len(extra) == 0 or bool(np.all(np.isin(extra, self.raw_ids)))
+        if c == last:
+            continue
+        last = c
+        for i in range(c[0] - 1, c[0] + 2):
+            for j in range(c[1] - 1, c[1] + 2):
+                for k in range(c[2] - 1, c[2] + 2):
+                    if i < 0 or i >= nx or j < 0 or j >= ny or k < 0 or k >= nz:
+                        continue
+                    if not _touches(i, j, k, p0, d):
+                        continue
+                    cv = cost[i, j, k]
+                    if not cv < np.inf or clearance[i, j, k] < floor:
+                        return False
+                    if cv > 1.0 and _find(raw_ids, (i * ny + j) * nz + k) < 0:
+                        return False
+    return True
 
 
 def simplify_voxels(
@@ -91,13 +99,14 @@ def simplify_voxels(
     v = np.asarray(voxels, dtype=np.int64).reshape(-1, 3)
     if len(v) <= 2:
         return v.copy()
-    check = _SegmentCheck(v, cost, clearance_m)
+    floor = path_clearance_m(v, clearance_m) - 1e-6
+    raw_ids = np.unique((v[:, 0] * cost.shape[1] + v[:, 1]) * cost.shape[2] + v[:, 2])
     keep = [0]
     anchor = 0
     while anchor < len(v) - 1:
         best = anchor + 1
         for cand in range(anchor + 2, len(v)):
-            if not check.ok(v[anchor], v[cand]):
+            if not _segment_ok(cost, clearance_m, v[anchor], v[cand], floor, raw_ids):
                 break
             best = cand
         keep.append(best)
