@@ -10,6 +10,7 @@ import math
 import socket
 import threading
 from collections import deque
+from collections.abc import Callable
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -111,7 +112,7 @@ class CoreBackend:
     # -- lifecycle ----------------------------------------------------------------------
     def start(self, log: LogSink) -> None:
         """Start sitl-sim unless connecting to running vehicles, then wait for them."""
-        poll = None
+        sim_alive: Callable[[], None] | None = None
         if self.connect_url is None:
             from gcs.sim_launcher import SimProcess, api_urls
 
@@ -125,13 +126,23 @@ class CoreBackend:
                 log_dir=self.log_dir,
                 on_line=lambda line: self._events.append(LogEntry("info", f"sitl-sim: {line}")),
             ).start()
+            if self._closed:  # closed while starting: do not leave it running
+                self.sim.stop()
+                raise LinkError("closed while starting the simulator")
             urls = api_urls(n, offset)
-            poll = self.sim.check_alive
+            sim_alive = self.sim.check_alive
             timeout_s = EMBEDDED_CONNECT_TIMEOUT_S
         else:
             urls = [u.strip() for u in self.connect_url.split(",")]
             timeout_s = CONNECT_TIMEOUT_S
         log(LogEntry("info", f"waiting for vehicles on {', '.join(urls)} ..."))
+
+        def poll() -> None:
+            if self._closed:  # the operator quit while we wait: stop waiting at once
+                raise LinkError("closed while waiting for vehicles")
+            if sim_alive is not None:
+                sim_alive()
+
         self.core.connect(urls, timeout_s, poll=poll)
 
     def close(self) -> None:
