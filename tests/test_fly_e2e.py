@@ -7,7 +7,16 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from fly_support import DATA, PAPER, assert_no_traceback, gcs, load_run, tlog_messages
+from fly_support import (
+    DATA,
+    PAPER,
+    assert_no_traceback,
+    gcs,
+    load_run,
+    offset,
+    offset_arg,
+    tlog_messages,
+)
 from mavsdk_support import heartbeat_sender, mavsdk_import
 
 from gcs.mission import load_mission
@@ -40,7 +49,7 @@ def _check_reached(report: dict, mission: Path) -> None:
 
 def test_paper_mission_flies_to_the_planned_assignment(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    report = _fly(PAPER, out, "--port-offset", "200", "--timeout", "150")
+    report = _fly(PAPER, out, "--port-offset", offset_arg(1), "--timeout", "150")
     _check_reached(report, PAPER)
     planned = plan_mission(load_mission(PAPER))
     expected = {aid: p.goal for aid, p in planned.paths.items()}
@@ -97,8 +106,8 @@ def _check_mission_files(out: Path, agents: list[str]) -> None:
     folder = out / "missions"
     plans = [folder / f"{a}.plan" for a in agents]
     wpls = [folder / f"{a}.waypoints" for a in agents]
-    with heartbeat_sender(14912):
-        got = mavsdk_import(14912, plans, wpls)
+    with heartbeat_sender(14540 + offset(2)):
+        got = mavsdk_import(14540 + offset(2), plans, wpls)
     for a in agents:
         from_plan, from_wpl = got[f"{a}.plan"], got[f"{a}.waypoints"][1:]
         assert from_plan[0].command == 22 and from_plan[-1].command == 21
@@ -109,7 +118,7 @@ def _check_mission_files(out: Path, agents: list[str]) -> None:
 
 def test_more_goals_than_vehicles(tmp_path: Path) -> None:
     mission = DATA / "fly_2v3g.toml"
-    report = _fly(mission, tmp_path / "run", "--port-offset", "300", "--timeout", "90")
+    report = _fly(mission, tmp_path / "run", "--port-offset", offset_arg(3), "--timeout", "90")
     _check_reached(report, mission)
     run = load_run(tmp_path / "run")
     assert len(report["assignment"]) == 2
@@ -120,7 +129,7 @@ def test_more_goals_than_vehicles(tmp_path: Path) -> None:
 
 def test_more_vehicles_than_goals(tmp_path: Path) -> None:
     mission = DATA / "fly_3v2g.toml"
-    report = _fly(mission, tmp_path / "run", "--port-offset", "400", "--timeout", "90")
+    report = _fly(mission, tmp_path / "run", "--port-offset", offset_arg(4), "--timeout", "90")
     _check_reached(report, mission)
     idle = [v for v in report["vehicles"] if v["goal"] is None]
     assert [v["agent"] for v in idle] == load_run(tmp_path / "run")["plan"]["unassigned_agents"]
@@ -129,9 +138,9 @@ def test_more_vehicles_than_goals(tmp_path: Path) -> None:
 
 def test_connect_to_a_separately_started_sim(tmp_path: Path) -> None:
     mission = DATA / "fly_2v2g.toml"
-    with SimProcess(mission, speed=20, port_offset=500, log_dir=tmp_path):
+    with SimProcess(mission, speed=20, port_offset=offset(5), log_dir=tmp_path):
         proc = gcs(
-            "fly", str(mission), "--connect", "udpin:127.0.0.1:15050",
+            "fly", str(mission), "--connect", f"udpin:127.0.0.1:{14550 + offset(5)}",
             "--out", str(tmp_path / "run"), "--timeout", "90", "--json",
         )  # fmt: skip
     assert_no_traceback(proc)
@@ -148,7 +157,7 @@ def test_fly_a_qgc_plan_file_on_one_vehicle(tmp_path: Path) -> None:
     plan_file = exported / "A2.plan"
     report = _fly(
         mission, tmp_path / "run", "--mission-file", str(plan_file),
-        "--port-offset", "1500", "--timeout", "60",
+        "--port-offset", offset_arg(6), "--timeout", "60",
     )  # fmt: skip
     flown = {v["agent"]: v for v in report["vehicles"]}
     assert flown["A1"]["goal"] == "A2" and flown["A2"]["goal"] is None

@@ -10,7 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run
+from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run, offset, offset_arg
 
 from gcs.core.items import MissionItem
 from gcs.frames import degE7
@@ -21,9 +21,9 @@ from gcs.sim_launcher import SimProcess
 
 def test_vehicle_that_never_appears_is_named(tmp_path: Path) -> None:
     """A 2-vehicle sim, a 3-agent mission: system id 3 never sends a heartbeat."""
-    with SimProcess(DATA / "fly_2v2g.toml", speed=20, port_offset=1000, log_dir=tmp_path):
+    with SimProcess(DATA / "fly_2v2g.toml", speed=20, port_offset=offset(7), log_dir=tmp_path):
         proc = gcs(
-            "fly", str(DATA / "fly_3v2g.toml"), "--connect", "udpin:127.0.0.1:15550",
+            "fly", str(DATA / "fly_3v2g.toml"), "--connect", f"udpin:127.0.0.1:{14550 + offset(7)}",
             "--connect-timeout", "3", "--out", str(tmp_path / "run"),
         )  # fmt: skip
     assert_no_traceback(proc)
@@ -36,7 +36,7 @@ def test_vehicle_that_never_appears_is_named(tmp_path: Path) -> None:
 def test_unreachable_goal_is_reported_before_anything_starts(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = gcs(
-        "fly", str(DATA / "fly_unreachable.toml"), "--out", str(out), "--port-offset", "1100"
+        "fly", str(DATA / "fly_unreachable.toml"), "--out", str(out), "--port-offset", offset_arg(8)
     )
     assert_no_traceback(proc)
     assert proc.returncode == 2
@@ -48,7 +48,7 @@ def test_allow_partial_flies_the_reachable_goals(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = gcs(
         "fly", str(DATA / "fly_unreachable.toml"), "--allow-partial", "--speed", "20",
-        "--port-offset", "1200", "--timeout", "90", "--out", str(out), "--json",
+        "--port-offset", offset_arg(9), "--timeout", "90", "--out", str(out), "--json",
     )  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -85,7 +85,7 @@ def test_ctrl_c_holds_then_lands_and_writes_every_output(tmp_path: Path) -> None
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "4",
-         "--port-offset", "1300", "--out", str(out)],
+         "--port-offset", offset_arg(10), "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     journal = out / "events.jsonl"
@@ -123,7 +123,7 @@ def test_crash_in_flight_is_reported(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = gcs(
         "fly", str(DATA / "fly_2v2g.toml"), "--mission-file", str(plan), "--speed", "20",
-        "--port-offset", "1700", "--timeout", "60", "--out", str(out), "--json",
+        "--port-offset", offset_arg(11), "--timeout", "60", "--out", str(out), "--json",
     )  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 1
@@ -140,7 +140,7 @@ def test_timeout_lands_every_vehicle_and_fails(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = gcs(
         "fly", str(DATA / "fly_2v2g.toml"), "--speed", "1", "--timeout", "1.5",
-        "--port-offset", "1800", "--out", str(out), "--json",
+        "--port-offset", offset_arg(12), "--out", str(out), "--json",
     )  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 1

@@ -6,6 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
+from fly_support import offset
 from mavsdk_support import heartbeat_sender, mavsdk_import
 
 from gcs.cli import main
@@ -22,7 +23,7 @@ from gcs.plan import plan_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "missions" / "paper_4uav.toml"
-MAVSDK_PORT = 14911
+MAVSDK_PORT = 14540 + offset(15)
 
 
 @pytest.fixture(scope="module")

@@ -7,7 +7,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
-from fly_support import DATA, tlog_messages
+from fly_support import DATA, offset, tlog_messages
 from mavsdk_support import heartbeat_sender
 
 from gcs.core.items import MissionItem
@@ -19,7 +19,8 @@ from gcs.mission import load_mission
 from gcs.sim_launcher import SimProcess, api_urls
 
 MISSION = DATA / "fly_2v2g.toml"
-OFFSET = 1400
+SILENT_PORT = 14540 + offset(14)
+OFFSET = offset(13)
 
 
 @pytest.fixture(scope="module")
@@ -94,8 +95,8 @@ def test_denied_and_unsupported_commands_are_not_no_answer(link: Link) -> None:
 
 def test_a_vehicle_that_never_answers_is_a_link_error() -> None:
     mission = load_mission(MISSION)
-    with Link(["udpin:127.0.0.1:15490"], mission.world.geo_origin) as silent:
-        with heartbeat_sender(15490, sysid=9):
+    with Link([f"udpin:127.0.0.1:{SILENT_PORT}"], mission.world.geo_origin) as silent:
+        with heartbeat_sender(SILENT_PORT, sysid=9):
             silent.wait_for_vehicles([9], 5.0)
             t0 = time.monotonic()
             with pytest.raises(LinkError, match="did not answer") as info:
