@@ -136,8 +136,9 @@ def test_more_vehicles_than_goals(tmp_path: Path) -> None:
     assert len(idle) == 1 and not idle[0]["landed"]
 
 
-def test_connect_to_a_separately_started_sim(tmp_path: Path) -> None:
-    mission = DATA / "fly_2v2g.toml"
+def test_connect_to_a_separately_started_sim_by_sysid(tmp_path: Path) -> None:
+    """sitl-sim started on its own; gcs fly listens on the shared GCS port, matches sysids."""
+    mission = DATA / "fly_2v2g_sysids.toml"
     with SimProcess(mission, speed=20, port_offset=offset(5), log_dir=tmp_path):
         proc = gcs(
             "fly", str(mission), "--connect", f"udpin:127.0.0.1:{14550 + offset(5)}",
@@ -147,7 +148,8 @@ def test_connect_to_a_separately_started_sim(tmp_path: Path) -> None:
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout)
     _check_reached(report, mission)
-    _check_tlogs(tmp_path / "run", {"A1_sys1.tlog": 1, "A2_sys2.tlog": 2})
+    assert {v["agent"]: v["sysid"] for v in report["vehicles"]} == {"A1": 7, "A2": 3}
+    _check_tlogs(tmp_path / "run", {"A1_sys7.tlog": 7, "A2_sys3.tlog": 3})
 
 
 def test_fly_a_qgc_plan_file_on_one_vehicle(tmp_path: Path) -> None:
