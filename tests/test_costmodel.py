@@ -135,3 +135,13 @@ def test_path_cost_uses_the_current_grid() -> None:
     occ[4, 0, 0] = 1  # the map changed: voxel 2 is now in the risk zone (distance 2: 1666)
     cost = cell_costs(occ, PlannerSpec())
     assert path_cost(cost, path) == pytest.approx(2.0 + (1.0 + (1.0 + 1667.0) / 2.0))
+
+
+def test_reference_mode_crosses_walls_at_2e9() -> None:
+    occ = np.array([0, 1, 0], dtype=np.int8).reshape(3, 1, 1)
+    c, _, _ = astar_pairs(cell_costs(occ, PlannerSpec()), np.array([0]), np.array([2]))
+    assert math.isinf(c[0])
+    ref = cell_costs(occ, PlannerSpec(occupied="reference", risk_radius_vox=0))
+    c, paths, _ = astar_pairs(ref, np.array([0]), np.array([2]))
+    assert c[0] == pytest.approx(2.0 * (1.0 + (1.0 + 2e9) / 2.0))
+    assert list(paths[0]) == [0, 1, 2]

@@ -180,3 +180,33 @@ def test_unservable_goal_and_partial_plans(tmp_path: Path) -> None:
         and "T4 cannot be reached" in out.stderr
         and "Traceback" not in out.stderr
     )
+
+
+def test_city_mission_lazy_equals_full() -> None:
+    mission = load_mission(ROOT / "missions" / "city_16uav.toml")
+    assert len(mission.agents) == 16 and len(mission.goals) == 16
+    world = VoxelWorld.from_spec(mission.world)
+    assert 0.16 <= float(np.mean(world.occupancy == 1)) <= 0.24
+    full = plan_mission(mission, world=world)
+    lazy = plan_mission(mission, world=world, full_matrix=False)
+    assert lazy.assignment.total_cost == pytest.approx(full.assignment.total_cost, rel=1e-12)
+    assert int(lazy.cost_exact.sum()) < 256
+    assert all(lazy.cost_exact[i, j] for i, j in lazy.assignment.pairs)
+
+
+def test_bottleneck_objective_from_the_mission_file(tmp_path: Path) -> None:
+    path = tmp_path / "b.toml"
+    path.write_text(PAPER.read_text().replace('objective = "sum"', 'objective = "bottleneck"'))
+    b = plan_mission(load_mission(path))
+    s = plan_mission(load_mission(PAPER))
+    assert b.assignment.max_cost <= s.assignment.max_cost + 1e-9
+    c = s.cost_matrix
+    perms = list(itertools.permutations(range(4)))
+    best_max = min(max(c[i, p[i]] for i in range(4)) for p in perms)
+    best_sum = min(
+        sum(c[i, p[i]] for i in range(4))
+        for p in perms
+        if max(c[i, p[i]] for i in range(4)) == best_max
+    )
+    assert b.assignment.max_cost == pytest.approx(best_max)
+    assert b.assignment.total_cost == pytest.approx(best_sum)
