@@ -15,7 +15,7 @@ import numba
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.search import _find
+from gcs.search_kernel import _find
 
 SAMPLES_PER_VOXEL = 8
 
