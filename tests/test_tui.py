@@ -374,3 +374,108 @@ def _wait_exit(pid: int, timeout_s: float) -> tuple[int, int]:
             return done, status
         time.sleep(0.1)
     raise AssertionError("gcs tui did not exit after q")
+
+
+FIG5 = ROOT / "missions" / "fig5_nearest_not_assigned.toml"
+
+
+def test_palette_plan_bottleneck_and_link_actions_without_vehicles() -> None:
+    """Planning only (no link): the palette plans, b re-assigns, link actions say why not."""
+
+    async def body() -> None:
+        app = GcsApp(PAPER, None)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await wait_until(pilot, lambda: finished(app, "open") is not None, 30, "open")
+            await pilot.press("ctrl+p")
+            await pilot.press(*"Plan")
+            await pilot.pause(0.3)
+            await pilot.press("enter")
+            await wait_until(pilot, lambda: finished(app, "plan") is not None, 120, "plan")
+            plan_sum = app.controller.plan
+            assert plan_sum is not None and finished(app, "plan") is not None
+            await run_action(pilot, "b", "assign", 60)
+            plan_b = app.controller.plan
+            assert plan_b is not None and plan_b is not plan_sum
+            assert plan_b.assignment.max_cost <= plan_sum.assignment.max_cost + 1e-9
+            assert plan_b.assignment.total_cost >= plan_sum.assignment.total_cost - 1e-9
+            body_text = str(app.query_one("#cost-body").content.renderables[1])  # type: ignore[attr-defined]
+            assert "(bottleneck)" in body_text
+            assert chosen_cells(app.query_one(CostMatrix)) == set(plan_b.assignment.pairs)
+            for key, action in (("u", "upload"), ("g", "go"), ("l", "land")):
+                app.history.clear()
+                await pilot.press(key)
+                await wait_until(pilot, lambda a=action: finished(app, a) is not None, 10, action)
+                assert finished(app, action) == (action, False, "no vehicles connected")
+            lines = app.query_one(EventLog).plain_lines
+            assert any("go failed: no vehicles connected" in line for line in lines)
+
+    asyncio.run(body())
+
+
+def test_open_another_mission_and_a_bad_one() -> None:
+    async def body() -> None:
+        app = GcsApp(PAPER, None)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await wait_until(pilot, lambda: finished(app, "open") is not None, 30, "open")
+            assert "paper_4uav" in app.sub_title
+            app.history.clear()
+            await pilot.press("o")
+            field = app.screen.query_one("#path")
+            field.value = "/nonexistent.toml"  # type: ignore[attr-defined]
+            await pilot.press("enter")
+            await wait_until(pilot, lambda: finished(app, "open") is not None, 30, "open")
+            assert finished(app, "open") == (
+                "open",
+                False,
+                "/nonexistent.toml: <file>: no such file",
+            )
+            assert "paper_4uav" in app.sub_title  # the old mission stays
+            app.history.clear()
+            await pilot.press("o")
+            app.screen.query_one("#path").value = str(FIG5)  # type: ignore[attr-defined]
+            await pilot.press("enter")
+            await wait_until(pilot, lambda: finished(app, "open") is not None, 30, "open")
+            assert finished(app, "open")[1]  # type: ignore[index]
+            fig5 = load_mission(FIG5)
+            assert fig5.name in app.sub_title
+            assert app.controller.mission == fig5
+            assert app.query_one(MapView).model.starts_m == {a.id: a.start_m for a in fig5.agents}  # type: ignore[union-attr]
+
+    asyncio.run(body())
+
+
+def test_map_keys_change_slice_zoom_and_pan() -> None:
+    async def body() -> None:
+        app = GcsApp(PAPER, None)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await wait_until(pilot, lambda: finished(app, "open") is not None, 30, "open")
+            await pilot.pause(0.2)
+            map_view = app.query_one(MapView)
+            assert app.focused is map_view
+            k0 = map_view.slice_k
+
+            def strips() -> list[Any]:
+                return [map_view.render_line(y) for y in range(map_view.size.height)]
+
+            first = strips()
+            await pilot.press("left_square_bracket")
+            assert map_view.slice_k == k0 - 1
+            assert strips() != first  # the cubes standing on the floor (top at z = 0) appear
+            assert f"[{k0}/12]" in str(map_view.border_title)
+            await pilot.press("right_square_bracket", "right_square_bracket")
+            assert map_view.slice_k == k0 + 1
+            unzoomed = strips()
+            await pilot.press("plus")
+            assert map_view.view is not None
+            zoomed = map_view.view.vox_per_px
+            assert strips() != unzoomed
+            await pilot.press("right")
+            assert map_view.view.center_vox[0] > 24.0  # panned east of the grid centre
+            assert map_view.view.vox_per_px == zoomed
+            await pilot.press("0")
+            assert map_view.view is None
+            await pilot.press("left_square_bracket")
+            assert map_view.slice_k == k0
+            assert strips() == first
+
+    asyncio.run(body())
