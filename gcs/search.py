@@ -111,13 +111,13 @@ def astar_kernel(
     return costs, paths, ws.expanded
 
 
-SMALL_GRID_VOXELS = 100_000
-"""Below this many voxels a batch runs on one thread (thread start-up costs more)."""
+PARALLEL_WORK_VOXELS = 400_000
+"""Batches smaller than this (grid voxels x searches) run on one thread: start-up costs more."""
 
 
-def default_threads(nvox: int) -> int:
-    """Worker threads for search batches: the machine's cores, one for small grids."""
-    return 1 if nvox < SMALL_GRID_VOXELS else max(1, os.cpu_count() or 1)
+def default_threads(nvox: int, searches: int) -> int:
+    """Worker threads for a batch of searches: the machine's cores, one for small batches."""
+    return 1 if nvox * searches < PARALLEL_WORK_VOXELS else max(1, os.cpu_count() or 1)
 
 
 def _chunks(n: int, parts: int) -> list[NDArray[np.int64]]:
@@ -154,7 +154,7 @@ def multi_target_costs(
     tgt = np.asarray(targets, dtype=np.int64)
     out = np.empty((len(src), len(tgt)), dtype=np.float64)
     use_h = len(np.unique(tgt)) <= MAX_HEURISTIC_TARGETS
-    chunks = _chunks(len(src), threads or default_threads(len(flat)))
+    chunks = _chunks(len(src), threads or default_threads(len(flat), len(src)))
 
     def work(idx: NDArray[np.int64]) -> int:
         rows, expanded = multi_target_kernel(flat, shape, src[idx], tgt, use_h)
@@ -176,7 +176,7 @@ def astar_pairs(
     tgt = np.asarray(targets, dtype=np.int64)
     costs = np.empty(len(src), dtype=np.float64)
     paths: list[NDArray[np.int64]] = [np.zeros(0, dtype=np.int64)] * len(src)
-    chunks = _chunks(len(src), threads or default_threads(len(flat)))
+    chunks = _chunks(len(src), threads or default_threads(len(flat), len(src)))
 
     def work(idx: NDArray[np.int64]) -> int:
         c, found, expanded = astar_kernel(flat, shape, src[idx], tgt[idx])

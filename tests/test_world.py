@@ -125,3 +125,12 @@ def test_npz_export_contents_and_indexing(tmp_path: Path) -> None:
         for idx in map(tuple, np.argwhere(occ == 1)):
             centre = origin + (np.asarray(idx) + 0.5) * res
             assert s.obstacles[0].contains(tuple(centre))  # type: ignore[arg-type]
+
+
+def test_bt_read_at_a_finer_resolution_samples_the_containing_leaf(tmp_path: Path) -> None:
+    grid = random_grid((4, 3, 2), 5)
+    path = tmp_path / "coarse.bt"
+    write_bt_grid(path, grid, (0.0, 0.0, 0.0), 0.4)
+    fine = read_bt_grid(path, (0.0, 0.0, 0.0), 0.2, (8, 6, 4))
+    want = grid.repeat(2, axis=0).repeat(2, axis=1).repeat(2, axis=2)
+    np.testing.assert_array_equal(fine, want)
