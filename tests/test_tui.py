@@ -35,8 +35,9 @@ from gcs.mission import load_mission
 from gcs.sim_launcher import SimProcess
 from gcs.tui.app import GcsApp
 from gcs.tui.confirm import ConfirmAbort
-from gcs.tui.core_adapter import CoreBackend, free_port_offset
+from gcs.tui.core_adapter import CoreBackend
 from gcs.tui.palette import QUIET_STYLE
+from gcs.tui.ports import free_port_offset
 from gcs.tui.widgets.cost_matrix import CHOSEN_STYLE, CostMatrix
 from gcs.tui.widgets.event_log import EventLog
 from gcs.tui.widgets.fleet_table import FleetTable

@@ -7,7 +7,6 @@ embedded simulator (:mod:`gcs.sim_launcher`) when no ``--connect`` URL is given.
 from __future__ import annotations
 
 import math
-import socket
 import threading
 from collections import deque
 from collections.abc import Callable
@@ -22,66 +21,13 @@ from gcs.errors import LinkError
 from gcs.mission import Mission
 from gcs.plan_types import PlanResult
 from gcs.tui.backend import LogSink
-from gcs.tui.view_models import LogEntry, LogLevel, VehicleView
+from gcs.tui.core_events import entry_of
+from gcs.tui.ports import free_port_offset
+from gcs.tui.view_models import LogEntry, VehicleView
 
 CONNECT_TIMEOUT_S = 30.0
 EMBEDDED_CONNECT_TIMEOUT_S = 120.0
 """The first start of sitl-sim may build the NMPC solver (about a minute)."""
-SIM_PORTS = (14540, 14580)
-"""PX4 SITL's per-vehicle ports (API link out, vehicle in), shifted by the port offset."""
-_SEVERITY_LEVEL: dict[int, LogLevel] = {0: "error", 1: "error", 2: "error", 3: "error", 4: "warn"}
-
-
-def _udp_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
-        try:
-            sock.bind(("127.0.0.1", port))
-        except OSError:
-            return False
-    return True
-
-
-def free_port_offset(n_vehicles: int, start: int = 0, step: int = 100) -> int:
-    """The first port offset whose simulator and ground-station ports are all free."""
-    for offset in range(start, start + 40 * step, step):
-        ports = [base + offset + i for base in SIM_PORTS for i in range(n_vehicles)]
-        if all(_udp_free(p) for p in [*ports, 14550 + offset]):
-            return offset
-    raise LinkError("no free UDP port range for the simulator")
-
-
-def entry_of(event: ev.Event) -> LogEntry | None:
-    """The log line of a core event (None for the ones the table already shows)."""
-    if isinstance(event, ev.Info):
-        return LogEntry("info", event.message)
-    if isinstance(event, ev.Alert):
-        return LogEntry("warn", event.message)
-    if isinstance(event, ev.VehiclesConnected):
-        pairs = ", ".join(f"{a}={s}" for a, s in event.sysid_of.items())
-        return LogEntry("ok", f"vehicles connected: {pairs}")
-    if isinstance(event, ev.MissionUploaded):
-        text = f"{event.agent}: mission accepted, {event.items} items, {event.retries} retries"
-        return LogEntry("ok", text, event.sysid)
-    if isinstance(event, ev.CommandResult):
-        level: LogLevel = "ok" if event.ok else "error"
-        text = f"{event.agent}: {event.action} " + (
-            "ok" if event.ok else f"failed: {event.message}"
-        )
-        return LogEntry(level, text, event.sysid)
-    if isinstance(event, ev.GoalReached):
-        return LogEntry("ok", f"{event.agent} reached {event.goal} ({event.distance_m:.2f} m)")
-    if isinstance(event, ev.Landed):
-        return LogEntry("ok", f"{event.agent} landed", event.sysid)
-    if isinstance(event, ev.StatusText):
-        severity: LogLevel = _SEVERITY_LEVEL.get(event.severity, "status")
-        return LogEntry(severity, event.text, event.sysid)
-    if isinstance(event, ev.VehicleCrashed):
-        return LogEntry("error", f"{event.agent} CRASHED", event.sysid)
-    if isinstance(event, ev.VehicleLost):
-        return LogEntry("error", f"{event.agent}: link lost ({event.silent_s:.1f} s)", event.sysid)
-    if isinstance(event, ev.FlightEnded):
-        return LogEntry("ok" if event.success else "warn", f"flight ended: {event.reason}")
-    return None
 
 
 class CoreBackend:
