@@ -480,3 +480,71 @@ def test_map_keys_change_slice_zoom_and_pan() -> None:
             assert strips() == first
 
     asyncio.run(body())
+
+
+SEALED_GOAL = """
+name = "sealed"
+[world]
+bounds_min_m = [-2.0, -2.0, 0.0]
+bounds_max_m = [2.0, 2.0, 2.0]
+resolution_m = 0.4
+[[world.obstacles]]   # a closed shell of voxels around T2 (T2 free inside it)
+kind = "box"
+min_m = [0.5, 0.5, 0.5]
+max_m = [1.5, 1.5, 0.7]
+[[world.obstacles]]
+kind = "box"
+min_m = [0.5, 0.5, 1.3]
+max_m = [1.5, 1.5, 1.5]
+[[world.obstacles]]
+kind = "box"
+min_m = [0.5, 0.5, 0.5]
+max_m = [0.7, 1.5, 1.5]
+[[world.obstacles]]
+kind = "box"
+min_m = [1.3, 0.5, 0.5]
+max_m = [1.5, 1.5, 1.5]
+[[world.obstacles]]
+kind = "box"
+min_m = [0.5, 0.5, 0.5]
+max_m = [1.5, 0.7, 1.5]
+[[world.obstacles]]
+kind = "box"
+min_m = [0.5, 1.3, 0.5]
+max_m = [1.5, 1.5, 1.5]
+[planner]
+risk_radius_vox = 0
+[[agents]]
+id = "A1"
+start_m = [-1.4, -1.4, 0.2]
+[[agents]]
+id = "A2"
+start_m = [-0.6, -1.4, 0.2]
+[[goals]]
+id = "T1"
+position_m = [-1.4, 1.4, 1.0]
+[[goals]]
+id = "T2"
+position_m = [1.0, 1.0, 1.0]
+"""
+
+
+def test_unreachable_goal_is_shown_unserved(tmp_path: Path) -> None:
+    path = tmp_path / "sealed.toml"
+    path.write_text(SEALED_GOAL)
+
+    async def body() -> None:
+        app = GcsApp(path, None)
+        async with app.run_test(size=(80, 24)) as pilot:
+            await wait_until(pilot, lambda: finished(app, "open") is not None, 30, "open")
+            await run_action(pilot, "p", "plan", 120)
+            plan = app.controller.plan
+            assert plan is not None and plan.assignment.unserved_goals == (1,)
+            content = app.query_one("#cost-body").content  # type: ignore[attr-defined]
+            table = content.renderables[0]
+            assert [str(c) for c in table.columns[2]._cells] == ["∞", "∞"]
+            assert "unserved: T2" in str(content.renderables[-1])
+            lines = app.query_one(EventLog).plain_lines
+            assert any("plan: nobody serves T2" in line for line in lines)
+
+    asyncio.run(body())

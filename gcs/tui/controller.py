@@ -57,11 +57,14 @@ def map_model_of(mission: Mission) -> MapModel:
 def plan_for(
     mission: Mission, objective: Objective, starts_m: dict[str, Vec3] | None = None
 ) -> PlanResult:
-    """Full cost matrix, assignment with the given objective and paths (as ``gcs plan``)."""
+    """Full cost matrix, assignment with the given objective and paths (as ``gcs plan``).
+
+    Goals nobody can reach are left unserved (and shown so) rather than failing the plan.
+    """
     from gcs.plan import plan_mission
 
     m = replace(mission, planner=replace(mission.planner, objective=objective))
-    return plan_mission(m, full_matrix=True, starts_m=starts_m)
+    return plan_mission(m, full_matrix=True, starts_m=starts_m, allow_partial=True)
 
 
 class Controller:
@@ -150,6 +153,13 @@ class Controller:
             plan = plan_for(mission, obj, starts)
             self.plan, self.objective = plan, obj
             self.post(PlanReady(plan, obj))
+            a = plan.assignment
+            if a.unserved_goals:
+                unserved = ", ".join(plan.goals[j] for j in a.unserved_goals)
+                self.log("warn", f"{name}: nobody serves {unserved}")
+            if a.unassigned_agents:
+                idle = ", ".join(plan.agents[i] for i in a.unassigned_agents)
+                self.log("info", f"{name}: no goal for {idle}")
             pairs = ", ".join(f"{plan.agents[i]}-{plan.goals[j]}" for i, j in plan.assignment.pairs)
             return f"{pairs}; total {plan.assignment.total_cost:.4f}"
 
