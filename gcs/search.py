@@ -7,9 +7,9 @@ when there are few targets, plain Dijkstra otherwise), and A* for one pair with 
 cheapest cell value pair, so admissible and consistent, and never below 2 x Euclidean).
 Ties of f are broken towards larger g, which keeps A* from flooding plateaus.
 
-The grid is never turned into a graph: a search needs per voxel 8 B (g) + 4 B (parent) +
-4 B (generation stamp) + 4 B (heap slot), allocated once per batch and reused through the
-stamp. Batches run on all cores through Python threads (the kernels release the GIL).
+The grid is never turned into a graph: a search needs per voxel 8 B (g) + 2 B (generation
+stamp) + 4 B (heap slot), allocated once per batch and reused through the stamp. Batches
+run on all cores through Python threads (the kernels release the GIL).
 """
 
 from __future__ import annotations
@@ -25,17 +25,18 @@ from gcs.search_kernel import SQRT2, SQRT3, _search, _settled, _trace
 
 __all__ = ["SQRT2", "SQRT3", "Workspace", "astar_pairs", "multi_target_costs", "voxel_ids"]
 
+STAMP_MAX = np.iinfo(np.int16).max
+"""Searches per workspace before the stamps are cleared."""
 MAX_HEURISTIC_TARGETS = 32
 """Multi-target searches use the min-over-targets A* heuristic up to this many targets."""
 
 
 class Workspace:
-    """Per-thread search arrays (20 bytes per voxel), reused across searches via the stamp."""
+    """Per-thread search arrays (14 bytes per voxel), reused across searches via the stamp."""
 
     def __init__(self, nvox: int) -> None:
         self.g = np.empty(nvox, np.float64)
-        self.parent = np.empty(nvox, np.int32)
-        self.stamp = np.zeros(nvox, np.int32)
+        self.stamp = np.zeros(nvox, np.int16)
         self.pos = np.empty(nvox, np.int32)
         self.heap = (
             np.empty(4096, np.float64),
@@ -44,6 +45,7 @@ class Workspace:
         )
         self.gen = 0
         self.expanded = 0
+        self._last: tuple[NDArray[np.float64], NDArray[np.int64], int] | None = None
 
     def run(
         self,
@@ -54,6 +56,9 @@ class Workspace:
         use_h: bool,
     ) -> NDArray[np.float64]:
         """One search; costs of the sorted distinct targets (inf where unreachable)."""
+        if self.gen == STAMP_MAX:
+            self.stamp[:] = 0
+            self.gen = 0
         self.gen += 1
         hf, hg, hn, expanded = _search(
             cost,
@@ -62,7 +67,6 @@ class Workspace:
             targets,
             use_h,
             self.g,
-            self.parent,
             self.stamp,
             self.pos,
             self.gen,
@@ -70,11 +74,15 @@ class Workspace:
         )
         self.heap = (hf, hg, hn)
         self.expanded += int(expanded)
+        self._last = (cost, shape, src)
         return _settled(self.g, self.stamp, self.pos, self.gen, targets)  # type: ignore[no-any-return]
 
     def path_to(self, target: int) -> NDArray[np.int64]:
-        """Path of the last search to a settled target."""
-        return _trace(self.parent, target)  # type: ignore[no-any-return]
+        """Path (voxel ids, source first) of the last search to a target it settled."""
+        assert self._last is not None
+        cost, shape, src = self._last
+        path: NDArray[np.int64] = _trace(cost, shape, self.g, self.stamp, self.gen, src, target)
+        return path
 
 
 def multi_target_kernel(

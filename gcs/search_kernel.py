@@ -3,8 +3,10 @@
 An indexed binary heap keyed by (f, g) with ties broken towards larger g, and one search
 routine over the implicit 26-connected grid: multi-target, with an optional A* heuristic
 ``min over unsettled targets of 2 x octile distance`` (re-keyed when a target settles).
-Per voxel it uses g (float64), parent, stamp and heap slot (int32): the stamp tells which
+Per voxel it uses g (float64), a stamp (int16) and a heap slot (int32): the stamp tells which
 entries belong to the current search, so the arrays are never cleared between searches.
+No parent links are stored: a path is recovered by descending g from the target (the
+predecessor of a voxel is the neighbour n minimising g[n] + edge(n, voxel)).
 """
 
 from __future__ import annotations
@@ -125,7 +127,7 @@ def _find(sorted_ids, v):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, nogil=True)
-def _search(cost, shape, src, targets, use_h, g, parent, stamp, pos, gen, hf, hg, hn):  # type: ignore[no-untyped-def]
+def _search(cost, shape, src, targets, use_h, g, stamp, pos, gen, hf, hg, hn):  # type: ignore[no-untyped-def]
     """One search from src until every (sorted, distinct) target is settled.
 
     use_h: A* with the heuristic min over unsettled targets of 2 x octile (re-keyed each
@@ -139,7 +141,7 @@ def _search(cost, shape, src, targets, use_h, g, parent, stamp, pos, gen, hf, hg
     for t in range(len(targets)):
         tc[t, 0], tc[t, 1], tc[t, 2] = targets[t] // nyz, (targets[t] // nz) % ny, targets[t] % nz
     alive = np.ones(len(targets), np.bool_)
-    stamp[src], g[src], parent[src] = gen, 0.0, -1
+    stamp[src], g[src] = gen, 0.0
     hf[0], hg[0], hn[0] = 0.0, 0.0, src
     pos[src] = 0
     size, remaining, expanded = 1, len(targets), 0
@@ -182,7 +184,7 @@ def _search(cost, shape, src, targets, use_h, g, parent, stamp, pos, gen, hf, hg
                     size += 1
                 else:
                     slot = pos[w]
-                g[w], parent[w] = gw, v
+                g[w] = gw
                 hf[slot], hg[slot], hn[slot] = gw + h, gw, w
                 _sift_up(hf, hg, hn, pos, slot)
     return hf, hg, hn, expanded
@@ -207,15 +209,39 @@ def _settled(g, stamp, pos, gen, voxels):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, nogil=True)
-def _trace(parent, target):  # type: ignore[no-untyped-def]
-    """Voxel ids from the source to target along the parent links."""
-    n, v = 0, target
-    while v >= 0:
+def _trace(cost, shape, g, stamp, gen, src, target):  # type: ignore[no-untyped-def]
+    """Voxel ids from src to a settled target of the last search, by descent along g.
+
+    Each step goes to the stamped neighbour n minimising g[n] + edge(n, v), computed with
+    the same floating-point expression as the search, so the predecessor that set g[v]
+    is always a candidate and g strictly decreases down to the source (g = 0).
+    """
+    ny, nz = shape[1], shape[2]
+    nyz = ny * nz
+    off, length = _offsets()
+    out = np.empty(64, np.int64)
+    out[0] = target
+    n, v = 1, target
+    while v != src:
+        i, j, k = v // nyz, (v // nz) % ny, v % nz
+        best, step = np.inf, -1
+        for q in range(26):
+            a, b, c = i + off[q, 0], j + off[q, 1], k + off[q, 2]
+            if a < 0 or a >= shape[0] or b < 0 or b >= ny or c < 0 or c >= nz:
+                continue
+            w = a * nyz + b * nz + c
+            if stamp[w] != gen or not cost[w] < np.inf:
+                continue
+            val = g[w] + (1.0 + 0.5 * (cost[w] + cost[v])) * length[q]
+            if val < best:
+                best, step = val, w
+        if step < 0 or not g[step] < g[v]:
+            return out[:0].copy()  # cannot happen for a settled target; never loop
+        if n == len(out):
+            bigger = np.empty(2 * n, np.int64)
+            bigger[:n] = out
+            out = bigger
+        out[n] = step
         n += 1
-        v = parent[v]
-    path = np.empty(n, np.int64)
-    v = target
-    for q in range(n - 1, -1, -1):
-        path[q] = v
-        v = parent[v]
-    return path
+        v = step
+    return out[:n][::-1].copy()

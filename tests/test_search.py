@@ -140,3 +140,20 @@ def test_lazy_equals_full_assignment(seed: int, objective: str) -> None:
         assert lazy.exact[i, j]
         assert lazy.costs[i, j] == pytest.approx(full.costs[i, j], rel=1e-12)
     assert np.all(lazy.costs[~lazy.exact] <= full.costs[~lazy.exact] + 1e-9)
+
+
+def test_stamps_wrap_around_without_stale_entries() -> None:
+    from gcs.search import STAMP_MAX, Workspace
+
+    cost = cell_costs(random_map(3), PlannerSpec())
+    pts = voxel_ids(cost.shape, free_voxels(cost, 4, 3))
+    flat, shape = cost.reshape(-1), np.asarray(cost.shape, dtype=np.int64)
+    ws = Workspace(len(flat))
+    want = ws.run(flat, shape, int(pts[0]), np.sort(pts[1:]), True)
+    ws.gen = STAMP_MAX - 1  # the next searches cross the wrap
+    for _ in range(3):
+        got = ws.run(flat, shape, int(pts[0]), np.sort(pts[1:]), True)
+        np.testing.assert_array_equal(got, want)
+        path = ws.path_to(int(np.sort(pts[1:])[0]))
+        assert path[0] == pts[0]
+    assert ws.gen < STAMP_MAX
