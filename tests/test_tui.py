@@ -34,7 +34,7 @@ from rich.text import Text
 from gcs.mission import load_mission
 from gcs.sim_launcher import SimProcess
 from gcs.tui.app import GcsApp
-from gcs.tui.confirm import ConfirmAbort
+from gcs.tui.confirm import ConfirmAbort, ConfirmQuit
 from gcs.tui.core_adapter import CoreBackend
 from gcs.tui.palette import QUIET_STYLE
 from gcs.tui.ports import free_port_offset
@@ -159,6 +159,12 @@ async def _plan_go_abort() -> None:
         assert all(after_cells[k] != before_cells[k] for k in before_cells), after_cells
         assert all(str(table.get_row(k)[5]) != before_pos[k] for k in before_pos)
         assert {str(table.get_row(k)[6]) for k in before_pos} == {g.id for g in mission.goals}
+
+        # quitting with armed vehicles asks first; "n" stays
+        await pilot.press("q")
+        assert isinstance(app.screen, ConfirmQuit)
+        await pilot.press("n")
+        assert app.is_running and not isinstance(app.screen, ConfirmQuit)
 
         # abort asks first; "n" cancels and nothing is sent
         await pilot.press("x")

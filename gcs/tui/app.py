@@ -14,7 +14,7 @@ from textual.widgets import Footer, Header
 from gcs.mission import Objective
 from gcs.tui.backend import FleetBackend
 from gcs.tui.commands import FleetCommands
-from gcs.tui.confirm import ConfirmAbort, OpenMission
+from gcs.tui.confirm import ConfirmAbort, ConfirmQuit, OpenMission
 from gcs.tui.controller import Controller
 from gcs.tui.messages import ActionFinished, LogLines, MissionLoaded, PlanReady, Telemetry
 from gcs.tui.view_models import LogEntry
@@ -42,7 +42,7 @@ class GcsApp(App[int]):
         Binding("x", "abort", "Abort"),
         Binding("R", "replan", "Re-plan", show=False),
         Binding("o", "open", "Open", show=False),
-        Binding("q", "quit", "Quit"),
+        Binding("q", "request_quit", "Quit"),
     ]
 
     def __init__(
@@ -151,6 +151,19 @@ class GcsApp(App[int]):
 
         count = len(self.controller.latest)
         self.push_screen(ConfirmAbort(count), answered)
+
+    def action_request_quit(self) -> None:
+        """Quit; asks first while vehicles are armed."""
+        armed = sum(1 for v in self.controller.latest if v.armed)
+        if not armed:
+            self.exit(0)
+            return
+
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self.exit(0)
+
+        self.push_screen(ConfirmQuit(armed, self.controller.embedded), answered)
 
     def action_open(self) -> None:
         """Ask for another mission file and load it."""

@@ -21,6 +21,10 @@ LogSink = Callable[[LogEntry], None]
 class FleetBackend(Protocol):
     """The vehicles, as the TUI drives them."""
 
+    @property
+    def embedded(self) -> bool:
+        """True when the backend started the simulator itself (it stops with the console)."""
+
     def start(self, log: LogSink) -> None:
         """Start the simulator if embedded, connect and wait for every vehicle."""
 

@@ -11,27 +11,24 @@ from textual.screen import ModalScreen
 from textual.widgets import Button, Input, Label
 
 
-class ConfirmAbort(ModalScreen[bool]):
-    """Asks before every vehicle is told to stop and land; dismisses with True to go ahead."""
+class Confirm(ModalScreen[bool]):
+    """A yes/no question; dismisses with True to go ahead (y), False to cancel (n, escape)."""
 
     BINDINGS: ClassVar[list[BindingType]] = [
-        Binding("y", "answer(True)", "Abort all"),
+        Binding("y", "answer(True)", "Yes"),
         Binding("n,escape", "answer(False)", "Cancel"),
     ]
 
-    def __init__(self, vehicle_count: int) -> None:
+    def __init__(self, question: str, detail: str, yes_label: str) -> None:
         super().__init__()
-        self.vehicle_count = vehicle_count
+        self.question, self.detail, self.yes_label = question, detail, yes_label
 
     def compose(self) -> ComposeResult:
         with Vertical(id="dialog"):
-            yield Label("[b]Abort all?[/b]", id="question")
-            yield Label(
-                f"All {self.vehicle_count} vehicles stop their missions and land where they are.",
-                id="detail",
-            )
+            yield Label(f"[b]{self.question}[/b]", id="question")
+            yield Label(self.detail, id="detail")
             with Horizontal(id="buttons"):
-                yield Button("Abort all (y)", variant="error", id="yes")
+                yield Button(f"{self.yes_label} (y)", variant="error", id="yes")
                 yield Button("Cancel (n)", variant="primary", id="no")
 
     def on_mount(self) -> None:
@@ -42,6 +39,26 @@ class ConfirmAbort(ModalScreen[bool]):
 
     def action_answer(self, yes: bool) -> None:
         self.dismiss(yes)
+
+
+class ConfirmAbort(Confirm):
+    """Asks before every vehicle is told to stop and land."""
+
+    def __init__(self, vehicle_count: int) -> None:
+        detail = f"All {vehicle_count} vehicles stop their missions and land where they are."
+        super().__init__("Abort all?", detail, "Abort all")
+
+
+class ConfirmQuit(Confirm):
+    """Asks before quitting while vehicles are armed."""
+
+    def __init__(self, armed_count: int, embedded: bool) -> None:
+        then = (
+            "The embedded simulator stops with the console."
+            if embedded
+            else "They keep flying their missions without this console."
+        )
+        super().__init__(f"Quit with {armed_count} vehicles armed?", then, "Quit")
 
 
 class OpenMission(ModalScreen[str | None]):

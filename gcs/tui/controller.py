@@ -208,6 +208,11 @@ class Controller:
         # hold / land / abort never wait behind an upload
         self._run(label, job, exclusive=action not in SAFETY_ACTIONS)
 
+    @property
+    def embedded(self) -> bool:
+        """True when the backend started the simulator itself."""
+        return self.backend is not None and self.backend.embedded
+
     def _need_backend(self) -> FleetBackend:
         if self.backend is None or not self.connected:
             raise GcsError("no vehicles connected")

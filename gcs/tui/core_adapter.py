@@ -55,6 +55,11 @@ class CoreBackend:
         self._lock = threading.Lock()
         self._closed = False
 
+    @property
+    def embedded(self) -> bool:
+        """True when this backend starts (and stops) the simulator."""
+        return self.connect_url is None
+
     # -- lifecycle ----------------------------------------------------------------------
     def start(self, log: LogSink) -> None:
         """Start sitl-sim unless connecting to running vehicles, then wait for them."""
