@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from rich.console import Console
 from rich.table import Table
 
@@ -128,11 +129,14 @@ def _print_tables(result: PlanResult, objective: str, mode: str, pairs: int, con
     )
     if asg.unassigned_agents:
         con.print(
-            "unassigned agents (more agents than goals): "
-            + ", ".join(result.agents[i] for i in asg.unassigned_agents)
+            "unassigned agents: " + ", ".join(result.agents[i] for i in asg.unassigned_agents)
         )
     if asg.unserved_goals:
-        con.print("unserved goals: " + ", ".join(result.goals[j] for j in asg.unserved_goals))
+        names = [
+            result.goals[j] + (" (unreachable)" if np.isinf(result.cost_matrix[:, j]).all() else "")
+            for j in asg.unserved_goals
+        ]
+        con.print("unserved goals: " + ", ".join(names))
     con.print(
         "timings: " + "  ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings_s.items())
     )
