@@ -175,7 +175,8 @@ class CoreBackend:
     # -- actions ------------------------------------------------------------------------
     def upload(self, plan: PlanResult, log: LogSink) -> str:
         """Adopt the plan (re-plans: take off where the vehicle is) and upload every mission."""
-        self._adopt(plan)
+        with self._lock:  # not while the telemetry thread polls the flight watches
+            self._adopt(plan)
         missions = self.core.missions()
         if not missions:
             raise LinkError("the plan assigns no vehicle")
