@@ -116,7 +116,7 @@ class Flight:
         else:
             urls = [u for u in opts.connect.split(",") if u.strip()]
             timeout_s = opts.connect_timeout_s or 30.0
-        agent_of = {s: a for a, s in _sysids(self.mission).items()}
+        agent_of = {run.sysid: aid for aid, run in self.core.runs.items()}
         name_of = lambda sysid: f"{agent_of.get(sysid, 'vehicle')}_sys{sysid}"  # noqa: E731
         self.core.connect(
             urls,
@@ -141,7 +141,7 @@ class Flight:
         items = tuple(read_mission_file(path))
         run = next(iter(self.core.runs.values()))
         geo = self.mission.world.geo_origin
-        run.mission = mission_from_items(run.agent.id, path.stem, items, geo)
+        run.mission = mission_from_items(run.agent.id, path.stem, items, geo, run.agent.start_m[2])
         run.goal = Goal(path.stem, run.mission.goal_m)
         self.bus.emit(ev.Info(message=f"flying {path} ({len(items)} items) on {run.agent.id}"))
 
@@ -207,12 +207,6 @@ class Flight:
         from gcs.core.reporting import write_report
 
         return write_report(self.core, self.folder, outcome.success, outcome.reason)
-
-
-def _sysids(mission: Mission) -> dict[str, int]:
-    from gcs.core.fleet import expected_sysids
-
-    return expected_sysids(mission)
 
 
 def _sim_line(line: str) -> str:

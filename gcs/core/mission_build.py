@@ -17,6 +17,8 @@ from gcs.core.items import (
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_INT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT,
+    MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MissionItem,
 )
 from gcs.frames import GeoOrigin, degE7
@@ -87,14 +89,19 @@ def distance_to_go_m(mission: VehicleMission, p_world_m: Vec3 | None, seq: int) 
 
 
 def mission_from_items(
-    agent: str, goal: str, items: tuple[MissionItem, ...], geo: GeoOrigin
+    agent: str, goal: str, items: tuple[MissionItem, ...], geo: GeoOrigin, home_z_m: float
 ) -> VehicleMission:
-    """A VehicleMission for items read from a file: the goal is the last item before a land."""
+    """A VehicleMission for items read from a file: the goal is the last item before a land.
+
+    Altitudes in relative frames are above home (the vehicle's launch pad at ``home_z_m``).
+    """
     from gcs.frames import from_degE7
 
     route: list[Vec3] = []
     for it in items:
-        p = geo.global_to_world(from_degE7(it.lat_e7), from_degE7(it.lon_e7), it.alt_m)
+        relative = it.frame in (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
+        alt_amsl_m = it.alt_m + geo.alt_m + home_z_m if relative else it.alt_m
+        p = geo.global_to_world(from_degE7(it.lat_e7), from_degE7(it.lon_e7), alt_amsl_m)
         route.append((float(p[0]), float(p[1]), float(p[2])))
     goal_seq = len(items) - 1
     if items[-1].command == MAV_CMD_NAV_LAND and len(items) > 1:

@@ -39,7 +39,7 @@ def px4_mode_name(custom_mode: int) -> str:
     return name
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class TrackSample:
     """One recorded position of a vehicle."""
 
