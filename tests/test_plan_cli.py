@@ -210,3 +210,25 @@ def test_bottleneck_objective_from_the_mission_file(tmp_path: Path) -> None:
     )
     assert b.assignment.max_cost == pytest.approx(best_max)
     assert b.assignment.total_cost == pytest.approx(best_sum)
+
+
+def test_json_is_strict_without_obstacles(tmp_path: Path) -> None:
+    path = tmp_path / "empty.toml"
+    path.write_text(
+        "[world]\nbounds_min_m = [0.0, 0.0, 0.0]\nbounds_max_m = [4.0, 4.0, 2.0]\n"
+        'resolution_m = 0.4\n[[agents]]\nid = "A1"\nstart_m = [0.2, 0.2, 0.2]\n'
+        '[[goals]]\nid = "T1"\nposition_m = [3.8, 3.8, 1.0]\n'
+    )
+    out = subprocess.run(
+        [*gcs_cmd(), "plan", str(path), "--json"], capture_output=True, text=True, check=True
+    )
+
+    def no_constants(name: str) -> None:
+        raise ValueError(f"non-standard JSON constant {name}")
+
+    data = json.loads(out.stdout, parse_constant=no_constants)
+    p = data["paths"]["A1"]
+    assert p["min_clearance_m"] is None  # no obstacle anywhere
+    assert p["waypoints_m"] == [pytest.approx([0.2, 0.2, 0.2]), pytest.approx([3.8, 3.8, 1.0])]
+    # voxel (0, 0, 0) to (9, 9, 2) in free space: 2 x (2 sqrt(3) + 7 sqrt(2))
+    assert data["total_cost"] == pytest.approx(2 * (2 * 3**0.5 + 7 * 2**0.5), rel=1e-12)
