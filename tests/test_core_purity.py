@@ -45,4 +45,6 @@ def test_core_imports_neither_textual_nor_pymavlink() -> None:
         text=True,
         check=True,
     ).stdout
-    assert "BAD \n" in out or out.rstrip().endswith("BAD"), out
+    last = out.strip().splitlines()[-1]
+    assert last.startswith("BAD"), out
+    assert last.removeprefix("BAD").strip() == "", f"UI or MAVLink modules imported: {last}"
