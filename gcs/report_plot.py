@@ -55,7 +55,8 @@ def plot_report(
     ax3.set(xlabel="x east [m]", ylabel="y north [m]", zlabel="z up [m]", title="Flown paths")
     ax2.set(xlim=(lo[0], hi[0]), ylim=(lo[1], hi[1]), aspect="equal")
     ax2.set(xlabel="x east [m]", ylabel="y north [m]", title="Top view (dashed: planned)")
-    ax2.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
+    if ax2.get_legend_handles_labels()[0]:
+        ax2.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8)
     fig.tight_layout()
     fig.savefig(path)
     plt.close(fig)

@@ -220,7 +220,10 @@ class FleetCore:
             with contextlib.suppress(LinkError):
                 link.send_gcs_heartbeats()
         acc = self.mission.flight.acceptance_radius_m
+        heard = set(link.sysids())
         for aid, run in self.runs.items():
+            if run.sysid not in heard:
+                continue
             state = link.vehicle(run.sysid)
             for _t, severity, text in state.drain_statustexts():
                 self.bus.emit(ev.StatusText(sysid=run.sysid, severity=severity, text=text))
@@ -273,8 +276,10 @@ class FleetCore:
     def all_landed(self) -> bool:
         """Every vehicle that was armed is on the ground again (or out of contact)."""
         link = self._link()
+        heard = set(link.sysids())
         return all(
-            r.lost or r.crashed or link.snapshot(r.sysid).on_ground for r in self.runs.values()
+            r.lost or r.crashed or r.sysid not in heard or link.snapshot(r.sysid).on_ground
+            for r in self.runs.values()
         )
 
     def close(self) -> None:
