@@ -37,3 +37,11 @@ def agent_colour(agents: Sequence[str], agent: str | None) -> str:
 def vehicle_label(sysid: int) -> str:
     """One-character label of a vehicle on the map."""
     return LABELS[(sysid - 1) % len(LABELS)]
+
+
+def blend(colour: str, background: str, weight: float) -> str:
+    """``colour`` mixed into ``background`` (weight 1: colour, 0: background), as #rrggbb."""
+    a = [int(colour[i : i + 2], 16) for i in (1, 3, 5)]
+    b = [int(background[i : i + 2], 16) for i in (1, 3, 5)]
+    mixed = (round(weight * x + (1.0 - weight) * y) for x, y in zip(a, b, strict=True))
+    return "#" + "".join(f"{v:02x}" for v in mixed)

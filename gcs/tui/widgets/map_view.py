@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Sequence
 from typing import ClassVar
 
@@ -15,9 +17,11 @@ from textual.strip import Strip
 from textual.widget import Widget
 
 from gcs.plan_types import PlanResult
-from gcs.tui.palette import QUIET_STYLE, agent_colour, vehicle_label
+from gcs.tui.palette import QUIET_STYLE, agent_colour, blend, vehicle_label
 from gcs.tui.view_models import MapModel, Vec3, VehicleView
 from gcs.tui.widgets.map_render import (
+    CLASS_COLOURS,
+    FREE,
     GOAL_COLOUR,
     GOAL_GLYPH,
     START_GLYPH,
@@ -31,6 +35,12 @@ from gcs.tui.widgets.map_render import (
 
 ZOOM_STEP = 1.5
 PAN_FRACTION = 0.25
+TRAIL_PERIOD_S = 1.0
+"""The flown tracks are redrawn at most this often (they repaint the whole map)."""
+TRAIL_MAX_POINTS = 2000
+"""Per vehicle; older points are dropped (a point every half voxel: hundreds of metres)."""
+TRAIL_WEIGHT = 0.45
+"""How much of the agent's colour a flown track keeps (the rest is the free-space colour)."""
 
 
 class MapView(Widget, can_focus=True):
@@ -63,6 +73,8 @@ class MapView(Widget, can_focus=True):
         self._colours: NDArray[np.object_] | None = None
         self._base_rows: list[Strip] = []
         self._marker_rows: dict[int, Strip] = {}
+        self._trails: dict[str, list[Vec3]] = {}
+        self._trail_drawn_s = 0.0
 
     # -- inputs -------------------------------------------------------------------------
     def set_model(self, model: MapModel, agents: Sequence[str], k: int | None = None) -> None:
@@ -74,6 +86,7 @@ class MapView(Widget, can_focus=True):
             k = model.slice_of(z)
         self.slice_k, self.view = k, None
         self._paths, self._goal_of, self._vehicles = [], {}, ()
+        self._trails = {}
         self._changed()
 
     def set_plan(self, plan: PlanResult | None) -> None:
@@ -88,9 +101,42 @@ class MapView(Widget, can_focus=True):
         self.refresh()
 
     def set_vehicles(self, vehicles: Sequence[VehicleView]) -> None:
-        """Move the live markers (cheap: only rows with markers are redrawn)."""
+        """Move the live markers (cheap: only rows with markers are redrawn) and extend the
+        flown tracks (drawn dimmed over the planned paths, at most once a second)."""
         self._vehicles = tuple(vehicles)
-        self._refresh_markers()
+        grew = self._extend_trails(vehicles)
+        now = time.monotonic()
+        if grew and now - self._trail_drawn_s >= TRAIL_PERIOD_S:
+            self._trail_drawn_s = now
+            self._paths_version += 1
+            self.refresh()
+        else:
+            self._refresh_markers()
+
+    def _extend_trails(self, vehicles: Sequence[VehicleView]) -> bool:
+        if self.model is None:
+            return False
+        step_m = self.model.resolution_m / 2
+        grew = False
+        for v in vehicles:
+            if v.agent is None or v.p_world_m is None:
+                continue
+            trail = self._trails.setdefault(v.agent, [])
+            if not trail or math.dist(trail[-1], v.p_world_m) >= step_m:
+                trail.append(v.p_world_m)
+                del trail[:-TRAIL_MAX_POINTS]
+                grew = True
+        return grew
+
+    def _overlays(self) -> list[tuple[str, Sequence[Vec3]]]:
+        """Planned paths, then the flown tracks over them."""
+        background = CLASS_COLOURS[FREE]
+        trails = [
+            (blend(agent_colour(self._agents, aid), background, TRAIL_WEIGHT), points)
+            for aid, points in self._trails.items()
+            if len(points) > 1
+        ]
+        return [*self._paths, *trails]
 
     # -- actions ------------------------------------------------------------------------
     def action_slice(self, delta: int) -> None:
@@ -141,7 +187,7 @@ class MapView(Widget, can_focus=True):
         if key == self._cache_key:
             return
         assert view is not None
-        colours = base_colours(self.model, self.slice_k, view, cols, rows, self._paths)
+        colours = base_colours(self.model, self.slice_k, view, cols, rows, self._overlays())
         self._colours = colours
         self._base_rows = [Strip(row_segments(colours, r, {}), cols) for r in range(rows)]
         self._cache_key = key
@@ -216,7 +262,7 @@ class MapView(Widget, can_focus=True):
         nz = self.model.shape[2]
         z = self.model.slice_alt_m(self.slice_k)
         self.border_title = f"Map z {z:+.1f} m [{self.slice_k + 1}/{nz}]"
-        self.border_subtitle = f"{GOAL_GLYPH} goal {START_GLYPH} start"
+        self.border_subtitle = f"{GOAL_GLYPH} goal {START_GLYPH} start, dim: flown"
 
     def on_resize(self) -> None:
         self._cache_key = None
