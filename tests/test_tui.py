@@ -303,6 +303,16 @@ async def _quiet_link(mission_path: Path, offset: int, sim: SimProcess) -> None:
 
             await wait_until(pilot, lambda: bool(lost_lines()), 10, "a link-lost log line")
             assert [f"[{quiet}]" in x for x in lost_lines()] == [True]
+
+            # re-plan from where the vehicles are: the silent one is left out
+            await run_action(pilot, "R", "re-plan", 60)
+            plan = app.controller.plan
+            assert plan is not None
+            assert plan.agents == (f"A{talking}",)
+            here = next(v for v in app.controller.latest if v.sysid == talking).p_world_m
+            assert here is not None
+            start = mission.world.voxel_center(mission.world.voxel_of(here))
+            assert plan.paths[f"A{talking}"].waypoints_m[0] == pytest.approx(start)
         finally:
             os.kill(workers[0], signal.SIGCONT)
         await wait_until(pilot, lambda: not table.quiet_sysids, 15, "the row back to normal")

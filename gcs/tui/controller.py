@@ -55,7 +55,10 @@ def map_model_of(mission: Mission) -> MapModel:
 
 
 def plan_for(
-    mission: Mission, objective: Objective, starts_m: dict[str, Vec3] | None = None
+    mission: Mission,
+    objective: Objective,
+    starts_m: dict[str, Vec3] | None = None,
+    agent_ids: list[str] | None = None,
 ) -> PlanResult:
     """Full cost matrix, assignment with the given objective and paths (as ``gcs plan``).
 
@@ -64,7 +67,9 @@ def plan_for(
     from gcs.plan import plan_mission
 
     m = replace(mission, planner=replace(mission.planner, objective=objective))
-    return plan_mission(m, full_matrix=True, starts_m=starts_m, allow_partial=True)
+    return plan_mission(
+        m, full_matrix=True, starts_m=starts_m, agent_ids=agent_ids, allow_partial=True
+    )
 
 
 class Controller:
@@ -149,8 +154,9 @@ class Controller:
             starts = self.current_starts() if from_current else None
             if from_current and not starts:
                 raise GcsError("no vehicle position known yet: connect first")
+            agents = list(starts) if starts else None  # re-plans leave out silent or crashed
             self.log("info", f"{name}: D*+ costs and {obj} assignment ...")
-            plan = plan_for(mission, obj, starts)
+            plan = plan_for(mission, obj, starts, agents)
             self.plan, self.objective = plan, obj
             self.post(PlanReady(plan, obj))
             a = plan.assignment
@@ -166,8 +172,12 @@ class Controller:
         self._run(name, job)
 
     def current_starts(self) -> dict[str, Vec3]:
-        """Current world position of every agent whose vehicle reports one."""
-        return {v.agent: v.p_world_m for v in self.latest if v.agent and v.p_world_m is not None}
+        """Current world position of every agent whose vehicle is talking and not crashed."""
+        return {
+            v.agent: v.p_world_m
+            for v in self.latest
+            if v.agent and v.p_world_m is not None and not v.quiet and not v.crashed
+        }
 
     def _need_mission(self) -> Mission:
         if self.mission is None:
