@@ -12,11 +12,15 @@ from pathlib import Path
 import numpy as np
 from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run, offset, offset_arg
 
+from gcs.core import events as ev
+from gcs.core.fleet import FleetCore
 from gcs.core.items import MissionItem
+from gcs.core.mission_build import mission_from_items
 from gcs.frames import degE7
 from gcs.interchange import write_qgc_plan
-from gcs.mission import load_mission
-from gcs.sim_launcher import SimProcess
+from gcs.mission import Mission, load_mission
+from gcs.plan import plan_mission
+from gcs.sim_launcher import SimProcess, start_simulator
 
 
 def test_vehicle_that_never_appears_is_named(tmp_path: Path) -> None:
@@ -84,7 +88,7 @@ def test_bad_mission_files_exit_2_without_traceback(tmp_path: Path) -> None:
 def test_ctrl_c_holds_then_lands_and_writes_every_output(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "4",
+        [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
          "--port-offset", offset_arg(10), "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -110,16 +114,22 @@ def test_ctrl_c_holds_then_lands_and_writes_every_output(tmp_path: Path) -> None
     assert f"report: {out / 'report.json'}" in stdout
 
 
-def test_crash_in_flight_is_reported(tmp_path: Path) -> None:
-    """A hand-made .plan that flies into the pillar: the vehicle crashes, the flight fails."""
-    mission = load_mission(DATA / "fly_2v2g.toml")
+def _into_pillar(mission: Mission) -> list[MissionItem]:
+    """Take off above A1's pad, fly into the pillar at the origin, land."""
     geo = mission.world.geo_origin
     points = [(-2.2, -2.6, 1.0), (0.0, 0.0, 1.0), (0.0, 0.0, 1.0)]
     items = []
     for seq, (command, p) in enumerate(zip((22, 16, 21), points, strict=True)):
         lat, lon, alt = geo.world_to_global(np.array(p))
         items.append(MissionItem(seq, command, lat_e7=degE7(lat), lon_e7=degE7(lon), alt_m=alt))
-    plan = write_qgc_plan(tmp_path / "into_pillar.plan", items, geo.world_to_global(np.zeros(3)))
+    return items
+
+
+def test_crash_in_flight_is_reported(tmp_path: Path) -> None:
+    """A hand-made .plan that flies into the pillar: the vehicle crashes, the flight fails."""
+    mission = load_mission(DATA / "fly_2v2g.toml")
+    home = mission.world.geo_origin.world_to_global(np.zeros(3))
+    plan = write_qgc_plan(tmp_path / "into_pillar.plan", _into_pillar(mission), home)
     out = tmp_path / "run"
     proc = gcs(
         "fly", str(DATA / "fly_2v2g.toml"), "--mission-file", str(plan), "--speed", "20",
@@ -153,3 +163,34 @@ def load_run_events(run_dir: Path) -> list[dict]:
     """The events journal of a run folder without plan.json (a flown .plan file)."""
     lines = (run_dir / "events.jsonl").read_text().splitlines()
     return [json.loads(line) for line in lines]
+
+
+def test_a_crash_in_flight_lands_the_other_vehicles(tmp_path: Path) -> None:
+    """The fleet core's fault policy on real vehicles: A1 is sent into the pillar."""
+    mission = load_mission(DATA / "fly_2v3g.toml")
+    geo = mission.world.geo_origin
+    events: list[ev.Event] = []
+    bus = ev.EventBus()
+    bus.subscribe(events.append)
+    core = FleetCore(mission, bus)
+    core.set_plan(plan_mission(mission))
+    a1 = core.runs["A1"]
+    assert a1.goal is not None
+    a1.mission = mission_from_items("A1", a1.goal.id, tuple(_into_pillar(mission)), geo, 0.0)
+    sim = start_simulator(mission, speed=5, port_offset=offset(16), log_dir=tmp_path)
+    try:
+        core.connect(sim.urls, 60.0)
+        core.upload()
+        core.go()
+        success, reason = core.fly_until_done(60.0)
+    finally:
+        core.close()
+        sim.stop()
+    assert not success and reason == "vehicle(s) A1 crashed or were lost"
+    assert core.runs["A1"].crashed
+    a2 = core.runs["A2"]
+    assert a2.landed and not a2.goal_reached and not a2.crashed
+    lands = [
+        (e.agent, e.ok) for e in events if isinstance(e, ev.CommandResult) and e.action == "land"
+    ]
+    assert lands == [("A2", True)]

@@ -273,6 +273,30 @@ class FleetCore:
                 return False
             time.sleep(period_s)
 
+    def fly_until_done(
+        self, timeout_s: float, *, land_others_on_fault: bool = True
+    ) -> tuple[bool, str]:
+        """Monitor the flight until every assigned vehicle is done or the timeout.
+
+        A vehicle that crashes or is lost is reported; unless told to go on, every other
+        vehicle is then landed. Returns (success, reason).
+        """
+
+        def on_fault(run: VehicleRun) -> None:
+            what = "crashed" if run.crashed else "was lost (no heartbeat)"
+            self.bus.emit(ev.Alert(message=f"{run.agent.id} (system id {run.sysid}) {what}"))
+            if land_others_on_fault:
+                self.bus.emit(ev.Alert(message="landing every other vehicle"))
+                self.land_all()
+
+        if not self.wait(self.done, timeout_s, on_fault=on_fault):
+            self.bus.emit(ev.Alert(message=f"flight timed out after {timeout_s:g} s: landing"))
+            return False, f"timed out after {timeout_s:g} s"
+        if self.succeeded():
+            return True, "every assigned vehicle reached its goal and landed"
+        faulted = [r.agent.id for r in self.assigned_runs() if r.crashed or r.lost]
+        return False, f"vehicle(s) {', '.join(faulted)} crashed or were lost"
+
     def all_landed(self) -> bool:
         """Every vehicle that was armed is on the ground again (or out of contact)."""
         link = self._link()

@@ -10,7 +10,6 @@ from typing import Any
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
-from gcs.core.monitor import VehicleRun
 from gcs.errors import GcsError
 from gcs.mission import Goal, Mission
 from gcs.run_folder import RunFolder
@@ -164,22 +163,12 @@ class Flight:
     def _monitor(self) -> tuple[bool, str]:
         opts = self.options
         limit_s = opts.timeout_s or self.mission.flight.timeout_s / max(opts.speed, 1e-6)
-        done = self.core.wait(self.core.done, limit_s, on_fault=self._on_fault)
-        if not done:
-            self.bus.emit(ev.Alert(message=f"flight timed out after {limit_s:g} s: landing"))
+        success, reason = self.core.fly_until_done(
+            limit_s, land_others_on_fault=not opts.go_on_after_fault
+        )
+        if reason.startswith("timed out"):
             self._safe_abort()
-            return False, f"timed out after {limit_s:g} s"
-        if self.core.succeeded():
-            return True, "every assigned vehicle reached its goal and landed"
-        faulted = [r.agent.id for r in self.core.assigned_runs() if r.crashed or r.lost]
-        return False, f"vehicle(s) {', '.join(faulted)} crashed or were lost"
-
-    def _on_fault(self, run: VehicleRun) -> None:
-        what = "crashed" if run.crashed else "was lost (no heartbeat)"
-        self.bus.emit(ev.Alert(message=f"{run.agent.id} (system id {run.sysid}) {what}"))
-        if not self.options.go_on_after_fault:
-            self.bus.emit(ev.Alert(message="landing every other vehicle"))
-            self.core.land_all()
+        return success, reason
 
     def _interrupted(self) -> None:
         self.bus.emit(ev.Alert(message="interrupted: every vehicle holds, then lands"))

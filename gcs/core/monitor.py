@@ -49,8 +49,8 @@ class VehicleRun:
 
     @property
     def finished(self) -> bool:
-        """Done flying: goal reached and landed, or out of the flight (crashed, lost)."""
-        return (self.goal_reached and self.landed) or self.crashed or self.lost
+        """Done flying: landed (at its goal or not), crashed or lost."""
+        return self.landed or self.crashed or self.lost
 
     def update(
         self,
