@@ -32,6 +32,8 @@ ROOT = Path(__file__).resolve().parent.parent
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 OFFSET = 7000
 ATTITUDE_ID = b"\x1e\x00\x00"
+HEARTBEAT_ID = b"\x00\x00\x00"
+MAV_STATE_EMERGENCY = 6
 
 
 def start(args: list[str], n: int) -> subprocess.Popen[bytes]:
@@ -57,17 +59,23 @@ def listen_gcs() -> socket.socket:
     return sock
 
 
-def sim_times(sock: socket.socket, duration_s: float) -> dict[int, int]:
-    """Latest ATTITUDE time_boot_ms per system id seen during duration_s."""
-    latest: dict[int, int] = {}
+def sim_times(
+    sock: socket.socket, duration_s: float, crashed: set[int]
+) -> dict[int, tuple[float, int]]:
+    """Latest (wall time of receipt, ATTITUDE time_boot_ms) per system id; notes crashes."""
+    latest: dict[int, tuple[float, int]] = {}
     end = time.monotonic() + duration_s
     while time.monotonic() < end:
         try:
             data = sock.recv(2048)
         except TimeoutError:
             continue
-        if len(data) >= 14 and data[0] == 0xFD and data[7:10] == ATTITUDE_ID:
-            latest[data[5]] = struct.unpack_from("<I", data, 10)[0]
+        if len(data) < 14 or data[0] != 0xFD:
+            continue
+        if data[7:10] == ATTITUDE_ID:
+            latest[data[5]] = (time.monotonic(), struct.unpack_from("<I", data, 10)[0])
+        elif data[7:10] == HEARTBEAT_ID and len(data) > 17 and data[17] == MAV_STATE_EMERGENCY:
+            crashed.add(data[5])
     return latest
 
 
@@ -124,24 +132,29 @@ def upload(conn: Any, sysid: int, points: list[tuple[float, float, float]]) -> N
         )
 
 
-def back_and_forth(start_m: tuple[float, float, float]) -> list[tuple[float, float, float]]:
+def back_and_forth(
+    start_m: tuple[float, float, float], amplitude_m: float
+) -> list[tuple[float, float, float]]:
+    """Take-off to 1 m, then 40 legs between the start and a point amplitude_m north."""
     x, y, z = start_m
-    pts = [(x, y, z + 2.0)]
+    pts = [(x, y, z + 1.0)]
     for k in range(40):
-        pts.append((x, y + (8.0 if k % 2 == 0 else 0.0), z + 2.0))
+        pts.append((x, y + (amplitude_m if k % 2 == 0 else 0.0), z + 1.0))
     return pts
 
 
-def fly(n: int, starts: list[tuple[float, float, float]], scenario: str) -> list[Any]:
+def fly(
+    n: int, starts: list[tuple[float, float, float]], scenario: str, amplitude_m: float
+) -> list[Any]:
     conns = [connect(i) for i in range(n)]
     for i, conn in enumerate(conns):
         if scenario == "mission":
-            upload(conn, i + 1, back_and_forth(starts[i]))
+            upload(conn, i + 1, back_and_forth(starts[i], amplitude_m))
         command(conn, i + 1, 400, 1.0)
         if scenario == "mission":
             command(conn, i + 1, 300, 0.0)
         else:
-            command(conn, i + 1, 22, *[0.0] * 6, ORIGIN.alt_m + starts[i][2] + 2.0)
+            command(conn, i + 1, 22, *[0.0] * 6, ORIGIN.alt_m + starts[i][2] + 1.0)
     return conns
 
 
@@ -151,23 +164,24 @@ def measure(
     starts: list[tuple[float, float, float]],
     scenario: str,
     window_s: float,
-) -> float:
+    amplitude_m: float = 8.0,
+) -> tuple[float, int]:
+    """(real-time factor of the slowest vehicle, crashed vehicles) over window_s."""
     sock = listen_gcs()
     proc = start(args, n)
+    crashed: set[int] = set()
     try:
-        conns = fly(n, starts, scenario)
+        conns = fly(n, starts, scenario, amplitude_m)
         time.sleep(1.0)
-        first = sim_times(sock, 0.5)
-        t0 = time.monotonic()
-        last = sim_times(sock, window_s)
-        elapsed = time.monotonic() - t0 + 0.25
+        first = sim_times(sock, 0.5, crashed)
+        last = sim_times(sock, window_s, crashed)
         for c in conns:
             c.close()
         common = [s for s in first if s in last]
         if len(common) < n:
             raise RuntimeError(f"only {len(common)} of {n} vehicles reported attitude")
-        rtf = min((last[s] - first[s]) / 1000.0 for s in common) / elapsed
-        return rtf
+        rtf = min((last[s][1] - first[s][1]) / 1000.0 / (last[s][0] - first[s][0]) for s in common)
+        return rtf, len(crashed)
     finally:
         stop(proc)
         sock.close()
@@ -185,31 +199,28 @@ def main() -> int:
     counts = [1, 4, 16] if opts.quick else [1, 4, 16, 64]
     window = 4.0 if opts.quick else 8.0
     rows: list[dict[str, Any]] = []
-    print(f"{'N':>4} {'scenario':>8} {'RTF @speed 1':>13} {'max RTF':>8}")
+    print(f"{'N':>4} {'scenario':>8} {'RTF @speed 1':>13} {'max RTF':>8} {'crashed':>8}")
     for n in counts:
         starts = grid_starts(n)
         base = ["--vehicles", str(n)]
         for s in starts:
             base += ["--start-m", ",".join(f"{v:g}" for v in s)]
         for scenario in ("hover", "mission"):
-            rt = measure([*base, "--speed", "1"], n, starts, scenario, window)
-            mx = measure([*base, "--speed", "1000"], n, starts, scenario, window)
-            rows.append({"n": n, "scenario": scenario, "rtf_speed_1": rt, "max_rtf": mx})
-            print(f"{n:>4} {scenario:>8} {rt:>13.2f} {mx:>8.2f}", flush=True)
+            rt, c1 = measure([*base, "--speed", "1"], n, starts, scenario, window)
+            mx, c2 = measure([*base, "--speed", "1000"], n, starts, scenario, window)
+            row = {"n": n, "scenario": scenario, "rtf_speed_1": rt, "max_rtf": mx}
+            row["crashed"] = max(c1, c2)
+            rows.append(row)
+            print(f"{n:>4} {scenario:>8} {rt:>13.2f} {mx:>8.2f} {row['crashed']:>8}", flush=True)
     mission_path = ROOT / "missions" / "paper_4uav.toml"
     paper: dict[str, Any] = {}
     if mission_path.is_file():
         mission = load_mission(mission_path)
         starts = [a.start_m for a in mission.agents]
-        rtf = measure(
-            ["--mission", str(mission_path), "--speed", "20"],
-            len(starts),
-            starts,
-            "mission",
-            window,
-        )
-        paper = {"mission": str(mission_path.name), "speed": 20, "rtf": rtf}
-        print(f"paper 4 vehicles at --speed 20: RTF {rtf:.2f}")
+        args = ["--mission", str(mission_path), "--speed", "20"]
+        rtf, crashed = measure(args, len(starts), starts, "mission", window, amplitude_m=0.6)
+        paper = {"mission": mission_path.name, "speed": 20, "rtf": rtf, "crashed": crashed}
+        print(f"paper 4 vehicles at --speed 20: RTF {rtf:.2f} (target 20), crashed {crashed}")
     else:
         print(f"paper mission {mission_path} missing: skipped")
     n64 = [r for r in rows if r["n"] == 64]

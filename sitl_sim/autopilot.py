@@ -201,7 +201,7 @@ class Autopilot:
         self.armed = True
         self.home_m = self._p.copy()
         self._flew_since_arm = False
-        self._idle_since = t
+        self._idle_since = None
         self._text(SEV_INFO, "Armed by external command")
         if self.mode is FlightMode.MISSION:
             self._start_item(t)
@@ -471,15 +471,19 @@ class Autopilot:
             return None
         return self._task.horizon(t, n, dt_s)
 
-    def after_step(self, t: float, x: FloatArray) -> None:
-        """Landing / take-off detection and auto-disarm after the plant step."""
+    def after_step(self, t: float, x: FloatArray, wall: float) -> None:
+        """Landing / take-off detection and auto-disarm after the plant step.
+
+        Auto-disarm on the ground: COM_DISARM_LAND simulated seconds after a landing, or
+        COM_DISARM_PRFLT WALL seconds after arming without taking off (an operator's or a
+        link's delay, which --speed must not shorten)."""
         self._p = x[0:3].copy()
         if not self.armed or self.crashed:
             return
         height = float(x[2]) - self.ground_here_m()
         speed = float(np.linalg.norm(x[3:6]))
         if self.landed_state == LANDED_ON_GROUND:
-            self._on_ground(t, height)
+            self._on_ground(t, wall, height)
             return
         wants_ground = self._task is not None and self._task.wants_ground
         touching = height < LAND_DETECT_HEIGHT_M and speed < LAND_DETECT_SPEED_MPS
@@ -492,7 +496,7 @@ class Autopilot:
         if self.landed_state != LANDED_ON_GROUND:
             self.landed_state = LANDED_LANDING if wants_ground else LANDED_IN_AIR
 
-    def _on_ground(self, t: float, height: float) -> None:
+    def _on_ground(self, t: float, wall: float, height: float) -> None:
         if self.flying and height > TAKEOFF_DETECT_HEIGHT_M:
             self.landed_state = LANDED_TAKEOFF
             self._flew_since_arm = True
@@ -501,9 +505,10 @@ class Autopilot:
         if self.flying:
             self._idle_since = None
             return
-        self._idle_since = t if self._idle_since is None else self._idle_since
+        now = t if self._flew_since_arm else wall
+        self._idle_since = now if self._idle_since is None else self._idle_since
         limit = self._param("COM_DISARM_LAND" if self._flew_since_arm else "COM_DISARM_PRFLT")
-        if limit >= 0 and t - self._idle_since >= limit:
+        if limit >= 0 and now - self._idle_since >= limit:
             self._disarm(t, "Auto-disarmed on the ground")
 
     def _touch_down(self, t: float) -> None:

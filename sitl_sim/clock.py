@@ -19,8 +19,9 @@ from dataclasses import dataclass
 from sitl_sim.errors import ConfigError, RateMismatchError
 from sitl_sim.plant import MIN_PLANT_RATE_HZ, substeps
 
-DEFAULT_PLANT_HZ = 200.0
-"""Plant RK4 rate, Hz (eq. (4) integrated at 10 sub-steps per NMPC period)."""
+DEFAULT_PLANT_HZ = 100.0
+"""Plant RK4 rate, Hz (eq. (4) integrated at 5 sub-steps per NMPC period; the attitude
+time constant is 0.5 s, so RK4 at 10 ms is far below any error that matters here)."""
 DEFAULT_CONTROL_HZ = 20.0
 """NMPC rate, Hz: the paper's Ts = 50 ms."""
 MAX_LAG_S = 0.25

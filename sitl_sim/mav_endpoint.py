@@ -28,6 +28,8 @@ from typing import Any, BinaryIO, Protocol
 
 from pymavlink.dialects.v20 import common as mavlink2
 
+from sitl_sim.errors import ConfigError
+
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
 PEER_TIMEOUT_S = 5.0
@@ -65,7 +67,14 @@ class MavEndpoint:
         self.packet_filter = packet_filter
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 20)
-        self.sock.bind(listen)
+        try:
+            self.sock.bind(listen)
+        except OSError as exc:
+            self.sock.close()
+            raise ConfigError(
+                f"cannot listen on {listen[0]}:{listen[1]}: {exc.strerror} "
+                "(another simulator or PX4 SITL there? use --port-offset)"
+            ) from None
         self.sock.setblocking(False)
         self.mav: Any = mavlink2.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self.mav.robust_parsing = True

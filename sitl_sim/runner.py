@@ -37,6 +37,7 @@ import numpy as np
 from gcs.frames import GeoOrigin
 from gcs.mission import FlightSpec
 from sitl_sim.clock import Rates, SimClock
+from sitl_sim.errors import SimError
 from sitl_sim.ground import GroundModel
 from sitl_sim.vehicle import Vehicle, VehicleSpec
 
@@ -221,6 +222,9 @@ def worker_main(
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
         worker = Worker(config, specs, worker_id)
+    except SimError as exc:
+        status.put(("error", worker_id, str(exc)))
+        sys.exit(2)
     except Exception as exc:
         status.put(("error", worker_id, f"{type(exc).__name__}: {exc}"))
         sys.exit(2)

@@ -29,7 +29,7 @@ from sitl_sim.mission_items import MISSION_TYPE_MISSION, MissionItem
 from sitl_sim.mission_protocol import MissionProtocol
 from sitl_sim.params import ParamStore, decode_value, default_definitions, param_name
 from sitl_sim.plant import NX, FloatArray
-from sitl_sim.telemetry import BUILDERS, StreamScheduler
+from sitl_sim.telemetry import BUILDERS, MSG_HOME_POSITION, MSG_MISSION_CURRENT, StreamScheduler
 
 MAV_FRAME_LOCAL_NED = 1
 MAV_FRAME_GLOBAL_INT = 5
@@ -125,7 +125,7 @@ class Vehicle:
                 self.send(self.mav.mission_item_reached_encode(ev.value))
                 self.record("item_reached", seq=ev.value)
             elif ev.kind == "current":
-                self.send(BUILDERS[42](self))
+                self.send(BUILDERS[MSG_MISSION_CURRENT](self))
 
     def send_telemetry(self, tick: int) -> None:
         """The streams due at this tick."""
@@ -168,7 +168,7 @@ class Vehicle:
         if self.autopilot.armed:
             self.armed_time_s += dt_s
         was_armed = self.autopilot.armed
-        self.autopilot.after_step(t, self.x)
+        self.autopilot.after_step(t, self.x, time.monotonic())
         if was_armed != self.autopilot.armed:
             self.record("disarmed")
         self.flush_events()
@@ -235,6 +235,8 @@ class Vehicle:
         after = (self.autopilot.armed, self.autopilot.mode)
         if after != before:
             self.record("state", armed=after[0], mode=after[1].label, command=cmd.command)
+        if after[0] and not before[0]:
+            self.send(BUILDERS[MSG_HOME_POSITION](self))  # home is set at arming
         self.flush_events()
 
     # offboard ---------------------------------------------------------------------------
@@ -352,7 +354,7 @@ class Vehicle:
     def _on_set_current(self, msg: Any, t: float, wall: float) -> None:
         if not self.autopilot.set_current(t, int(msg.seq)):
             self.statustext(SEV_WARNING, f"Set current refused: no item {msg.seq}")
-            self.send(BUILDERS[42](self))
+            self.send(BUILDERS[MSG_MISSION_CURRENT](self))
 
 
 def wall_now() -> float:

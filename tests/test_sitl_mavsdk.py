@@ -131,7 +131,9 @@ async def fly(sim: SimHandle) -> None:
 
 
 async def _has_position(tel: TelemetryAsync) -> bool:
-    return math.isfinite((await tel.position()).latitude_deg)
+    """Position and battery have both arrived (each stream has its own rate)."""
+    position_ok = math.isfinite((await tel.position()).latitude_deg)
+    return position_ok and math.isfinite((await tel.battery()).remaining_percent)
 
 
 async def _count(mavsdk: Mavsdk) -> bool:
