@@ -101,7 +101,18 @@ def city_mission(n: int, seed: int) -> tuple[Mission, Any]:
     return mission, city
 
 
-def bench_city(n: int, seed: int, sample: int) -> dict[str, Any]:
+def verify_full(mission: Mission, world: Any, lazy_total: float) -> dict[str, Any]:
+    """Certificate: the full matrix (one multi-target search per agent) gives the same optimum."""
+    t0 = time.perf_counter()
+    full = plan_mission(mission, full_matrix=True, world=world)
+    return {
+        "city_full_matrix_s": time.perf_counter() - t0,
+        "city_full_total_cost": full.assignment.total_cost,
+        "city_lazy_equals_full": abs(full.assignment.total_cost - lazy_total) <= 1e-9 * lazy_total,
+    }
+
+
+def bench_city(n: int, seed: int, sample: int, verify: bool) -> dict[str, Any]:
     mission, city = city_mission(n, seed)
     world = city.world
     nvox = int(np.prod(world.shape))
@@ -125,7 +136,8 @@ def bench_city(n: int, seed: int, sample: int) -> dict[str, Any]:
     astar_pairs(cost, src, dst, threads=1)
     per_pair = (time.perf_counter() - t0) / sample
     occupied = float(np.mean(world.occupancy == 1))
-    return {
+    extra = verify_full(mission, world, result.assignment.total_cost) if verify else {}
+    return extra | {
         "city_voxels": nvox,
         "city_occupied_fraction": occupied,
         "city_agents": n,
@@ -149,9 +161,12 @@ def main() -> None:
     ap.add_argument("--agents", type=int, default=100, help="agents = goals on the city map")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--sample", type=int, default=100, help="pairs timed for the paper's way")
+    ap.add_argument(
+        "--verify-full", action="store_true", help="also compute the full matrix (about a minute)"
+    )
     args = ap.parse_args()
     out = bench_paper(args.repeats)
-    out.update(bench_city(args.agents, args.seed, args.sample))
+    out.update(bench_city(args.agents, args.seed, args.sample, args.verify_full))
     out["targets"] = {
         "paper_end_to_end_s": TARGET_PAPER_S,
         "city_lazy_s": TARGET_CITY_S,
@@ -209,6 +224,14 @@ def _table(o: dict[str, Any]) -> None:
             f"{o['paper_way_per_pair_s'] * 1e3:.1f} ms/pair, 1 thread",
         ),
     ]
+    if "city_full_matrix_s" in o:
+        rows.append(
+            (
+                f"  check: full {n}x{n} matrix, same optimum",
+                f"{o['city_full_matrix_s']:.1f} s / {o['city_lazy_equals_full']}",
+                f"total {o['city_full_total_cost']:.4f}",
+            )
+        )
     w = max(len(r[0]) for r in rows)
     for name, value, note in rows:
         print(f"{name:<{w}}  {value:<28} {note}")
