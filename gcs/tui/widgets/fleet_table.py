@@ -59,7 +59,7 @@ class FleetTable(DataTable[Text]):
     """DataTable of vehicles keyed by system id; cells are updated in place."""
 
     def __init__(self, *, id: str | None = None) -> None:
-        super().__init__(id=id, cursor_type="row", zebra_stripes=False)
+        super().__init__(id=id, cursor_type="none", zebra_stripes=False)
         self.agents: tuple[str, ...] = ()
         self.quiet_sysids: set[int] = set()
 
