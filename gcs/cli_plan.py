@@ -73,9 +73,6 @@ def run(args: argparse.Namespace) -> int:
         write_bt_grid(args.export_octomap, world.occupancy, world.origin_m, world.resolution_m)
     if args.json:
         out = result.to_json()
-        for p in out["paths"].values():  # no obstacle at all: clearance inf -> null (valid JSON)
-            if not math.isfinite(p["min_clearance_m"]):
-                p["min_clearance_m"] = None
         out["mode"] = mode
         out["objective"] = mission.planner.objective
         print(json.dumps(out))

@@ -101,7 +101,7 @@ class PlanResult:
                     "voxels": [list(v) for v in p.voxels],
                     "waypoints_m": [list(w) for w in p.waypoints_m],
                     "length_m": p.length_m,
-                    "min_clearance_m": p.min_clearance_m,
+                    "min_clearance_m": cell(p.min_clearance_m),
                 }
                 for aid, p in self.paths.items()
             },
