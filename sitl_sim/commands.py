@@ -150,7 +150,7 @@ def _get_interval(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     msg_id = _msg_id(cmd.params[0])
     if msg_id is None:
         return MAV_RESULT_DENIED
-    v.send(v.mav.message_interval_encode(msg_id, v.scheduler.interval_us(msg_id)))
+    v.send_after_ack(v.mav.message_interval_encode(msg_id, v.scheduler.interval_us(msg_id)))
     return MAV_RESULT_ACCEPTED
 
 
@@ -160,7 +160,7 @@ def _request_message(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
         send_autopilot_version(v)
         return MAV_RESULT_ACCEPTED
     if msg_id is not None and msg_id in BUILDERS:
-        v.send(BUILDERS[msg_id](v))
+        v.send_after_ack(BUILDERS[msg_id](v))
         return MAV_RESULT_ACCEPTED
     return MAV_RESULT_UNSUPPORTED
 
@@ -173,7 +173,7 @@ def _capabilities(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
 def send_autopilot_version(v: Vehicle) -> None:
     """AUTOPILOT_VERSION with the capability bits MAVSDK and QGroundControl check."""
     zeros8 = [0] * 8
-    v.send(
+    v.send_after_ack(
         v.mav.autopilot_version_encode(
             CAPABILITIES,
             FLIGHT_SW_VERSION,

@@ -95,12 +95,17 @@ class Vehicle:
             self.send, self.mav, self._commit, self._stored, lambda: self.autopilot.current_seq
         )
         self._dispatch = self._handlers()
+        self._after_ack: list[Any] = []
         self.record("start", start_m=list(spec.start_m), listen=list(spec.listen))
 
     # -- output ----------------------------------------------------------------------------
     def send(self, msg: Any) -> None:
         """Encode and send one message."""
         self.endpoint.send(msg)
+
+    def send_after_ack(self, msg: Any) -> None:
+        """A command's answer (REQUEST_MESSAGE...): sent right after its COMMAND_ACK."""
+        self._after_ack.append(msg)
 
     def record(self, event: str, **fields: Any) -> None:
         """Append one JSON line to the vehicle's run log (when --log-dir is set)."""
@@ -227,11 +232,15 @@ class Vehicle:
 
     def _run_command(self, msg: Any, cmd: commands.Command, t: float, wall: float) -> None:
         before = (self.autopilot.armed, self.autopilot.mode)
+        self._after_ack.clear()
         result = commands.handle(self, cmd, t, wall)
         ack = self.mav.command_ack_encode(
             cmd.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
         )
         self.send(ack)
+        for answer in self._after_ack:
+            self.send(answer)
+        self._after_ack.clear()
         after = (self.autopilot.armed, self.autopilot.mode)
         if after != before:
             self.record("state", armed=after[0], mode=after[1].label, command=cmd.command)

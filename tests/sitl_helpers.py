@@ -111,6 +111,7 @@ def start_sim(
     log_dir: Path | None = None,
     wait_armable: bool = True,
     timeout_s: float = 120.0,
+    stderr_path: Path | None = None,
 ) -> SimHandle:
     """Start ``sitl-sim ARGS --port-offset K`` and wait for every vehicle."""
     cmd = [sys.executable, "-m", "sitl_sim.cli", *args, "--port-offset", str(port_offset)]
@@ -118,7 +119,12 @@ def start_sim(
         cmd += ["--log-dir", str(log_dir)]
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     sock.bind(("127.0.0.1", 14550 + port_offset))
-    proc = subprocess.Popen(cmd, start_new_session=True)
+    stderr = stderr_path.open("wb") if stderr_path is not None else None
+    try:
+        proc = subprocess.Popen(cmd, start_new_session=True, stderr=stderr)
+    finally:
+        if stderr is not None:
+            stderr.close()
     handle = SimHandle(proc, port_offset, n_vehicles, log_dir)
     _LIVE.add(handle)
     try:

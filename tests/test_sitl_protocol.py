@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
 import struct
 import time
 from collections.abc import Callable, Iterator
@@ -374,3 +376,68 @@ def test_crash_into_a_wall(tmp_path: Path) -> None:
     lines = [json.loads(x) for x in (logs / "vehicle-1.log").read_text().splitlines()]
     assert any(x["event"] == "crash" for x in lines)
     assert (logs / "vehicle-1.tlog").stat().st_size > 0
+
+
+def test_set_message_interval_and_autopilot_version(v1: Client) -> None:
+    ack = v1.command(511, 30, 1_000_000)  # ATTITUDE at 1 Hz simulated (10 Hz wall at x10)
+    assert ack is not None and ack.result == 0
+    v1.recv("ATTITUDE", 1.0)
+    start = time.monotonic()
+    count = 0
+    while time.monotonic() - start < 1.0:
+        if v1.recv("ATTITUDE", 0.2) is not None:
+            count += 1
+    assert 5 <= count <= 15  # default 20 Hz simulated would give about 200
+    assert v1.command(511, 30, 0).result == 0  # back to the default
+    assert v1.command(512, 148).result == 0
+    version = v1.recv("AUTOPILOT_VERSION")
+    assert version is not None
+    for bit in (4, 8, 16, 128, 8192):
+        assert version.capabilities & bit
+
+
+def _children(pid: int) -> list[int]:
+    kids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[1]) == pid and fields[0] != "Z":
+            kids.append(int(stat.parent.name))
+    return kids
+
+
+def test_dead_worker_is_reported(tmp_path: Path) -> None:
+    err = tmp_path / "stderr.txt"
+    args = ["--vehicles", "2", "--workers", "2", "--speed", "5"]
+    sim = start_sim(args, port_offset(5), 2, wait_armable=False, stderr_path=err)
+    try:
+        workers = [p for p in _children(sim.proc.pid) if "spawn_main" in _cmdline(p)]
+        assert len(workers) == 2
+        os.kill(workers[0], signal.SIGKILL)
+        assert sim.proc.wait(10) == 1
+        assert "died" in err.read_text()
+    finally:
+        sim.stop()
+    assert not sim.group_alive()
+
+
+def test_ctrl_c_stops_every_process() -> None:
+    sim = start_sim(["--vehicles", "3", "--speed", "5"], port_offset(6), 3, wait_armable=False)
+    try:
+        os.killpg(sim.proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+        assert sim.proc.wait(10) == 0
+        deadline = time.monotonic() + 5
+        while sim.group_alive() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert not sim.group_alive()
+    finally:
+        sim.stop()
+
+
+def _cmdline(pid: int) -> str:
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
