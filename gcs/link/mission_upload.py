@@ -50,7 +50,9 @@ def _item_msg(link: Link, sysid: int, item: MissionItem) -> Any:
     )  # fmt: skip
 
 
-def upload_mission(link: Link, sysid: int, items: Sequence[MissionItem]) -> int:
+def upload_mission(
+    link: Link, sysid: int, items: Sequence[MissionItem], *, max_retries: int = MAX_RETRIES
+) -> int:
     """Upload a mission to one vehicle; returns the retries it took.
 
     Raises MissionRejected (with the MAV_MISSION_RESULT name) or LinkError (no answer).
@@ -58,19 +60,20 @@ def upload_mission(link: Link, sysid: int, items: Sequence[MissionItem]) -> int:
     if [it.seq for it in items] != list(range(len(items))):
         raise LinkError("mission items must be numbered 0..n-1 in order")
     kinds = ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"]
-    retries = 0
+    total_retries = 0
     with link.subscribe(sysid, kinds) as sub:
         last_sent = link.mav.mission_count_encode(sysid, _TARGET_COMPONENT, len(items), 0)
         link.send(sysid, last_sent)
-        timeout_s, step = FIRST_TIMEOUT_S, "MISSION_COUNT"
+        timeout_s, highest, step_retries = FIRST_TIMEOUT_S, -1, 0
         while True:
             msg = sub.get(timeout_s)
-            if msg is None:
-                retries += 1
-                if retries > MAX_RETRIES:
+            if msg is None:  # resend what the vehicle has not answered yet
+                step_retries, total_retries = step_retries + 1, total_retries + 1
+                if step_retries > max_retries:
+                    what = "MISSION_COUNT" if highest < 0 else f"item {highest}"
                     raise LinkError(
-                        f"system id {sysid}: mission upload got no answer to {step} "
-                        f"after {MAX_RETRIES} retries"
+                        f"system id {sysid}: mission upload got no answer to {what} "
+                        f"after {max_retries} retries"
                     )
                 link.send(sysid, last_sent)
                 continue
@@ -81,24 +84,32 @@ def upload_mission(link: Link, sysid: int, items: Sequence[MissionItem]) -> int:
                     raise MissionRejected(
                         f"system id {sysid} rejected the mission: {mission_result_name(msg.type)}"
                     )
-                if step != "MISSION_COUNT" or not items:
-                    return retries
-                continue  # a stale ACK from an earlier transfer
+                if highest == len(items) - 1:
+                    return total_retries
+                continue  # a stale ACK (of an earlier upload): not every item was sent yet
             if not 0 <= msg.seq < len(items):
                 continue
-            last_sent = _item_msg(link, sysid, items[msg.seq])
-            link.send(sysid, last_sent)
-            timeout_s = ITEM_TIMEOUT_S if msg.seq else FIRST_TIMEOUT_S
-            step = f"item {msg.seq}"
+            item_msg = _item_msg(link, sysid, items[msg.seq])
+            link.send(sysid, item_msg)  # a repeated or stale request is answered again
+            if msg.seq > highest:
+                highest, last_sent, step_retries = msg.seq, item_msg, 0
+                timeout_s = ITEM_TIMEOUT_S
 
 
-def download_mission(link: Link, sysid: int) -> list[MissionItem]:
-    """Download the mission a vehicle holds."""
+def download_mission(
+    link: Link, sysid: int, *, max_retries: int = MAX_RETRIES
+) -> list[MissionItem]:
+    """Download the mission a vehicle holds.
+
+    Only this side retries in a download (the vehicle answers requests), so on a lossy link
+    it needs more retries than an upload: at 30 % loss each way, 5 retries per item fail
+    about 2 % of the items.
+    """
     kinds = ["MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM"]
     with link.subscribe(sysid, kinds) as sub:
         count_msg = _request(
             link, sysid, sub, link.mav.mission_request_list_encode(sysid, _TARGET_COMPONENT, 0),
-            None, FIRST_TIMEOUT_S, "MISSION_REQUEST_LIST",
+            None, FIRST_TIMEOUT_S, "MISSION_REQUEST_LIST", max_retries,
         )  # fmt: skip
         items: list[MissionItem] = []
         for seq in range(count_msg.count):
@@ -106,7 +117,7 @@ def download_mission(link: Link, sysid: int) -> list[MissionItem]:
                 link, sysid, sub,
                 link.mav.mission_request_int_encode(sysid, _TARGET_COMPONENT, seq, 0),
                 seq,
-                ITEM_TIMEOUT_S, f"MISSION_REQUEST_INT {seq}",
+                ITEM_TIMEOUT_S, f"MISSION_REQUEST_INT {seq}", max_retries,
             )  # fmt: skip
             items.append(_from_msg(msg))
     link.send(sysid, link.mav.mission_ack_encode(sysid, _TARGET_COMPONENT, 0, 0))
@@ -121,8 +132,9 @@ def _request(
     seq: int | None,
     timeout_s: float,
     what: str,
+    max_retries: int,
 ) -> Any:
-    for _attempt in range(MAX_RETRIES + 1):
+    for _attempt in range(max_retries + 1):
         link.send(sysid, request)
         deadline = time.monotonic() + timeout_s
         while (left := deadline - time.monotonic()) > 0:
@@ -132,7 +144,7 @@ def _request(
             is_count = msg.get_type() == "MISSION_COUNT"
             if (seq is None and is_count) or (seq is not None and not is_count and msg.seq == seq):
                 return msg
-    raise LinkError(f"system id {sysid}: no answer to {what} after {MAX_RETRIES} retries")
+    raise LinkError(f"system id {sysid}: no answer to {what} after {max_retries} retries")
 
 
 def _from_msg(msg: Any) -> MissionItem:

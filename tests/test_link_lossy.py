@@ -1,0 +1,52 @@
+"""Mission uploads through a lossy relay (30 % loss each way, 10 % duplicates) to a real
+sitl-sim vehicle; each result is checked over a second, clean link on the vehicle's GCS port."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from fly_support import DATA, offset
+from lossy_relay import LossyRelay
+
+from gcs.core.items import MissionItem
+from gcs.frames import degE7
+from gcs.link import Link, commands
+from gcs.link.mission_upload import download_mission, upload_mission
+from gcs.mission import load_mission
+from gcs.sim_launcher import SimProcess
+
+MISSION = DATA / "fly_2v2g.toml"
+UPLOADS = 4
+
+
+def test_uploads_survive_30_percent_loss_each_way(tmp_path: Path) -> None:
+    mission = load_mission(MISSION)
+    geo = mission.world.geo_origin
+    k = offset(17)
+    relayed_port = 14540 + k + 50  # the relay holds the vehicle's API port 14540 + K
+    lat, lon, alt = geo.world_to_global((-2.2, -2.6, 1.0))  # type: ignore[arg-type]
+    with (
+        SimProcess(MISSION, speed=10, port_offset=k, log_dir=tmp_path),
+        LossyRelay(14540 + k, 14580 + k, relayed_port, loss=0.3, dup=0.1, seed=7) as relay,
+        Link([f"udpin:127.0.0.1:{relayed_port}"], geo) as lossy,
+        Link([f"udpin:127.0.0.1:{14550 + k}"], geo) as clean,
+    ):
+        lossy.wait_for_vehicles([1], 60.0)
+        clean.wait_for_vehicles([1], 10.0)
+        retries = []
+        t0 = time.monotonic()
+        for n in range(UPLOADS):
+            items = [
+                MissionItem(s, 16, lat_e7=degE7(lat) + 100 * n + s, lon_e7=degE7(lon),
+                            alt_m=alt + 0.01 * s, current=s == 0)
+                for s in range(8)
+            ]  # fmt: skip
+            retries.append(upload_mission(lossy, 1, items))
+            got = download_mission(clean, 1)
+            assert len(got) == len(items)
+            assert all(a.same_content(b) for a, b in zip(got, items, strict=True)), n
+        commands.hold(lossy, 1)  # commands retry through the loss too
+        elapsed = time.monotonic() - t0
+    assert relay.dropped > 20 and sum(retries) > 0
+    print(f"{UPLOADS} uploads at 30 % loss each way: {elapsed:.1f} s, retries {retries}")
