@@ -142,13 +142,33 @@ class FleetCore:
         """Arm the assigned vehicles, then start all their missions together."""
         link = self._link()
         chosen = list(agents) if agents is not None else list(self.missions())
-        self._for_each(chosen, lambda a: _arm(link, self.runs[a].sysid), "arm", strict=True)
+        self._for_each(chosen, lambda a: self._arm(link, a), "arm", strict=True)
         now = time.monotonic()
         for aid in chosen:
             self.runs[aid].started_wall_s = now
         self._for_each(
             chosen, lambda a: commands.start_mission(link, self.runs[a].sysid), "start", True
         )
+
+    def _arm(self, link: Link, agent: str, patience_s: float = 180.0) -> None:
+        """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:
+        the first start of sitl-sim builds its NMPC solver), and saying so once."""
+        sysid = self.runs[agent].sysid
+        deadline = time.monotonic() + patience_s
+        told = False
+        while True:
+            try:
+                commands.arm(link, sysid)
+                return
+            except CommandDenied as exc:
+                if "TEMPORARILY_REJECTED" not in str(exc) or time.monotonic() > deadline:
+                    raise
+                if not told:
+                    told = True
+                    text = link.vehicle(sysid).last_statustext()
+                    why = f" ({text})" if text else ""
+                    self.bus.emit(ev.Info(message=f"{agent}: not ready to arm yet{why}, waiting"))
+                time.sleep(0.2)
 
     def _for_each(
         self, agents: Sequence[str], fn: Callable[[str], None], action: str, strict: bool = False
@@ -310,16 +330,3 @@ class FleetCore:
         """Close the link (and the .tlog files)."""
         if self.link is not None:
             self.link.close()
-
-
-def _arm(link: Link, sysid: int, patience_s: float = 180.0) -> None:
-    """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (solver still building)."""
-    deadline = time.monotonic() + patience_s
-    while True:
-        try:
-            commands.arm(link, sysid)
-            return
-        except CommandDenied as exc:
-            if "TEMPORARILY_REJECTED" not in str(exc) or time.monotonic() > deadline:
-                raise
-            time.sleep(0.2)

@@ -111,6 +111,11 @@ class VehicleState:
         with self._lock:
             return self._track[index:]
 
+    def last_statustext(self) -> str | None:
+        """The newest STATUSTEXT not yet drained, without draining it."""
+        with self._lock:
+            return self.statustexts[-1][2] if self.statustexts else None
+
     def drain_statustexts(self) -> list[tuple[float, int, str]]:
         """STATUSTEXTs received since the last call: (monotonic time, severity, text)."""
         with self._lock:
