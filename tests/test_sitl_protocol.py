@@ -15,6 +15,7 @@ from typing import Any
 
 import pytest
 from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
 from sitl_helpers import SimHandle, port_offset, start_sim
 
 from gcs.frames import GeoOrigin, degE7
@@ -35,7 +36,8 @@ class Client:
         self.conn: Any = mavutil.mavlink_connection(
             f"udpin:127.0.0.1:{sim.api_port(index)}", source_system=250, source_component=190
         )
-        self.mav = self.conn.mav
+        # always MAVLink 2 out (mavutil may default to 1, which drops mission_type)
+        self.mav = mavlink2.MAVLink(self.conn, srcSystem=250, srcComponent=190)
         assert self.conn.wait_heartbeat(timeout=10) is not None
 
     def recv(
@@ -250,6 +252,23 @@ def test_target_system_filtering(sim: SimHandle, v1: Client) -> None:
         v2.close()
 
 
+def test_fence_and_rally_are_separate_lists(v1: Client) -> None:
+    assert v1.upload(PLAN) == MISSION_ACCEPTED
+    lat, lon, _ = ORIGIN.world_to_global((5.0, 5.0, 0.0))
+    for mtype, command in ((1, 5003), (2, 5100)):  # a fence circle, a rally point
+        v1.mav.mission_count_send(v1.sysid, 1, 1, mtype)
+        assert v1.recv("MISSION_REQUEST_INT", cond=lambda m, t=mtype: m.mission_type == t)
+        v1.mav.mission_item_int_send(
+            v1.sysid, 1, 0, 5, command, 0, 1, 3.0, 0, 0, 0, degE7(lat), degE7(lon), 0.0, mtype
+        )
+        ack = v1.recv("MISSION_ACK", cond=lambda m, t=mtype: m.mission_type == t)
+        assert ack is not None and ack.type == MISSION_ACCEPTED
+        v1.mav.mission_request_list_send(v1.sysid, 1, mtype)
+        count = v1.recv("MISSION_COUNT", cond=lambda m, t=mtype: m.mission_type == t)
+        assert count is not None and count.count == 1
+    assert len(v1.download()) == 3  # the mission itself is untouched
+
+
 def test_params_list_read_set(v1: Client) -> None:
     v1.mav.param_request_list_send(v1.sysid, 1)
     values: dict[str, Any] = {}
@@ -328,6 +347,13 @@ def test_offboard_rules_and_bad_setpoints(sim: SimHandle) -> None:
         assert hb is not None and hb.base_mode & 128
         time.sleep(0.5)
         assert math.dist(_position_ned(c), target) < 0.3  # kept hovering where it was
+        assert c.command(20).result == 0  # RETURN_TO_LAUNCH: climb, fly home, land, disarm
+        hb = c.recv("HEARTBEAT", 20.0, lambda m: not m.base_mode & 128)
+        assert hb is not None
+        north, east, down = _position_ned(c)
+        assert math.hypot(north - 0.0, east - 4.0) < 0.2 and abs(down) < 0.05
+        landed = c.recv("EXTENDED_SYS_STATE")
+        assert landed is not None and landed.landed_state == 1  # MAV_LANDED_STATE_ON_GROUND
     finally:
         c.close()
     assert sim.alive()
