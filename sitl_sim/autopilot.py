@@ -251,7 +251,7 @@ class Autopilot:
             return MAV_RESULT_DENIED
         z = alt_world_z if alt_world_z is not None else self._default_takeoff_z()
         self.mode = FlightMode.TAKEOFF
-        self._run(t, [self._climb(z)], self._enter_hold)
+        self._run(t, [self._climb(z)], self._hold_at_target)
         return MAV_RESULT_ACCEPTED
 
     def _default_takeoff_z(self) -> float:
@@ -260,6 +260,17 @@ class Autopilot:
     def _enter_hold(self, t: float) -> None:
         self.mode = FlightMode.HOLD
         self._run(t, [self._hold()], None)
+
+    def _hold_at_target(self, t: float) -> None:
+        """After a take-off: hold at its target (reached within NAV_ACC_RAD), in AUTO.LOITER."""
+        self.mode = FlightMode.HOLD
+        self._hold_finished_task()
+
+    def _hold_finished_task(self) -> None:
+        target = self._task.target_m if self._task is not None else self._p
+        self._queue.clear()
+        self._on_queue_done = None
+        self._task = Hold(target)
 
     def land(self, t: float) -> int:
         """MAV_CMD_NAV_LAND: descend where the vehicle is."""
@@ -308,6 +319,17 @@ class Autopilot:
             self._run(t, [self._hold()], None)
         else:
             self._sp_used_gen = -1
+        return MAV_RESULT_ACCEPTED
+
+    def reposition(self, t: float, point_m: FloatArray) -> int:
+        """MAV_CMD_DO_REPOSITION: fly to a point and hold there (in AUTO.LOITER)."""
+        if not self.armed or self.landed_state == LANDED_ON_GROUND or self.crashed:
+            return MAV_RESULT_DENIED
+        self.mode = FlightMode.HOLD
+        self._queue.clear()
+        self._on_queue_done = None
+        start = self._start_point(t)
+        self._task = goto_or_hold(start, point_m, self._cruise(), self._accel(), t, None)
         return MAV_RESULT_ACCEPTED
 
     def _just_set(self, mode: FlightMode) -> int:
@@ -382,6 +404,8 @@ class Autopilot:
         if item.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return self._rtl_tasks()
         if item.command == MAV_CMD_NAV_TAKEOFF:
+            if self.landed_state != LANDED_ON_GROUND:
+                return None  # already flying (e.g. a mission replaced in flight): done
             z = item_altitude_world_z(item, self.origin, self.home_m)
             return [self._climb(z if math.isfinite(z) else self._default_takeoff_z())]
         point = item_world_point(item, self.origin, self.home_m, self._p)
@@ -396,7 +420,7 @@ class Autopilot:
         self.events.append(Event("reached", seq))
         item = self.mission[seq] if seq < len(self.mission) else None
         if item is not None and not item.autocontinue:
-            self._run(t, [self._hold()], None)
+            self._hold_finished_task()
             return
         if seq + 1 >= len(self.mission):
             self._finish_mission(t)
@@ -408,7 +432,7 @@ class Autopilot:
         self.mission_finished = True
         self._text(SEV_INFO, "Mission finished")
         if self.landed_state != LANDED_ON_GROUND:
-            self._run(t, [self._hold()], None)
+            self._hold_finished_task()  # at the last waypoint, not where it was reached
         else:
             self._task = None
 

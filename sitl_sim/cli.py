@@ -4,7 +4,9 @@
 mission's world is used for crash checks); ``sitl-sim --vehicles N [--start-m X,Y,Z ...]``
 starts N vehicles without a world (default starts: 2 m apart along x). Vehicle i (from 0)
 has system id i + 1 (or the agent's sysid), listens on 127.0.0.1:14580 + K + i and sends
-to 127.0.0.1:14540 + K + i and 127.0.0.1:14550 + K, K being ``--port-offset``.
+to 127.0.0.1:14540 + K + i and 127.0.0.1:14550 + K, K being ``--port-offset``. As with PX4
+SITL, vehicle 10's API port is the ground-station port (14550 + K): with more than ten
+vehicles, clients reach vehicles 10+ with ``udpout`` to their own port, or use ``--gcs-port``.
 Bad arguments print one line and exit 2.
 """
 
@@ -48,7 +50,12 @@ def build_parser() -> argparse.ArgumentParser:
         help="start position of the next vehicle, world metres (repeat per vehicle)",
     )
     p.add_argument("--speed", type=float, default=1.0, help="simulated time per wall second")
-    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="random seed (for link impairment; the flight physics is deterministic)",
+    )
     p.add_argument("--port-offset", type=int, default=0, help="shift every UDP port by K")
     p.add_argument("--gcs-port", type=int, default=None, help="ground-station port (14550 + K)")
     p.add_argument("--log-dir", type=Path, default=None, help="per-vehicle run logs and tlogs")

@@ -1,8 +1,9 @@
 """COMMAND_LONG / COMMAND_INT handling: every command gets a COMMAND_ACK.
 
 Supported: 400 ARM_DISARM, 22 NAV_TAKEOFF, 21 NAV_LAND, 20 NAV_RETURN_TO_LAUNCH,
-176 DO_SET_MODE, 300 MISSION_START, 224 DO_SET_MISSION_CURRENT, 510 GET_MESSAGE_INTERVAL,
-511 SET_MESSAGE_INTERVAL, 512 REQUEST_MESSAGE, 520 REQUEST_AUTOPILOT_CAPABILITIES.
+176 DO_SET_MODE, 192 DO_REPOSITION, 300 MISSION_START, 224 DO_SET_MISSION_CURRENT,
+510 GET_MESSAGE_INTERVAL, 511 SET_MESSAGE_INTERVAL, 512 REQUEST_MESSAGE,
+520 REQUEST_AUTOPILOT_CAPABILITIES.
 Everything else is MAV_RESULT_UNSUPPORTED; DENIED / TEMPORARILY_REJECTED where PX4 would
 refuse (disarmed take-off, arming while a check fails, an RC-only mode, offboard without a
 setpoint stream).
@@ -37,6 +38,7 @@ CMD_NAV_RETURN_TO_LAUNCH = 20
 CMD_NAV_LAND = 21
 CMD_NAV_TAKEOFF = 22
 CMD_DO_SET_MODE = 176
+CMD_DO_REPOSITION = 192
 CMD_DO_SET_MISSION_CURRENT = 224
 CMD_MISSION_START = 300
 CMD_COMPONENT_ARM_DISARM = 400
@@ -165,6 +167,27 @@ def _request_message(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return MAV_RESULT_UNSUPPORTED
 
 
+def _reposition(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+    lat, lon, alt = cmd.params[4], cmd.params[5], cmd.params[6]
+    if cmd.frame is not None:
+        lat, lon = lat / 1e7, lon / 1e7
+    here = v.x[0:3]
+    if not (math.isfinite(lat) and math.isfinite(lon)):
+        lat, lon, _ = v.origin.world_to_global(here)
+    if not (abs(lat) <= 90 and abs(lon) <= 180):
+        return MAV_RESULT_DENIED
+    if not math.isfinite(alt):
+        z = float(here[2])
+    elif cmd.frame in RELATIVE_FRAMES:
+        z = float(v.autopilot.home_m[2]) + alt
+    else:
+        z = alt - v.origin.alt_m
+    point = v.origin.global_to_world(lat, lon, v.origin.alt_m + z)
+    if float(abs(point).max()) > 1e4:
+        return MAV_RESULT_DENIED
+    return v.autopilot.reposition(t, point)
+
+
 def _capabilities(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     send_autopilot_version(v)
     return MAV_RESULT_ACCEPTED
@@ -202,4 +225,5 @@ _HANDLERS = {
     CMD_GET_MESSAGE_INTERVAL: _get_interval,
     CMD_REQUEST_MESSAGE: _request_message,
     CMD_REQUEST_AUTOPILOT_CAPABILITIES: _capabilities,
+    CMD_DO_REPOSITION: _reposition,
 }

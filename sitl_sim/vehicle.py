@@ -24,7 +24,7 @@ from sitl_sim import commands
 from sitl_sim.autopilot import SEV_WARNING, Autopilot
 from sitl_sim.clock import Rates
 from sitl_sim.ground import GroundModel
-from sitl_sim.mav_endpoint import Address, MavEndpoint
+from sitl_sim.mav_endpoint import Address, MavEndpoint, PacketFilter
 from sitl_sim.mission_items import MISSION_TYPE_MISSION, MissionItem
 from sitl_sim.mission_protocol import MissionProtocol
 from sitl_sim.params import ParamStore, decode_value, default_definitions, param_name
@@ -66,6 +66,7 @@ class Vehicle:
         origin: GeoOrigin,
         ground: GroundModel,
         flight: FlightSpec,
+        packet_filter: PacketFilter | None = None,
     ) -> None:
         self.spec = spec
         self.sysid = spec.sysid
@@ -73,7 +74,9 @@ class Vehicle:
         self.rates = rates
         log_dir = Path(spec.log_dir) if spec.log_dir else None
         tlog = log_dir / f"vehicle-{spec.sysid}.tlog" if log_dir else None
-        self.endpoint = MavEndpoint(spec.sysid, spec.listen, spec.destinations, tlog_path=tlog)
+        self.endpoint = MavEndpoint(
+            spec.sysid, spec.listen, spec.destinations, packet_filter=packet_filter, tlog_path=tlog
+        )
         self.mav = self.endpoint.mav
         self.params = ParamStore(default_definitions(spec.sysid, flight))
         self.autopilot = Autopilot(self.params, origin, np.array(spec.start_m), ground)

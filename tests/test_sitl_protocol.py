@@ -347,6 +347,12 @@ def test_offboard_rules_and_bad_setpoints(sim: SimHandle) -> None:
         assert hb is not None and hb.base_mode & 128
         time.sleep(0.5)
         assert math.dist(_position_ned(c), target) < 0.3  # kept hovering where it was
+        lat, lon, alt = ORIGIN.world_to_global((4.5, 0.5, 1.2))  # DO_REPOSITION, as MAVSDK's goto
+        assert c.command(192, -1, 0, 0, math.nan, lat, lon, alt).result == 0
+        deadline = time.monotonic() + 10
+        while time.monotonic() < deadline and math.dist(_position_ned(c), (0.5, 4.5, -1.2)) > 0.2:
+            pass
+        assert math.dist(_position_ned(c), (0.5, 4.5, -1.2)) <= 0.2
         assert c.command(20).result == 0  # RETURN_TO_LAUNCH: climb, fly home, land, disarm
         hb = c.recv("HEARTBEAT", 20.0, lambda m: not m.base_mode & 128)
         assert hb is not None
