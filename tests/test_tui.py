@@ -87,15 +87,17 @@ def map_labels(map_view: MapView) -> dict[str, tuple[int, int]]:
     return found
 
 
-def assert_panels_fit(app: GcsApp, n_vehicles: int) -> None:
+async def assert_panels_fit(pilot: Any, n_vehicles: int) -> None:
     """Every panel is on screen with room for its content; all fleet rows are visible."""
+    app: GcsApp = pilot.app
+    fleet = app.query_one(FleetTable)
+    rows_shown = n_vehicles + 3  # header, rows, border
+    await wait_until(pilot, lambda: fleet.region.height >= rows_shown, 10, "the fleet layout")
     screen = app.screen.region
     for widget_id in ("map", "costs", "log", "fleet"):
         region = app.query_one(f"#{widget_id}").region
         assert region.width >= 10 and region.height >= 3, (widget_id, region)
         assert screen.contains_region(region), (widget_id, region, screen)
-    fleet = app.query_one(FleetTable)
-    assert fleet.region.height >= n_vehicles + 3  # header, rows, border
     assert fleet.virtual_size.width <= fleet.region.width  # no hidden column
 
 
@@ -125,7 +127,7 @@ async def _plan_go_abort() -> None:
         await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
         assert finished(app, "connect") == ("connect", True, "4 vehicles")
         await wait_until(pilot, lambda: len(app.controller.latest) == 4, 10, "telemetry")
-        assert_panels_fit(app, 4)
+        await assert_panels_fit(pilot, 4)
 
         # plan: the cost matrix with the assignment highlighted and the total
         await run_action(pilot, "p", "plan", 120)
@@ -278,7 +280,7 @@ async def _quiet_link(mission_path: Path, offset: int, sim: SimProcess) -> None:
         assert finished(app, "connect") == ("connect", True, "2 vehicles")
         table = app.query_one(FleetTable)
         await wait_until(pilot, lambda: table.row_count == 2, 10, "two rows")
-        assert_panels_fit(app, 2)
+        await assert_panels_fit(pilot, 2)
         assert app.query_one(MapView).region.width >= 100
         assert table.quiet_sysids == set()
 
