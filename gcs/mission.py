@@ -20,6 +20,10 @@ Vec3 = tuple[float, float, float]
 Objective = Literal["sum", "bottleneck"]
 OccupiedMode = Literal["impassable", "reference"]
 
+INSIDE_TOL_M = 1e-9
+"""A point this close to an obstacle's surface counts as inside (voxel centres computed in
+floating point, e.g. 0.6000000000000005, must not slip out of a face at 0.6)."""
+
 DEFAULT_ORIGIN_LLA: Vec3 = (65.6177, 22.1370, 10.0)
 """Fixed default geodetic origin (Luleå, the paper's lab) when a mission gives none."""
 
@@ -37,8 +41,10 @@ class Box:
 
     def contains(self, p_world_m: Vec3) -> bool:
         """True when the point lies inside the closed box."""
+        t = INSIDE_TOL_M
         return all(
-            lo <= v <= hi for lo, v, hi in zip(self.min_m, p_world_m, self.max_m, strict=True)
+            lo - t <= v <= hi + t
+            for lo, v, hi in zip(self.min_m, p_world_m, self.max_m, strict=True)
         )
 
 
@@ -59,8 +65,9 @@ class Cylinder:
         """True when the point lies inside the closed cylinder."""
         dx = p_world_m[0] - self.center_m[0]
         dy = p_world_m[1] - self.center_m[1]
-        inside_z = self.z_m[0] <= p_world_m[2] <= self.z_m[1]
-        return inside_z and dx * dx + dy * dy <= self.radius_m * self.radius_m
+        t = INSIDE_TOL_M
+        inside_z = self.z_m[0] - t <= p_world_m[2] <= self.z_m[1] + t
+        return inside_z and math.hypot(dx, dy) <= self.radius_m + t
 
 
 Obstacle = Box | Cylinder

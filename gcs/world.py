@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.mission import Box, Cylinder, Obstacle, Vec3, WorldSpec
+from gcs.mission import INSIDE_TOL_M, Box, Cylinder, Obstacle, Vec3, WorldSpec
 
 FREE = 0
 OCCUPIED = 1
@@ -64,7 +64,7 @@ class VoxelWorld:
     def _range(self, axis: int, lo: float, hi: float) -> slice:
         """Voxels along an axis whose centre c satisfies lo <= c <= hi (as a slice)."""
         c = self.axis_centres(axis)
-        idx = np.flatnonzero((lo <= c) & (c <= hi))
+        idx = np.flatnonzero((lo - INSIDE_TOL_M <= c) & (c <= hi + INSIDE_TOL_M))
         return slice(int(idx[0]), int(idx[-1]) + 1) if len(idx) else slice(0, 0)
 
     def obstacle_mask(self, obs: Obstacle) -> NDArray[np.bool_]:
@@ -81,13 +81,12 @@ class VoxelWorld:
             return
         assert isinstance(obs, Cylinder)
         (cx, cy), r = obs.center_m, obs.radius_m
-        pad = 1e-9 * (1.0 + abs(cx) + abs(cy) + r)
-        sx = self._range(0, cx - r - pad, cx + r + pad)
-        sy = self._range(1, cy - r - pad, cy + r + pad)
+        sx = self._range(0, cx - r, cx + r)
+        sy = self._range(1, cy - r, cy + r)
         sz = self._range(2, obs.z_m[0], obs.z_m[1])
         dx = self.axis_centres(0)[sx] - cx
         dy = self.axis_centres(1)[sy] - cy
-        disc = dx[:, None] * dx[:, None] + dy[None, :] * dy[None, :] <= r * r
+        disc = np.hypot(dx[:, None], dy[None, :]) <= r + INSIDE_TOL_M
         view = grid[sx, sy, sz]
         view[disc] = 1
 

@@ -134,3 +134,15 @@ def test_bt_read_at_a_finer_resolution_samples_the_containing_leaf(tmp_path: Pat
     fine = read_bt_grid(path, (0.0, 0.0, 0.0), 0.2, (8, 6, 4))
     want = grid.repeat(2, axis=0).repeat(2, axis=1).repeat(2, axis=2)
     np.testing.assert_array_equal(fine, want)
+
+
+def test_voxel_centre_on_a_box_face_counts_as_inside() -> None:
+    """A centre computed as 0.6000000000000001 must not slip out of a face at 0.6."""
+    s = WorldSpec(
+        (-1.2, -1.2, 0.0), (1.2, 1.2, 0.4), 0.4, obstacles=(Box((0.2, -0.2, 0.0), (0.6, 0.2, 0.4)),)
+    )
+    world = VoxelWorld.from_spec(s)
+    i = 4
+    assert world.axis_centres(0)[i] > 0.6  # rounding error puts the centre just outside
+    assert world.occupancy[i, 2, 0] == 1
+    assert s.obstacles[0].contains(s.voxel_center((i, 2, 0)))
