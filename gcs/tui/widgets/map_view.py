@@ -261,9 +261,12 @@ class MapView(Widget, can_focus=True):
             return
         nz = self.model.shape[2]
         z = self.model.slice_alt_m(self.slice_k)
-        self.border_title = f"Map z {z:+.1f} m [{self.slice_k + 1}/{nz}]"
+        view = self._current_view()
+        scale = "" if view is None else f" {view.vox_per_px * self.model.resolution_m:.2g} m/col"
+        self.border_title = f"Map z {z:+.1f} m [{self.slice_k + 1}/{nz}]{scale}"
         self.border_subtitle = f"{GOAL_GLYPH} goal {START_GLYPH} start, dim: flown"
 
     def on_resize(self) -> None:
         self._cache_key = None
+        self._update_title()
         self.refresh()
