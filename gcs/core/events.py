@@ -157,6 +157,33 @@ class VehicleLost(Event):
 
 
 @dataclass(frozen=True)
+class VehicleReturned(Event):
+    """A vehicle declared lost is heard again: it is held, not re-used."""
+
+    kind: ClassVar[str] = "vehicle_returned"
+    agent: str
+    sysid: int
+
+
+@dataclass(frozen=True)
+class Reassigned(Event):
+    """The goals not yet reached were assigned again (a vehicle lost, crashed or freed)."""
+
+    kind: ClassVar[str] = "reassigned"
+    reason: str
+    t_sim_s: float | None
+    """Vehicle (simulated) time of the newest position received, seconds."""
+    old_assignment: dict[str, str]
+    new_assignment: dict[str, str]
+    costs: dict[str, float]
+    """Planned cost of each new (agent, goal) pair."""
+    total_cost: float
+    unserved_goals: tuple[str, ...]
+    plan_s: float
+    """Wall time the re-planning took, seconds."""
+
+
+@dataclass(frozen=True)
 class FlightEnded(Event):
     """The flight is over."""
 

@@ -15,19 +15,23 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 
 from gcs.core import events as ev
+from gcs.core import reassign as ra
 from gcs.core.items import MissionItem
 from gcs.core.mission_build import VehicleMission, build_vehicle_mission
 from gcs.core.monitor import VehicleRun
-from gcs.errors import AssignmentError, CommandDenied, LinkError
+from gcs.errors import AssignmentError, CommandDenied, GcsError, LinkError
 from gcs.link import commands
 from gcs.link.connection import Link, TlogFactory
 from gcs.link.mission_upload import upload_mission
 from gcs.mission import Mission
 from gcs.plan_types import PlanResult
+from gcs.signing_key import SigningKey
+from gcs.world import VoxelWorld
 
 HEARTBEAT_TIMEOUT_S = 3.0
 _PROGRESS_PERIOD_S = 0.5
 _GCS_HEARTBEAT_PERIOD_S = 1.0
+MAV_CMD_DO_SET_MISSION_CURRENT = 224
 
 
 def expected_sysids(mission: Mission) -> dict[str, int]:
@@ -44,9 +48,24 @@ def unreachable_goals(plan: PlanResult) -> tuple[str, ...]:
 class FleetCore:
     """One mission flown by one fleet over one link."""
 
-    def __init__(self, mission: Mission, bus: ev.EventBus | None = None) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        bus: ev.EventBus | None = None,
+        *,
+        lost_after_s: float = HEARTBEAT_TIMEOUT_S,
+    ) -> None:
         self.mission = mission
         self.bus = bus or ev.EventBus()
+        self.lost_after_s = lost_after_s
+        """A vehicle silent for longer than this (no heartbeat) is declared lost, s."""
+        self.reached_goals: set[str] = set()
+        self.reassignments: list[ra.Reassignment] = []
+        self.on_change: list[Callable[[], None]] = []
+        """Called after every change of assignment, missions or reached goals (checkpoint)."""
+        self._world: VoxelWorld | None = None
+        self._held: set[str] = set()
+        self._failed_replans: set[tuple[frozenset[str], frozenset[str]]] = set()
         self.link: Link | None = None
         self.plan_result: PlanResult | None = None
         sysid_of = expected_sysids(mission)
@@ -64,10 +83,15 @@ class FleetCore:
         *,
         tlog_factory: TlogFactory | None = None,
         poll: Callable[[], None] | None = None,
+        signing_key: SigningKey | None = None,
     ) -> dict[str, int]:
-        """Open the link and wait for every agent's vehicle (LinkError names missing ids)."""
+        """Open the link and wait for every agent's vehicle (LinkError names missing ids).
+
+        With a signing key, everything sent is signed (MAVLink 2)."""
         sysid_of = expected_sysids(self.mission)
-        self.link = Link(urls, self.mission.world.geo_origin, tlog_factory=tlog_factory)
+        self.link = Link(
+            urls, self.mission.world.geo_origin, tlog_factory=tlog_factory, signing_key=signing_key
+        )
         self.link.wait_for_vehicles(list(sysid_of.values()), timeout_s, poll=poll)
         self.bus.emit(ev.VehiclesConnected(sysid_of=sysid_of))
         return sysid_of
@@ -82,12 +106,29 @@ class FleetCore:
         """Costs, assignment and paths; unreachable goals fail unless allow_partial."""
         from gcs.plan import plan_mission
 
+        pairs = len(self.mission.agents) * len(self.mission.goals)
         try:
-            plan = plan_mission(self.mission, full_matrix=True, allow_partial=allow_partial)
+            plan = plan_mission(
+                self.mission,
+                full_matrix=pairs <= ra.FULL_MATRIX_MAX_PAIRS,
+                world=self.world(),
+                allow_partial=allow_partial,
+            )
         except AssignmentError as exc:
             raise AssignmentError(f"{exc} (--allow-partial flies the rest)") from None
         self.set_plan(plan)
         return plan
+
+    def world(self) -> VoxelWorld:
+        """The mission's voxel world (built once)."""
+        if self._world is None:
+            self._world = VoxelWorld.from_spec(self.mission.world)
+        return self._world
+
+    def changed(self) -> None:
+        """Tell the checkpoint hooks that assignment, missions or reached goals changed."""
+        for hook in list(self.on_change):
+            hook()
 
     def set_plan(self, plan: PlanResult) -> None:
         """Adopt a plan: build every assigned vehicle's mission."""
@@ -115,6 +156,7 @@ class FleetCore:
                 unreachable_goals=unreachable_goals(plan),
             )
         )
+        self.changed()
 
     def missions(self) -> dict[str, VehicleMission]:
         """The mission of every assigned agent."""
@@ -249,9 +291,13 @@ class FleetCore:
                 self.bus.emit(ev.StatusText(sysid=run.sysid, severity=severity, text=text))
             snap = state.snapshot()
             samples = state.track_since(run.track_len)
-            happened = run.update(snap, samples, acc, HEARTBEAT_TIMEOUT_S, now)
+            happened = run.update(snap, samples, acc, self.lost_after_s, now)
             for event in happened:
                 self.bus.emit(event)
+            if any(isinstance(e, ev.GoalReached) for e in happened) and run.goal is not None:
+                self.reached_goals.add(run.goal.id)
+            if happened:
+                self.changed()
             due = now - self._last_progress.get(aid, 0.0) >= _PROGRESS_PERIOD_S
             if run.assigned and (due or happened):
                 self._last_progress[aid] = now
@@ -266,8 +312,85 @@ class FleetCore:
         return all(r.finished for r in self.assigned_runs())
 
     def succeeded(self) -> bool:
-        """Every assigned vehicle reached its goal and landed, none crashed or was lost."""
-        return all(r.goal_reached and r.landed and not r.crashed for r in self.assigned_runs())
+        """Every assigned vehicle reached its goal and landed, none crashed or was lost;
+        after a re-assignment: every goal ever assigned was reached (by some vehicle) and
+        every vehicle still in contact landed."""
+        runs = self.assigned_runs()
+        if not self.reassignments:
+            return all(r.goal_reached and r.landed and not r.crashed for r in runs)
+        served = {
+            g for r in runs for g in [r.goal.id if r.goal else ""] + [h[0] for h in r.history]
+        }
+        served.discard("")
+        active_landed = all(r.landed for r in runs if not (r.lost or r.crashed))
+        return served <= self.reached_goals and active_landed
+
+    # --- re-assignment --------------------------------------------------------------------
+    def reassign(self, reason: str, *, include_flying: bool = True) -> ra.Reassignment | None:
+        """Assign the goals not reached yet again, from where the vehicles are, upload the new
+        missions in flight and go on (see :mod:`gcs.core.reassign`); None if nothing to do
+        or planning failed (said in an Alert: the flight goes on as it was)."""
+        try:
+            re = ra.replan(self, reason, include_flying=include_flying)
+        except GcsError as exc:
+            self.bus.emit(ra.planning_failed(reason, exc))
+            return None
+        if re is None:
+            self.bus.emit(ev.Alert(message=f"{reason}: no vehicle can take an open goal"))
+            return None
+        missions = ra.continuation_missions(self, re)
+        goals = {g.id: g for g in self.mission.goals}
+        assert re.plan is not None
+        self.reassignments.append(re)
+        self.bus.emit(re.event())
+        link = self._link()
+
+        def fly(aid: str) -> None:
+            mission, airborne = missions[aid]
+            run = self.runs[aid]
+            retries = upload_mission(link, run.sysid, mission.items)
+            self.bus.emit(
+                ev.MissionUploaded(
+                    agent=aid, sysid=run.sysid, items=len(mission.items), retries=retries
+                )
+            )
+            run.take_mission(goals[mission.goal], re.plan.paths[aid], mission, time.monotonic())  # type: ignore[union-attr]
+            if airborne:  # go on from item 0 of the new mission without landing
+                commands.send_command(link, run.sysid, MAV_CMD_DO_SET_MISSION_CURRENT, (0.0,))
+                if link.snapshot(run.sysid).mode != "AUTO.MISSION":
+                    commands.start_mission(link, run.sysid)
+            else:
+                self._arm(link, aid)
+                commands.start_mission(link, run.sysid)
+
+        self._for_each(list(missions), fly, "reassign")
+        dropped = [a for a in re.old_assignment if a not in re.new_assignment]
+        if dropped:
+            self.bus.emit(ev.Alert(message=f"no goal left for {', '.join(dropped)}: landing"))
+            self.land_all(dropped)
+        self.changed()
+        return re
+
+    def _tick_reassign(self) -> None:
+        """Hold vehicles heard again after being lost; give unserved goals to freed ones."""
+        link = self._link()
+        for aid, run in self.runs.items():
+            if run.returned and aid not in self._held:
+                self._held.add(aid)
+                self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) is back: "
+                                       "holding it, not re-using it"))  # fmt: skip
+                with contextlib.suppress(LinkError):
+                    if not link.snapshot(run.sysid).on_ground:
+                        commands.hold(link, run.sysid)
+        open_ = ra.unserved_goals(self)
+        if not open_:
+            return
+        free = ra.candidates(self, include_flying=False)
+        key = (frozenset(open_), frozenset(free))
+        if not free or key in self._failed_replans:
+            return
+        if self.reassign("vehicle(s) free for unserved goal(s)", include_flying=False) is None:
+            self._failed_replans.add(key)
 
     def wait(
         self,
@@ -276,6 +399,7 @@ class FleetCore:
         *,
         on_fault: Callable[[VehicleRun], None] | None = None,
         period_s: float = 0.05,
+        on_tick: Callable[[], None] | None = None,
     ) -> bool:
         """Poll until ``until()`` or timeout; True if the condition came true."""
         deadline = time.monotonic() + timeout_s
@@ -287,6 +411,8 @@ class FleetCore:
                     faulted.add(aid)
                     if on_fault is not None:
                         on_fault(run)
+            if on_tick is not None:
+                on_tick()
             if until():
                 return True
             if time.monotonic() >= deadline:
@@ -294,25 +420,33 @@ class FleetCore:
             time.sleep(period_s)
 
     def fly_until_done(
-        self, timeout_s: float, *, land_others_on_fault: bool = True
+        self, timeout_s: float, *, land_others_on_fault: bool = True, reassign: bool = False
     ) -> tuple[bool, str]:
         """Monitor the flight until every assigned vehicle is done or the timeout.
 
-        A vehicle that crashes or is lost is reported; unless told to go on, every other
-        vehicle is then landed. Returns (success, reason).
+        A vehicle that crashes or is lost is reported. With ``reassign`` the goals not yet
+        reached are assigned again and the flight goes on (a vehicle heard again is held;
+        freed vehicles take unserved goals); otherwise, unless told to go on, every other
+        vehicle is landed. Returns (success, reason).
         """
 
         def on_fault(run: VehicleRun) -> None:
             what = "crashed" if run.crashed else "was lost (no heartbeat)"
             self.bus.emit(ev.Alert(message=f"{run.agent.id} (system id {run.sysid}) {what}"))
-            if land_others_on_fault:
+            if reassign:
+                self.reassign(f"{run.agent.id} {what}")
+            elif land_others_on_fault:
                 self.bus.emit(ev.Alert(message="landing every other vehicle"))
                 self.land_all()
 
-        if not self.wait(self.done, timeout_s, on_fault=on_fault):
+        tick = self._tick_reassign if reassign else None
+        if not self.wait(self.done, timeout_s, on_fault=on_fault, on_tick=tick):
             self.bus.emit(ev.Alert(message=f"flight timed out after {timeout_s:g} s: landing"))
             return False, f"timed out after {timeout_s:g} s"
         if self.succeeded():
+            if self.reassignments:
+                why = "; ".join(r.reason for r in self.reassignments)
+                return True, f"every goal reached after re-assignment ({why})"
             return True, "every assigned vehicle reached its goal and landed"
         faulted = [r.agent.id for r in self.assigned_runs() if r.crashed or r.lost]
         return False, f"vehicle(s) {', '.join(faulted)} crashed or were lost"

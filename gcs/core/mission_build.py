@@ -110,3 +110,28 @@ def mission_from_items(
     if items[-1].command == MAV_CMD_NAV_LAND:
         route[-1] = goal_m
     return VehicleMission(agent, goal, items, tuple(route), goal_seq, goal_m)
+
+
+def build_continuation_mission(
+    path: PathPlan,
+    p_now_m: Vec3,
+    goal_m: Vec3,
+    flight: FlightSpec,
+    geo: GeoOrigin,
+    *,
+    airborne: bool,
+) -> VehicleMission:
+    """The mission of a re-assigned vehicle, from where it is now.
+
+    In the air: the planned waypoints after the start voxel, the exact goal, land (no
+    take-off: the vehicle goes on without landing in between). On the ground (a vehicle
+    re-used after landing at its goal, or a spare one): take off above where it stands first.
+    """
+    if not airborne:
+        return build_vehicle_mission(path, p_now_m, goal_m, flight, geo)
+    route: list[Vec3] = [*path.waypoints_m[1:-1], goal_m]
+    items = [_global_item(seq, MAV_CMD_NAV_WAYPOINT, p, geo) for seq, p in enumerate(route)]
+    goal_seq = len(items) - 1
+    items.append(_global_item(goal_seq + 1, MAV_CMD_NAV_LAND, goal_m, geo))
+    route.append(goal_m)
+    return VehicleMission(path.agent, path.goal, tuple(items), tuple(route), goal_seq, goal_m)

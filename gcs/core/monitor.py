@@ -36,6 +36,12 @@ class VehicleRun:
     landed: bool = False
     crashed: bool = False
     lost: bool = False
+    returned: bool = False
+    """Heard again after being declared lost (held, never re-used)."""
+    mission_since_wall_s: float | None = None
+    """When the current mission started (a re-assigned vehicle's new mission)."""
+    history: list[tuple[str, VehicleMission]] = field(default_factory=list)
+    """Earlier (goal, mission) pairs of this vehicle, replaced by re-assignment."""
     t_start_boot_s: float | None = None
     t_end_boot_s: float | None = None
     last_boot_s: float | None = None
@@ -80,14 +86,31 @@ class VehicleRun:
         if silent_s > heartbeat_timeout_s and not self.lost:
             self.lost = True
             out.append(ev.VehicleLost(agent=self.agent.id, sysid=self.sysid, silent_s=silent_s))
+        elif self.lost and not self.returned and silent_s <= heartbeat_timeout_s:
+            self.returned = True
+            out.append(ev.VehicleReturned(agent=self.agent.id, sysid=self.sysid))
         return out
+
+    def take_mission(
+        self, goal: Goal, path: PathPlan, mission: VehicleMission, now_s: float
+    ) -> None:
+        """Fly a new mission (re-assignment): the old one goes to the history."""
+        if self.mission is not None and self.goal is not None:
+            self.history.append((self.goal.id, self.mission))
+        self.goal, self.path, self.mission = goal, path, mission
+        self.goal_reached, self.goal_distance_m = False, math.inf
+        self.landed = False
+        if self.started_wall_s is None:
+            self.started_wall_s = now_s
+        self.mission_since_wall_s = now_s
 
     def _watch_goal(
         self, samples: list[TrackSample], acceptance_m: float, out: list[ev.Event]
     ) -> None:
         assert self.mission is not None and self.started_wall_s is not None
+        since = max(self.started_wall_s, self.mission_since_wall_s or self.started_wall_s)
         for s in samples:
-            if s.t_wall_s < self.started_wall_s or s.mission_seq < self.mission.goal_seq:
+            if s.t_wall_s < since or s.mission_seq < self.mission.goal_seq:
                 continue
             if self.landed:
                 return
@@ -102,9 +125,10 @@ class VehicleRun:
     def _watch_landing(self, snap: VehicleSnapshot, out: list[ev.Event]) -> None:
         if not self.airborne and snap.armed and snap.landed_state in AIRBORNE_STATES:
             self.airborne = True
-            self.t_start_boot_s = self.last_boot_s
+            if self.t_start_boot_s is None:
+                self.t_start_boot_s = self.last_boot_s
         if self.airborne and not self.landed and snap.on_ground:
-            self.landed = True
+            self.landed, self.airborne = True, False
             self.t_end_boot_s = self.last_boot_s
             out.append(ev.Landed(agent=self.agent.id, sysid=self.sysid))
 

@@ -30,10 +30,13 @@ from gcs.errors import LinkError
 from gcs.frames import GeoOrigin
 from gcs.link.tlog import TlogWriter
 from gcs.link.vehicle_state import MAV_TYPE_GCS, VehicleSnapshot, VehicleState
+from gcs.signing_key import SigningKey
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl
 _RX_POLL_S = 0.2
+SIGNING_EPOCH_UNIX_S = 1420070400
+"""MAVLink 2 signing timestamps count 10 us units since 2015-01-01 00:00 UTC."""
 
 TlogFactory = Callable[[int], TlogWriter | None]
 
@@ -63,10 +66,31 @@ class EndpointUrl:
         return EndpointUrl(kind, parts[1] or "0.0.0.0", port)
 
 
+def signing_timestamp(t_unix_s: float | None = None) -> int:
+    """The signing timestamp of a wall-clock time (10 us units since 2015-01-01)."""
+    t = time.time() if t_unix_s is None else t_unix_s
+    return max(0, int((t - SIGNING_EPOCH_UNIX_S) * 100_000))
+
+
+def link_id_of(sysid: int) -> int:
+    """The fixed signing link id of the link to one vehicle (its system id)."""
+    return sysid & 0xFF
+
+
+def _sign(mav: Any, key: SigningKey, link_id: int) -> None:
+    """Make a MAVLink object sign what it packs (as mavutil's setup_signing does) and
+    check the signatures of signed packets it parses (unsigned ones are still read)."""
+    mav.signing.secret_key = key.secret
+    mav.signing.sign_outgoing = True
+    mav.signing.link_id = link_id
+    mav.signing.timestamp = signing_timestamp()
+    mav.signing.allow_unsigned_callback = lambda _mav, _msgid: True
+
+
 class _Endpoint:
     """One UDP socket with its own parser."""
 
-    def __init__(self, url: EndpointUrl) -> None:
+    def __init__(self, url: EndpointUrl, key: SigningKey | None = None) -> None:
         self.url = url
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.settimeout(_RX_POLL_S)
@@ -84,6 +108,8 @@ class _Endpoint:
             ) from None
         self.parser = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
         self.parser.robust_parsing = True
+        if key is not None:
+            _sign(self.parser, key, 0)
 
 
 class Subscription:
@@ -115,8 +141,11 @@ class Link:
         geo: GeoOrigin,
         *,
         tlog_factory: TlogFactory | None = None,
+        signing_key: SigningKey | None = None,
     ) -> None:
         self._geo = geo
+        self._key = signing_key
+        self._packers: dict[int, Any] = {}
         self._tlog_factory = tlog_factory
         self._lock = threading.Lock()
         self._send_lock = threading.Lock()
@@ -126,10 +155,13 @@ class Link:
         self._routes: dict[int, tuple[_Endpoint, tuple[str, int]]] = {}
         self._subs: list[Subscription] = []
         self.mav = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+        """Encoder of messages (``link.mav.X_encode``); packing is per vehicle."""
+        if signing_key is not None:
+            _sign(self.mav, signing_key, 0)
         self._endpoints: list[_Endpoint] = []
         try:
             for url in urls:
-                self._endpoints.append(_Endpoint(EndpointUrl.parse(url)))
+                self._endpoints.append(_Endpoint(EndpointUrl.parse(url), signing_key))
         except LinkError:
             self.close()
             raise
@@ -192,8 +224,7 @@ class Link:
             raise LinkError(f"no route to system id {sysid}: never heard from it")
         endpoint, addr = route
         with self._send_lock:
-            buf = msg.pack(self.mav)
-            self.mav.seq = (self.mav.seq + 1) % 256
+            buf = self._pack(sysid, msg)
             try:
                 endpoint.sock.sendto(buf, addr)
             except OSError as exc:
@@ -201,11 +232,34 @@ class Link:
         if tlog is not None:
             tlog.write(buf)
 
+    @property
+    def signing(self) -> bool:
+        """True when everything sent is signed."""
+        return self._key is not None
+
+    def _pack(self, sysid: int | None, msg: Any) -> bytes:
+        """Pack with the vehicle's own packer (its sequence numbers and signing link id);
+        call with the send lock held."""
+        packer = self.mav if sysid is None else self._packer(sysid)
+        if self._key is not None:  # never behind the wall clock (standard), never backwards
+            packer.signing.timestamp = max(packer.signing.timestamp, signing_timestamp())
+        buf: bytes = msg.pack(packer)
+        packer.seq = (packer.seq + 1) % 256
+        return buf
+
+    def _packer(self, sysid: int) -> Any:
+        packer = self._packers.get(sysid)
+        if packer is None:
+            packer = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
+            if self._key is not None:
+                _sign(packer, self._key, link_id_of(sysid))
+            self._packers[sysid] = packer
+        return packer
+
     def _send_heartbeat(self, endpoint: _Endpoint, addr: tuple[str, int]) -> None:
         msg = self.mav.heartbeat_encode(MAV_TYPE_GCS, 8, 0, 0, 4)  # MAV_AUTOPILOT_INVALID
         with self._send_lock:
-            buf = msg.pack(self.mav)
-            self.mav.seq = (self.mav.seq + 1) % 256
+            buf = self._pack(None, msg)
             with suppress(OSError):
                 endpoint.sock.sendto(buf, addr)
 

@@ -24,6 +24,14 @@ from gcs.link.connection import GCS_SYSTEM_ID, Link
 FIRST_TIMEOUT_S = 1.5
 ITEM_TIMEOUT_S = 0.25
 MAX_RETRIES = 5
+UPLOAD_RESTARTS = 3
+"""Times a broken-off upload is started again from MISSION_COUNT."""
+DOWNLOAD_MAX_RETRIES = 15
+"""Retries per step of a download. Only this side retries in a download (the vehicle just
+answers requests), so one step fails when request or answer is lost: at 30 % loss each way
+a try fails with p = 1 - 0.7**2 = 0.51, and the standard's 5 retries lose a step with
+0.51**6 = 1.8 % (a 10-item mission fails one download in six); 15 retries: 2e-5."""
+MAV_MISSION_OPERATION_CANCELLED = 15
 MAV_MISSION_ACCEPTED = 0
 MAV_MISSION_TYPE_MISSION = 0
 _TARGET_COMPONENT = 1
@@ -51,27 +59,53 @@ def _item_msg(link: Link, sysid: int, item: MissionItem) -> Any:
 
 
 def upload_mission(
-    link: Link, sysid: int, items: Sequence[MissionItem], *, max_retries: int = MAX_RETRIES
+    link: Link,
+    sysid: int,
+    items: Sequence[MissionItem],
+    *,
+    max_retries: int = MAX_RETRIES,
+    restarts: int = UPLOAD_RESTARTS,
 ) -> int:
-    """Upload a mission to one vehicle; returns the retries it took.
+    """Upload a mission to one vehicle; returns the retries it took (restarts included).
 
-    Raises MissionRejected (with the MAV_MISSION_RESULT name) or LinkError (no answer).
+    A transfer that breaks off (no answer after ``max_retries`` resends of one step, or the
+    vehicle cancelling it after its own retries) is started again from MISSION_COUNT, at most
+    ``restarts`` times: the vehicle installs a list only when it is complete, so a restart
+    never leaves half a mission. Raises MissionRejected (with the MAV_MISSION_RESULT name)
+    or LinkError (no answer).
     """
     if [it.seq for it in items] != list(range(len(items))):
         raise LinkError("mission items must be numbered 0..n-1 in order")
+    retries = [0]  # counted in place, so a broken transfer's retries are kept
+    for attempt in range(restarts + 1):
+        try:
+            return _upload_once(link, sysid, items, max_retries, retries)
+        except _TransferBroken as exc:
+            if attempt == restarts:
+                raise LinkError(f"{exc} ({restarts} restarts)") from None
+            retries[0] += 1
+    raise AssertionError("unreachable")
+
+
+class _TransferBroken(LinkError):
+    """A transfer broke off (no answer, or cancelled by the vehicle): it may be restarted."""
+
+
+def _upload_once(
+    link: Link, sysid: int, items: Sequence[MissionItem], max_retries: int, retries: list[int]
+) -> int:
     kinds = ["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"]
-    total_retries = 0
     with link.subscribe(sysid, kinds) as sub:
         last_sent = link.mav.mission_count_encode(sysid, _TARGET_COMPONENT, len(items), 0)
         link.send(sysid, last_sent)
         timeout_s, highest, step_retries = FIRST_TIMEOUT_S, -1, 0
         while True:
             msg = sub.get(timeout_s)
-            if msg is None:  # resend what the vehicle has not answered yet
-                step_retries, total_retries = step_retries + 1, total_retries + 1
+            if msg is None:  # resend what the vehicle has not answered yet, on every timeout
+                step_retries, retries[0] = step_retries + 1, retries[0] + 1
                 if step_retries > max_retries:
                     what = "MISSION_COUNT" if highest < 0 else f"item {highest}"
-                    raise LinkError(
+                    raise _TransferBroken(
                         f"system id {sysid}: mission upload got no answer to {what} "
                         f"after {max_retries} retries"
                     )
@@ -80,31 +114,29 @@ def upload_mission(
             if not _for_us(msg):
                 continue
             if msg.get_type() == "MISSION_ACK":
+                if highest < len(items) - 1:
+                    continue  # stale: an ACK of an earlier transfer (not every item was sent)
+                if msg.type == MAV_MISSION_OPERATION_CANCELLED:
+                    raise _TransferBroken(f"system id {sysid} cancelled the mission upload")
                 if msg.type != MAV_MISSION_ACCEPTED:
                     raise MissionRejected(
                         f"system id {sysid} rejected the mission: {mission_result_name(msg.type)}"
                     )
-                if highest == len(items) - 1:
-                    return total_retries
-                continue  # a stale ACK (of an earlier upload): not every item was sent yet
-            if not 0 <= msg.seq < len(items):
-                continue
+                return retries[0]
+            if not 0 <= msg.seq < len(items) or msg.seq > highest + 1:
+                continue  # stale: a request of an earlier transfer (requests come in order)
             item_msg = _item_msg(link, sysid, items[msg.seq])
-            link.send(sysid, item_msg)  # a repeated or stale request is answered again
+            link.send(sysid, item_msg)  # a repeated request is answered again (lost item)
             if msg.seq > highest:
                 highest, last_sent, step_retries = msg.seq, item_msg, 0
                 timeout_s = ITEM_TIMEOUT_S
 
 
 def download_mission(
-    link: Link, sysid: int, *, max_retries: int = MAX_RETRIES
+    link: Link, sysid: int, *, max_retries: int = DOWNLOAD_MAX_RETRIES
 ) -> list[MissionItem]:
-    """Download the mission a vehicle holds.
-
-    Only this side retries in a download (the vehicle answers requests), so on a lossy link
-    it needs more retries than an upload: at 30 % loss each way, 5 retries per item fail
-    about 2 % of the items.
-    """
+    """Download the mission a vehicle holds (more retries than an upload: see
+    DOWNLOAD_MAX_RETRIES); items are matched to their request by seq, duplicates dropped."""
     kinds = ["MISSION_COUNT", "MISSION_ITEM_INT", "MISSION_ITEM"]
     with link.subscribe(sysid, kinds) as sub:
         count_msg = _request(

@@ -1,0 +1,188 @@
+"""Live re-assignment: when a vehicle is lost or crashes (or one is freed), the goals not yet
+reached are assigned again, from where the vehicles are now, and flown on without landing.
+
+Who can take a goal: vehicles flying to a goal they have not reached (they keep flying while
+the planner runs), spare vehicles on the ground that never had a goal, and, when the
+mission's ``flight.reuse_vehicles`` is true, vehicles that reached their goal and landed
+(they take off again). Never a lost vehicle, even one heard again (it is held), nor a
+crashed one. The planner is the same as ``gcs plan``: D*+ costs from the current positions
+to every open goal, then the Hungarian method; goals left over stay unserved (reported).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
+
+from gcs.core import events as ev
+from gcs.core.mission_build import VehicleMission, build_continuation_mission
+from gcs.core.monitor import VehicleRun
+from gcs.errors import GcsError
+from gcs.mission import Vec3
+from gcs.plan_types import PlanResult
+
+if TYPE_CHECKING:
+    from gcs.core.fleet import FleetCore
+
+FULL_MATRIX_MAX_PAIRS = 400
+"""Exact costs of every pair up to this many pairs; lazy (bounded) evaluation above."""
+
+
+@dataclass(frozen=True)
+class Reassignment:
+    """One re-assignment, as the report and the run folder record it."""
+
+    t_unix_s: float
+    t_sim_s: float | None
+    reason: str
+    old_assignment: dict[str, str]
+    new_assignment: dict[str, str]
+    costs: dict[str, float]
+    total_cost: float
+    unserved_goals: tuple[str, ...]
+    plan_s: float
+    plan: PlanResult | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The record of report.json / state.json."""
+        return {
+            "t_unix_s": round(self.t_unix_s, 3),
+            "t_sim_s": self.t_sim_s,
+            "reason": self.reason,
+            "old_assignment": dict(self.old_assignment),
+            "new_assignment": dict(self.new_assignment),
+            "costs": dict(self.costs),
+            "total_cost": self.total_cost,
+            "unserved_goals": list(self.unserved_goals),
+            "plan_s": round(self.plan_s, 3),
+        }
+
+    def event(self) -> ev.Reassigned:
+        """The journal event."""
+        return ev.Reassigned(
+            reason=self.reason, t_sim_s=self.t_sim_s, old_assignment=dict(self.old_assignment),
+            new_assignment=dict(self.new_assignment), costs=dict(self.costs),
+            total_cost=self.total_cost, unserved_goals=self.unserved_goals, plan_s=self.plan_s,
+            t_unix_s=self.t_unix_s,
+        )  # fmt: skip
+
+
+def full_matrix_for(n_agents: int, n_goals: int) -> bool:
+    """Exact costs of every pair for small problems (as ``gcs plan`` decides)."""
+    return n_agents * n_goals <= FULL_MATRIX_MAX_PAIRS
+
+
+def is_flying_to_goal(run: VehicleRun) -> bool:
+    """Flying its mission towards a goal it has not reached yet."""
+    return (
+        run.assigned
+        and run.started_wall_s is not None
+        and not (run.finished or run.goal_reached or run.returned)
+    )
+
+
+def is_free(run: VehicleRun, reuse: bool) -> bool:
+    """On the ground and free to take a goal: a spare, or (reuse) done with its own."""
+    if run.lost or run.crashed or run.returned:
+        return False
+    spare = not run.assigned and not run.history
+    done = run.assigned and run.goal_reached and run.landed
+    return spare or (reuse and done)
+
+
+def open_goals(core: FleetCore) -> list[str]:
+    """Goals of the mission not reached yet, in mission order."""
+    return [g.id for g in core.mission.goals if g.id not in core.reached_goals]
+
+
+def unserved_goals(core: FleetCore) -> list[str]:
+    """Open goals no active vehicle flies to."""
+    flown = {r.goal.id for r in core.runs.values() if r.goal and is_flying_to_goal(r)}
+    return [g for g in open_goals(core) if g not in flown]
+
+
+def candidates(core: FleetCore, *, include_flying: bool) -> dict[str, Vec3]:
+    """Agent id -> current position of the vehicles that may take a goal."""
+    link = core._link()
+    heard = set(link.sysids())
+    reuse = core.mission.flight.reuse_vehicles
+    out: dict[str, Vec3] = {}
+    for aid, run in core.runs.items():
+        if run.sysid not in heard:
+            continue
+        if not (is_free(run, reuse) or (include_flying and is_flying_to_goal(run))):
+            continue
+        p = link.snapshot(run.sysid).p_world_m
+        if p is not None:
+            out[aid] = p
+    return out
+
+
+def replan(core: FleetCore, reason: str, *, include_flying: bool = True) -> Reassignment | None:
+    """Plan the open goals for the candidate vehicles; None when there is nothing to do.
+
+    Raises GcsError when planning fails (a vehicle inside an obstacle's voxel, ...).
+    """
+    from gcs.plan import plan_mission
+
+    goals = open_goals(core) if include_flying else unserved_goals(core)
+    starts = candidates(core, include_flying=include_flying)
+    if not goals or not starts:
+        return None
+    t0 = time.monotonic()
+    plan = plan_mission(
+        core.mission,
+        full_matrix=full_matrix_for(len(starts), len(goals)),
+        starts_m=starts,
+        agent_ids=list(starts),
+        goal_ids=goals,
+        world=core.world(),
+        allow_partial=True,
+    )
+    plan_s = time.monotonic() - t0
+    if not plan.paths:
+        return None
+    old = {a: r.goal.id for a, r in core.runs.items() if r.goal and is_flying_to_goal(r)}
+    new = {aid: p.goal for aid, p in plan.paths.items()}
+    boot = [r.last_boot_s for r in core.runs.values() if r.last_boot_s is not None]
+    return Reassignment(
+        t_unix_s=time.time(),
+        t_sim_s=max(boot) if boot else None,
+        reason=reason,
+        old_assignment=old,
+        new_assignment=new,
+        costs={aid: float(p.cost) for aid, p in plan.paths.items()},
+        total_cost=float(sum(p.cost for p in plan.paths.values())),
+        unserved_goals=tuple(g for g in goals if g not in new.values()),
+        plan_s=plan_s,
+        plan=plan,
+    )
+
+
+def continuation_missions(
+    core: FleetCore, re: Reassignment
+) -> dict[str, tuple[VehicleMission, bool]]:
+    """New missions of the vehicles whose goal changed: agent -> (mission, airborne)."""
+    assert re.plan is not None
+    link = core._link()
+    goals = {g.id: g for g in core.mission.goals}
+    out: dict[str, tuple[VehicleMission, bool]] = {}
+    for aid, path in re.plan.paths.items():
+        run = core.runs[aid]
+        if re.old_assignment.get(aid) == path.goal:
+            continue  # already flying there: leave its mission alone
+        snap = link.snapshot(run.sysid)
+        assert snap.p_world_m is not None
+        airborne = not snap.on_ground
+        mission = build_continuation_mission(
+            path, snap.p_world_m, goals[path.goal].position_m, core.mission.flight,
+            core.mission.world.geo_origin, airborne=airborne,
+        )  # fmt: skip
+        out[aid] = (mission, airborne)
+    return out
+
+
+def planning_failed(reason: str, exc: GcsError) -> ev.Alert:
+    """The alert when re-planning fails (the flight goes on with the old assignment)."""
+    return ev.Alert(message=f"re-assignment after {reason} failed: {exc}")

@@ -1,0 +1,56 @@
+"""Live re-assignment on real sitl-sim vehicles: a vehicle whose link goes silent in flight
+is declared lost within the heartbeat timeout and its goal is flown by another vehicle."""
+
+from __future__ import annotations
+
+import time
+from contextlib import ExitStack
+from pathlib import Path
+
+from fly_support import DATA, offset
+from lossy_relay import LossyRelay
+
+from gcs.core import events as ev
+from gcs.core.fleet import FleetCore
+from gcs.mission import load_mission
+from gcs.sim_launcher import SimProcess
+
+MISSION = DATA / "fly_3v2g.toml"
+
+
+def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
+    """3 vehicles, 2 goals: A3 is a spare on the ground; the first vehicle to be assigned
+    goes silent (its relay drops everything) after take-off; the spare takes its goal."""
+    mission = load_mission(MISSION)
+    k = offset(30)
+    events: list[ev.Event] = []
+    bus = ev.EventBus()
+    bus.subscribe(events.append)
+    core = FleetCore(mission, bus, lost_after_s=3.0)
+    with ExitStack() as stack:
+        stack.enter_context(SimProcess(MISSION, speed=5, port_offset=k, log_dir=tmp_path))
+        relays = [
+            stack.enter_context(LossyRelay(14540 + k + i, 14580 + k + i, 14540 + k + 50 + i,
+                                           loss=0.0, seed=i))
+            for i in range(3)
+        ]  # fmt: skip
+        core.connect([f"udpin:127.0.0.1:{14540 + k + 50 + i}" for i in range(3)], 60.0)
+        stack.callback(core.close)
+        plan = core.plan()
+        victim = sorted(plan.paths)[0]
+        victim_goal = plan.paths[victim].goal
+        core.upload()
+        core.go()
+        assert core.wait(lambda: core.runs[victim].airborne, 30.0)
+        relays[core.runs[victim].sysid - 1].loss = 1.0
+        t_silent = time.monotonic()
+        success, reason = core.fly_until_done(120.0, reassign=True)
+    lost = [e for e in events if isinstance(e, ev.VehicleLost)]
+    assert [e.agent for e in lost] == [victim]
+    assert lost[0].t_unix_s - (time.time() - (time.monotonic() - t_silent)) <= 3.0 + 1.0
+    assert success, reason
+    assert len(core.reassignments) == 1
+    re = core.reassignments[0]
+    taker = next(a for a, g in re.new_assignment.items() if g == victim_goal)
+    assert taker != victim and core.runs[taker].goal_reached
+    assert victim_goal in core.reached_goals
