@@ -502,10 +502,14 @@ class Autopilot:
         COM_DISARM_PRFLT WALL seconds after arming without taking off (an operator's or a
         link's delay, which --speed must not shorten)."""
         self._p = x[0:3].copy()
-        if not self.armed or self.crashed:
+        if self.crashed:
             return
         height = float(x[2]) - self.ground_here_m()
         speed = float(np.linalg.norm(x[3:6]))
+        if not self.armed:  # e.g. force-disarmed in flight: it falls until it rests
+            if height < LAND_DETECT_HEIGHT_M and speed < LAND_DETECT_SPEED_MPS:
+                self.landed_state = LANDED_ON_GROUND
+            return
         if self.landed_state == LANDED_ON_GROUND:
             self._on_ground(t, wall, height)
             return

@@ -24,8 +24,9 @@ DEFAULT_PLANT_HZ = 100.0
 time constant is 0.5 s, so RK4 at 10 ms is far below any error that matters here)."""
 DEFAULT_CONTROL_HZ = 20.0
 """NMPC rate, Hz: the paper's Ts = 50 ms."""
-MAX_LAG_S = 0.25
-"""Wall-clock lag after which pacing stops trying to catch up, s."""
+MAX_LAG_S = 1.0
+"""Wall-clock lag after which pacing stops trying to catch up, s (below it, late ticks run
+back to back so that the average rate stays exact)."""
 
 
 @dataclass(frozen=True)
