@@ -37,7 +37,7 @@ import numpy as np
 from gcs.frames import GeoOrigin
 from gcs.mission import FlightSpec
 from sitl_sim.clock import Rates, SimClock
-from sitl_sim.errors import SimError
+from sitl_sim.errors import SimError, SolverBuildError
 from sitl_sim.ground import GroundModel
 from sitl_sim.vehicle import Vehicle, VehicleSpec
 
@@ -97,16 +97,27 @@ class Worker:
 
     def load_solvers(self) -> None:
         """Build or load one NMPC solver per vehicle (runs in a thread)."""
-        try:
-            from sitl_sim.nmpc import Backend, NmpcConfig, make_solver
+        from sitl_sim.nmpc import Backend, NmpcConfig, make_solver
 
-            cfg = NmpcConfig()
-            backend: Backend = "ipopt" if self.config.backend == "ipopt" else "open"
-            self.solvers = [make_solver(cfg, backend) for _ in self.vehicles]
+        cfg = NmpcConfig()
+        backend: Backend = "ipopt" if self.config.backend == "ipopt" else "open"
+        try:
+            try:
+                solvers = [make_solver(cfg, backend) for _ in self.vehicles]
+            except SolverBuildError as exc:
+                if backend != "open":
+                    raise
+                print(
+                    f"sitl-sim: worker {self.worker_id}: OpEn solver unavailable ({exc}); "
+                    "falling back to the IPOPT backend (slower)",
+                    file=sys.stderr,
+                )
+                solvers = [make_solver(cfg, "ipopt") for _ in self.vehicles]
         except Exception as exc:
             self.solver_error = f"NMPC solver unavailable: {exc}"
             print(f"sitl-sim: worker {self.worker_id}: {self.solver_error}", file=sys.stderr)
             return
+        self.solvers = solvers
         for v in self.vehicles:
             v.autopilot.solver_ready = True
 
