@@ -3,7 +3,8 @@
 Default rates follow PX4's MAVLINK_MODE_NORMAL stream table, rounded to a period that is a
 whole number of 20 Hz control ticks: HEARTBEAT 1 Hz, SYS_STATUS 1 Hz, EXTENDED_SYS_STATE
 1 Hz, ATTITUDE 20 Hz (PX4: 15), GLOBAL_POSITION_INT 5 Hz, LOCAL_POSITION_NED 5 Hz (PX4: 1),
-HOME_POSITION 0.5 Hz, BATTERY_STATUS 0.5 Hz, MISSION_CURRENT 1 Hz (and on change).
+HOME_POSITION 0.5 Hz, BATTERY_STATUS 0.5 Hz, MISSION_CURRENT 1 Hz (and on change),
+GPS_RAW_INT 1 Hz (a perfect 3D fix), VFR_HUD 4 Hz.
 
 Attitude: the plant's world-frame (ENU, yaw 0 = facing east) roll/pitch become NED body
 Euler angles through ``gcs.frames.world_attitude_to_ned``.
@@ -11,7 +12,6 @@ Euler angles through ``gcs.frames.world_attitude_to_ned``.
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import TYPE_CHECKING, Any
 
@@ -26,10 +26,12 @@ if TYPE_CHECKING:
 
 MSG_HEARTBEAT = 0
 MSG_SYS_STATUS = 1
+MSG_GPS_RAW_INT = 24
 MSG_ATTITUDE = 30
 MSG_LOCAL_POSITION_NED = 32
 MSG_GLOBAL_POSITION_INT = 33
 MSG_MISSION_CURRENT = 42
+MSG_VFR_HUD = 74
 MSG_BATTERY_STATUS = 147
 MSG_AUTOPILOT_VERSION = 148
 MSG_HOME_POSITION = 242
@@ -45,6 +47,8 @@ DEFAULT_RATES_HZ: dict[int, float] = {
     MSG_HOME_POSITION: 0.5,
     MSG_BATTERY_STATUS: 0.5,
     MSG_MISSION_CURRENT: 1.0,
+    MSG_GPS_RAW_INT: 1.0,
+    MSG_VFR_HUD: 4.0,
 }
 
 MAV_TYPE_QUADROTOR = 2
@@ -191,6 +195,28 @@ def _cm(value: float) -> int:
     return int(np.clip(round(float(value) * 100), -32768, 32767))
 
 
+GPS_FIX_3D = 3
+GPS_SATELLITES = 12
+GPS_EPH_CM = 80
+"""Reported horizontal dilution (HDOP x 100) of the simulated fix."""
+
+
+def gps_raw_int(v: Vehicle) -> Any:
+    lat, lon, alt = v.origin.world_to_global(v.x[0:3])
+    speed_cms = round(float(np.hypot(v.x[3], v.x[4])) * 100)
+    return v.mav.gps_raw_int_encode(
+        v.time_boot_ms * 1000, GPS_FIX_3D, degE7(lat), degE7(lon), round(alt * 1000),
+        GPS_EPH_CM, GPS_EPH_CM, min(speed_cms, 65534), 9000, GPS_SATELLITES,
+    )  # fmt: skip
+
+
+def vfr_hud(v: Vehicle) -> Any:
+    ground_speed = float(np.hypot(v.x[3], v.x[4]))
+    _, _, alt = v.origin.world_to_global(v.x[0:3])
+    throttle = 50 if v.autopilot.flying else 0
+    return v.mav.vfr_hud_encode(ground_speed, ground_speed, 90, throttle, alt, float(v.x[5]))
+
+
 def home_position(v: Vehicle) -> Any:
     home = v.autopilot.home_m
     lat, lon, alt = v.origin.world_to_global(home)
@@ -238,9 +264,6 @@ BUILDERS: dict[int, Callable[[Vehicle], Any]] = {
     MSG_BATTERY_STATUS: battery_status,
     MSG_HOME_POSITION: home_position,
     MSG_EXTENDED_SYS_STATE: extended_sys_state,
+    MSG_GPS_RAW_INT: gps_raw_int,
+    MSG_VFR_HUD: vfr_hud,
 }
-
-
-def is_finite_state(x: np.ndarray[Any, Any]) -> bool:
-    """Guard used before encoding: a NaN state would make the encoders raise."""
-    return bool(np.isfinite(x).all()) and not math.isnan(float(x[0]))

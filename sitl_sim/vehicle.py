@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import math
+import struct
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -138,7 +139,10 @@ class Vehicle:
     def send_telemetry(self, tick: int) -> None:
         """The streams due at this tick."""
         for msg_id in self.scheduler.due(tick):
-            self.send(BUILDERS[msg_id](self))
+            try:
+                self.send(BUILDERS[msg_id](self))
+            except (ValueError, OverflowError, struct.error) as exc:  # e.g. a non-finite state
+                self.record("telemetry_error", message=msg_id, error=repr(exc))
 
     def close(self) -> None:
         """Release the socket and the log files."""
