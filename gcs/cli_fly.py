@@ -1,8 +1,10 @@
 """``gcs fly``: plan, assign, upload and fly a mission on simulated or real vehicles.
 
-Exit codes: 0 every assigned vehicle reached its goal and landed; 1 the flight failed
-(a vehicle missing, refused a mission or command, crashed, was lost, or a timeout); 2 bad
-input (mission file, mission-file to fly, unreachable goal without --allow-partial).
+Exit codes: 0 every assigned vehicle reached its goal and landed (after a re-assignment:
+every goal was reached by some vehicle); 1 the flight failed (a vehicle missing, refused a
+mission or command, crashed or was lost without re-assignment, a timeout, a resumed run whose
+vehicles hold other missions); 2 bad input (mission file, mission-file to fly, unreachable
+goal without --allow-partial, a missing, empty or malformed signing key file).
 """
 
 from __future__ import annotations
@@ -27,7 +29,7 @@ def add_parser(subparsers: Any) -> None:
             "report.json, report.png, .plan/.waypoints). Without --connect it starts sitl-sim."
         ),
     )
-    p.add_argument("mission", type=Path, help="mission file (TOML)")
+    p.add_argument("mission", type=Path, nargs="?", help="mission file (TOML)")
     p.add_argument(
         "--connect", metavar="URL", help="fly running vehicles, e.g. udpin:0.0.0.0:14550"
     )
@@ -39,22 +41,45 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--timeout", type=float, metavar="S", help="wall-clock limit of the flight")
     p.add_argument("--connect-timeout", type=float, metavar="S", help="wait this long for vehicles")
     p.add_argument("--mission-file", type=Path, help="fly this .plan/.waypoints on one vehicle")
-    p.add_argument("--go-on", action="store_true", help="keep flying when a vehicle is lost")
+    p.add_argument(
+        "--go-on", action="store_true", help="with --no-reassign: keep flying when one is lost"
+    )
+    p.add_argument(
+        "--no-reassign",
+        action="store_true",
+        help="do not re-assign open goals when a vehicle is lost or crashes (land the others)",
+    )
+    p.add_argument(
+        "--lost-after", type=float, default=3.0, metavar="S",
+        help="declare a vehicle lost after S seconds without a heartbeat (default 3)",
+    )  # fmt: skip
+    p.add_argument(
+        "--signing-key-file", type=Path, metavar="FILE",
+        help="sign MAVLink 2 with this key: 32 raw bytes, or a passphrase (SHA-256, as MAVProxy)",
+    )  # fmt: skip
+    p.add_argument(
+        "--resume", type=Path, metavar="RUN_DIR",
+        help="go on with the flight of a run folder whose ground station stopped",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
     """Fly; returns the exit code."""
-    from gcs.core.events import EventBus
     from gcs.core.flight import Flight, FlyOptions
-    from gcs.fly_view import make_view
     from gcs.interchange import read_mission_file
     from gcs.link.connection import EndpointUrl
     from gcs.mission import load_mission
-    from gcs.run_folder import json_safe
+    from gcs.signing_key import load_signing_key
 
-    if args.speed <= 0 or (args.timeout is not None and args.timeout <= 0):
-        print("gcs: error: --speed and --timeout must be > 0", file=sys.stderr)
+    if args.speed <= 0 or (args.timeout is not None and args.timeout <= 0) or args.lost_after <= 0:
+        print("gcs: error: --speed, --timeout and --lost-after must be > 0", file=sys.stderr)
         return 2
+    if (args.mission is None) == (args.resume is None):
+        print("gcs: error: give a MISSION file or --resume RUN_DIR (one of them)", file=sys.stderr)
+        return 2
+    key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
+    if args.resume is not None:
+        return _resume(args)
     mission = load_mission(args.mission)
     if args.mission_file is not None:
         read_mission_file(args.mission_file)  # bad input fails here, before anything starts
@@ -75,12 +100,31 @@ def run(args: argparse.Namespace) -> int:
         port_offset=args.port_offset,
         mission_file=args.mission_file,
         go_on_after_fault=args.go_on,
+        reassign=not args.no_reassign,
+        lost_after_s=args.lost_after,
+        signing_key=key,
     )
+    return _fly(args, lambda bus: Flight(mission, options, bus))
+
+
+def _resume(args: argparse.Namespace) -> int:
+    from gcs.core.flight import FlyOptions
+    from gcs.core.resume import resumed_flight
+
+    options = FlyOptions(timeout_s=args.timeout, connect_timeout_s=args.connect_timeout)
+    return _fly(args, lambda bus: resumed_flight(args.resume, bus, options))
+
+
+def _fly(args: argparse.Namespace, make: Any) -> int:
+    from gcs.core.events import EventBus
+    from gcs.fly_view import make_view
+    from gcs.run_folder import json_safe
+
     bus = EventBus()
     view = make_view(sys.stderr if args.json else sys.stdout)
     bus.subscribe(view)
     try:
-        outcome = Flight(mission, options, bus).run()
+        outcome = make(bus).run()
     finally:
         view.close()
     if args.json and outcome.report is not None:

@@ -44,6 +44,12 @@ def describe(event: ev.Event) -> str | None:
         return f"{event.agent} (sys{event.sysid}): CRASHED"
     if isinstance(event, ev.VehicleLost):
         return f"{event.agent} (sys{event.sysid}): no heartbeat for {event.silent_s:.1f} s"
+    if isinstance(event, ev.Reassigned):
+        pairs = ", ".join(f"{a} -> {g}" for a, g in sorted(event.new_assignment.items()))
+        left = f"; unserved {', '.join(event.unserved_goals)}" if event.unserved_goals else ""
+        return f"RE-ASSIGNED ({event.reason}): {pairs}{left} (planned in {event.plan_s:.2f} s)"
+    if isinstance(event, ev.VehicleReturned):
+        return f"{event.agent} (system id {event.sysid}) is heard again"
     if isinstance(event, ev.FlightEnded):
         return f"flight {'succeeded' if event.success else 'failed'}: {event.reason}"
     return None

@@ -19,8 +19,14 @@ def plot_report(
     world: VoxelWorld,
     tracks: Mapping[str, FlownTrack],
     planned_m: Mapping[str, Sequence[tuple[float, float, float]]],
+    *,
+    earlier_m: Mapping[str, Sequence[Sequence[tuple[float, float, float]]]] | None = None,
+    dropped: set[str] | None = None,
 ) -> Path:
-    """Draw and save the figure; returns its path."""
+    """Draw and save the figure; returns its path.
+
+    Re-assignment: a lost or crashed vehicle's track ends with an X (``dropped``); a
+    re-assigned vehicle's earlier planned routes are dotted, its new one dashed and bold."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -34,14 +40,27 @@ def plot_report(
     for n, agent in enumerate(mission.agents):
         c = colours(n % 10)
         track = tracks.get(agent.id)
+        lost = agent.id in (dropped or set())
         if track is not None and len(track.p_world_m):
             p = track.p_world_m
-            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=1.6, label=agent.id)
-            ax2.plot(p[:, 0], p[:, 1], color=c, lw=1.6, label=agent.id)
+            label = agent.id + (" (lost)" if lost else "")
+            ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=1.6, label=label)
+            ax2.plot(p[:, 0], p[:, 1], color=c, lw=1.6, label=label)
+            if lost:
+                ax3.scatter([p[-1, 0]], [p[-1, 1]], [p[-1, 2]], color=c, marker="X", s=160)
+                ax2.scatter([p[-1, 0]], [p[-1, 1]], color=c, marker="X", s=160, zorder=7,
+                            edgecolors="black")  # fmt: skip
+        earlier = (earlier_m or {}).get(agent.id, [])
+        for route in earlier:
+            q = np.asarray(route)
+            ax2.plot(q[:, 0], q[:, 1], color=c, lw=0.8, ls=":", alpha=0.7)
         plan = planned_m.get(agent.id)
         if plan:
             q = np.asarray(plan)
-            ax2.plot(q[:, 0], q[:, 1], color=c, lw=0.8, ls="--", alpha=0.7)
+            bold = bool(earlier)
+            ax2.plot(q[:, 0], q[:, 1], color=c, lw=2.0 if bold else 0.8, ls="--",
+                     alpha=1.0 if bold else 0.7,
+                     label=f"{agent.id} re-assigned" if bold else None)  # fmt: skip
         sx, sy, sz = agent.start_m
         ax3.scatter([sx], [sy], [sz], color="black", s=25)
         ax2.scatter([sx], [sy], color="black", s=25, zorder=5)

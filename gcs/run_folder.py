@@ -2,7 +2,9 @@
 
 Layout: ``plan.json`` (the ``gcs plan --json`` object), ``<agent>_sys<id>.tlog`` per vehicle,
 ``events.jsonl`` (one JSON object per core event, flushed line by line), ``missions/``
-(each vehicle's mission as .plan and .waypoints), ``report.json`` and ``report.png``.
+(each vehicle's mission as .plan and .waypoints), ``state.json`` (the checkpoint that
+``gcs fly --resume`` reads, rewritten on every change), ``sim/`` (the embedded simulator's
+log), ``report.json`` and ``report.png``.
 JSON files are written to a temporary name and renamed, so a crash never leaves half a file.
 """
 
@@ -21,6 +23,8 @@ from gcs.core.events import Event
 from gcs.errors import GcsError
 from gcs.link.connection import TlogFactory
 from gcs.link.tlog import TlogWriter
+
+STATE_FILE = "state.json"
 
 
 class RunFolderError(GcsError):
@@ -64,18 +68,41 @@ class RunFolder:
             raise RunFolderError(f"cannot create run folder {path}: {exc.strerror}") from None
         return cls(path)
 
-    def tlog_factory(self, name_of: Callable[[int], str]) -> TlogFactory:
-        """A factory the link calls for each new vehicle: ``<name>.tlog`` in this folder."""
-        return lambda sysid: TlogWriter(self.path / f"{name_of(sysid)}.tlog")
+    @classmethod
+    def reopen(cls, path: Path) -> RunFolder:
+        """An existing run folder, to go on writing into (``gcs fly --resume``)."""
+        if not (path / STATE_FILE).is_file():
+            raise RunFolderError(f"{path} is not a run folder to resume: no {STATE_FILE}")
+        return cls(path)
 
-    def write_json(self, name: str, obj: Any) -> Path:
-        """Write one JSON file atomically (temporary file, then rename); refuses to overwrite."""
+    def tlog_factory(self, name_of: Callable[[int], str], *, append: bool = False) -> TlogFactory:
+        """A factory the link calls for each new vehicle: ``<name>.tlog`` in this folder
+        (appended to when resuming)."""
+        return lambda sysid: TlogWriter(self.path / f"{name_of(sysid)}.tlog", append=append)
+
+    def write_state(self, obj: Any) -> Path:
+        """Rewrite the checkpoint state.json atomically (the one file that is replaced)."""
+        return self.write_json(STATE_FILE, obj, replace=True)
+
+    def read_state(self) -> Any:
+        """The checkpoint object."""
+        try:
+            return json.loads((self.path / STATE_FILE).read_text(encoding="utf-8"))
+        except (OSError, ValueError) as exc:
+            raise RunFolderError(f"cannot read {self.path / STATE_FILE}: {exc}") from None
+
+    def write_json(self, name: str, obj: Any, *, replace: bool = False) -> Path:
+        """Write one JSON file atomically (temporary file, fsync, rename); refuses to
+        overwrite unless ``replace``."""
         target = self.path / name
-        if target.exists():
+        if target.exists() and not replace:
             raise RunFolderError(f"{target} already exists: not overwriting it")
         target.parent.mkdir(parents=True, exist_ok=True)
         tmp = target.with_name(target.name + ".tmp")
-        tmp.write_text(json.dumps(json_safe(obj), indent=2) + "\n", encoding="utf-8")
+        with tmp.open("w", encoding="utf-8") as fh:
+            fh.write(json.dumps(json_safe(obj), indent=2) + "\n")
+            fh.flush()
+            os.fsync(fh.fileno())
         os.replace(tmp, target)
         return target
 

@@ -2,8 +2,10 @@
 
 The simulator runs in its own session (process group), so Ctrl-C in the terminal reaches the
 ground station only: it then lands the vehicles while the simulator still runs, and stops it
-last. Its output is copied to ``sitl-sim.log`` and relayed line by line (the first start
-may build the NMPC solver for about a minute, and says so).
+last. With a log folder its output goes straight to ``sitl-sim.log`` (not through a pipe), so
+the simulator outlives a ground station that is killed, and ``gcs fly --resume`` adopts it
+again by pid (:class:`AdoptedSim`). The output is relayed line by line (the first start may
+build the NMPC solver for about a minute, and says so).
 """
 
 from __future__ import annotations
@@ -15,7 +17,8 @@ import signal
 import subprocess
 import sys
 import threading
-from collections.abc import Callable
+import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from types import TracebackType
 
@@ -78,12 +81,20 @@ class SimProcess:
         self._reader: threading.Thread | None = None
         self.lines: list[str] = []
 
+    @property
+    def pid(self) -> int | None:
+        """Process id (None before start)."""
+        return self._proc.pid if self._proc is not None else None
+
     def start(self) -> SimProcess:
         """Start the process and the thread relaying its output."""
+        out: int | object = subprocess.PIPE
+        if self._log_path is not None:
+            out = self._log_file = self._log_path.open("a", encoding="utf-8")
         try:
             self._proc = subprocess.Popen(
                 self.args,
-                stdout=subprocess.PIPE,
+                stdout=out,  # type: ignore[arg-type]
                 stderr=subprocess.STDOUT,
                 stdin=subprocess.DEVNULL,
                 text=True,
@@ -98,20 +109,22 @@ class SimProcess:
         return self
 
     def _relay(self) -> None:
-        assert self._proc is not None and self._proc.stdout is not None
-        log = self._log_path.open("a", encoding="utf-8") if self._log_path else None
-        try:
-            for raw in self._proc.stdout:
-                line = raw.rstrip("\n")
-                self.lines.append(line)
-                if log is not None:
-                    log.write(line + "\n")
-                    log.flush()
-                if self._on_line is not None:
-                    self._on_line(line)
-        finally:
-            if log is not None:
-                log.close()
+        assert self._proc is not None
+        if self._proc.stdout is None:  # output goes to the log file: follow it
+            assert self._log_path is not None
+            for line in follow_file(
+                self._log_path, lambda: self._proc is not None and self._proc.poll() is None
+            ):
+                self._take(line)
+            return
+        for raw in self._proc.stdout:
+            self._take(raw.rstrip("\n"))
+
+    def _take(self, line: str) -> None:
+        self.lines.append(line)
+        del self.lines[:-200]
+        if self._on_line is not None:
+            self._on_line(line)
 
     def check_alive(self) -> None:
         """Raise SimLaunchError (with its last output) if the simulator has exited."""
@@ -141,6 +154,8 @@ class SimProcess:
             proc.wait(timeout=5.0)
         if self._reader is not None:
             self._reader.join(timeout=2.0)
+        if getattr(self, "_log_file", None) is not None:
+            self._log_file.close()
         return proc.returncode
 
     def __enter__(self) -> SimProcess:
@@ -155,6 +170,94 @@ class SimProcess:
         self.stop()
 
 
+def follow_file(path: Path, alive: Callable[[], bool], skip: int = 0) -> Iterator[str]:
+    """Yield the lines appended to a file while ``alive()`` (and what is left after)."""
+    with path.open("r", encoding="utf-8", errors="replace") as fh:
+        fh.seek(skip)
+        buf = ""
+        while True:
+            chunk = fh.readline()
+            if chunk:
+                buf += chunk
+                if buf.endswith("\n"):
+                    yield buf.rstrip("\n")
+                    buf = ""
+                continue
+            if not alive():
+                if buf:
+                    yield buf
+                return
+            time.sleep(0.1)
+
+
+def pid_alive(pid: int) -> bool:
+    """True if a process with this id exists (and is not a zombie)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    with contextlib.suppress(OSError):
+        stat = Path(f"/proc/{pid}/stat").read_text()
+        return stat.rsplit(")", 1)[1].split()[0] != "Z"
+    return True
+
+
+def is_sitl_sim(pid: int) -> bool:
+    """True if the process runs sitl-sim (checked before adopting or signalling it)."""
+    try:
+        cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
+    except OSError:
+        return False
+    return b"sitl-sim" in cmdline or b"sitl_sim" in cmdline
+
+
+class AdoptedSim:
+    """A sitl-sim started by an earlier ground-station process (``gcs fly --resume``)."""
+
+    def __init__(self, pid: int, urls: list[str], log_path: Path | None = None,
+                 on_line: LineCallback | None = None) -> None:  # fmt: skip
+        if not pid_alive(pid) or not is_sitl_sim(pid):
+            raise SimLaunchError(f"sitl-sim of this run (pid {pid}) is not running any more")
+        self.pid = pid
+        self.urls = urls
+        self.lines: list[str] = []
+        self._reader: threading.Thread | None = None
+        if log_path is not None and log_path.is_file() and on_line is not None:
+            size = log_path.stat().st_size
+            lines = follow_file(log_path, lambda: pid_alive(pid), skip=size)
+            self._reader = threading.Thread(
+                target=lambda: [on_line(x) for x in lines], daemon=True, name="sitl-sim-log"
+            )
+            self._reader.start()
+
+    def check_alive(self) -> None:
+        """Raise SimLaunchError if the simulator has exited."""
+        if not pid_alive(self.pid):
+            raise SimLaunchError(f"sitl-sim (pid {self.pid}) exited")
+
+    def stop(self, timeout_s: float = 10.0) -> int | None:
+        """SIGINT, then SIGTERM, then SIGKILL of its process group (not our child: no exit
+        code, None)."""
+        for sig, wait_s in (
+            (signal.SIGINT, timeout_s),
+            (signal.SIGTERM, 3.0),
+            (signal.SIGKILL, 3.0),
+        ):
+            if not pid_alive(self.pid):
+                break
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                if sig == signal.SIGKILL:
+                    os.killpg(self.pid, sig)
+                else:
+                    os.kill(self.pid, sig)
+            deadline = time.monotonic() + wait_s
+            while pid_alive(self.pid) and time.monotonic() < deadline:
+                time.sleep(0.05)
+        return None
+
+
 def start_simulator(
     mission: Mission,
     *,
@@ -162,10 +265,12 @@ def start_simulator(
     port_offset: int = 0,
     log_dir: Path | None = None,
     on_line: LineCallback | None = None,
+    extra_args: list[str] | None = None,
 ) -> SimProcess:
     """Start sitl-sim for every agent of a mission; ``.urls`` are the links to listen on."""
     sim = SimProcess(
-        mission.path, speed=speed, port_offset=port_offset, log_dir=log_dir, on_line=on_line
-    )
+        mission.path, speed=speed, port_offset=port_offset, log_dir=log_dir, on_line=on_line,
+        extra_args=extra_args,
+    )  # fmt: skip
     sim.urls = api_urls(len(mission.agents), port_offset)
     return sim.start()

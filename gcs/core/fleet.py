@@ -291,12 +291,13 @@ class FleetCore:
                 self.bus.emit(ev.StatusText(sysid=run.sysid, severity=severity, text=text))
             snap = state.snapshot()
             samples = state.track_since(run.track_len)
+            was_airborne = run.airborne
             happened = run.update(snap, samples, acc, self.lost_after_s, now)
             for event in happened:
                 self.bus.emit(event)
             if any(isinstance(e, ev.GoalReached) for e in happened) and run.goal is not None:
                 self.reached_goals.add(run.goal.id)
-            if happened:
+            if happened or run.airborne != was_airborne:
                 self.changed()
             due = now - self._last_progress.get(aid, 0.0) >= _PROGRESS_PERIOD_S
             if run.assigned and (due or happened):

@@ -3,6 +3,8 @@ go, monitor, and (whatever happens) the report. Ctrl-C holds then lands every ve
 
 from __future__ import annotations
 
+import threading
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -13,6 +15,7 @@ from gcs.core.mission_build import mission_from_items
 from gcs.errors import GcsError
 from gcs.mission import Goal, Mission
 from gcs.run_folder import RunFolder
+from gcs.signing_key import SigningKey
 
 
 @dataclass(frozen=True)
@@ -36,7 +39,13 @@ class FlyOptions:
     mission_file: Path | None = None
     """Fly this .plan / .waypoints on the first agent's vehicle instead of planning."""
     go_on_after_fault: bool = False
-    """Keep flying the others when a vehicle crashes or is lost (default: land them)."""
+    """Without re-assignment: keep flying the others when a vehicle crashes or is lost."""
+    reassign: bool = True
+    """Re-assign the open goals when a vehicle is lost or crashes (not for --mission-file)."""
+    lost_after_s: float = 3.0
+    """Heartbeat timeout after which a vehicle is declared lost, s."""
+    signing_key: SigningKey | None = None
+    """Sign everything sent with this MAVLink 2 key (and start the embedded sim with it)."""
 
 
 @dataclass
@@ -55,13 +64,58 @@ class FlightOutcome:
 class Flight:
     """Runs one flight; call :meth:`run` once."""
 
-    def __init__(self, mission: Mission, options: FlyOptions, bus: ev.EventBus) -> None:
+    def __init__(
+        self,
+        mission: Mission,
+        options: FlyOptions,
+        bus: ev.EventBus,
+        folder: RunFolder | None = None,
+    ) -> None:
         self.mission = mission
         self.options = options
         self.bus = bus
-        self.core = FleetCore(mission, bus)
-        self.folder = RunFolder.create(options.out)
+        self.core = FleetCore(mission, bus, lost_after_s=options.lost_after_s)
+        self.folder = folder if folder is not None else RunFolder.create(options.out)
         self._sim: Any = None
+        self.stage = "plan"
+        self.urls: list[str] = []
+        self._state_lock = threading.Lock()
+        self.report_from_tlogs = False
+        """Build the report's tracks from the .tlogs (a resumed flight: every process's)."""
+        self.core.on_change.append(self.checkpoint)
+
+    def stages(self) -> list[tuple[str, Callable[[], None]]]:
+        """The stages of the flight, in order (a resumed flight has its own)."""
+        return [
+            ("plan", self._plan),
+            ("connect", self._connect),
+            ("upload", lambda: self.core.upload(self._file_items())),
+            ("go", self.core.go),
+        ]
+
+    def checkpoint(self) -> None:
+        """Rewrite state.json (atomically) from the core's records."""
+        from gcs.core.checkpoint import state_json
+
+        with self._state_lock:
+            self.folder.write_state(state_json(self.core, self.stage, self.context()))
+
+    def context(self) -> dict[str, Any]:
+        """What --resume needs to reach the vehicles again (never the signing key itself)."""
+        opts, sim = self.options, self._sim
+        pid = getattr(sim, "pid", None)
+        return {
+            "mission_path": str(self.mission.path.resolve()),
+            "urls": list(self.urls),
+            "sim": None if sim is None else {"pid": pid, "log": "sim/sitl-sim.log"},
+            "options": {
+                "connect": opts.connect, "speed": opts.speed, "port_offset": opts.port_offset,
+                "allow_partial": opts.allow_partial, "go_on_after_fault": opts.go_on_after_fault,
+                "reassign": opts.reassign, "lost_after_s": opts.lost_after_s,
+                "mission_file": str(opts.mission_file) if opts.mission_file else None,
+                "signing_key_file": opts.signing_key.source if opts.signing_key else None,
+            },
+        }  # fmt: skip
 
     def run(self) -> FlightOutcome:
         """Fly; every output is written whatever happens (errors are in the outcome)."""
@@ -70,14 +124,12 @@ class Flight:
         outcome = FlightOutcome(False, "not started", self.folder.path)
         stage = "plan"
         try:
-            self._plan()
-            stage = "connect"
-            self._connect()
-            stage = "upload"
-            self.core.upload(self._file_items())
-            stage = "go"
-            self.core.go()
-            stage = "fly"
+            for stage, step in self.stages():
+                self.stage = stage
+                self.checkpoint()
+                step()
+            stage = self.stage = "fly"
+            self.checkpoint()
             outcome.success, outcome.reason = self._monitor()
             stage = ""
         except KeyboardInterrupt:
@@ -90,6 +142,8 @@ class Flight:
         finally:
             self.bus.emit(ev.FlightEnded(success=outcome.success, reason=outcome.reason))
             outcome.report = self._write_outputs(outcome)
+            self.stage = "ended"
+            self.checkpoint()
             self.core.close()
             self._stop_sim()
             self.folder.close()
@@ -104,24 +158,32 @@ class Flight:
             self.bus.emit(ev.Info(message=f"starting sitl-sim for {n} vehicle(s)"))
             sim_dir = self.folder.path / "sim"
             sim_dir.mkdir(exist_ok=True)
+            key = opts.signing_key
             self._sim = start_simulator(
                 self.mission,
                 speed=opts.speed,
                 port_offset=opts.port_offset,
                 log_dir=sim_dir,
                 on_line=lambda line: self.bus.emit(ev.Info(message=_sim_line(line))),
+                extra_args=["--signing-key-file", key.source] if key is not None else None,
             )
             urls, timeout_s = self._sim.urls, opts.connect_timeout_s or 180.0
         else:
             urls = [u for u in opts.connect.split(",") if u.strip()]
             timeout_s = opts.connect_timeout_s or 30.0
+        self.urls = list(urls)
+        self.checkpoint()
+        self._open_link(urls, timeout_s)
+
+    def _open_link(self, urls: list[str], timeout_s: float, *, append: bool = False) -> None:
         agent_of = {run.sysid: aid for aid, run in self.core.runs.items()}
         name_of = lambda sysid: f"{agent_of.get(sysid, 'vehicle')}_sys{sysid}"  # noqa: E731
         self.core.connect(
             urls,
             timeout_s,
-            tlog_factory=self.folder.tlog_factory(name_of),
+            tlog_factory=self.folder.tlog_factory(name_of, append=append),
             poll=self._sim.check_alive if self._sim else None,
+            signing_key=self.options.signing_key,
         )
 
     def _plan(self) -> None:
@@ -164,7 +226,9 @@ class Flight:
         opts = self.options
         limit_s = opts.timeout_s or self.mission.flight.timeout_s / max(opts.speed, 1e-6)
         success, reason = self.core.fly_until_done(
-            limit_s, land_others_on_fault=not opts.go_on_after_fault
+            limit_s,
+            land_others_on_fault=not opts.go_on_after_fault,
+            reassign=opts.reassign and opts.mission_file is None,
         )
         if reason.startswith("timed out"):
             self._safe_abort()
@@ -195,7 +259,10 @@ class Flight:
             return None
         from gcs.core.reporting import write_report
 
-        return write_report(self.core, self.folder, outcome.success, outcome.reason)
+        return write_report(
+            self.core, self.folder, outcome.success, outcome.reason,
+            from_tlogs=self.report_from_tlogs,
+        )  # fmt: skip
 
 
 def _sim_line(line: str) -> str:

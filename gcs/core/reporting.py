@@ -7,26 +7,36 @@ from typing import Any
 from gcs.core.fleet import FleetCore
 from gcs.report import FlownTrack, build_report
 from gcs.run_folder import RunFolder
-from gcs.world import VoxelWorld
 
 
-def flown_tracks(core: FleetCore) -> dict[str, FlownTrack]:
-    """Each vehicle's recorded track since its mission started (all of it if never started)."""
+def flown_tracks(core: FleetCore, folder: RunFolder | None = None) -> dict[str, FlownTrack]:
+    """Each vehicle's recorded track since its mission started (all of it if never started).
+
+    With a folder (a resumed flight) the tracks are read back from the .tlogs, which hold
+    what every ground-station process of the run received."""
+    from gcs.link.tlog import read_track
+
     tracks: dict[str, FlownTrack] = {}
     for aid, run in core.runs.items():
         samples = []
-        if core.link is not None and run.sysid in core.link.sysids():
+        if folder is not None:
+            samples = read_track(
+                folder.path / f"{aid}_sys{run.sysid}.tlog", core.mission.world.geo_origin
+            )
+        elif core.link is not None and run.sysid in core.link.sysids():
             samples = core.link.vehicle(run.sysid).track_since(0)
         tracks[aid] = FlownTrack.of(aid, samples, run.started_wall_s)
     return tracks
 
 
-def write_report(core: FleetCore, folder: RunFolder, success: bool, reason: str) -> dict[str, Any]:
+def write_report(
+    core: FleetCore, folder: RunFolder, success: bool, reason: str, *, from_tlogs: bool = False
+) -> dict[str, Any]:
     """Build the report, write report.json and report.png; returns the report object."""
     from gcs.report_plot import plot_report
 
-    world = VoxelWorld.from_spec(core.mission.world)
-    tracks = flown_tracks(core)
+    world = core.world()
+    tracks = flown_tracks(core, folder if from_tlogs else None)
     runs = list(core.runs.values())
     report = build_report(
         runs,
@@ -37,7 +47,16 @@ def write_report(core: FleetCore, folder: RunFolder, success: bool, reason: str)
         acceptance_radius_m=core.mission.flight.acceptance_radius_m,
     )
     report["run_dir"] = str(folder.path)
+    report["reassignments"] = [r.to_json() for r in core.reassignments]
+    report["reached_goals"] = sorted(core.reached_goals)
+    for entry in report["vehicles"]:
+        run = core.runs[entry["agent"]]
+        entry["earlier_goals"] = [goal for goal, _m in run.history]
+        entry["returned"] = run.returned
     folder.write_json("report.json", report)
     planned = {a: r.mission.route_m for a, r in core.runs.items() if r.mission is not None}
-    plot_report(folder.path / "report.png", core.mission, world, tracks, planned)
+    earlier = {a: [m.route_m for _g, m in r.history] for a, r in core.runs.items() if r.history}
+    dropped = {a for a, r in core.runs.items() if r.lost or r.crashed}
+    plot_report(folder.path / "report.png", core.mission, world, tracks, planned,
+                earlier_m=earlier, dropped=dropped)  # fmt: skip
     return report

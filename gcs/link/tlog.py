@@ -14,6 +14,8 @@ from pathlib import Path
 from typing import BinaryIO
 
 from gcs.errors import LinkError
+from gcs.frames import GeoOrigin, from_degE7
+from gcs.link.vehicle_state import TrackSample
 
 
 class TlogWriter:
@@ -45,3 +47,33 @@ class TlogWriter:
         with self._lock:
             if not self._fh.closed:
                 self._fh.close()
+
+
+def read_track(path: Path, geo: GeoOrigin) -> list[TrackSample]:
+    """Every GLOBAL_POSITION_INT a .tlog recorded, as track samples on this process's
+    monotonic clock (from the tlog's Unix timestamps): a resumed flight's whole track."""
+    from pymavlink import mavutil
+
+    if not path.is_file():
+        return []
+    offset_s = time.time() - time.monotonic()
+    log = mavutil.mavlogfile(str(path))
+    out: list[TrackSample] = []
+    seq = -1
+    try:
+        while (msg := log.recv_match(type=["GLOBAL_POSITION_INT", "MISSION_CURRENT"])) is not None:
+            if msg.get_srcComponent() != 1:
+                continue
+            if msg.get_type() == "MISSION_CURRENT":
+                seq = int(msg.seq)
+                continue
+            p = geo.global_to_world(from_degE7(msg.lat), from_degE7(msg.lon), msg.alt / 1000.0)
+            t = float(getattr(msg, "_timestamp", 0.0)) - offset_s
+            out.append(
+                TrackSample(
+                    t, msg.time_boot_ms / 1000.0, (float(p[0]), float(p[1]), float(p[2])), seq
+                )
+            )
+    finally:
+        log.close()
+    return out

@@ -1,0 +1,122 @@
+"""``state.json``: the checkpoint of a flight, rewritten atomically on every change, from which
+``gcs fly --resume RUN_DIR`` goes on after the ground station died.
+
+It holds how to reach the vehicles again (URLs, the embedded simulator's pid), the stage the
+flight was in, each vehicle's goal, mission items and progress, the goals reached and every
+re-assignment. Times are Unix seconds (monotonic clocks do not survive a process).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import asdict
+from typing import Any
+
+from gcs.core.fleet import FleetCore
+from gcs.core.items import MissionItem
+from gcs.core.mission_build import mission_from_items
+from gcs.core.monitor import VehicleRun
+from gcs.core.reassign import Reassignment
+from gcs.errors import GcsError
+from gcs.plan_types import PathPlan
+
+STATE_VERSION = 1
+STAGES = ("plan", "connect", "upload", "go", "fly", "ended")
+
+
+class ResumeError(GcsError):
+    """A run folder cannot be resumed (no checkpoint, finished, or vehicles disagree)."""
+
+
+def _unix(t_monotonic: float | None) -> float | None:
+    return None if t_monotonic is None else t_monotonic + (time.time() - time.monotonic())
+
+
+def _monotonic(t_unix: float | None) -> float | None:
+    return None if t_unix is None else t_unix - (time.time() - time.monotonic())
+
+
+def _path_json(path: PathPlan | None) -> dict[str, Any] | None:
+    if path is None:
+        return None
+    return {
+        "agent": path.agent, "goal": path.goal, "cost": path.cost,
+        "waypoints_m": [list(p) for p in path.waypoints_m], "length_m": path.length_m,
+        "min_clearance_m": path.min_clearance_m,
+    }  # fmt: skip
+
+
+def _run_json(run: VehicleRun) -> dict[str, Any]:
+    return {
+        "sysid": run.sysid,
+        "goal": run.goal.id if run.goal else None,
+        "path": _path_json(run.path),
+        "items": [asdict(it) for it in run.mission.items] if run.mission else None,
+        "history": [[goal, [asdict(it) for it in m.items]] for goal, m in run.history],
+        "started_unix_s": _unix(run.started_wall_s),
+        "mission_since_unix_s": _unix(run.mission_since_wall_s),
+        "goal_reached": run.goal_reached,
+        "goal_distance_m": run.goal_distance_m,
+        "landed": run.landed,
+        "airborne": run.airborne,
+        "crashed": run.crashed,
+        "lost": run.lost,
+        "returned": run.returned,
+        "t_start_boot_s": run.t_start_boot_s,
+    }
+
+
+def state_json(core: FleetCore, stage: str, context: dict[str, Any]) -> dict[str, Any]:
+    """The checkpoint object (``context``: how to reconnect: urls, sim pid, options)."""
+    return {
+        "version": STATE_VERSION,
+        "stage": stage,
+        "updated_unix_s": time.time(),
+        **context,
+        "reached_goals": sorted(core.reached_goals),
+        "runs": {aid: _run_json(run) for aid, run in core.runs.items()},
+        "reassignments": [r.to_json() for r in core.reassignments],
+    }
+
+
+def items_of(data: list[dict[str, Any]]) -> tuple[MissionItem, ...]:
+    """Mission items from their JSON form."""
+    return tuple(
+        MissionItem(**{**d, "params": tuple(d["params"])})  # type: ignore[arg-type]
+        for d in data
+    )
+
+
+def restore(core: FleetCore, state: dict[str, Any]) -> None:
+    """Put the recorded goals, missions and progress back into a fresh fleet core."""
+    geo = core.mission.world.geo_origin
+    goals = {g.id: g for g in core.mission.goals}
+    for aid, rec in state["runs"].items():
+        run = core.runs.get(aid)
+        if run is None:
+            raise ResumeError(f"state.json names agent {aid!r}, which the mission does not have")
+        z0 = run.agent.start_m[2]
+        for goal, items in rec["history"]:
+            run.history.append((goal, mission_from_items(aid, goal, items_of(items), geo, z0)))
+        if rec["items"] is not None and rec["goal"] is not None:
+            run.goal = goals[rec["goal"]]
+            m = mission_from_items(aid, rec["goal"], items_of(rec["items"]), geo, z0)
+            run.mission = m
+            p = rec["path"]
+            if p is not None:
+                way = tuple(tuple(w) for w in p["waypoints_m"])
+                run.path = PathPlan(p["agent"], p["goal"], p["cost"], (), way,  # type: ignore[arg-type]
+                                    p["length_m"], p["min_clearance_m"])  # fmt: skip
+        run.started_wall_s = _monotonic(rec["started_unix_s"])
+        run.mission_since_wall_s = _monotonic(rec["mission_since_unix_s"])
+        run.goal_reached, run.landed = rec["goal_reached"], rec["landed"]
+        run.airborne = rec["airborne"]
+        run.crashed, run.lost, run.returned = rec["crashed"], rec["lost"], rec["returned"]
+        run.t_start_boot_s = rec["t_start_boot_s"]
+        if rec["goal_distance_m"] is not None:
+            run.goal_distance_m = rec["goal_distance_m"]
+    core.reached_goals = set(state["reached_goals"])
+    core.reassignments = [
+        Reassignment(**{**r, "unserved_goals": tuple(r["unserved_goals"])})
+        for r in state["reassignments"]
+    ]

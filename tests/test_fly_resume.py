@@ -1,0 +1,68 @@
+"""A ground station killed in flight (SIGKILL) is resumed with ``gcs fly --resume``: the
+simulator it started outlives it, the new process adopts it, checks the missions on board
+and flies on; the run folder ends complete, with nothing recorded before lost."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+from fly_support import DATA, ROOT, assert_no_traceback, gcs, offset_arg, tlog_messages
+
+from gcs.sim_launcher import pid_alive
+
+
+def _wait_for(cond: object, timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():  # type: ignore[operator]
+            return
+        time.sleep(0.1)
+    raise AssertionError("timed out waiting")
+
+
+def _state(out: Path) -> dict:
+    try:
+        return json.loads((out / "state.json").read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path) -> None:
+    out = tmp_path / "run"
+    args = [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v2g.toml"), "--speed", "3",
+            "--port-offset", offset_arg(31), "--out", str(out)]  # fmt: skip
+    first = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        _wait_for(lambda: _state(out).get("stage") == "fly", 120.0)
+        time.sleep(2.0)  # in the air
+    finally:
+        first.send_signal(signal.SIGKILL)
+        first.wait()
+    state = _state(out)
+    sim_pid = state["sim"]["pid"]
+    assert pid_alive(sim_pid), "the simulator must outlive the killed ground station"
+    journal_before = (out / "events.jsonl").read_text()
+    tlog_sizes = {p.name: p.stat().st_size for p in out.glob("*.tlog")}
+    assert not (out / "report.json").exists()
+    proc = gcs("fly", "--resume", str(out), "--json", timeout_s=180.0)
+    assert_no_traceback(proc)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(proc.stdout)
+    assert all(v["goal_reached"] and v["landed"] for v in report["vehicles"]), report
+    assert (out / "events.jsonl").read_text().startswith(journal_before)
+    assert "matches the run" in proc.stderr
+    for name, size in tlog_sizes.items():
+        assert (out / name).stat().st_size > size
+        assert len(tlog_messages(out / name)) > 0
+    assert (out / "report.png").stat().st_size > 0
+    assert _state(out)["stage"] == "ended"
+    _wait_for(lambda: not pid_alive(sim_pid), 15.0)
+    again = gcs("fly", "--resume", str(out))
+    assert again.returncode == 2 and "nothing to resume" in again.stderr
+    assert os.path.exists(out / "plan.json")
