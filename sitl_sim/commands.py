@@ -29,7 +29,7 @@ from sitl_sim.modes import (
     SUB_AUTO_MISSION,
     mode_from_main_sub,
 )
-from sitl_sim.telemetry import BUILDERS, MSG_AUTOPILOT_VERSION
+from sitl_sim.telemetry import BUILDERS, MSG_AUTOPILOT_VERSION, MSG_HEARTBEAT
 
 if TYPE_CHECKING:
     from sitl_sim.vehicle import Vehicle
@@ -141,8 +141,8 @@ def _msg_id(value: float) -> int | None:
 def _set_interval(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     msg_id = _msg_id(cmd.params[0])
     interval = cmd.params[1]
-    if msg_id is None or not math.isfinite(interval):
-        return MAV_RESULT_DENIED
+    if msg_id is None or not math.isfinite(interval) or msg_id == MSG_HEARTBEAT:
+        return MAV_RESULT_DENIED  # HEARTBEAT stays at 1 Hz: without it clients drop the vehicle
     if not v.scheduler.set_interval(msg_id, interval):
         return MAV_RESULT_UNSUPPORTED
     return MAV_RESULT_ACCEPTED
