@@ -413,6 +413,8 @@ class Autopilot:
             xy = (float(point[0]), float(point[1]))
             return [self._goto_xy(xy, LAND_XY_RADIUS_M), self._descend()]
         radius = item.param2 if math.isfinite(item.param2) and item.param2 > 0 else None
+        if self.landed_state == LANDED_ON_GROUND:  # PX4 takes off vertically first
+            return [self._climb(float(point[2])), self._goto(point, radius)]
         return [self._goto(point, radius)]
 
     def _item_done(self, t: float) -> None:
