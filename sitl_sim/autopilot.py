@@ -18,7 +18,7 @@ import numpy as np
 
 from gcs.frames import GeoOrigin
 from sitl_sim.ground import GroundModel
-from sitl_sim.guidance import Descend, Hold, Task, Velocity, goto_or_hold
+from sitl_sim.guidance import Descend, Hold, HoldFor, Task, Velocity, goto_or_hold
 from sitl_sim.mission_items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
@@ -56,6 +56,8 @@ LAND_DETECT_TIME_S = 0.5
 TAKEOFF_DETECT_HEIGHT_M = 0.15
 MIN_TAKEOFF_HEIGHT_M = 0.5
 """A take-off climbs at least this far above the ground, m."""
+MAX_HOLD_S = 3600.0
+"""Longest waypoint hold time honoured (NAV_WAYPOINT param1), s."""
 LAND_XY_RADIUS_M = 0.1
 """A landing descends once the vehicle is this close to the landing point, m."""
 
@@ -185,6 +187,9 @@ class Autopilot:
             return Descend(start, ground, self._param("MPC_LAND_SPEED"), self._accel(), t)
 
         return make
+
+    def _hold_for(self, point_m: FloatArray, duration_s: float) -> TaskFactory:
+        return lambda start, t: HoldFor(point_m, t, duration_s)
 
     def _hold(self) -> TaskFactory:
         return lambda start, t: Hold(start)
@@ -413,9 +418,13 @@ class Autopilot:
             xy = (float(point[0]), float(point[1]))
             return [self._goto_xy(xy, LAND_XY_RADIUS_M), self._descend()]
         radius = item.param2 if math.isfinite(item.param2) and item.param2 > 0 else None
+        tasks = [self._goto(point, radius)]
         if self.landed_state == LANDED_ON_GROUND:  # PX4 takes off vertically first
-            return [self._climb(float(point[2])), self._goto(point, radius)]
-        return [self._goto(point, radius)]
+            tasks.insert(0, self._climb(float(point[2])))
+        hold_s = item.param1
+        if math.isfinite(hold_s) and 0.0 < hold_s <= MAX_HOLD_S:  # param1: hold time, s
+            tasks.append(self._hold_for(point, hold_s))
+        return tasks
 
     def _item_done(self, t: float) -> None:
         seq = self.current_seq

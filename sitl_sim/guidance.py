@@ -54,6 +54,17 @@ class Hold(Task):
     """Hold a point."""
 
 
+class HoldFor(Task):
+    """Hold a point for a while (a waypoint's hold time); done after ``duration_s``."""
+
+    def __init__(self, point_m: FloatArray, t0_s: float, duration_s: float) -> None:
+        super().__init__(point_m)
+        self.until_s = t0_s + duration_s
+
+    def done(self, t_s: float, p_m: FloatArray, landed: bool) -> bool:
+        return t_s >= self.until_s
+
+
 class Goto(Task):
     """Fly a straight line at a speed; done within ``radius_m`` of the target."""
 

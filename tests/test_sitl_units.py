@@ -3,6 +3,7 @@ crash geometry, ground model, and the autopilot flying a mission on the real pla
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 
@@ -95,32 +96,48 @@ def test_ground_model_pads() -> None:
     assert ground.height_m(2.0, 0.0) == -1.0
 
 
-def test_autopilot_flies_a_mission_on_the_plant() -> None:
+def _fly(
+    items: list[MissionItem], ticks: int = 1200
+) -> tuple[Autopilot, np.ndarray, list[tuple[int, float]]]:
+    """Run the autopilot, the NMPC and the plant in lockstep; (autopilot, state, reached)."""
     from sitl_sim.nmpc import make_solver
     from sitl_sim.plant import Plant
 
     store = ParamStore(default_definitions(1, FlightSpec()))
-    ground = GroundModel(0.0, [(0.0, 0.0, 0.0)])
-    ap = Autopilot(store, ORIGIN, np.zeros(3), ground)
+    ap = Autopilot(store, ORIGIN, np.zeros(3), GroundModel(0.0, [(0.0, 0.0, 0.0)]))
     ap.solver_ready = True
-    points = [(0.0, 0.0, 1.0), (2.0, 0.0, 1.0), (2.0, 1.0, 0.0)]
-    items = [_item(c, 6, p, s) for s, (c, p) in enumerate(zip((22, 16, 21), points, strict=True))]
     ap.set_mission(0.0, items)
     assert ap.start_mission(0.0, 0) == 0 and ap.arm(0.0) == 0
     solver, plant, rates = make_solver(), Plant(rate_hz=100.0), Rates()
     x, u = np.zeros(8), np.zeros(3)
-    reached = []
-    for k in range(1200):
+    reached: list[tuple[int, float]] = []
+    for k in range(ticks):
         t = k * rates.tick_s
         ref = ap.control(t, 0.0, x, 20, rates.tick_s)
         u = solver.solve(x, u, ref) if ref is not None else np.zeros(3)
         for _ in range(rates.substeps):
             x = plant.step(x[None, :], u[None, :], 0.0)[0]
         ap.after_step(t + rates.tick_s, x, 0.0)
-        reached += [e.value for e in ap.events if e.kind == "reached"]
+        reached += [(e.value, t) for e in ap.events if e.kind == "reached"]
         ap.events.clear()
         if not ap.armed:
             break
-    assert reached == [0, 1, 2]
+    return ap, x, reached
+
+
+def test_autopilot_flies_a_mission_on_the_plant() -> None:
+    points = [(0.0, 0.0, 1.0), (2.0, 0.0, 1.0), (2.0, 1.0, 0.0)]
+    items = [_item(c, 6, p, s) for s, (c, p) in enumerate(zip((22, 16, 21), points, strict=True))]
+    ap, x, reached = _fly(items)
+    assert [seq for seq, _ in reached] == [0, 1, 2]
     assert ap.landed_state == LANDED_ON_GROUND and not ap.armed
     assert math.hypot(x[0] - 2.0, x[1] - 1.0) < 0.15 and abs(x[2]) < 0.01
+
+
+def test_waypoint_hold_time() -> None:
+    take_off = _item(22, 6, (0.0, 0.0, 1.0), 0)
+    hold = _item(16, 6, (0.0, 0.0, 1.0), 1)
+    hold = dataclasses.replace(hold, param1=3.0)  # hold 3 s at the waypoint
+    _, _, reached = _fly([take_off, hold], ticks=200)
+    times = dict(reached)
+    assert times[1] - times[0] >= 3.0
