@@ -22,6 +22,7 @@ def plot_report(
     *,
     earlier_m: Mapping[str, Sequence[Sequence[tuple[float, float, float]]]] | None = None,
     dropped: set[str] | None = None,
+    reassigned: set[str] | None = None,
 ) -> Path:
     """Draw and save the figure; returns its path.
 
@@ -57,7 +58,7 @@ def plot_report(
         plan = planned_m.get(agent.id)
         if plan:
             q = np.asarray(plan)
-            bold = bool(earlier)
+            bold = bool(earlier) or agent.id in (reassigned or set())
             ax2.plot(q[:, 0], q[:, 1], color=c, lw=2.0 if bold else 0.8, ls="--",
                      alpha=1.0 if bold else 0.7,
                      label=f"{agent.id} re-assigned" if bold else None)  # fmt: skip

@@ -3,6 +3,7 @@ is declared lost within the heartbeat timeout and its goal is flown by another v
 
 from __future__ import annotations
 
+import json
 import time
 from contextlib import ExitStack
 from pathlib import Path
@@ -12,7 +13,9 @@ from lossy_relay import LossyRelay
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
+from gcs.core.reporting import write_report
 from gcs.mission import load_mission
+from gcs.run_folder import RunFolder
 from gcs.sim_launcher import SimProcess
 
 MISSION = DATA / "fly_3v2g.toml"
@@ -45,6 +48,8 @@ def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
         relays[core.runs[victim].sysid - 1].loss = 1.0
         t_silent = time.monotonic()
         success, reason = core.fly_until_done(120.0, reassign=True)
+        folder = RunFolder.create(tmp_path / "run")
+        write_report(core, folder, success, reason)
     lost = [e for e in events if isinstance(e, ev.VehicleLost)]
     assert [e.agent for e in lost] == [victim]
     assert lost[0].t_unix_s - (time.time() - (time.monotonic() - t_silent)) <= 3.0 + 1.0
@@ -54,3 +59,12 @@ def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
     taker = next(a for a, g in re.new_assignment.items() if g == victim_goal)
     assert taker != victim and core.runs[taker].goal_reached
     assert victim_goal in core.reached_goals
+    report = json.loads((tmp_path / "run" / "report.json").read_text())
+    (rec,) = report["reassignments"]
+    assert rec["reason"] == f"{victim} was lost (no heartbeat)"
+    assert rec["new_assignment"][taker] == victim_goal and rec["costs"][taker] > 0
+    assert rec["old_assignment"][victim] == victim_goal
+    entry = next(v for v in report["vehicles"] if v["agent"] == victim)
+    assert entry["lost"] and not entry["goal_reached"]
+    assert sorted(report["reached_goals"]) == sorted(g.id for g in mission.goals)
+    assert (tmp_path / "run" / "report.png").stat().st_size > 10_000

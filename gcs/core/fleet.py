@@ -365,7 +365,11 @@ class FleetCore:
                 commands.start_mission(link, run.sysid)
 
         self._for_each(list(missions), fly, "reassign")
-        dropped = [a for a in re.old_assignment if a not in re.new_assignment]
+        dropped = [
+            a
+            for a in re.old_assignment
+            if a not in re.new_assignment and ra.is_flying_to_goal(self.runs[a])
+        ]
         if dropped:
             self.bus.emit(ev.Alert(message=f"no goal left for {', '.join(dropped)}: landing"))
             self.land_all(dropped)

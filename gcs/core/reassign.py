@@ -143,7 +143,7 @@ def replan(core: FleetCore, reason: str, *, include_flying: bool = True) -> Reas
     plan_s = time.monotonic() - t0
     if not plan.paths:
         return None
-    old = {a: r.goal.id for a, r in core.runs.items() if r.goal and is_flying_to_goal(r)}
+    old = {a: r.goal.id for a, r in core.runs.items() if r.goal and not r.goal_reached}
     new = {aid: p.goal for aid, p in plan.paths.items()}
     boot = [r.last_boot_s for r in core.runs.values() if r.last_boot_s is not None]
     return Reassignment(
@@ -170,7 +170,7 @@ def continuation_missions(
     out: dict[str, tuple[VehicleMission, bool]] = {}
     for aid, path in re.plan.paths.items():
         run = core.runs[aid]
-        if re.old_assignment.get(aid) == path.goal:
+        if re.old_assignment.get(aid) == path.goal and is_flying_to_goal(run):
             continue  # already flying there: leave its mission alone
         snap = link.snapshot(run.sysid)
         assert snap.p_world_m is not None

@@ -57,6 +57,10 @@ def write_report(
     planned = {a: r.mission.route_m for a, r in core.runs.items() if r.mission is not None}
     earlier = {a: [m.route_m for _g, m in r.history] for a, r in core.runs.items() if r.history}
     dropped = {a for a, r in core.runs.items() if r.lost or r.crashed}
+    moved = {
+        a for r in core.reassignments for a, g in r.new_assignment.items()
+        if r.old_assignment.get(a) != g
+    }  # fmt: skip
     plot_report(folder.path / "report.png", core.mission, world, tracks, planned,
-                earlier_m=earlier, dropped=dropped)  # fmt: skip
+                earlier_m=earlier, dropped=dropped, reassigned=moved)  # fmt: skip
     return report
