@@ -39,6 +39,7 @@ from gcs.mission import FlightSpec
 from sitl_sim.clock import Rates, SimClock
 from sitl_sim.errors import SimError, SolverBuildError
 from sitl_sim.ground import GroundModel
+from sitl_sim.truth import TruthPublisher
 from sitl_sim.vehicle import Vehicle, VehicleSpec
 
 STOP_POLL_S = 0.1
@@ -249,14 +250,19 @@ def worker_main(
     status.put(("ready", worker_id, ""))
     threading.Thread(target=worker.load_solvers, daemon=True).start()
     parent = mp.parent_process()
+    truth = TruthPublisher.from_env(worker_id)  # ground truth for sitl_sim.Fleet
     try:
         while not stop.is_set():
             worker.wait_for_tick()
             worker.step()
+            if truth is not None:
+                truth.publish(worker.clock.sim_time_s, worker.vehicles)
             if worker.clock.tick % 20 == 0 and parent is not None and not parent.is_alive():
                 break
     finally:
         worker.close()
+        if truth is not None:
+            truth.close()
 
 
 # -- supervisor -----------------------------------------------------------------------------
