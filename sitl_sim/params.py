@@ -68,6 +68,7 @@ def default_definitions(sysid: int, flight: FlightSpec) -> list[ParamDef]:
         ParamDef("COM_DISARM_PRFLT", 10.0, -1.0, 1000.0),
         ParamDef("SIM_BODY_RAD", flight.body_radius_m, 0.01, 5.0),
         ParamDef("BAT_ENDURANCE_S", 3600.0, 10.0, 1e6),
+        ParamDef("SYS_FAILURE_EN", 0, 0, 1, is_int=True),  # MAV_CMD_INJECT_FAILURE allowed
     ]
     for prefix, values in (("NMPC_QX", PAPER_QX), ("NMPC_QU", PAPER_QU), ("NMPC_QDU", PAPER_QDU)):
         defs.extend(ParamDef(f"{prefix}{i}", v, 0.0, 1e6) for i, v in enumerate(values))
