@@ -3,7 +3,7 @@
 Supported: 400 ARM_DISARM, 22 NAV_TAKEOFF, 21 NAV_LAND, 20 NAV_RETURN_TO_LAUNCH,
 176 DO_SET_MODE, 192 DO_REPOSITION, 300 MISSION_START, 224 DO_SET_MISSION_CURRENT,
 510 GET_MESSAGE_INTERVAL, 511 SET_MESSAGE_INTERVAL, 512 REQUEST_MESSAGE,
-520 REQUEST_AUTOPILOT_CAPABILITIES.
+520 REQUEST_AUTOPILOT_CAPABILITIES, 420 INJECT_FAILURE (``sitl_sim.failures``).
 Everything else is MAV_RESULT_UNSUPPORTED; DENIED / TEMPORARILY_REJECTED where PX4 would
 refuse (disarmed take-off, arming while a check fails, an RC-only mode, offboard without a
 setpoint stream).
@@ -21,6 +21,7 @@ from sitl_sim.autopilot import (
     MAV_RESULT_TEMPORARILY_REJECTED,
     MAV_RESULT_UNSUPPORTED,
 )
+from sitl_sim.failures import CMD_INJECT_FAILURE, inject_failure_command
 from sitl_sim.mission_items import RELATIVE_FRAMES
 from sitl_sim.modes import (
     BASE_MODE_CUSTOM_MODE_ENABLED,
@@ -226,4 +227,5 @@ _HANDLERS = {
     CMD_REQUEST_MESSAGE: _request_message,
     CMD_REQUEST_AUTOPILOT_CAPABILITIES: _capabilities,
     CMD_DO_REPOSITION: _reposition,
+    CMD_INJECT_FAILURE: inject_failure_command,
 }

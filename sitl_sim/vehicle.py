@@ -24,6 +24,7 @@ from gcs.mission import FlightSpec
 from sitl_sim import commands
 from sitl_sim.autopilot import SEV_WARNING, Autopilot
 from sitl_sim.clock import Rates
+from sitl_sim.failures import VehicleFaults
 from sitl_sim.ground import GroundModel
 from sitl_sim.mav_endpoint import Address, MavEndpoint, PacketFilter
 from sitl_sim.mission_items import MISSION_TYPE_MISSION, MissionItem
@@ -100,6 +101,8 @@ class Vehicle:
         )
         self._dispatch = self._handlers()
         self._after_ack: list[Any] = []
+        self.faults = VehicleFaults(self)
+        """Injected failures, link mute and signing (sitl_sim.failures)."""
         self.record("start", start_m=list(spec.start_m), listen=list(spec.listen))
 
     # -- output ----------------------------------------------------------------------------
@@ -159,6 +162,7 @@ class Vehicle:
 
     def receive(self, t: float, wall: float) -> None:
         """Handle every message that arrived; never raises on bad input."""
+        self.faults.poll(t, wall)
         for msg in self.endpoint.receive():
             try:
                 self._handle(msg, t, wall)
@@ -171,7 +175,7 @@ class Vehicle:
         """NMPC reference for this tick, or None when the motors are idle."""
         ref = self.autopilot.control(t, wall, self.x, horizon, ts_s)
         self.flush_events()
-        return ref
+        return None if self.faults.motors_off else ref
 
     def after_step(self, t: float, x_new: FloatArray, dt_s: float) -> None:
         """Store the new state, derive attitude rates, run detections."""
@@ -183,6 +187,7 @@ class Vehicle:
         self.autopilot.after_step(t, self.x, time.monotonic())
         if was_armed != self.autopilot.armed:
             self.record("disarmed")
+        self.faults.after_step(t)
         self.flush_events()
 
     def crash(self, t: float, what: str) -> None:
