@@ -15,7 +15,7 @@ from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run, offset, 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.items import MissionItem
-from gcs.core.mission_build import mission_from_items
+from gcs.core.mission_build import build_vehicle_mission, mission_from_items
 from gcs.frames import degE7
 from gcs.interchange import write_qgc_plan
 from gcs.mission import Mission, load_mission
@@ -166,7 +166,8 @@ def load_run_events(run_dir: Path) -> list[dict]:
 
 
 def test_a_crash_in_flight_lands_the_other_vehicles(tmp_path: Path) -> None:
-    """The fleet core's fault policy on real vehicles: A1 is sent into the pillar."""
+    """The fleet core's fault policy on real vehicles: A1 is sent into the pillar while A2
+    flies to the far goal T1 (about 6 m: the crash is seen long before A2 could get there)."""
     mission = load_mission(DATA / "fly_2v3g.toml")
     geo = mission.world.geo_origin
     events: list[ev.Event] = []
@@ -177,6 +178,12 @@ def test_a_crash_in_flight_lands_the_other_vehicles(tmp_path: Path) -> None:
     a1 = core.runs["A1"]
     assert a1.goal is not None
     a1.mission = mission_from_items("A1", a1.goal.id, tuple(_into_pillar(mission)), geo, 0.0)
+    a2 = core.runs["A2"]
+    far = plan_mission(mission, agent_ids=["A2"], goal_ids=["T1"]).paths["A2"]
+    a2.goal = next(g for g in mission.goals if g.id == "T1")
+    a2.mission = build_vehicle_mission(
+        far, a2.agent.start_m, a2.goal.position_m, mission.flight, geo
+    )
     sim = start_simulator(mission, speed=5, port_offset=offset(16), log_dir=tmp_path)
     try:
         core.connect(sim.urls, 60.0)
@@ -188,7 +195,6 @@ def test_a_crash_in_flight_lands_the_other_vehicles(tmp_path: Path) -> None:
         sim.stop()
     assert not success and reason == "vehicle(s) A1 crashed or were lost"
     assert core.runs["A1"].crashed
-    a2 = core.runs["A2"]
     assert a2.landed and not a2.goal_reached and not a2.crashed
     lands = [
         (e.agent, e.ok) for e in events if isinstance(e, ev.CommandResult) and e.action == "land"

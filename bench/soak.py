@@ -1,0 +1,179 @@
+"""Soak: a fleet flies round after round of random goals on the city-block map (accelerated),
+with live re-assignment on, until a simulated duration has passed.
+
+Each round draws a random goal per vehicle (free voxel centres, seeded), plans from where the
+vehicles stand (D*+ and the Hungarian method, exact matrix up to 400 pairs), uploads, flies
+and lands. Memory of the ground station (this process) and of the simulator (its process
+tree) is sampled every few seconds. Prints progress to stderr and, last, one JSON line:
+missions completed / failed, upload retries, re-assignments, rounds, simulated and wall time,
+RSS samples over time and their peaks (MB).
+
+    /work/venv/bin/python bench/soak.py --duration-s 1800 --speed 20
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from gcs.core import events as ev  # noqa: E402
+from gcs.core.fleet import FleetCore  # noqa: E402
+from gcs.mission import Goal, Mission, load_mission  # noqa: E402
+from gcs.plan import plan_mission  # noqa: E402
+from gcs.sim_launcher import SimProcess, api_urls  # noqa: E402
+from gcs.world import OCCUPIED, VoxelWorld  # noqa: E402
+
+
+def rss_mb(pid: int) -> float:
+    """Resident memory of a process and all its descendants, MB."""
+    total, todo = 0.0, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            for line in Path(f"/proc/{p}/status").read_text().splitlines():
+                if line.startswith("VmRSS:"):
+                    total += int(line.split()[1]) / 1024.0
+            for task in Path(f"/proc/{p}/task").iterdir():
+                kids = (task / "children").read_text().split()
+                todo += [int(k) for k in kids]
+        except OSError:
+            continue
+    return total
+
+
+def random_goals(world: VoxelWorld, n: int, rng: np.random.Generator, round_: int) -> list[Goal]:
+    """n free voxel centres 2 to 4 m up with free voxels around (clear of walls)."""
+    occ = world.occupancy == OCCUPIED
+    nz = occ.shape[2]
+    z_lo = int(np.clip(round(2.0 / world.resolution_m), 1, nz - 2))
+    z_hi = int(np.clip(round(4.0 / world.resolution_m), z_lo + 1, nz - 1))
+    free = np.argwhere(~occ[1:-1, 1:-1, z_lo:z_hi]) + np.array([1, 1, z_lo])
+    ok = [c for c in free if not occ[c[0] - 1 : c[0] + 2, c[1] - 1 : c[1] + 2, c[2]].any()]
+    picks = rng.choice(len(ok), size=n, replace=False)
+    centres = world.centres_m(np.array([ok[i] for i in picks], dtype=np.int64))
+    return [Goal(f"R{round_}G{i}", tuple(float(v) for v in c)) for i, c in enumerate(centres)]  # type: ignore[arg-type]
+
+
+def one_round(
+    base: Mission, core_prev: FleetCore | None, link: object, goals: list[Goal], bus: ev.EventBus
+) -> FleetCore:
+    """A fleet core for this round's goals, starting from where each vehicle stands."""
+    starts = {}
+    if core_prev is not None:
+        for aid, run in core_prev.runs.items():
+            p = core_prev._link().snapshot(run.sysid).p_world_m
+            if p is not None:
+                starts[aid] = (p[0], p[1], base.agents[0].start_m[2])
+    agents = tuple(replace(a, start_m=starts.get(a.id, a.start_m)) for a in base.agents)
+    mission = replace(base, agents=agents, goals=tuple(goals))
+    core = FleetCore(mission, bus)
+    core.link = link  # type: ignore[assignment]
+    pairs = len(agents) * len(goals)
+    plan = plan_mission(mission, full_matrix=pairs <= 400, world=core.world(), allow_partial=True)
+    core.set_plan(plan)
+    return core
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--mission", type=Path, default=ROOT / "missions" / "city_16uav.toml")
+    ap.add_argument("--duration-s", type=float, default=1800.0, help="simulated seconds")
+    ap.add_argument("--speed", type=float, default=20.0, help="simulation speed-up")
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--port-offset", type=int, default=21000)
+    ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period, wall s")
+    args = ap.parse_args()
+    base = load_mission(args.mission)
+    rng = np.random.default_rng(args.seed)
+    counts = {"completed": 0, "failed": 0, "retries": 0, "reassign": 0, "rounds": 0}
+    bus = ev.EventBus()
+
+    def on_event(e: ev.Event) -> None:
+        if isinstance(e, ev.MissionUploaded):
+            counts["retries"] += e.retries
+        elif isinstance(e, ev.Reassigned):
+            counts["reassign"] += 1
+        elif isinstance(e, ev.Alert):
+            print(f"  warning: {e.message}", file=sys.stderr)
+
+    bus.subscribe(on_event)
+    samples: list[dict[str, float]] = []
+    stop = threading.Event()
+    t0 = time.monotonic()
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = SimProcess(base.path, speed=args.speed, port_offset=args.port_offset,
+                         log_dir=Path(tmp)).start()  # fmt: skip
+
+        def sim_now() -> float:
+            link = first.link
+            if link is None:
+                return 0.0
+            last = [link.vehicle(s).track_since(-1) for s in link.sysids()]
+            return max((t[0].t_boot_s for t in last if t), default=0.0)
+
+        def sampler() -> None:
+            while not stop.is_set():
+                samples.append({"t_wall_s": round(time.monotonic() - t0, 1),
+                                "t_sim_s": round(sim_now(), 1),
+                                "gcs_mb": round(rss_mb(os.getpid()), 1),
+                                "sim_mb": round(rss_mb(sim.pid or 0), 1)})  # fmt: skip
+                if len(samples) % 6 == 0:
+                    print(f"  {samples[-1]}", file=sys.stderr)
+                stop.wait(args.sample_s)
+
+        threading.Thread(target=sampler, daemon=True).start()
+        first = FleetCore(base, bus)
+        try:
+            first.connect(api_urls(len(base.agents), args.port_offset), 300.0,
+                          poll=sim.check_alive)  # fmt: skip
+            link, core, sim_t = first.link, None, 0.0
+            world = first.world()
+            while sim_t < args.duration_s:
+                counts["rounds"] += 1
+                goals = random_goals(world, len(base.agents), rng, counts["rounds"])
+                core = one_round(base, core, link, goals, bus)
+                core.upload()
+                core.go()
+                limit = 600.0 / args.speed + 120.0
+                core.fly_until_done(limit, reassign=True)
+                ok = sum(r.goal_reached and r.landed for r in core.assigned_runs())
+                counts["completed"] += ok
+                counts["failed"] += len(core.assigned_runs()) - ok
+                boots = [r.last_boot_s for r in core.runs.values() if r.last_boot_s is not None]
+                sim_t = max(boots) if boots else sim_t
+                wall = time.monotonic() - t0
+                n = len(core.assigned_runs())
+                line = (
+                    f"round {counts['rounds']}: {ok}/{n} done, sim {sim_t:.0f} s, wall {wall:.0f} s"
+                )
+                print(line, file=sys.stderr)
+        finally:
+            stop.set()
+            first.close()
+            sim.stop()
+    peak = {k: max((s[k] for s in samples), default=0.0) for k in ("gcs_mb", "sim_mb")}
+    result = {
+        "missions_completed": counts["completed"], "missions_failed": counts["failed"],
+        "rounds": counts["rounds"], "upload_retries": counts["retries"],
+        "reassignments": counts["reassign"], "sim_time_s": round(sim_t, 1),
+        "wall_s": round(time.monotonic() - t0, 1), "speed": args.speed,
+        "peak_rss_mb": peak, "rss_samples": samples,
+    }  # fmt: skip
+    print(json.dumps(result))
+    return 0 if counts["failed"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
