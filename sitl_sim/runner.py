@@ -38,6 +38,7 @@ from gcs.frames import GeoOrigin
 from gcs.mission import FlightSpec
 from sitl_sim.clock import Rates, SimClock
 from sitl_sim.errors import SimError, SolverBuildError
+from sitl_sim.failures import FaultConfig, install
 from sitl_sim.ground import GroundModel
 from sitl_sim.truth import TruthPublisher
 from sitl_sim.vehicle import Vehicle, VehicleSpec
@@ -62,6 +63,8 @@ class SimConfig:
     rates: Rates = field(default_factory=Rates)
     backend: str = "open"
     log_dir: str | None = None
+    faults: FaultConfig = field(default_factory=FaultConfig)
+    """Link impairment, scheduled failures, signing (sitl_sim.failures)."""
 
 
 class WorkerFailed(Exception):
@@ -84,6 +87,8 @@ class Worker:
         ground = GroundModel(config.floor_z_m, pads)
         self.ground = ground
         self.vehicles = [Vehicle(s, config.rates, origin, ground, config.flight) for s in specs]
+        for v in self.vehicles:
+            install(v, config.faults)
         self.plant = Plant(rate_hz=config.rates.plant_hz)
         self.n = len(self.vehicles)
         self.u = np.zeros((self.n, 3))
