@@ -6,8 +6,9 @@ drop packets; tests also need the simulator's own state. When the environment va
 datagram to 127.0.0.1:<port> about ``PUBLISH_HZ`` times per wall second::
 
     {"v": 1, "worker": 0, "t_s": 12.3,
-     "vehicles": [{"sysid": 1, "p_world_m": [x, y, z], "v_world_mps": [vx, vy, vz],
-                   "armed": true, "mode": "AUTO.MISSION", "crashed": false, "in_air": true}]}
+     "vehicles": [{"sysid": 1, "position_world_m": [x, y, z],
+                   "velocity_world_mps": [vx, vy, vz], "armed": true,
+                   "mode": "AUTO.MISSION", "crashed": false, "in_air": true}]}
 
 World frame: x east, y north, z up, metres; ``t_s`` is simulated time. Without the variable
 nothing is sent. :class:`TruthListener` is the receiving end (a thread keeping the latest
@@ -76,8 +77,8 @@ def _vehicle_state(v: Any) -> dict[str, Any]:
     ap = v.autopilot
     return {
         "sysid": int(v.sysid),
-        "p_world_m": [round(float(c), 4) for c in v.x[0:3]],
-        "v_world_mps": [round(float(c), 4) for c in v.x[3:6]],
+        "position_world_m": [round(float(c), 4) for c in v.x[0:3]],
+        "velocity_world_mps": [round(float(c), 4) for c in v.x[3:6]],
         "armed": bool(ap.armed),
         "mode": str(ap.mode.label),
         "crashed": bool(ap.crashed),
@@ -92,9 +93,9 @@ class VehicleTruth:
 
     sysid: int
     t_s: float
-    p_world_m: tuple[float, float, float]
+    position_world_m: tuple[float, float, float]
     """Position, world frame (x east, y north, z up), m."""
-    v_world_mps: tuple[float, float, float]
+    velocity_world_mps: tuple[float, float, float]
     """Velocity, world frame, m/s."""
     armed: bool
     mode: str
@@ -105,14 +106,14 @@ class VehicleTruth:
     """time.monotonic() when this state arrived."""
 
     @property
-    def p_ned_m(self) -> tuple[float, float, float]:
+    def position_ned_m(self) -> tuple[float, float, float]:
         """Position in the vehicle's local NED frame (as LOCAL_POSITION_NED reports it), m."""
-        return _to_ned(self.p_world_m)
+        return _to_ned(self.position_world_m)
 
     @property
-    def v_ned_mps(self) -> tuple[float, float, float]:
+    def velocity_ned_mps(self) -> tuple[float, float, float]:
         """Velocity, local NED frame, m/s."""
-        return _to_ned(self.v_world_mps)
+        return _to_ned(self.velocity_world_mps)
 
 
 def _to_ned(p: tuple[float, float, float]) -> tuple[float, float, float]:
@@ -135,8 +136,8 @@ def parse_datagram(data: bytes, received_wall_s: float) -> list[VehicleTruth]:
             VehicleTruth(
                 sysid=int(s["sysid"]),
                 t_s=t_s,
-                p_world_m=_triple(s["p_world_m"]),
-                v_world_mps=_triple(s["v_world_mps"]),
+                position_world_m=_triple(s["position_world_m"]),
+                velocity_world_mps=_triple(s["velocity_world_mps"]),
                 armed=bool(s["armed"]),
                 mode=str(s["mode"]),
                 crashed=bool(s["crashed"]),

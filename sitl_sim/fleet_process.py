@@ -1,0 +1,134 @@
+"""The ``sitl-sim`` process of a :class:`sitl_sim.Fleet`: start, stop, and nothing left behind.
+
+The simulator runs in its own session (process group = its pid), so stopping can always
+kill every process it started (workers, multiprocessing's resource tracker). It is started
+through ``python -m sitl_sim.fleet_process PARENT_PID ARGS...``, which asks Linux to send it
+SIGTERM when the process that started it dies (``PR_SET_PDEATHSIG``) and then runs
+``sitl_sim.cli.main(ARGS)``: even a test process killed with SIGKILL leaves no simulator.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import os
+import signal
+import subprocess
+import sys
+import time
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+PR_SET_PDEATHSIG = 1
+STOP_TIMEOUT_S = 10.0
+"""How long the simulator may take to stop after SIGTERM before its group is killed, s."""
+GROUP_EXIT_TIMEOUT_S = 3.0
+"""How long the processes of the group may take to exit after the supervisor, s."""
+
+
+def group_pids(pgid: int) -> list[int]:
+    """Live (non-zombie) processes of process group ``pgid``, read from /proc."""
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue
+        if len(fields) > 2 and int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
+            found.append(int(stat.parent.name))
+    return sorted(found)
+
+
+def pid_exists(pid: int) -> bool:
+    """True if ``os.kill(pid, 0)`` finds a process (zombies included)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+class SimProcess:
+    """A ``sitl-sim`` child in its own session (see the module docstring)."""
+
+    def __init__(
+        self,
+        args: Sequence[str],
+        log_path: Path,
+        env: Mapping[str, str],
+        pass_fds: Sequence[int] = (),
+    ) -> None:
+        self.args = [sys.executable, "-m", "sitl_sim.fleet_process", str(os.getpid()), *args]
+        self.log_path = log_path
+        self._log = log_path.open("ab")
+        try:
+            self.proc = subprocess.Popen(
+                self.args,
+                stdin=subprocess.DEVNULL,
+                stdout=self._log,
+                stderr=subprocess.STDOUT,
+                start_new_session=True,
+                pass_fds=tuple(pass_fds),
+                env={**os.environ, **env, "PYTHONUNBUFFERED": "1"},
+            )
+        except OSError:
+            self._log.close()
+            raise
+        self.pid = self.proc.pid
+        self.seen_pids: set[int] = {self.pid}
+
+    def alive(self) -> bool:
+        """True while the supervisor runs."""
+        return self.proc.poll() is None
+
+    def note_group(self) -> None:
+        """Remember the group's current processes (to check later that all of them ended)."""
+        self.seen_pids.update(group_pids(self.pid))
+
+    def output_tail(self, lines: int = 8) -> str:
+        """The last lines the simulator printed."""
+        with contextlib.suppress(OSError):
+            text = self.log_path.read_text(encoding="utf-8", errors="replace")
+            return " | ".join(text.strip().splitlines()[-lines:])
+        return ""
+
+    def stop(self, timeout_s: float = STOP_TIMEOUT_S) -> int | None:
+        """SIGTERM (the simulator stops its workers and flushes its logs), then SIGKILL of
+        the whole group; returns once no process of the group is left (idempotent)."""
+        if self.proc.returncode is None:
+            with contextlib.suppress(ProcessLookupError):
+                self.proc.send_signal(signal.SIGTERM)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.proc.wait(timeout_s)
+        deadline = time.monotonic() + GROUP_EXIT_TIMEOUT_S
+        while group_pids(self.pid) and time.monotonic() < deadline:
+            time.sleep(0.05)  # workers and the resource tracker exiting by themselves
+        for _ in range(50):
+            if self.proc.poll() is not None and not group_pids(self.pid):
+                break
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(self.pid, signal.SIGKILL)
+            with contextlib.suppress(subprocess.TimeoutExpired):
+                self.proc.wait(0.1)
+        if not self._log.closed:
+            self._log.close()
+        return self.proc.returncode
+
+
+def _child_main(argv: list[str]) -> int:
+    """``python -m sitl_sim.fleet_process PARENT_PID ARGS...``."""
+    parent = int(argv[0])
+    with contextlib.suppress(OSError, AttributeError):
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+    if os.getppid() != parent:  # the parent died before prctl
+        return 1
+    from sitl_sim.cli import main
+
+    return main(argv[1:])
+
+
+if __name__ == "__main__":
+    sys.exit(_child_main(sys.argv[1:]))
