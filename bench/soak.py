@@ -16,6 +16,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 import tempfile
 import threading
@@ -95,9 +96,10 @@ def main() -> int:
     ap.add_argument("--port-offset", type=int, default=21000)
     ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period, wall s")
     args = ap.parse_args()
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # stop the simulator on SIGTERM too
     base = load_mission(args.mission)
     rng = np.random.default_rng(args.seed)
-    counts = {"completed": 0, "failed": 0, "retries": 0, "reassign": 0, "rounds": 0}
+    counts = {"completed": 0, "failed": 0, "retries": 0, "reassign": 0, "rounds": 0, "crashed": 0}
     bus = ev.EventBus()
 
     def on_event(e: ev.Event) -> None:
@@ -107,6 +109,10 @@ def main() -> int:
             counts["reassign"] += 1
         elif isinstance(e, ev.Alert):
             print(f"  warning: {e.message}", file=sys.stderr)
+        elif isinstance(e, ev.StatusText) and e.severity <= 2:
+            print(f"  sysid {e.sysid}: {e.text}", file=sys.stderr)
+        elif isinstance(e, ev.VehicleCrashed):
+            counts["crashed"] += 1
 
     bus.subscribe(on_event)
     samples: list[dict[str, float]] = []
@@ -115,6 +121,8 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         sim = SimProcess(base.path, speed=args.speed, port_offset=args.port_offset,
                          log_dir=Path(tmp)).start()  # fmt: skip
+
+        first = FleetCore(base, bus)
 
         def sim_now() -> float:
             link = first.link
@@ -134,7 +142,6 @@ def main() -> int:
                 stop.wait(args.sample_s)
 
         threading.Thread(target=sampler, daemon=True).start()
-        first = FleetCore(base, bus)
         try:
             first.connect(api_urls(len(base.agents), args.port_offset), 300.0,
                           poll=sim.check_alive)  # fmt: skip
@@ -167,7 +174,8 @@ def main() -> int:
     result = {
         "missions_completed": counts["completed"], "missions_failed": counts["failed"],
         "rounds": counts["rounds"], "upload_retries": counts["retries"],
-        "reassignments": counts["reassign"], "sim_time_s": round(sim_t, 1),
+        "reassignments": counts["reassign"], "crashes": counts["crashed"],
+        "sim_time_s": round(sim_t, 1),
         "wall_s": round(time.monotonic() - t0, 1), "speed": args.speed,
         "peak_rss_mb": peak, "rss_samples": samples,
     }  # fmt: skip

@@ -19,6 +19,15 @@ from gcs.plan_types import PathPlan
 AIRBORNE_STATES = ("IN_AIR", "TAKEOFF", "LANDING")
 
 
+def silence_s(snap: VehicleSnapshot, now_s: float) -> float:
+    """Seconds since the vehicle was last heard: any message counts, not only heartbeats,
+    so a lossy link (1 Hz heartbeats, 30 % lost: three in a row 2.7 % of the time) does not
+    declare a vehicle lost that still streams telemetry; inf before its first heartbeat."""
+    if snap.heartbeats == 0:
+        return math.inf
+    return now_s - max(snap.last_heartbeat_s, snap.last_heard_s)
+
+
 @dataclass
 class VehicleRun:
     """One agent's vehicle through a flight."""
@@ -82,7 +91,7 @@ class VehicleRun:
         if snap.crashed and not self.crashed:
             self.crashed = True
             out.append(ev.VehicleCrashed(agent=self.agent.id, sysid=self.sysid))
-        silent_s = snap.age_s(now_s)
+        silent_s = silence_s(snap, now_s)
         if silent_s > heartbeat_timeout_s and not self.lost:
             self.lost = True
             out.append(ev.VehicleLost(agent=self.agent.id, sysid=self.sysid, silent_s=silent_s))
