@@ -210,6 +210,8 @@ class Autopilot:
         self._text(SEV_INFO, "Armed by external command")
         if self.mode is FlightMode.MISSION:
             self._start_item(t)
+        elif self.mode is FlightMode.TAKEOFF:
+            self.takeoff(t, None)
         elif self.mode is FlightMode.HOLD:
             self._run(t, [self._hold()], None)
         return MAV_RESULT_ACCEPTED

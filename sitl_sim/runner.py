@@ -8,7 +8,10 @@ its NMPC reference, runs one NMPC solve per flying vehicle, integrates ONE vecto
 (arrays of shape (n, 8)) for all of its vehicles, checks crashes and sends the telemetry
 that is due. One process per core with vectorised plants avoids the per-process overhead
 (interpreter, imports, scheduler wake-ups, a plant call per vehicle) that would not let 64
-vehicles run in real time on 2 cores; W defaults to min(2, cores, N).
+vehicles run in real time on 2 cores; W defaults to min(2, cores, N). Measured with
+``bench/sitl_scale.py`` on this 2-core machine (shared with other jobs, load average 3 to 6):
+64 vehicles hold real time (real-time factor 1.00) hovering and flying missions, with NMPC
+at 20 Hz each; free-running they reach 1.6 to 3.7 x real time, 4 vehicles 18 to 30 x.
 
 Between ticks a worker sleeps in select() on its sockets so commands are answered at once.
 The NMPC solvers are loaded in a background thread so that vehicles heartbeat immediately;
