@@ -1,0 +1,89 @@
+"""Faults made by sitl-sim itself: MAV_CMD_INJECT_FAILURE (link lost, then restored) in
+flight, and a signed fleet flown by ``gcs fly --signing-key-file``."""
+
+from __future__ import annotations
+
+import json
+import threading
+import time
+from pathlib import Path
+
+from fly_support import DATA, assert_no_traceback, gcs, offset, offset_arg
+
+from gcs.core import events as ev
+from gcs.core.fleet import FleetCore
+from gcs.link import commands
+from gcs.mission import load_mission
+from gcs.sim_launcher import SimProcess, api_urls
+
+MAV_CMD_INJECT_FAILURE = 420
+UNIT_MAVLINK_SIGNAL, TYPE_OK, TYPE_OFF = 105, 0, 1
+
+
+def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicle_held(
+    tmp_path: Path,
+) -> None:
+    mission = load_mission(DATA / "fly_3v2g.toml")
+    k = offset(33)
+    events: list[ev.Event] = []
+    bus = ev.EventBus()
+    bus.subscribe(events.append)
+    core = FleetCore(mission, bus)
+    sim = SimProcess(mission.path, speed=5, port_offset=k, log_dir=tmp_path,
+                     extra_args=["--allow-failure-injection"]).start()  # fmt: skip
+    try:
+        core.connect(api_urls(3, k), 60.0)
+        plan = core.plan()
+        victim = sorted(plan.paths)[0]
+        sysid, goal = core.runs[victim].sysid, plan.paths[victim].goal
+        core.upload()
+        core.go()
+        assert core.wait(lambda: core.runs[victim].airborne, 30.0)
+        assert core.link is not None
+        link = core.link
+        commands.send_command(
+            link, sysid, MAV_CMD_INJECT_FAILURE, (UNIT_MAVLINK_SIGNAL, TYPE_OFF, 0)
+        )
+        t_off = time.time()
+
+        def restore(e: ev.Event) -> None:
+            if isinstance(e, ev.Reassigned):  # the vehicle comes back a little later
+                threading.Timer(1.0, lambda: commands.send_command(
+                    link, sysid, MAV_CMD_INJECT_FAILURE, (UNIT_MAVLINK_SIGNAL, TYPE_OK, 0),
+                    timeout_s=0.5, retries=5)).start()  # fmt: skip
+
+        bus.subscribe(restore)
+        success, reason = core.fly_until_done(120.0, reassign=True)
+        core.wait(lambda: any(isinstance(e, ev.VehicleReturned) for e in events), 10.0)
+        core.wait(lambda: False, 1.0)
+        mode = core.link.snapshot(sysid).mode
+    finally:
+        core.close()
+        sim.stop()
+    (lost,) = [e for e in events if isinstance(e, ev.VehicleLost)]
+    assert lost.agent == victim and lost.t_unix_s - t_off <= 3.0 + 0.5
+    assert success, reason
+    (re,) = core.reassignments
+    taker = next(a for a, g in re.new_assignment.items() if g == goal)
+    assert taker != victim and core.runs[taker].goal_reached
+    assert [e.agent for e in events if isinstance(e, ev.VehicleReturned)] == [victim]
+    assert any(isinstance(e, ev.Alert) and "holding it" in e.message for e in events)
+    assert victim not in re.new_assignment and not core.runs[victim].goal_reached
+    assert mode in ("AUTO.LOITER", "AUTO.LAND") or core.runs[victim].landed, mode
+
+
+def test_gcs_flies_a_signed_fleet_with_the_key(tmp_path: Path) -> None:
+    key = tmp_path / "fleet.key"
+    key.write_text("a passphrase for the fleet\n")
+    out = tmp_path / "run"
+    proc = gcs("fly", str(DATA / "fly_2v2g.toml"), "--speed", "20", "--port-offset",
+               offset_arg(34), "--signing-key-file", str(key), "--out", str(out),
+               "--json")  # fmt: skip
+    assert_no_traceback(proc)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(proc.stdout)
+    assert all(v["goal_reached"] and v["landed"] for v in report["vehicles"])
+    for path in out.rglob("*"):  # the passphrase is in no output file
+        if path.is_file() and path.suffix in (".json", ".jsonl", ".log", ".plan", ".waypoints"):
+            assert "passphrase for the fleet" not in path.read_text(errors="replace"), path
+    assert "passphrase for the fleet" not in proc.stdout + proc.stderr
