@@ -1,0 +1,189 @@
+"""sitl_sim.Fleet and sitl_sim.ports on real sitl-sim processes over loopback UDP."""
+
+from __future__ import annotations
+
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+import sitl_sim
+from sitl_sim.errors import ConfigError, SimError
+from sitl_sim.fleet_process import group_pids
+from sitl_sim.ports import PortsUnavailable, lock_dir, reserve_block, try_block
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ROOT / "missions" / "paper_4uav.toml"
+
+
+def live(pid: int) -> bool:
+    """True if ``pid`` runs (a zombie waiting for PID 1 to reap it does not count)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    stat = Path(f"/proc/{pid}/stat").read_text()
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def assert_nothing_left(pids: list[int], pgid: int) -> None:
+    assert len(pids) >= 2  # the supervisor and at least one worker were seen
+    assert [p for p in pids if live(p)] == []
+    assert group_pids(pgid) == []
+
+
+# -- ports ----------------------------------------------------------------------------------
+def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
+    first = reserve_block(4)
+    assert first.offset != 0 and first.offset % 100 == 0
+    assert (lock_dir() / f"{first.offset}.lock").exists()
+    # another process cannot take a locked block; this one gets the next free block
+    code = (
+        "import sys; from sitl_sim.ports import try_block; "
+        f"sys.exit(0 if try_block({first.offset}, 4) is None else 1)"
+    )
+    assert subprocess.run([sys.executable, "-c", code], timeout=30).returncode == 0
+    # a port bound by someone else (PX4 SITL, a client) makes its block unusable
+    blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    blocker.bind(("0.0.0.0", 14550 + first.offset + 100))
+    try:
+        second = reserve_block(4, start=first.offset)
+        assert second.offset not in (first.offset, first.offset + 100, 0)
+        assert try_block(first.offset + 100, 4) is None
+        with pytest.raises(PortsUnavailable):
+            reserve_block(4, offset=first.offset)
+    finally:
+        blocker.close()
+        first.release()
+    again = try_block(first.offset, 4)
+    assert again is not None  # released
+    again.release()
+    second.release()
+    assert first.api_port(1) == 14541 + first.offset
+    assert first.listen_port(3) == 14583 + first.offset
+    assert first.gcs_port == 14550 + first.offset
+
+
+def test_big_fleets_lock_every_step_their_ports_span() -> None:
+    block = reserve_block(80)  # ports 14540 + K .. 14659 + K: two steps
+    try:
+        assert len(block.lock_fds) == 2
+        assert try_block(block.offset + 100, 1) is None
+    finally:
+        block.release()
+
+
+# -- the fleet ------------------------------------------------------------------------------
+def test_import_sitl_sim_stays_light() -> None:
+    code = (
+        "import sys, sitl_sim; sitl_sim.__doc__; "
+        "heavy = {'numpy', 'casadi', 'pymavlink', 'pytest'} & set(sys.modules); "
+        "sys.exit(1 if heavy else 0)"
+    )
+    assert subprocess.run([sys.executable, "-c", code], timeout=30).returncode == 0
+
+
+def test_bad_arguments_are_refused_before_anything_starts(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError):
+        sitl_sim.Fleet()
+    with pytest.raises(ConfigError):
+        sitl_sim.Fleet(mission=PAPER, vehicles=2)
+    with pytest.raises(ConfigError):
+        sitl_sim.Fleet(vehicles=0)
+    with pytest.raises(ConfigError):
+        sitl_sim.Fleet(vehicles=2, start_m=[(0, 0, 0)])
+    with pytest.raises(ConfigError):
+        sitl_sim.Fleet(vehicles=1, extra_args=["--port-offset", "5"])
+    with pytest.raises(ConfigError):
+        sitl_sim.Fleet(vehicles=1, extra_args=["--no-such-flag"])
+    with pytest.raises(ConfigError):
+        sitl_sim.Fleet(mission=tmp_path / "missing.toml")
+
+
+def test_fleet_of_a_mission_exposes_vehicles_truth_and_logs(tmp_path: Path) -> None:
+    with sitl_sim.Fleet(mission=PAPER, speed=10, seed=1, log_dir=tmp_path) as fleet:
+        assert [v.sysid for v in fleet.vehicles] == [1, 2, 3, 4]
+        k = fleet.port_offset
+        assert k != 0
+        v2 = fleet.vehicle(2)
+        assert v2.connection_url == f"udpin://127.0.0.1:{14541 + k}"
+        assert v2.pymavlink_url == f"udpin:127.0.0.1:{14541 + k}"
+        assert v2.gcs_url == f"udpin://127.0.0.1:{14550 + k}"
+        for v in fleet.vehicles:
+            state = v.fresh_truth()
+            assert state.position_world_m == pytest.approx(v.start_m, abs=1e-3)
+            east, north, up = v.start_m
+            assert v.position_ned_m == pytest.approx((north, east, -up), abs=1e-3)
+            assert (v.armed, v.crashed, v.in_air, v.mode) == (False, False, False, "AUTO.LOITER")
+        pids = fleet.started_pids()
+        pgid = fleet.pid
+        assert pgid is not None
+    assert fleet.tlog_paths == [tmp_path / f"vehicle-{i}.tlog" for i in (1, 2, 3, 4)]
+    assert all(p.stat().st_size > 0 for p in fleet.tlog_paths)
+    assert all(p.is_file() for p in fleet.log_paths)
+    assert_nothing_left(pids, pgid)
+    assert try_block(k, 4) is not None  # the ports are free again
+
+
+def test_truth_follows_what_a_client_commands_and_the_fleet_stops_when_the_test_fails() -> None:
+    pids: list[int] = []
+    fleet = sitl_sim.Fleet(vehicles=2, start_m=[(0, 0, 0), (3, 1, 0)], speed=10)
+    with pytest.raises(RuntimeError, match="the test failed"), fleet:
+        pgid = fleet.pid
+        assert pgid is not None
+        pids = fleet.started_pids()
+        v2 = fleet.vehicles[1]
+        link = mavutil.mavlink_connection(v2.pymavlink_url, source_system=255)
+        link.wait_heartbeat(timeout=10)
+        assert link.target_system == 2
+        link.arducopter_arm()
+        nan = float("nan")
+        link.mav.command_long_send(2, 1, 22, 0, 0, 0, 0, nan, nan, nan, nan)  # take-off
+        v2.wait_for(lambda s: s.armed and s.position_world_m[2] > 1.0, 20, "take-off")
+        assert v2.mode in ("AUTO.TAKEOFF", "AUTO.LOITER") and v2.in_air
+        assert fleet.vehicles[0].armed is False  # the other vehicle did not move
+        assert fleet.vehicles[0].position_world_m == pytest.approx((0, 0, 0), abs=1e-3)
+        link.close()
+        raise RuntimeError("the test failed")
+    assert_nothing_left(pids, pgid)
+
+
+def test_a_killed_test_process_leaves_no_simulator(tmp_path: Path) -> None:
+    """PR_SET_PDEATHSIG: the simulator stops when the process that started it is killed."""
+    code = (
+        "import sitl_sim, sys, time\n"
+        "fleet = sitl_sim.Fleet(vehicles=1, speed=5, wait_armable=False).start()\n"
+        "print(fleet.pid, flush=True)\n"
+        "time.sleep(120)\n"
+    )
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        pgid = int(proc.stdout.readline())
+        assert group_pids(pgid)
+        os.kill(proc.pid, signal.SIGKILL)
+        proc.wait(10)
+        deadline = time.monotonic() + 15
+        while group_pids(pgid) and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert group_pids(pgid) == []
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_inject_reports_what_the_vehicle_answers() -> None:
+    with sitl_sim.Fleet(vehicles=1, speed=10, allow_failure_injection=False) as fleet:
+        with pytest.raises(SimError):
+            fleet.inject(1, "motor")  # SYS_FAILURE_EN = 0: refused, as PX4 does
+        with pytest.raises(SimError, match="unknown failure"):
+            fleet.inject(1, "warp_drive")
+        with pytest.raises(SimError, match="no vehicle"):
+            fleet.inject(7, "motor")
