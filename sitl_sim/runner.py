@@ -98,14 +98,21 @@ class Worker:
         self.u_prev = hover_input(self.n)
         self.solvers: list[Any] = []
         self.solver_error: str | None = None
-        self.crash = _crash_checker(config)
+        self.crash: Any = None
+        """Built with the solvers, after the vehicles heartbeat (nobody flies before)."""
         self.tick_ms: list[float] = []
         self._weights: list[tuple[int, Any]] = [(-1, None)] * self.n
         self._socks = [v.endpoint.sock for v in self.vehicles]
         self._by_fd = {v.endpoint.fileno(): v for v in self.vehicles}
 
     def load_solvers(self) -> None:
-        """Build or load one NMPC solver per vehicle (runs in a thread)."""
+        """Build the crash checker and one NMPC solver per vehicle (runs in a thread)."""
+        try:
+            self.crash = _crash_checker(self.config)
+        except Exception as exc:
+            self.solver_error = f"world unavailable: {exc}"
+            print(f"sitl-sim: worker {self.worker_id}: {self.solver_error}", file=sys.stderr)
+            return
         from sitl_sim.nmpc import Backend, NmpcConfig, make_solver
 
         cfg = NmpcConfig()
