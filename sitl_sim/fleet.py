@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import contextlib
 import socket
+import subprocess
 import tempfile
 import weakref
 from collections.abc import Sequence
@@ -51,6 +52,12 @@ RESERVED_ARGS = ("--port-offset", "--gcs-port", "--log-dir")
 """sitl-sim options the Fleet sets itself."""
 
 Point = tuple[float, float, float]
+_LIVE: weakref.WeakSet[Fleet] = weakref.WeakSet()
+
+
+def live_fleets() -> list[Fleet]:
+    """The fleets of this process that are started and not stopped yet."""
+    return list(_LIVE)
 
 
 class Fleet:
@@ -140,6 +147,7 @@ class Fleet:
                 args, self.log_dir / "sitl-sim.log", {ENV_PORT: str(truth.port)}, block.lock_fds
             )
             self._finalizer = weakref.finalize(self, _cleanup, proc, truth, block)
+            _LIVE.add(self)
             self.vehicles = [
                 _vehicle(i, sysid, start, block, self.log_dir, truth, self.origin_lla)
                 for i, (sysid, start) in enumerate(self._specs)
@@ -163,6 +171,7 @@ class Fleet:
     def stop(self) -> int | None:
         """Stop the simulator, wait until none of its processes is left, free the ports;
         returns its exit code (None if it never started). Idempotent."""
+        _LIVE.discard(self)
         code = self._proc.stop() if self._proc is not None else None
         if self._finalizer is not None:
             self._finalizer()
@@ -200,6 +209,15 @@ class Fleet:
     def alive(self) -> bool:
         """True while the simulator runs."""
         return self._proc is not None and self._proc.alive()
+
+    def wait(self, timeout_s: float | None = None) -> int | None:
+        """Wait until the simulator exits by itself (or ``timeout_s`` passes); returns its
+        exit code, None if it still runs."""
+        if self._proc is None:
+            return None
+        with contextlib.suppress(subprocess.TimeoutExpired):
+            return self._proc.proc.wait(timeout_s)
+        return None
 
     def process_ids(self) -> list[int]:
         """Live processes of the simulator's process group (empty once stopped)."""
@@ -257,7 +275,8 @@ class Fleet:
             raise FailureInjectionUnavailable(
                 f"vehicle {sysid} does not support failure {failure!r} (MAV_RESULT_UNSUPPORTED)"
             )
-        raise SimError(f"vehicle {sysid} refused failure {failure!r}: result {result}")
+        hint = " (SYS_FAILURE_EN = 0: allow_failure_injection=False?)" if result == 2 else ""
+        raise SimError(f"vehicle {sysid} refused failure {failure!r}: MAV_RESULT {result}{hint}")
 
 
 class _PortsTaken(Exception):

@@ -13,11 +13,14 @@ Fixtures:
 When a test that used the fixture fails (setup, call or teardown), its report gets a section
 "sitl-sim logs" with each vehicle's run log and ``.tlog`` path and the simulator's last
 output lines, and ``user_properties`` entries (``sitl_log_<sysid>``, ``sitl_tlog_<sysid>``)
-that ``--junitxml`` writes out.
+that ``--junitxml`` writes out. The same goes for every other ``sitl_sim.Fleet`` running in
+the test process when the test fails (e.g. a module-scoped fixture's; their names end in
+``_pid<PID>`` when there are several).
 """
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Generator, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -84,13 +87,14 @@ def sitl_vehicle(sitl_fleet: Fleet) -> FleetVehicle:
     return sitl_fleet.vehicles[0]
 
 
-def _log_lines(fleet: Fleet) -> list[tuple[str, str]]:
+def _log_lines(fleet: Fleet, tagged: bool) -> list[tuple[str, str]]:
+    tag = f"_pid{fleet.pid}" if tagged else ""
     out: list[tuple[str, str]] = []
     for v in fleet.vehicles:
-        out.append((f"sitl_log_{v.sysid}", str(v.log_path)))
-        out.append((f"sitl_tlog_{v.sysid}", str(v.tlog_path)))
+        out.append((f"sitl_log_{v.sysid}{tag}", str(v.log_path)))
+        out.append((f"sitl_tlog_{v.sysid}{tag}", str(v.tlog_path)))
     if fleet.sim_log_path is not None:
-        out.append(("sitl_sim_output", str(fleet.sim_log_path)))
+        out.append((f"sitl_sim_output{tag}", str(fleet.sim_log_path)))
     return out
 
 
@@ -109,17 +113,33 @@ def pytest_runtest_makereport(
     outcome = yield
     report: pytest.TestReport = outcome.get_result()
     setattr(item, f"sitl_report_{report.when}", report)
-    fleet = item.stash.get(_FLEET_KEY, None)
-    if fleet is None or not report.failed:
+    if not report.failed:
         return
-    entries = _log_lines(fleet)
+    fleets = _fleets_of(item)
+    if not fleets:
+        return
+    entries = [e for fleet in fleets for e in _log_lines(fleet, len(fleets) > 1)]
     for entry in entries:  # junitxml writes the properties of the teardown report
         if entry not in item.user_properties:
             item.user_properties.append(entry)
         if entry not in report.user_properties:
             report.user_properties.append(entry)
     text = "\n".join(f"{name}: {path}" for name, path in entries)
-    tail = _tail(fleet.sim_log_path)
-    if tail:
-        text += "\nlast sitl-sim output:\n" + tail
+    for fleet in fleets:
+        tail = _tail(fleet.sim_log_path)
+        if tail:
+            text += f"\nlast output of sitl-sim (pid {fleet.pid}):\n{tail}"
     report.sections.append(("sitl-sim logs", text))
+
+
+def _fleets_of(item: pytest.Item) -> list[Fleet]:
+    """The item's sitl_fleet and every other Fleet running in this process (module-scoped
+    fixtures that use sitl_sim.Fleet directly)."""
+    fleets: list[Fleet] = []
+    own = item.stash.get(_FLEET_KEY, None)
+    if own is not None:
+        fleets.append(own)
+    module = sys.modules.get("sitl_sim.fleet")  # never imported: no fleet to report
+    if module is not None:
+        fleets += [f for f in module.live_fleets() if f is not own]
+    return fleets

@@ -187,3 +187,28 @@ def test_inject_reports_what_the_vehicle_answers() -> None:
             fleet.inject(1, "warp_drive")
         with pytest.raises(SimError, match="no vehicle"):
             fleet.inject(7, "motor")
+
+
+def test_injected_link_loss_and_motor_failure() -> None:
+    with sitl_sim.Fleet(vehicles=1, speed=10) as fleet:
+        v = fleet.vehicles[0]
+        link = mavutil.mavlink_connection(v.pymavlink_url, source_system=255)
+        try:
+            link.wait_heartbeat(timeout=10)
+            link.arducopter_arm()
+            nan = float("nan")
+            link.mav.command_long_send(1, 1, 22, 0, 0, 0, 0, nan, nan, nan, nan)  # take-off
+            v.wait_for(lambda s: s.position_world_m[2] > 1.0, 20, "take-off")
+            fleet.inject(1, "link_lost")
+            time.sleep(0.3)
+            while link.recv_msg() is not None:  # what was sent before the failure
+                pass
+            assert link.recv_match(blocking=True, timeout=1.5) is None  # silent
+            assert v.fresh_truth().in_air  # the ground truth does not use the MAVLink link
+            fleet.inject(1, "link_lost", "ok")
+            assert link.recv_match(type="HEARTBEAT", blocking=True, timeout=3) is not None
+            fleet.inject(1, "motor")
+            crashed = v.wait_for(lambda s: s.crashed, 20, "the fall")
+            assert crashed.position_world_m[2] < 0.1 and not crashed.armed
+        finally:
+            link.close()
