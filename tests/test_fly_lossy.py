@@ -1,29 +1,24 @@
-"""The paper's mission flown with ``gcs fly --connect`` through four relays that drop 20 % of
-the packets each way (and duplicate 5 %): it completes, every vehicle at its goal."""
+"""The paper's mission flown with ``gcs fly --connect`` on a sitl-sim whose links drop 20 %
+of the packets each way, duplicate 5 % and delay (reorder) them: it completes, every
+vehicle at its goal, none declared lost."""
 
 from __future__ import annotations
 
 import json
-from contextlib import ExitStack
 from pathlib import Path
 
 from fly_support import PAPER, assert_no_traceback, gcs, offset
-from lossy_relay import LossyRelay
 
-from gcs.sim_launcher import SimProcess
+from gcs.sim_launcher import SimProcess, api_urls
+
+IMPAIRED = ["--link-loss", "0.2", "--link-dup", "0.05", "--link-delay-ms", "0:40", "--seed", "3"]
 
 
 def test_paper_mission_completes_at_20_percent_loss(tmp_path: Path) -> None:
     k = offset(32)
     out = tmp_path / "run"
-    with ExitStack() as stack:
-        stack.enter_context(SimProcess(PAPER, speed=20, port_offset=k, log_dir=tmp_path))
-        relays = [
-            stack.enter_context(LossyRelay(14540 + k + i, 14580 + k + i, 14540 + k + 50 + i,
-                                           loss=0.2, dup=0.05, seed=21 + i))
-            for i in range(4)
-        ]  # fmt: skip
-        urls = ",".join(f"udpin:127.0.0.1:{14540 + k + 50 + i}" for i in range(4))
+    with SimProcess(PAPER, speed=20, port_offset=k, log_dir=tmp_path, extra_args=IMPAIRED):
+        urls = ",".join(api_urls(4, k))
         proc = gcs("fly", str(PAPER), "--connect", urls, "--connect-timeout", "120",
                    "--timeout", "150", "--out", str(out), "--json")  # fmt: skip
     assert_no_traceback(proc)
@@ -31,4 +26,6 @@ def test_paper_mission_completes_at_20_percent_loss(tmp_path: Path) -> None:
     report = json.loads(proc.stdout)
     assert all(v["goal_reached"] and v["landed"] and not v["lost"] for v in report["vehicles"])
     assert report["reassignments"] == []
-    assert all(r.dropped > 100 for r in relays)
+    events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
+    retries = sum(e["retries"] for e in events if e["event"] == "mission_uploaded")
+    assert retries > 0  # the loss was real

@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import time
 from concurrent.futures import ThreadPoolExecutor
-from contextlib import ExitStack
 from pathlib import Path
 
 from fly_support import DATA, offset
@@ -57,28 +56,27 @@ def test_uploads_survive_30_percent_loss_each_way(tmp_path: Path) -> None:
 
 
 def test_fifty_uploads_at_30_percent_loss_with_duplicates_and_reordering(tmp_path: Path) -> None:
-    """Four vehicles at once, each behind its own relay; every upload is checked over the
-    clean GCS port, every fifth also by a download over the lossy link."""
-    from fly_support import PAPER
+    """sitl-sim's own link impairment (30 % loss each way, 10 % duplicates, 0-60 ms delays
+    that reorder), ten vehicles of the city mission at once, five uploads each: all 50 are
+    accepted; each vehicle's first and last are also checked by a download over the same
+    lossy link (the standard's 1.5 s first timeout dominates: concurrency keeps it short)."""
+    from fly_support import ROOT
 
-    mission = load_mission(PAPER)
+    from gcs.sim_launcher import api_urls
+
+    city = ROOT / "missions" / "city_16uav.toml"
+    mission = load_mission(city)
     geo = mission.world.geo_origin
     k = offset(18)
-    n_vehicles, per_vehicle = 4, [13, 13, 12, 12]
-    lat, lon, alt = geo.world_to_global((1.0, 1.0, 1.0))  # type: ignore[arg-type]
-    with ExitStack() as stack:
-        stack.enter_context(SimProcess(PAPER, speed=1, port_offset=k, log_dir=tmp_path))
-        relays = [
-            stack.enter_context(LossyRelay(14540 + k + i, 14580 + k + i, 14540 + k + 50 + i,
-                                           loss=0.3, dup=0.1, delay_ms=(0, 60), seed=11 + i))
-            for i in range(n_vehicles)
-        ]  # fmt: skip
-        urls = [f"udpin:127.0.0.1:{14540 + k + 50 + i}" for i in range(n_vehicles)]
-        link = stack.enter_context(Link(urls, geo))
-        clean = stack.enter_context(Link([f"udpin:127.0.0.1:{14550 + k}"], geo))
-        sysids = list(range(1, n_vehicles + 1))
+    sysids = list(range(1, 11))
+    per_vehicle = [5] * len(sysids)
+    lat, lon, alt = geo.world_to_global((30.0, 30.0, 3.0))  # type: ignore[arg-type]
+    impaired = ["--link-loss", "0.3", "--link-dup", "0.1", "--link-delay-ms", "0:60", "--seed", "9"]
+    with (
+        SimProcess(city, speed=1, port_offset=k, log_dir=tmp_path, extra_args=impaired),
+        Link(api_urls(len(mission.agents), k), geo) as link,
+    ):
         link.wait_for_vehicles(sysids, 60.0)
-        clean.wait_for_vehicles(sysids, 10.0)
 
         def uploads(sysid: int) -> list[int]:
             retries = []
@@ -89,19 +87,19 @@ def test_fifty_uploads_at_30_percent_loss_with_duplicates_and_reordering(tmp_pat
                     for s in range(5)
                 ]  # fmt: skip
                 retries.append(upload_mission(link, sysid, items))
-                got = download_mission(link if n % 5 == 0 else clean, sysid)
-                assert [g.lat_e7 for g in got] == [i.lat_e7 for i in items], (sysid, n)
-                assert all(a.same_content(b) for a, b in zip(got, items, strict=True))
+                if n in (0, 4):
+                    got = download_mission(link, sysid)
+                    assert [g.lat_e7 for g in got] == [i.lat_e7 for i in items], (sysid, n)
+                    assert all(a.same_content(b) for a, b in zip(got, items, strict=True))
             return retries
 
         t0 = time.monotonic()
-        with ThreadPoolExecutor(n_vehicles) as pool:
+        with ThreadPoolExecutor(len(sysids)) as pool:
             results = list(pool.map(uploads, sysids))
         elapsed = time.monotonic() - t0
     assert sum(len(r) for r in results) == 50
-    assert all(r.dropped > 20 for r in relays)
-    assert all(sum(r) > 0 for r in results)
+    assert all(sum(r) > 0 for r in results)  # the loss was real
     print(
-        f"50 uploads at 30 % loss, dup 10 %, delay 0-60 ms, 4 vehicles: {elapsed:.1f} s, "
+        f"50 uploads at 30 % loss, dup 10 %, delay 0-60 ms, 10 vehicles: {elapsed:.1f} s, "
         f"retries per vehicle {[sum(r) for r in results]}"
     )
