@@ -154,7 +154,14 @@ def main() -> int:
                 core.upload()
                 core.go()
                 limit = 600.0 / args.speed + 120.0
-                core.fly_until_done(limit, reassign=True)
+                _ok, reason = core.fly_until_done(limit, reassign=True)
+                for aid, r in core.runs.items():
+                    if r.assigned and not (r.goal_reached and r.landed):
+                        snap = core._link().snapshot(r.sysid)
+                        print(f"  {aid}: {reason}; mode {snap.mode}, {r.distance_to_go:.1f} m "
+                              f"to go, reached {r.goal_reached}, landed {r.landed}, lost "
+                              f"{r.lost}, crashed {r.crashed}, at {snap.p_world_m}",
+                              file=sys.stderr)  # fmt: skip
                 ok = sum(r.goal_reached and r.landed for r in core.assigned_runs())
                 counts["completed"] += ok
                 counts["failed"] += len(core.assigned_runs()) - ok

@@ -66,3 +66,31 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
     again = gcs("fly", "--resume", str(out))
     assert again.returncode == 2 and "nothing to resume" in again.stderr
     assert os.path.exists(out / "plan.json")
+
+
+def test_resume_refuses_vehicles_that_hold_another_mission(tmp_path: Path) -> None:
+    """A checkpoint says the vehicles fly the plan, but they hold no mission: clear error,
+    exit 1, nothing uploaded behind the operator's back."""
+    from gcs.core.events import EventBus
+    from gcs.core.flight import Flight, FlyOptions
+    from gcs.mission import load_mission
+    from gcs.plan import plan_mission
+    from gcs.sim_launcher import SimProcess, api_urls
+
+    mission = load_mission(DATA / "fly_2v2g.toml")
+    k = int(offset_arg(35))
+    out = tmp_path / "run"
+    flight = Flight(mission, FlyOptions(out=out, connect="given"), EventBus())
+    flight.core.set_plan(plan_mission(mission))
+    flight.urls, flight.stage = api_urls(2, k), "fly"
+    flight.checkpoint()
+    with SimProcess(mission.path, speed=5, port_offset=k, log_dir=tmp_path):
+        proc = gcs("fly", "--resume", str(out), "--connect-timeout", "60", timeout_s=120.0)
+    assert_no_traceback(proc)
+    assert proc.returncode == 1, proc.stderr
+    m1 = flight.core.runs["A1"].mission
+    assert m1 is not None
+    n = len(m1.items)
+    want = f"A1 (system id 1) holds another mission than this run recorded (0 items, not {n})"
+    assert want in proc.stderr
+    assert "not resuming" in proc.stderr
