@@ -77,7 +77,22 @@ class Fleet:
         wait_armable: bool = True,
         start_timeout_s: float = START_TIMEOUT_S,
         allow_failure_injection: bool = True,
+        output_path: str | Path | None = None,
     ) -> None:
+        """Configure (nothing starts before ``start()`` / ``with``; bad arguments raise
+        ConfigError here).
+
+        ``mission``: a mission TOML (one vehicle per agent, its world for crash checks), or
+        ``vehicles``: a number of vehicles, with ``start_m`` their world start positions
+        (default 2 m apart along x). ``speed``: simulated seconds per wall second. ``seed``:
+        for link impairment. ``extra_args``: more ``sitl-sim`` options (``--link-loss 0.2``,
+        ``--workers 1``, ...). ``log_dir``: per-vehicle logs and tlogs (default: a new
+        temporary folder, kept). ``port_offset``: use this offset K instead of a free one
+        (its API ports are not probed: your clients may listen there already).
+        ``wait_armable``: also wait until every vehicle can arm. ``allow_failure_injection``:
+        SYS_FAILURE_EN = 1 for :meth:`inject`. ``output_path``: where sitl-sim's console
+        output goes (default ``log_dir/sitl-sim.log``).
+        """
         if (mission is None) == (vehicles is None):
             raise ConfigError("Fleet needs exactly one of mission= or vehicles=")
         for arg in extra_args:
@@ -94,6 +109,7 @@ class Fleet:
         self._specs, self.origin_lla = _parse_specs(self._args)
         self._offset = port_offset
         self.log_dir = Path(log_dir) if log_dir is not None else None
+        self._output_path = Path(output_path) if output_path is not None else None
         self.vehicles: list[FleetVehicle] = []
         self.block: PortBlock | None = None
         self._proc: SimProcess | None = None
@@ -143,8 +159,10 @@ class Fleet:
             except OSError:
                 raise _PortsTaken from None
             args = [*self._args, "--port-offset", str(block.offset), "--log-dir", str(self.log_dir)]
+            output = self.sim_log_path
+            assert output is not None
             self._proc = proc = SimProcess(
-                args, self.log_dir / "sitl-sim.log", {ENV_PORT: str(truth.port)}, block.lock_fds
+                args, output, {ENV_PORT: str(truth.port)}, block.lock_fds
             )
             self._finalizer = weakref.finalize(self, _cleanup, proc, truth, block)
             _LIVE.add(self)
@@ -246,7 +264,10 @@ class Fleet:
 
     @property
     def sim_log_path(self) -> Path | None:
-        """The simulator's console output."""
+        """The simulator's console output (stdout and stderr): ``output_path`` if given,
+        else ``sitl-sim.log`` in the log folder."""
+        if self._output_path is not None:
+            return self._output_path
         return self.log_dir / "sitl-sim.log" if self.log_dir is not None else None
 
     # -- failures --------------------------------------------------------------------------

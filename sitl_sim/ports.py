@@ -124,8 +124,16 @@ def _lock(offset: int) -> int | None:
     return fd
 
 
-def try_block(offset: int, n_vehicles: int) -> PortBlock | None:
-    """Lock and probe the block at ``offset``; None if it is taken."""
+def sim_ports(offset: int, n_vehicles: int) -> list[int]:
+    """The ports a simulator and its Fleet bind themselves: every vehicle's listening port
+    and the ground-station port (the API ports are bound by clients)."""
+    listen = [BASE_LISTEN_PORT + offset + i for i in range(n_vehicles)]
+    return sorted({GCS_PORT + offset, *listen})
+
+
+def try_block(offset: int, n_vehicles: int, probe_api: bool = True) -> PortBlock | None:
+    """Lock and probe the block at ``offset``; None if it is taken. ``probe_api=False``
+    leaves the API ports 14540 + K + i unprobed (the caller's clients may listen there)."""
     if n_vehicles < 1 or offset < 0 or BASE_API_PORT + offset < 1024:
         raise PortsUnavailable(f"no port block for {n_vehicles} vehicles at offset {offset}")
     if max(block_ports(offset, n_vehicles)) > MAX_PORT:
@@ -138,7 +146,8 @@ def try_block(offset: int, n_vehicles: int) -> PortBlock | None:
             block.release()
             return None
         block.lock_fds.append(fd)
-    if not all(udp_port_free(p) for p in block.ports()):
+    probed = block.ports() if probe_api else sim_ports(offset, n_vehicles)
+    if not all(udp_port_free(p) for p in probed):
         block.release()
         return None
     return block
@@ -148,10 +157,11 @@ def reserve_block(
     n_vehicles: int, offset: int | None = None, start: int = FIRST_OFFSET
 ) -> PortBlock:
     """A free, locked port block for ``n_vehicles``: at ``offset`` if given (raises
-    PortsUnavailable if it is taken), else the first free multiple of BLOCK_STEP from
+    PortsUnavailable if it is locked or a port the simulator binds is taken; the API ports
+    are left to the caller's clients), else the first free multiple of BLOCK_STEP from
     ``start`` (never 0 unless ``start`` is 0)."""
     if offset is not None:
-        block = try_block(offset, n_vehicles)
+        block = try_block(offset, n_vehicles, probe_api=False)
         if block is None:
             raise PortsUnavailable(f"UDP ports of offset {offset} are in use or locked")
         return block

@@ -70,6 +70,24 @@ def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
     assert first.gcs_port == 14550 + first.offset
 
 
+def test_a_given_offset_leaves_the_api_ports_to_the_callers_clients() -> None:
+    block = reserve_block(2)
+    k = block.offset
+    block.release()
+    client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    client.bind(("127.0.0.1", 14541 + k))  # a client already listening for vehicle 2
+    try:
+        with sitl_sim.Fleet(vehicles=2, speed=5, port_offset=k, wait_armable=False) as fleet:
+            assert fleet.port_offset == k
+            client.settimeout(5.0)
+            data, _ = client.recvfrom(65535)  # vehicle 2's stream reaches the client
+            assert data[5] == 2  # MAVLink 2 header: system id
+            with pytest.raises(PortsUnavailable):
+                sitl_sim.Fleet(vehicles=2, port_offset=k).start()  # locked by the first
+    finally:
+        client.close()
+
+
 def test_big_fleets_lock_every_step_their_ports_span() -> None:
     block = reserve_block(80)  # ports 14540 + K .. 14659 + K: two steps
     try:
