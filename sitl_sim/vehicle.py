@@ -353,6 +353,9 @@ class Vehicle:
     # missions -----------------------------------------------------------------------------
     def _commit(self, mission_type: int, items: list[MissionItem]) -> None:
         if mission_type == MISSION_TYPE_MISSION:
+            if items and items == self.autopilot.mission:  # the same list again (an upload
+                self.record("mission_unchanged", items=len(items))  # restarted after a lost
+                return  # final ACK): keep the progress instead of starting over
             if items:
                 self.autopilot.set_mission(self.sim_time_s, items)
             else:

@@ -162,8 +162,7 @@ def test_fifty_uploads_at_30_percent_loss_each_way(tmp_path: Path) -> None:
         ]
         log = (tmp_path / f"vehicle-{s}.log").read_text().splitlines()
         installed = [e["items"] for e in map(json.loads, log) if e["event"] == "mission"]
-        # never a half-uploaded mission (a restarted transfer may install a list again)
-        assert len(installed) >= 5 and set(installed) == {4}, (s, installed)
+        assert installed == [4] * 5, (s, installed)  # never half a mission, never twice
     assert sum(retries) > 50
     print(f"50 uploads at 30 % loss each way: {elapsed:.1f} s, retries per vehicle {retries}")
 
