@@ -193,11 +193,10 @@ class Fleet:
         code = self._proc.stop() if self._proc is not None else None
         if self._finalizer is not None:
             self._finalizer()
-        else:
-            if self._truth is not None:
-                self._truth.close()
-            if self.block is not None:
-                self.block.release()
+        if self._truth is not None:
+            self._truth.close()  # also those of a start that failed before its finalizer
+        if self.block is not None:
+            self.block.release()
         return code
 
     def __enter__(self) -> Fleet:

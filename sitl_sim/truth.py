@@ -202,7 +202,8 @@ class TruthListener:
                 self._changed.wait(left)
 
     def close(self) -> None:
-        """Stop the thread and release the port."""
+        """Stop the thread and release the port (idempotent)."""
         self._stop.set()
-        self._thread.join(timeout=1.0)
+        if self._thread.is_alive():
+            self._thread.join(timeout=1.0)
         self.sock.close()
