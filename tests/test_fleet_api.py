@@ -230,3 +230,24 @@ def test_injected_link_loss_and_motor_failure() -> None:
             assert crashed.position_world_m[2] < 0.1 and not crashed.armed
         finally:
             link.close()
+
+
+# -- the pytest plugin in this project's own run ---------------------------------------------
+@pytest.mark.sitl(speed=4, wait_armable=False)
+@pytest.mark.parametrize(
+    "sitl_fleet",
+    [{"vehicles": 2, "start_m": [(0, 0, 0), (1, 2, 0)]}, {"mission": "missions/paper_4uav.toml"}],
+    indirect=True,
+    ids=["vehicles", "mission-relative-to-rootdir"],
+)
+def test_marker_and_indirect_parameters_configure_the_fixture(
+    sitl_fleet: sitl_sim.Fleet, sitl_vehicle: sitl_sim.FleetVehicle
+) -> None:
+    assert sitl_fleet.speed == 4 and sitl_fleet.wait_armable is False
+    assert sitl_vehicle is sitl_fleet.vehicles[0]
+    if sitl_fleet.mission is None:
+        assert sitl_fleet.vehicles[1].fresh_truth().position_world_m == pytest.approx((1, 2, 0))
+    else:
+        assert sitl_fleet.mission == PAPER
+        assert len(sitl_fleet.vehicles) == 4
+    assert sitl_fleet.log_dir is not None and sitl_fleet.log_dir.name == "sitl"  # in tmp_path
