@@ -19,7 +19,7 @@ from pathlib import Path
 
 from gcs.errors import GcsError
 from gcs.mission import DEFAULT_ORIGIN_LLA, FlightSpec, load_mission
-from sitl_sim import failures
+from sitl_sim import fault_config
 from sitl_sim.clock import Rates
 from sitl_sim.errors import ConfigError, SimError
 from sitl_sim.runner import SimConfig, Supervisor, default_workers
@@ -64,7 +64,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--nmpc-backend", choices=("open", "ipopt"), default="open", help="NMPC solver backend"
     )
-    failures.add_arguments(p)
+    fault_config.add_arguments(p)
     return p
 
 
@@ -143,7 +143,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
         rates=Rates(),
         backend=args.nmpc_backend,
         log_dir=str(args.log_dir) if args.log_dir else None,
-        faults=failures.config_from_args(args, sysids),
+        faults=fault_config.config_from_args(args, sysids),
     )
 
 

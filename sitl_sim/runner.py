@@ -41,7 +41,7 @@ from gcs.frames import GeoOrigin
 from gcs.mission import FlightSpec
 from sitl_sim.clock import Rates, SimClock
 from sitl_sim.errors import SimError, SolverBuildError
-from sitl_sim.failures import FaultConfig, install
+from sitl_sim.fault_config import FaultConfig, install
 from sitl_sim.ground import GroundModel
 from sitl_sim.truth import TruthPublisher
 from sitl_sim.vehicle import Vehicle, VehicleSpec
@@ -67,7 +67,7 @@ class SimConfig:
     backend: str = "open"
     log_dir: str | None = None
     faults: FaultConfig = field(default_factory=FaultConfig)
-    """Link impairment, scheduled failures, signing (sitl_sim.failures)."""
+    """Link impairment, scheduled failures, signing (sitl_sim.fault_config)."""
 
 
 class WorkerFailed(Exception):
