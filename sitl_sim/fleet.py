@@ -48,6 +48,7 @@ BIND_RETRIES = 3
 """Port blocks tried when another program grabs a probed port before the simulator binds."""
 INJECTION_FLAG = "--allow-failure-injection"
 """sitl-sim's switch for MAV_CMD_INJECT_FAILURE (PX4's SYS_FAILURE_EN = 1)."""
+SIGNING_FLAG = "--signing-key-file"
 RESERVED_ARGS = ("--port-offset", "--gcs-port", "--log-dir")
 """sitl-sim options the Fleet sets itself."""
 
@@ -107,6 +108,7 @@ class Fleet:
         if allow_failure_injection and _cli_knows(INJECTION_FLAG):
             self._args.append(INJECTION_FLAG)
         self._specs, self.origin_lla = _parse_specs(self._args)
+        self._signing_key = _signing_key(extra_args)
         self._offset = port_offset
         self.log_dir = Path(log_dir) if log_dir is not None else None
         self._output_path = Path(output_path) if output_path is not None else None
@@ -288,9 +290,12 @@ class Fleet:
         v = self.vehicle(sysid)
         if not self.alive():
             raise SimError("the fleet's simulator is not running")
-        result = inject_failure(v.listen_port, sysid, unit, kind, instance, timeout_s)
+        codes = (unit, kind, instance)
+        result = inject_failure(v.listen_port, sysid, codes, timeout_s, self._signing_key)
         if result == MAV_RESULT_ACCEPTED or (result is None and failure in ("link_lost", 105)):
             return
+        if result is None:
+            raise SimError(f"vehicle {sysid} did not answer MAV_CMD_INJECT_FAILURE")
         if result == MAV_RESULT_UNSUPPORTED:
             raise FailureInjectionUnavailable(
                 f"vehicle {sysid} does not support failure {failure!r} (MAV_RESULT_UNSUPPORTED)"
@@ -322,6 +327,26 @@ def _parse_specs(args: list[str]) -> tuple[list[tuple[int, Point]], Point]:
     except GcsError as exc:  # a bad mission file
         raise ConfigError(str(exc)) from None
     return [(s.sysid, s.start_m) for s in config.vehicles], config.origin_lla
+
+
+def _signing_key(extra: Sequence[str]) -> bytes | None:
+    """The secret of ``--signing-key-file FILE`` in the simulator's options: the fleet signs
+    its own side-channel commands with it (never printed)."""
+    path = None
+    for i, arg in enumerate(extra):
+        if arg == SIGNING_FLAG and i + 1 < len(extra):
+            path = extra[i + 1]
+        elif arg.startswith(SIGNING_FLAG + "="):
+            path = arg.split("=", 1)[1]
+    if path is None:
+        return None
+    from gcs.errors import GcsError
+    from gcs.signing_key import load_signing_key
+
+    try:
+        return load_signing_key(path).secret
+    except GcsError as exc:
+        raise ConfigError(str(exc)) from None
 
 
 def _cli_knows(option: str) -> bool:

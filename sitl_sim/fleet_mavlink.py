@@ -36,11 +36,22 @@ class FailureInjectionUnavailable(SimError):
     """The simulator does not support MAV_CMD_INJECT_FAILURE (or this failure)."""
 
 
-def _parser() -> Any:
+SIDE_LINK_ID = 7
+"""MAVLink 2 signing link id of the side channel (the ground station uses others)."""
+
+
+def _parser(key: bytes | None = None) -> Any:
     from pymavlink.dialects.v20 import common as mavlink2
 
     mav = mavlink2.MAVLink(None, srcSystem=FLEET_SYSID, srcComponent=190)
     mav.robust_parsing = True
+    if key is not None:
+        from sitl_sim.signing import signing_timestamp_now
+
+        mav.signing.secret_key = key
+        mav.signing.sign_outgoing = True
+        mav.signing.link_id = SIDE_LINK_ID
+        mav.signing.timestamp = signing_timestamp_now()
     return mav
 
 
@@ -90,11 +101,17 @@ def failure_codes(failure: str | int, failure_type: str | int) -> tuple[int, int
 
 
 def inject_failure(
-    port: int, sysid: int, unit: int, kind: int, instance: int, timeout_s: float
+    port: int,
+    sysid: int,
+    codes: tuple[int, int, int],
+    timeout_s: float,
+    key: bytes | None = None,
 ) -> int | None:
-    """Send MAV_CMD_INJECT_FAILURE to the vehicle listening on ``port`` (three tries, like
-    MAVSDK); returns the COMMAND_ACK result, or None if no answer came."""
-    mav = _parser()
+    """Send MAV_CMD_INJECT_FAILURE (unit, type, instance) to the vehicle listening on
+    ``port``, signed with ``key`` if given (three tries, like MAVSDK); returns the
+    COMMAND_ACK result, or None if no answer came."""
+    unit, kind, instance = codes
+    mav = _parser(key)
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
         sock.bind((HOST, 0))
         sock.settimeout(0.05)

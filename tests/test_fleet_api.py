@@ -197,6 +197,21 @@ def test_a_killed_test_process_leaves_no_simulator(tmp_path: Path) -> None:
             proc.wait()
 
 
+def test_inject_signs_its_command_when_the_fleet_uses_signing(tmp_path: Path) -> None:
+    key_file = tmp_path / "fleet.key"
+    key_file.write_text("a passphrase\n")
+    args = ["--signing-key-file", str(key_file)]
+    with sitl_sim.Fleet(vehicles=1, speed=10, extra_args=args, log_dir=tmp_path) as fleet:
+        fleet.inject(1, "motor")  # unsigned, it would be dropped: no answer, SimError
+        unsigned = mavutil.mavlink_connection(fleet.vehicles[0].udpout_url, source_system=250)
+        unsigned.mav.command_long_send(1, 1, 420, 0, 101, 0, 0, 0, 0, 0, 0)  # motor "ok"
+        unsigned.close()
+        time.sleep(0.5)
+    log = (tmp_path / "vehicle-1.log").read_text()
+    assert log.count('"event": "failure"') == 1  # the signed command only
+    assert "a passphrase" not in log
+
+
 def test_inject_reports_what_the_vehicle_answers() -> None:
     with sitl_sim.Fleet(vehicles=1, speed=10, allow_failure_injection=False) as fleet:
         with pytest.raises(SimError):
