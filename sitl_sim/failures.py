@@ -5,9 +5,10 @@ COMMAND_LONG / COMMAND_INT 420: param1 failure unit, param2 failure type, param3
 --allow-failure-injection`` or PARAM_SET), else MAV_RESULT_DENIED, as PX4 does. Supported:
 
 - FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL (105) + FAILURE_TYPE_OFF (1): the vehicle stops sending
-  (its COMMAND_ACK still goes out first). It keeps receiving and obeying, and keeps flying
-  what it was doing (mission, hold...): PX4's data-link-loss failsafe (NAV_DLL_ACT) is off by
-  default in SITL. FAILURE_TYPE_OK (0) restores it: it talks again.
+  (its COMMAND_ACK still goes out first). It keeps receiving and obeying, so it still hears
+  the ground station's heartbeats and no data-link-loss failsafe applies: it goes on with
+  what it was doing (mission, hold...). FAILURE_TYPE_OK (0), by MAVLink or scheduled,
+  restores it: it talks again.
 - FAILURE_UNIT_SYSTEM_MOTOR (101) + OFF: thrust is lost (any instance: a quadrotor has no
   redundancy). In the air the vehicle falls and, when it hits the ground, is crashed for
   good (MAV_STATE_EMERGENCY, STATUSTEXT "Crash: ..."); on the ground it is disarmed and
