@@ -55,28 +55,68 @@ def rss_mb(pid: int) -> float:
 
 
 def random_goals(world: VoxelWorld, n: int, rng: np.random.Generator, round_: int) -> list[Goal]:
-    """n free voxel centres 2 to 4 m up with free voxels around (clear of walls)."""
+    """n free voxel centres 2 to 4 m up, over open ground (each vehicle lands at its goal:
+    no roof below it) with free columns around (clear of walls)."""
     occ = world.occupancy == OCCUPIED
     nz = occ.shape[2]
     z_lo = int(np.clip(round(2.0 / world.resolution_m), 1, nz - 2))
     z_hi = int(np.clip(round(4.0 / world.resolution_m), z_lo + 1, nz - 1))
-    free = np.argwhere(~occ[1:-1, 1:-1, z_lo:z_hi]) + np.array([1, 1, z_lo])
-    ok = [c for c in free if not occ[c[0] - 1 : c[0] + 2, c[1] - 1 : c[1] + 2, c[2]].any()]
-    picks = rng.choice(len(ok), size=n, replace=False)
-    centres = world.centres_m(np.array([ok[i] for i in picks], dtype=np.int64))
+    walls = occ[:, :, occ.mean(axis=(0, 1)) < 0.9]  # without floor / ceiling layers
+    column = walls.any(axis=2)
+    open_xy = ~column[1:-1, 1:-1]
+    for dx in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            open_xy &= ~column[1 + dx : column.shape[0] - 1 + dx, 1 + dy : column.shape[1] - 1 + dy]
+    xy = np.argwhere(open_xy) + 1
+    picks = rng.choice(len(xy), size=n, replace=False)
+    cells = np.array([[*xy[i], rng.integers(z_lo, z_hi)] for i in picks], dtype=np.int64)
+    centres = world.centres_m(cells)
     return [Goal(f"R{round_}G{i}", tuple(float(v) for v in c)) for i, c in enumerate(centres)]  # type: ignore[arg-type]
+
+
+def spread_starts(mission_path: Path, out_dir: Path) -> Path:
+    """A copy of the mission whose launch pads all have distinct (x, y): a pad stacked over
+    another (the city generator can pick two voxels of one column) is moved to the nearest
+    street-level cell of the same height clear of walls and other pads."""
+    import re
+
+    base = load_mission(mission_path)
+    world = VoxelWorld.from_spec(base.world)
+    occ = world.occupancy == OCCUPIED
+    taken: set[tuple[int, int]] = set()
+    new_starts = []
+    for a in base.agents:
+        i, j, k = (int(v) for v in world.voxel_of(a.start_m))
+        if (i, j) in taken:  # the nearest open cell 2 cells from every pad, off the border
+            nx, ny = occ.shape[0], occ.shape[1]
+            cand = [(abs(x - i) + abs(y - j), x, y) for x in range(2, nx - 2)
+                    for y in range(2, ny - 2)
+                    if not occ[x - 1 : x + 2, y - 1 : y + 2, : k + 1].any()
+                    and all(max(abs(x - u), abs(y - v)) > 2 for u, v in taken)]  # fmt: skip
+            _d, i, j = min(cand)
+        taken.add((i, j))
+        c = world.centres_m(np.array([[i, j, k]], dtype=np.int64))[0]
+        new_starts.append(f"start_m = [{c[0]:.2f}, {c[1]:.2f}, {a.start_m[2]:.2f}]")
+    it = iter(new_starts)
+    text = re.sub(r"^start_m = \[.*\]$", lambda _m: next(it), mission_path.read_text(),
+                  flags=re.M)  # fmt: skip
+    out = out_dir / mission_path.name
+    out.write_text(text)
+    return out
 
 
 def one_round(
     base: Mission, core_prev: FleetCore | None, link: object, goals: list[Goal], bus: ev.EventBus
 ) -> FleetCore:
     """A fleet core for this round's goals, starting from where each vehicle stands."""
-    starts = {}
+    starts: dict[str, tuple[float, float, float]] = {}
     if core_prev is not None:
         for aid, run in core_prev.runs.items():
             p = core_prev._link().snapshot(run.sysid).p_world_m
             if p is not None:
-                starts[aid] = (p[0], p[1], base.agents[0].start_m[2])
+                lo, hi = base.world.bounds_min_m, base.world.bounds_max_m
+                q = [min(max(v, lo[n] + 0.05), hi[n] - 0.05) for n, v in enumerate(p)]
+                starts[aid] = (q[0], q[1], q[2])
     agents = tuple(replace(a, start_m=starts.get(a.id, a.start_m)) for a in base.agents)
     mission = replace(base, agents=agents, goals=tuple(goals))
     core = FleetCore(mission, bus)
@@ -97,7 +137,8 @@ def main() -> int:
     ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period, wall s")
     args = ap.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # stop the simulator on SIGTERM too
-    base = load_mission(args.mission)
+    spread_dir = Path(tempfile.mkdtemp(prefix="soak-mission-"))
+    base = load_mission(spread_starts(args.mission, spread_dir))
     rng = np.random.default_rng(args.seed)
     counts = {"completed": 0, "failed": 0, "retries": 0, "reassign": 0, "rounds": 0, "crashed": 0}
     bus = ev.EventBus()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -26,16 +27,16 @@ from gcs.sim_launcher import SimProcess
 SPEED = "20"
 
 
-def _fly(mission: Path, out: Path, *extra: str) -> dict:
+def _fly(mission: Path, out: Path, *extra: str) -> dict[str, Any]:
     proc = gcs("fly", str(mission), "--speed", SPEED, "--out", str(out), "--json", *extra)
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    report = json.loads(proc.stdout)
+    report: dict[str, Any] = json.loads(proc.stdout)
     assert f"report: {out / 'report.json'}" in proc.stderr
     return report
 
 
-def _check_reached(report: dict, mission: Path) -> None:
+def _check_reached(report: dict[str, Any], mission: Path) -> None:
     acc = load_mission(mission).flight.acceptance_radius_m
     for v in report["vehicles"]:
         assert not v["crashed"] and not v["lost"], v

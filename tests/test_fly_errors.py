@@ -8,6 +8,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run, offset, offset_arg
@@ -159,7 +160,7 @@ def test_timeout_lands_every_vehicle_and_fails(tmp_path: Path) -> None:
     assert all(v["landed"] and not v["goal_reached"] for v in report["vehicles"])
 
 
-def load_run_events(run_dir: Path) -> list[dict]:
+def load_run_events(run_dir: Path) -> list[dict[str, Any]]:
     """The events journal of a run folder without plan.json (a flown .plan file)."""
     lines = (run_dir / "events.jsonl").read_text().splitlines()
     return [json.loads(line) for line in lines]

@@ -11,6 +11,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from fly_support import DATA, ROOT, assert_no_traceback, gcs, offset_arg, tlog_messages
 
@@ -26,9 +27,10 @@ def _wait_for(cond: object, timeout_s: float) -> None:
     raise AssertionError("timed out waiting")
 
 
-def _state(out: Path) -> dict:
+def _state(out: Path) -> dict[str, Any]:
     try:
-        return json.loads((out / "state.json").read_text())
+        state: dict[str, Any] = json.loads((out / "state.json").read_text())
+        return state
     except (OSError, ValueError):
         return {}
 
