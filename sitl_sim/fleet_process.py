@@ -2,9 +2,10 @@
 
 The simulator runs in its own session (process group = its pid), so stopping can always
 kill every process it started (workers, multiprocessing's resource tracker). It is started
-through ``python -m sitl_sim.fleet_process PARENT_PID ARGS...``, which asks Linux to send it
-SIGTERM when the process that started it dies (``PR_SET_PDEATHSIG``) and then runs
-``sitl_sim.cli.main(ARGS)``: even a test process killed with SIGKILL leaves no simulator.
+through ``python -m sitl_sim.fleet_process PARENT_PID DEATHSIG ARGS...``, which (when
+started from the main thread) asks Linux to send it SIGTERM when the process that started it
+dies (``PR_SET_PDEATHSIG``) and then runs ``sitl_sim.cli.main(ARGS)``: even a test process
+killed with SIGKILL leaves no simulator.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -60,7 +62,13 @@ class SimProcess:
         env: Mapping[str, str],
         pass_fds: Sequence[int] = (),
     ) -> None:
-        self.args = [sys.executable, "-m", "sitl_sim.fleet_process", str(os.getpid()), *args]
+        # Linux sends PDEATHSIG when the THREAD that started the child ends: only a start
+        # from the main thread asks for it (a worker thread may end long before the fleet)
+        deathsig = int(threading.current_thread() is threading.main_thread())
+        self.args = [
+            sys.executable, "-m", "sitl_sim.fleet_process", str(os.getpid()), str(deathsig),
+            *args,
+        ]  # fmt: skip
         self.log_path = log_path
         self._log = log_path.open("ab")
         try:
@@ -118,16 +126,17 @@ class SimProcess:
 
 
 def _child_main(argv: list[str]) -> int:
-    """``python -m sitl_sim.fleet_process PARENT_PID ARGS...``."""
-    parent = int(argv[0])
-    with contextlib.suppress(OSError, AttributeError):
-        libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
-    if os.getppid() != parent:  # the parent died before prctl
-        return 1
+    """``python -m sitl_sim.fleet_process PARENT_PID DEATHSIG ARGS...``."""
+    parent, deathsig = int(argv[0]), argv[1] == "1"
+    if deathsig:
+        with contextlib.suppress(OSError, AttributeError):
+            libc = ctypes.CDLL(None, use_errno=True)
+            libc.prctl(PR_SET_PDEATHSIG, signal.SIGTERM, 0, 0, 0)
+        if os.getppid() != parent:  # the parent died before prctl
+            return 1
     from sitl_sim.cli import main
 
-    return main(argv[1:])
+    return main(argv[2:])
 
 
 if __name__ == "__main__":

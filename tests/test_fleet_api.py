@@ -7,6 +7,7 @@ import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -195,6 +196,23 @@ def test_a_killed_test_process_leaves_no_simulator(tmp_path: Path) -> None:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
+
+
+def test_a_fleet_started_in_a_thread_outlives_the_thread() -> None:
+    fleets: list[sitl_sim.Fleet] = []
+    thread = threading.Thread(
+        target=lambda: fleets.append(sitl_sim.Fleet(vehicles=1, wait_armable=False).start())
+    )
+    thread.start()
+    thread.join()
+    fleet = fleets[0]
+    try:
+        time.sleep(1.0)
+        assert fleet.alive()
+        assert fleet.vehicles[0].fresh_truth().t_s > 0.5
+    finally:
+        fleet.stop()
+    assert fleet.process_ids() == []
 
 
 def test_inject_signs_its_command_when_the_fleet_uses_signing(tmp_path: Path) -> None:
