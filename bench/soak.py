@@ -9,6 +9,10 @@ missions completed / failed, upload retries, re-assignments, rounds, simulated a
 RSS samples over time and their peaks (MB).
 
     /work/venv/bin/python bench/soak.py --duration-s 1800 --speed 20
+    /work/venv/bin/python bench/soak.py --duration-s 600 --sim-arg=--link-loss --sim-arg=0.2
+
+Memory: the ground station keeps every vehicle's flown track for the report (about 6
+samples a second per vehicle), so its RSS grows slowly with flight time; the rest is flat.
 """
 
 from __future__ import annotations
@@ -135,6 +139,10 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--port-offset", type=int, default=21000)
     ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period, wall s")
+    ap.add_argument(
+        "--sim-arg", action="append", default=[], metavar="ARG",
+        help="extra sitl-sim argument (repeatable), e.g. --sim-arg=--link-loss --sim-arg=0.1",
+    )  # fmt: skip
     args = ap.parse_args()
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(1))  # stop the simulator on SIGTERM too
     spread_dir = Path(tempfile.mkdtemp(prefix="soak-mission-"))
@@ -161,7 +169,7 @@ def main() -> int:
     t0 = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
         sim = SimProcess(base.path, speed=args.speed, port_offset=args.port_offset,
-                         log_dir=Path(tmp)).start()  # fmt: skip
+                         log_dir=Path(tmp), extra_args=args.sim_arg).start()  # fmt: skip
 
         first = FleetCore(base, bus)
 
