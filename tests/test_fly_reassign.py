@@ -68,3 +68,23 @@ def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
     assert entry["lost"] and not entry["goal_reached"]
     assert sorted(report["reached_goals"]) == sorted(g.id for g in mission.goals)
     assert (tmp_path / "run" / "report.png").stat().st_size > 10_000
+
+
+def test_reused_vehicle_takes_off_again_for_the_unserved_goal(tmp_path: Path) -> None:
+    """Two vehicles, three goals, reuse_vehicles = true: the first to land at its goal takes
+    off again for the third; gcs fly ends with every goal reached."""
+    from fly_support import assert_no_traceback, gcs, offset_arg
+
+    out = tmp_path / "run"
+    proc = gcs("fly", str(DATA / "fly_2v3g_reuse.toml"), "--speed", "20", "--port-offset",
+               offset_arg(36), "--out", str(out), "--json")  # fmt: skip
+    assert_no_traceback(proc)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    report = json.loads(proc.stdout)
+    assert sorted(report["reached_goals"]) == ["T1", "T2", "T3"]
+    (rec,) = report["reassignments"]
+    assert rec["reason"] == "vehicle(s) free for unserved goal(s)"
+    (agent,) = rec["new_assignment"]
+    entry = next(v for v in report["vehicles"] if v["agent"] == agent)
+    assert entry["earlier_goals"] and entry["goal_reached"] and entry["landed"]
+    assert "RE-ASSIGNED" in proc.stderr
