@@ -35,6 +35,7 @@ sys.path.insert(0, str(ROOT))
 
 from gcs.core import events as ev  # noqa: E402
 from gcs.core.fleet import FleetCore  # noqa: E402
+from gcs.errors import GcsError  # noqa: E402
 from gcs.mission import Goal, Mission, load_mission  # noqa: E402
 from gcs.plan import plan_mission  # noqa: E402
 from gcs.sim_launcher import SimProcess, api_urls  # noqa: E402
@@ -148,7 +149,15 @@ def main() -> int:
     spread_dir = Path(tempfile.mkdtemp(prefix="soak-mission-"))
     base = load_mission(spread_starts(args.mission, spread_dir))
     rng = np.random.default_rng(args.seed)
-    counts = {"completed": 0, "failed": 0, "retries": 0, "reassign": 0, "rounds": 0, "crashed": 0}
+    counts = {
+        "completed": 0,
+        "failed": 0,
+        "retries": 0,
+        "reassign": 0,
+        "rounds": 0,
+        "crashed": 0,
+        "round_errors": 0,
+    }
     bus = ev.EventBus()
 
     def on_event(e: ev.Event) -> None:
@@ -200,10 +209,17 @@ def main() -> int:
                 counts["rounds"] += 1
                 goals = random_goals(world, len(base.agents), rng, counts["rounds"])
                 core = one_round(base, core, link, goals, bus)
-                core.upload()
-                core.go()
                 limit = 600.0 / args.speed + 120.0
-                _ok, reason = core.fly_until_done(limit, reassign=True)
+                try:
+                    core.upload()
+                    core.go()
+                    _ok, reason = core.fly_until_done(limit, reassign=True)
+                except GcsError as exc:  # counted as failed missions; land and go on
+                    reason = f"round failed: {exc}"
+                    print(f"  {reason}", file=sys.stderr)
+                    counts["round_errors"] += 1
+                    core.land_all()
+                    core.wait(core.all_landed, limit)
                 for aid, r in core.runs.items():
                     if r.assigned and not (r.goal_reached and r.landed):
                         snap = core._link().snapshot(r.sysid)
@@ -231,6 +247,7 @@ def main() -> int:
         "missions_completed": counts["completed"], "missions_failed": counts["failed"],
         "rounds": counts["rounds"], "upload_retries": counts["retries"],
         "reassignments": counts["reassign"], "crashes": counts["crashed"],
+        "round_errors": counts["round_errors"],
         "sim_time_s": round(sim_t, 1),
         "wall_s": round(time.monotonic() - t0, 1), "speed": args.speed,
         "peak_rss_mb": peak, "rss_samples": samples,

@@ -102,7 +102,7 @@ def test_a_vehicle_that_never_answers_is_a_link_error() -> None:
             with pytest.raises(LinkError, match="did not answer") as info:
                 commands.arm(silent, 9)
         assert not isinstance(info.value, CommandDenied)
-        assert 1.9 < time.monotonic() - t0 < 3.0  # 4 tries of 0.5 s
+        assert 4.4 < time.monotonic() - t0 < 5.5  # 9 tries of 0.5 s
         with pytest.raises(LinkError, match=r"system id\(s\) 4, 5"):
             silent.wait_for_vehicles([9, 4, 5], 0.3)
 

@@ -1,7 +1,10 @@
 """COMMAND_LONG with COMMAND_ACK, retries, and the PX4 commands the ground station uses.
 
 A command is sent, then its COMMAND_ACK awaited for ``timeout_s``; without an answer it is
-sent again (confirmation incremented) up to ``retries`` times. An ACK with a result other
+sent again (confirmation incremented) up to ``retries`` times (COMMAND_RETRIES: more than
+the 3 clients usually make, since a try fails when the command or its ACK is lost: at 20 %
+loss each way p = 0.36, and 4 tries fail 1.7 % of the commands, one per round of a
+16-vehicle fleet; 9 tries fail 1e-4, at 30 % loss 0.2 %). An ACK with a result other
 than ACCEPTED raises :class:`CommandDenied` naming the MAV_RESULT; IN_PROGRESS extends the
 wait. No answer at all raises :class:`LinkError`: "denied" and "no answer" never mix.
 """
@@ -21,6 +24,7 @@ MAV_CMD_DO_SET_MODE = 176
 MAV_CMD_MISSION_START = 300
 MAV_CMD_COMPONENT_ARM_DISARM = 400
 MAV_CMD_SET_MESSAGE_INTERVAL = 511
+COMMAND_RETRIES = 8
 MAV_RESULT_ACCEPTED = 0
 MAV_RESULT_IN_PROGRESS = 5
 MAV_RESULT_UNSUPPORTED = 3
@@ -51,7 +55,7 @@ def send_command(
     params: tuple[float, ...] = (),
     *,
     timeout_s: float = 0.5,
-    retries: int = 3,
+    retries: int = COMMAND_RETRIES,
 ) -> None:
     """Send COMMAND_LONG to component 1 of a vehicle and wait for an ACCEPTED ack."""
     p = [float(v) for v in params] + [0.0] * (7 - len(params))
