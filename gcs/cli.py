@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
@@ -66,6 +67,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("gcs: interrupted", file=sys.stderr)
         return 130
+    except OSError as exc:
+        print(f"gcs: error: {exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # last resort: one line, never a traceback (GCS_DEBUG=1 shows it)
+        if os.environ.get("GCS_DEBUG"):
+            raise
+        print(f"gcs: internal error: {type(exc).__name__}: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

@@ -14,6 +14,7 @@ from rich.console import Console
 from rich.table import Table
 
 from gcs.costmodel import cell_costs
+from gcs.errors import OutputError
 from gcs.mission import load_mission
 from gcs.plan import plan_mission
 from gcs.plan_types import PlanResult
@@ -54,8 +55,23 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument("--export-octomap", metavar="FILE.bt", type=Path, help="write the map as .bt")
 
 
+def _check_output(path: Path | None, suffix: str, flag: str) -> None:
+    """Refuse an export path that cannot be written, before any work is done."""
+    if path is None:
+        return
+    if path.suffix != suffix:
+        raise OutputError(f"{flag} {path}: the file name must end in {suffix}")
+    if path.is_dir():
+        raise OutputError(f"{flag} {path}: is a folder")
+    parent = path.parent if str(path.parent) else Path(".")
+    if not parent.is_dir():
+        raise OutputError(f"{flag} {path}: folder {parent} does not exist")
+
+
 def run(args: argparse.Namespace) -> int:
     """Plan, print, export."""
+    _check_output(args.export_grid, ".npz", "--export-grid")
+    _check_output(args.export_octomap, ".bt", "--export-octomap")
     t0 = time.perf_counter()
     mission = load_mission(args.mission)
     load_s = time.perf_counter() - t0

@@ -115,6 +115,13 @@ def exact_pairs(
     src = voxel_ids(cost.shape, starts[rows])  # type: ignore[arg-type]
     dst = voxel_ids(cost.shape, goals[cols])  # type: ignore[arg-type]
     costs, paths, expanded = astar_pairs(cost, src, dst)
+    below = costs < matrix.costs[rows, cols] - 1e-9 * np.maximum(1.0, np.abs(costs))
+    if np.any(below):
+        q = int(np.flatnonzero(below)[0])
+        raise PlanningError(
+            f"exact cost {costs[q]:.6g} of pair {pairs[q]} is below its lower bound "
+            f"{matrix.costs[rows[q], cols[q]]:.6g}: the cost model broke the bound's assumption"
+        )
     matrix.costs[rows, cols] = costs
     matrix.exact[rows, cols] = True
     for q, pair in enumerate(pairs):
@@ -129,7 +136,7 @@ def lazy_matrix(
     starts: NDArray[np.int64],
     goals: NDArray[np.int64],
     solve: Solver,
-    max_rounds: int = 10000,
+    max_rounds: int | None = None,
 ) -> tuple[CostMatrix, Assignment]:
     """Optimal assignment with exact costs for every picked pair, bounds elsewhere."""
     st = np.asarray(starts, dtype=np.int64)
@@ -139,7 +146,8 @@ def lazy_matrix(
     apart = s_lab[:, None] != g_lab[None, :]
     bounds[apart] = np.inf  # exact: different regions
     matrix = CostMatrix(bounds, apart.copy())
-    for _ in range(max_rounds):
+    rounds = bounds.size + 1 if max_rounds is None else max_rounds  # each round adds a pair
+    for _ in range(rounds):
         matrix.rounds += 1
         assignment = solve(matrix.costs)
         todo = [p for p in assignment.pairs if not matrix.exact[p]]

@@ -21,6 +21,10 @@ class MapError(GcsError):
     """A map file is missing, unreadable or not an OctoMap."""
 
 
+class OutputError(GcsError):
+    """An output file or folder cannot be written where the user asked."""
+
+
 class PlanningError(GcsError):
     """Planning failed: a start or goal outside the grid, the same voxel, an obstacle."""
 

@@ -21,6 +21,11 @@ from gcs.mission import (
     WorldSpec,
 )
 
+MAX_VOXELS = 500_000_000
+"""Largest grid a mission may ask for (voxel ids must fit the search's int32 heap)."""
+MAX_RISK_RADIUS_VOX = 32
+"""Largest D*+ safety distance r, voxels (the risk cube has (2r+1)^3 cells per obstacle)."""
+
 _TOP_KEYS = {"name", "world", "planner", "flight", "agents", "goals"}
 _WORLD_KEYS = {"bounds_min_m", "bounds_max_m", "resolution_m", "origin_lla", "map", "obstacles"}
 _PLANNER_KEYS = {"risk_radius_vox", "unknown_cost", "objective", "occupied"}
@@ -99,6 +104,7 @@ def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
         raise ctx.fail("agents", "at least one agent is needed")
     if not goals:
         raise ctx.fail("goals", "at least one goal is needed")
+    _no_shared_voxel(ctx, world, agents, goals)
     name = data.get("name", path.stem)
     return Mission(path, world, planner, flight, agents, goals, ctx.string(name, "name"))
 
@@ -113,6 +119,12 @@ def _world(ctx: _Ctx, raw: Any) -> WorldSpec:
                 f"world.bounds_max_m[{axis}]", f"must be greater than bounds_min_m ({b:g} <= {a:g})"
             )
     res = ctx.positive(ctx.required(t, "resolution_m", "world"), "world.resolution_m")
+    n_vox = math.prod(max(1, round((b - a) / res)) for a, b in zip(lo, hi, strict=True))
+    if n_vox > MAX_VOXELS:
+        raise ctx.fail(
+            "world.resolution_m",
+            f"the bounds at {res:g} m make {n_vox:.3g} voxels, more than {MAX_VOXELS:.0e}",
+        )
     lla = ctx.vec3(t.get("origin_lla", list(DEFAULT_ORIGIN_LLA)), "world.origin_lla")
     if not (-90.0 <= lla[0] <= 90.0 and -180.0 <= lla[1] <= 180.0):
         raise ctx.fail(
@@ -168,9 +180,15 @@ def _planner(ctx: _Ctx, raw: Any) -> PlannerSpec:
     t = ctx.table(raw, "planner", _PLANNER_KEYS)
     d = PlannerSpec()
     r = t.get("risk_radius_vox", d.risk_radius_vox)
-    if isinstance(r, bool) or not isinstance(r, int) or r < 0:
-        raise ctx.fail("planner.risk_radius_vox", "must be an integer >= 0")
-    u = ctx.positive(t.get("unknown_cost", d.unknown_cost), "planner.unknown_cost")
+    if isinstance(r, bool) or not isinstance(r, int) or not 0 <= r <= MAX_RISK_RADIUS_VOX:
+        raise ctx.fail("planner.risk_radius_vox", f"must be an integer in 0..{MAX_RISK_RADIUS_VOX}")
+    u = ctx.number(t.get("unknown_cost", d.unknown_cost), "planner.unknown_cost")
+    if u < 1.0:
+        raise ctx.fail(
+            "planner.unknown_cost",
+            f"must be >= 1 (a free voxel costs 1; unknown space cheaper than free space "
+            f"breaks the search's admissible heuristic), got {u:g}",
+        )
     objective = t.get("objective", d.objective)
     if objective not in ("sum", "bottleneck"):
         raise ctx.fail("planner.objective", f'must be "sum" or "bottleneck", got {objective!r}')
@@ -258,4 +276,19 @@ def _check_point(ctx: _Ctx, world: WorldSpec, p: Vec3, fld: str, owner: str) -> 
         if obs.contains(centre):
             raise ctx.fail(
                 fld, f"{owner} is inside an obstacle (world.obstacles[{k}]) at voxel {list(idx)}"
+            )
+
+
+def _no_shared_voxel(
+    ctx: _Ctx, world: WorldSpec, agents: tuple[Agent, ...], goals: tuple[Goal, ...]
+) -> None:
+    """A start and a goal in the same voxel are rejected, as the reference D*+ does."""
+    starts = {world.voxel_of(a.start_m): (i, a.id) for i, a in enumerate(agents)}
+    for j, g in enumerate(goals):
+        hit = starts.get(world.voxel_of(g.position_m))
+        if hit is not None:
+            raise ctx.fail(
+                f"goals[{j}].position_m",
+                f"{g.id} is in the same voxel {list(world.voxel_of(g.position_m))} as the start "
+                f"of {hit[1]} (agents[{hit[0]}]): nothing to plan",
             )

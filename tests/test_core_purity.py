@@ -1,12 +1,20 @@
-"""The pure core never imports the UI (textual) or the MAVLink layer (pymavlink)."""
+"""The pure core never imports the UI (textual) or the MAVLink layer (pymavlink).
+
+Each module is imported in a fresh interpreter of its own, so one module's imports cannot
+hide another's. Every listed module must exist: a rename fails here instead of silently
+dropping the check.
+"""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 
-CORE = [
+import pytest
+
+GCS_CORE = [
     "gcs.mission",
+    "gcs.mission_parse",
     "gcs.world",
     "gcs.costmodel",
     "gcs.search",
@@ -14,37 +22,40 @@ CORE = [
     "gcs.assign",
     "gcs.simplify",
     "gcs.plan",
+    "gcs.plan_types",
     "gcs.frames",
     "gcs.octomap_io",
     "gcs.clearance",
     "gcs.citymap",
+    "gcs.signing_key",
+    "gcs.interchange",
+    "gcs.core.items",
 ]
-OPTIONAL = ["sitl_sim.plant", "sitl_sim.nmpc", "sitl_sim.reference"]
+SIM_CORE = [
+    "sitl_sim.plant",
+    "sitl_sim.nmpc",
+    "sitl_sim.reference",
+    "sitl_sim.autopilot",
+    "sitl_sim.guidance",
+    "sitl_sim.ground",
+    "sitl_sim.crash_check",
+    "sitl_sim.modes",
+    "sitl_sim.clock",
+]
 
 SCRIPT = """
-import importlib, importlib.util, sys
-for name in sys.argv[1].split(","):
-    importlib.import_module(name)
-for name in sys.argv[2].split(","):
-    try:
-        found = importlib.util.find_spec(name) is not None
-    except ModuleNotFoundError:
-        found = False
-    if found:
-        importlib.import_module(name)
-        print("imported", name)
+import importlib, sys
+importlib.import_module(sys.argv[1])
 bad = sorted(m for m in sys.modules if m.split(".")[0] in ("textual", "pymavlink"))
 print("BAD", ",".join(bad))
 """
 
 
-def test_core_imports_neither_textual_nor_pymavlink() -> None:
+@pytest.mark.parametrize("module", GCS_CORE + SIM_CORE)
+def test_core_module_imports_neither_textual_nor_pymavlink(module: str) -> None:
     out = subprocess.run(
-        [sys.executable, "-c", SCRIPT, ",".join(CORE), ",".join(OPTIONAL)],
-        capture_output=True,
-        text=True,
-        check=True,
+        [sys.executable, "-c", SCRIPT, module], capture_output=True, text=True, check=True
     ).stdout
     last = out.strip().splitlines()[-1]
     assert last.startswith("BAD"), out
-    assert last.removeprefix("BAD").strip() == "", f"UI or MAVLink modules imported: {last}"
+    assert last.removeprefix("BAD").strip() == "", f"{module} loads UI or MAVLink: {last}"

@@ -113,6 +113,34 @@ CASES = [
         "world.map",
         ["not an OctoMap"],
     ),
+    (
+        "unknown cheaper than free",
+        "[world]\n",
+        "[planner]\nunknown_cost = 0.5\n[world]\n",
+        "planner.unknown_cost",
+        [">= 1", "0.5"],
+    ),
+    (
+        "risk radius too large",
+        "[world]\n",
+        "[planner]\nrisk_radius_vox = 100000\n[world]\n",
+        "planner.risk_radius_vox",
+        ["0..32"],
+    ),
+    (
+        "grid too large",
+        "resolution_m = 0.4",
+        "resolution_m = 0.0001",
+        "world.resolution_m",
+        ["voxels", "more than"],
+    ),
+    (
+        "start and goal share a voxel",
+        "[3.8, 3.8, 1.0]",
+        "[0.3, 0.3, 0.3]",
+        "goals[0].position_m",
+        ["T1", "same voxel [0, 0, 0]", "A1"],
+    ),
 ]
 
 

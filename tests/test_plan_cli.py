@@ -98,6 +98,12 @@ def test_exports(plan_json: tuple[dict[str, Any], Path]) -> None:
     with np.load(d / "g.npz") as g:
         np.testing.assert_array_equal(g["occupancy"], world.occupancy)
         np.testing.assert_array_equal(g["cell_cost"], cell_costs(world.occupancy, mission.planner))
+        c = g["cell_cost"]
+        # hand-computed along x at y = 6.6 m, z = 0.6 m: west wall voxel, then its risk cube
+        assert np.isinf(c[0, 40, 6])  # wall voxel (centre x = -9.4): impassable
+        assert c[1, 40, 6] == 3334.0  # free, d^2 = 1: floor(10000 / 3) + 1
+        assert c[2, 40, 6] == 1667.0  # free, d^2 = 4: floor(10000 / 6) + 1
+        assert c[3, 40, 6] == 1.0  # Chebyshev distance 3 > r = 2: plain free voxel
         assert tuple(g["origin_m"]) == mission.world.bounds_min_m
         assert float(g["resolution_m"]) == 0.4
     back = read_bt_grid(d / "g.bt", world.origin_m, world.resolution_m, world.shape)
@@ -232,3 +238,27 @@ def test_json_is_strict_without_obstacles(tmp_path: Path) -> None:
     assert p["waypoints_m"] == [pytest.approx([0.2, 0.2, 0.2]), pytest.approx([3.8, 3.8, 1.0])]
     # voxel (0, 0, 0) to (9, 9, 2) in free space: 2 x (2 sqrt(3) + 7 sqrt(2))
     assert data["total_cost"] == pytest.approx(2 * (2 * 3**0.5 + 7 * 2**0.5), rel=1e-12)
+
+
+@pytest.mark.parametrize(
+    ("flag", "value", "words"),
+    [
+        ("--export-grid", "missing/dir/g.npz", "does not exist"),
+        ("--export-grid", "g.txt", "must end in .npz"),
+        ("--export-grid", ".", "must end in .npz"),
+        ("--export-octomap", "missing/m.bt", "does not exist"),
+    ],
+)
+def test_unwritable_export_paths_exit_2_before_planning(
+    tmp_path: Path, flag: str, value: str, words: str
+) -> None:
+    r = subprocess.run(
+        [*gcs_cmd(), "plan", str(PAPER), flag, value],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+    )
+    assert r.returncode == 2
+    assert words in r.stderr and flag in r.stderr
+    assert "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []
