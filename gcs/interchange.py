@@ -24,7 +24,7 @@ from gcs.core.items import (
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MissionItem,
 )
-from gcs.errors import GcsError
+from gcs.errors import GcsError, OutputError
 from gcs.frames import degE7, from_degE7
 
 MAV_AUTOPILOT_PX4 = 12
@@ -206,7 +206,12 @@ def write_mission_files(
     formats: Sequence[str] = ("plan", "waypoints"),
 ) -> list[Path]:
     """Write ``name.plan`` and/or ``name.waypoints`` into a folder (created if needed)."""
-    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except (FileExistsError, NotADirectoryError):
+        raise OutputError(f"{folder}: not a folder (a file of that name is in the way)") from None
+    except OSError as exc:
+        raise OutputError(f"{folder}: cannot create the folder ({exc.strerror})") from None
     written = []
     if "plan" in formats:
         written.append(write_qgc_plan(folder / f"{name}.plan", items, home_lla, cruise_speed_mps))

@@ -113,3 +113,16 @@ def test_bad_files_raise_interchange_error(tmp_path: Path, name: str, text: str)
     with pytest.raises(InterchangeError) as info:
         read_mission_file(path)
     assert isinstance(info.value, GcsError) and name in str(info.value)
+
+
+@pytest.mark.parametrize("sub", ["", "sub"])
+def test_export_into_a_file_exits_2_with_one_line(
+    tmp_path: Path, sub: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    blocker = tmp_path / "afile"
+    blocker.write_text("x")
+    out = blocker / sub if sub else blocker
+    assert main(["export", str(PAPER), "--format", "plan", "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert "not a folder" in err and "Traceback" not in err
+    assert blocker.read_text() == "x"

@@ -415,7 +415,9 @@ def test_palette_plan_bottleneck_and_link_actions_without_vehicles() -> None:
             await run_action(pilot, "b", "assign", 60)
             plan_b = app.controller.plan
             assert plan_b is not None and plan_b is not plan_sum
-            assert plan_b.assignment.max_cost <= plan_sum.assignment.max_cost + 1e-9
+            # on the paper mission the two objectives really differ (max 63.66 vs 68.48)
+            assert plan_b.assignment.pairs != plan_sum.assignment.pairs
+            assert plan_b.assignment.max_cost < plan_sum.assignment.max_cost - 1.0
             assert plan_b.assignment.total_cost >= plan_sum.assignment.total_cost - 1e-9
             body_text = str(app.query_one("#cost-body").content.renderables[1])  # type: ignore[attr-defined]
             assert "(bottleneck)" in body_text
