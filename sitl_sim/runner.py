@@ -111,7 +111,7 @@ class Worker:
             self.crash = _crash_checker(self.config)
         except Exception as exc:
             self.solver_error = f"world unavailable: {exc}"
-            print(f"sitl-sim: worker {self.worker_id}: {self.solver_error}", file=sys.stderr)
+            print(f"sitl-sim: error: {self.solver_error}", file=sys.stderr)
             return
         from sitl_sim.nmpc import Backend, NmpcConfig, make_solver
 
@@ -131,7 +131,7 @@ class Worker:
                 solvers = [make_solver(cfg, "ipopt") for _ in self.vehicles]
         except Exception as exc:
             self.solver_error = f"NMPC solver unavailable: {exc}"
-            print(f"sitl-sim: worker {self.worker_id}: {self.solver_error}", file=sys.stderr)
+            print(f"sitl-sim: error: {self.solver_error}", file=sys.stderr)
             return
         self.solvers = solvers
         for v in self.vehicles:
@@ -268,6 +268,8 @@ def worker_main(
     truth = TruthPublisher.from_env(worker_id)  # ground truth for sitl_sim.Fleet
     try:
         while not stop.is_set():
+            if worker.solver_error is not None:  # no world or no NMPC: nothing can fly
+                raise SystemExit(2)
             worker.wait_for_tick()
             worker.step()
             if truth is not None:
@@ -348,6 +350,8 @@ class Supervisor:
         p = self._dead_worker()
         if p is not None:
             print(f"sitl-sim: error: {p.name} died (exit code {p.exitcode})", file=sys.stderr)
+            if p.exitcode == 2:  # the worker found bad input (world or map): pass it on
+                return 2
         return 1
 
     def _watch(self) -> int:
