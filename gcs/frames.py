@@ -65,6 +65,11 @@ class GeoOrigin:
         north_m, east_m = self.latlon_to_ned(lat_deg, lon_deg)
         return np.array([east_m, north_m, alt_amsl_m - self.alt_m], dtype=np.float64)
 
+    def mavlink_alt_to_world_z(self, alt_m: float, relative: bool, home_z_m: float) -> float:
+        """World z of a MAVLink altitude: above home (relative frames, home at world z
+        ``home_z_m``) or above mean sea level (the other global frames)."""
+        return home_z_m + alt_m if relative else alt_m - self.alt_m
+
     def ned_to_latlon(self, north_m: float, east_m: float) -> tuple[float, float]:
         """PX4 MapProjection::reproject: local north/east metres to lat/lon degrees."""
         lat0 = math.radians(self.lat_deg)

@@ -15,6 +15,7 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from gcs.frames import from_degE7
 from sitl_sim.autopilot import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
@@ -89,7 +90,8 @@ def _takeoff(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     alt = cmd.params[6]
     if not math.isfinite(alt) or (cmd.frame is None and alt == 0.0):
         return v.autopilot.takeoff(t, None)
-    z = float(v.autopilot.home_m[2]) + alt if cmd.frame in RELATIVE_FRAMES else alt - v.origin.alt_m
+    home_z_m = float(v.autopilot.home_m[2])
+    z = v.origin.mavlink_alt_to_world_z(alt, cmd.frame in RELATIVE_FRAMES, home_z_m)
     if abs(z) > 1e4:
         return MAV_RESULT_DENIED
     return v.autopilot.takeoff(t, z)
@@ -171,7 +173,7 @@ def _request_message(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
 def _reposition(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     lat, lon, alt = cmd.params[4], cmd.params[5], cmd.params[6]
     if cmd.frame is not None:
-        lat, lon = lat / 1e7, lon / 1e7
+        lat, lon = from_degE7(int(lat)), from_degE7(int(lon))
     here = v.x[0:3]
     if not (math.isfinite(lat) and math.isfinite(lon)):
         lat, lon, _ = v.origin.world_to_global(here)
@@ -179,10 +181,9 @@ def _reposition(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
         return MAV_RESULT_DENIED
     if not math.isfinite(alt):
         z = float(here[2])
-    elif cmd.frame in RELATIVE_FRAMES:
-        z = float(v.autopilot.home_m[2]) + alt
     else:
-        z = alt - v.origin.alt_m
+        home_z_m = float(v.autopilot.home_m[2])
+        z = v.origin.mavlink_alt_to_world_z(alt, cmd.frame in RELATIVE_FRAMES, home_z_m)
     point = v.origin.global_to_world(lat, lon, v.origin.alt_m + z)
     if float(abs(point).max()) > 1e4:
         return MAV_RESULT_DENIED

@@ -123,9 +123,9 @@ def validate(item: MissionItem) -> int:
 
 def item_altitude_world_z(item: MissionItem, origin: GeoOrigin, home_world_m: FloatArray) -> float:
     """World z of an item's altitude (NaN stays NaN): AMSL or above home by frame."""
-    if item.frame in RELATIVE_FRAMES:
-        return float(home_world_m[2]) + item.z
-    return item.z - origin.alt_m
+    return origin.mavlink_alt_to_world_z(
+        item.z, item.frame in RELATIVE_FRAMES, float(home_world_m[2])
+    )
 
 
 def item_world_xy(item: MissionItem, origin: GeoOrigin) -> tuple[float, float]:

@@ -301,9 +301,9 @@ class Vehicle:
         if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt) and abs(alt) < 1e4):
             self._refuse_setpoint(wall, "bad position")
             return
-        if frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT:
-            alt += self.origin.alt_m + float(self.autopilot.home_m[2])
-        pos = self.origin.global_to_world(lat, lon, alt)
+        relative = frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        z_m = self.origin.mavlink_alt_to_world_z(alt, relative, float(self.autopilot.home_m[2]))
+        pos = self.origin.global_to_world(lat, lon, self.origin.alt_m + z_m)
         if np.abs(pos).max() > MAX_SETPOINT_M:
             self._refuse_setpoint(wall, "too far")
             return

@@ -64,3 +64,10 @@ def test_round_trip_through_mavlink_integers_stays_within_a_centimetre() -> None
     lat, lon, alt = ORIGIN.world_to_global(p)
     back = ORIGIN.global_to_world(from_degE7(degE7(lat)), from_degE7(degE7(lon)), alt)
     assert np.allclose(back, p, atol=0.01)
+
+
+def test_mavlink_altitudes_to_world_z() -> None:
+    # AMSL: 12.5 m above sea level is 2.5 m above the origin at 10 m
+    assert ORIGIN.mavlink_alt_to_world_z(12.5, relative=False, home_z_m=-1.0) == 2.5
+    # relative frames: above home, whose world z is -1.0
+    assert ORIGIN.mavlink_alt_to_world_z(2.0, relative=True, home_z_m=-1.0) == 1.0
