@@ -20,6 +20,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shutil
 import signal
 import sys
 import tempfile
@@ -242,6 +243,7 @@ def main() -> int:
             stop.set()
             first.close()
             sim.stop()
+            shutil.rmtree(spread_dir, ignore_errors=True)
     peak = {k: max((s[k] for s in samples), default=0.0) for k in ("gcs_mb", "sim_mb")}
     result = {
         "missions_completed": counts["completed"], "missions_failed": counts["failed"],
