@@ -19,7 +19,7 @@ from numpy.typing import NDArray
 
 from gcs.core.mission_build import route_length_m
 from gcs.core.monitor import VehicleRun
-from gcs.link.vehicle_state import TrackSample
+from gcs.track import TrackSample
 from gcs.world import OCCUPIED, VoxelWorld
 
 _AWAY_FROM_PAD_M = 0.2

@@ -30,6 +30,11 @@ GCS_CORE = [
     "gcs.signing_key",
     "gcs.interchange",
     "gcs.core.items",
+    "gcs.core.monitor",
+    "gcs.core.mission_build",
+    "gcs.track",
+    "gcs.report",
+    "gcs.report_plot",
 ]
 SIM_CORE = [
     "sitl_sim.plant",

@@ -9,12 +9,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
 from gcs.core.mission_build import VehicleMission, distance_to_go_m
-from gcs.link.vehicle_state import TrackSample, VehicleSnapshot
 from gcs.mission import Agent, Goal
 from gcs.plan_types import PathPlan
+from gcs.track import TrackSample
+
+if TYPE_CHECKING:  # a type only: the monitor does no I/O and needs no pymavlink
+    from gcs.link.vehicle_state import VehicleSnapshot
 
 AIRBORNE_STATES = ("IN_AIR", "TAKEOFF", "LANDING")
 

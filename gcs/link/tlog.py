@@ -15,7 +15,7 @@ from typing import BinaryIO
 
 from gcs.errors import LinkError
 from gcs.frames import GeoOrigin, from_degE7
-from gcs.link.vehicle_state import TrackSample
+from gcs.track import TrackSample
 
 
 class TlogWriter:

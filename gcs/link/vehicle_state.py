@@ -16,6 +16,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 from gcs.frames import GeoOrigin, from_degE7
+from gcs.track import TrackSample
 
 Vec3 = tuple[float, float, float]
 
@@ -37,20 +38,6 @@ def px4_mode_name(custom_mode: int) -> str:
     if main == 4:
         return f"AUTO.{_PX4_AUTO.get(sub, str(sub))}"
     return name
-
-
-@dataclass(frozen=True, slots=True)
-class TrackSample:
-    """One recorded position of a vehicle."""
-
-    t_wall_s: float
-    """Ground-station monotonic time of reception, seconds."""
-    t_boot_s: float
-    """Vehicle's time since boot (simulated time for sitl_sim), seconds."""
-    p_world_m: Vec3
-    """Position, world frame, metres."""
-    mission_seq: int
-    """Mission item the vehicle was flying to (MISSION_CURRENT), -1 before any."""
 
 
 @dataclass(frozen=True)
