@@ -100,8 +100,8 @@ def mission_from_items(
     route: list[Vec3] = []
     for it in items:
         relative = it.frame in (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
-        alt_amsl_m = it.alt_m + geo.alt_m + home_z_m if relative else it.alt_m
-        p = geo.global_to_world(from_degE7(it.lat_e7), from_degE7(it.lon_e7), alt_amsl_m)
+        z_m = geo.mavlink_alt_to_world_z(it.alt_m, relative, home_z_m)
+        p = geo.global_to_world(from_degE7(it.lat_e7), from_degE7(it.lon_e7), geo.alt_m + z_m)
         route.append((float(p[0]), float(p[1]), float(p[2])))
     goal_seq = len(items) - 1
     if items[-1].command == MAV_CMD_NAV_LAND and len(items) > 1:

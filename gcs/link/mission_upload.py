@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.core.items import MissionItem
 from gcs.errors import LinkError, MissionRejected
+from gcs.frames import degE7
 from gcs.link.connection import GCS_SYSTEM_ID, Link
 
 FIRST_TIMEOUT_S = 1.5
@@ -181,7 +182,7 @@ def _request(
 
 def _from_msg(msg: Any) -> MissionItem:
     if msg.get_type() == "MISSION_ITEM":  # float degrees: convert to the _INT form
-        lat_e7, lon_e7 = round(msg.x * 1e7), round(msg.y * 1e7)
+        lat_e7, lon_e7 = degE7(msg.x), degE7(msg.y)
         frame = {0: 5, 3: 6}.get(msg.frame, msg.frame)
     else:
         lat_e7, lon_e7, frame = msg.x, msg.y, msg.frame

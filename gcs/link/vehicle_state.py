@@ -15,7 +15,9 @@ from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any
 
-from gcs.frames import GeoOrigin, from_degE7
+import numpy as np
+
+from gcs.frames import GeoOrigin, from_degE7, ned_to_world
 from gcs.track import TrackSample
 
 Vec3 = tuple[float, float, float]
@@ -139,7 +141,8 @@ class VehicleState:
     def _on_global_position_int(self, msg: Any, now: float) -> None:
         p = self._geo.global_to_world(from_degE7(msg.lat), from_degE7(msg.lon), msg.alt / 1000.0)
         p_world = (float(p[0]), float(p[1]), float(p[2]))
-        v_world = (msg.vy / 100.0, msg.vx / 100.0, -msg.vz / 100.0)
+        ve = ned_to_world(np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64) / 100.0)
+        v_world = (float(ve[0]), float(ve[1]), float(ve[2]))
         self._set(p_world_m=p_world, v_world_mps=v_world)
         self._record(now, msg.time_boot_ms / 1000.0, p_world)
 
