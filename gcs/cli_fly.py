@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 from pathlib import Path
 from typing import Any
@@ -63,6 +64,26 @@ def add_parser(subparsers: Any) -> None:
     )  # fmt: skip
 
 
+MAX_PORT_OFFSET = 65535 - 14580 - 255
+"""Largest --port-offset that keeps every vehicle port (14580 + K + i) a valid UDP port."""
+
+
+def _bad_numbers(args: argparse.Namespace) -> str | None:
+    """The first numeric option that is not a finite positive number (or a valid offset)."""
+    for flag, value in (
+        ("--speed", args.speed),
+        ("--timeout", args.timeout),
+        ("--lost-after", args.lost_after),
+        ("--connect-timeout", args.connect_timeout),
+    ):
+        if value is not None and not (math.isfinite(value) and value > 0):
+            return f"{flag} must be a finite number > 0, got {value}"
+    offset = args.port_offset
+    if offset is not None and not 0 <= offset <= MAX_PORT_OFFSET:
+        return f"--port-offset must be in 0..{MAX_PORT_OFFSET}, got {offset}"
+    return None
+
+
 def run(args: argparse.Namespace) -> int:
     """Fly; returns the exit code."""
     from gcs.core.flight import Flight, FlyOptions
@@ -71,8 +92,9 @@ def run(args: argparse.Namespace) -> int:
     from gcs.mission import load_mission
     from gcs.signing_key import load_signing_key
 
-    if args.speed <= 0 or (args.timeout is not None and args.timeout <= 0) or args.lost_after <= 0:
-        print("gcs: error: --speed, --timeout and --lost-after must be > 0", file=sys.stderr)
+    problem = _bad_numbers(args)
+    if problem:
+        print(f"gcs: error: {problem}", file=sys.stderr)
         return 2
     if (args.mission is None) == (args.resume is None):
         print("gcs: error: give a MISSION file or --resume RUN_DIR (one of them)", file=sys.stderr)

@@ -7,6 +7,7 @@ is given, and stops it on exit. Textual is imported only here and in :mod:`gcs.t
 from __future__ import annotations
 
 import argparse
+import math
 from typing import Any
 
 from gcs.mission import load_mission
@@ -45,8 +46,8 @@ def run(args: argparse.Namespace) -> int:
     from gcs.tui.app import GcsApp
 
     mission = load_mission(args.mission)
-    if args.speed <= 0:
-        raise GcsError(f"--speed must be > 0, got {args.speed:g}")
+    if not (math.isfinite(args.speed) and args.speed > 0):
+        raise GcsError(f"--speed must be a finite number > 0, got {args.speed:g}")
     if args.connect is not None:
         from gcs.link.connection import EndpointUrl
 

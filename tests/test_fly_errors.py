@@ -11,6 +11,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run, offset, offset_arg
 
 from gcs.core import events as ev
@@ -201,3 +202,26 @@ def test_a_crash_in_flight_lands_the_other_vehicles(tmp_path: Path) -> None:
         (e.agent, e.ok) for e in events if isinstance(e, ev.CommandResult) and e.action == "land"
     ]
     assert lands == [("A2", True)]
+
+
+@pytest.mark.parametrize(
+    ("args", "words"),
+    [
+        (["--speed", "nan"], "--speed must be a finite number > 0"),
+        (["--connect-timeout", "-5"], "--connect-timeout must be a finite number > 0"),
+        (["--timeout", "inf"], "--timeout must be a finite number > 0"),
+        (["--port-offset", "60000"], "--port-offset must be in 0..50700"),
+    ],
+)
+def test_bad_numeric_options_exit_2_before_anything_starts(
+    tmp_path: Path, args: list[str], words: str
+) -> None:
+    r = subprocess.run(
+        [sys.executable, "-m", "gcs.cli", "fly", str(ROOT / "missions" / "paper_4uav.toml"), *args],
+        capture_output=True,
+        text=True,
+        cwd=tmp_path,
+        timeout=60,
+    )
+    assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr
+    assert list(tmp_path.iterdir()) == []  # no run folder, no simulator started
