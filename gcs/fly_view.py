@@ -14,6 +14,30 @@ from typing import Any, TextIO
 from gcs.core import events as ev
 
 _PLAIN_PROGRESS_PERIOD_S = 2.0
+_REPEAT_WINDOW_S = 10.0
+"""An identical STATUSTEXT from the same vehicle within this window is counted, not shown."""
+
+
+class RepeatFilter:
+    """Folds a vehicle's repeated STATUSTEXT (e.g. one per arming retry) into one line."""
+
+    def __init__(self, window_s: float = _REPEAT_WINDOW_S) -> None:
+        self.window_s = window_s
+        self._last: dict[int, tuple[str, float, int]] = {}
+
+    def line(self, event: ev.Event, now_s: float) -> str | None:
+        """The line to show for an event, or None while it only repeats the last one."""
+        line = describe(event)
+        if not isinstance(event, ev.StatusText) or line is None:
+            return line
+        text, shown_s, repeats = self._last.get(event.sysid, ("", -math.inf, 0))
+        if event.text == text and now_s - shown_s < self.window_s:
+            self._last[event.sysid] = (text, shown_s, repeats + 1)
+            return None
+        self._last[event.sysid] = (event.text, now_s, 0)
+        if event.text == text and repeats:
+            return f"{line} (again; {repeats} more in the last {now_s - shown_s:.0f} s)"
+        return line
 
 
 def describe(event: ev.Event) -> str | None:
@@ -61,6 +85,7 @@ class PlainView:
     def __init__(self, stream: TextIO) -> None:
         self.stream = stream
         self._last: dict[str, float] = {}
+        self._repeats = RepeatFilter()
 
     def __call__(self, event: ev.Event) -> None:
         if isinstance(event, ev.Progress):
@@ -70,7 +95,7 @@ class PlainView:
             self._last[event.agent] = now
             line = f"{event.agent}: {event.mode}, {_fmt_m(event.distance_to_go_m)} to go"
         else:
-            line = describe(event) or ""
+            line = self._repeats.line(event, time.monotonic()) or ""
         if line:
             print(line, file=self.stream, flush=True)
 
@@ -96,13 +121,14 @@ class RichView:
         )
         self._tasks: dict[str, Any] = {}
         self._totals: dict[str, float] = {}
+        self._repeats = RepeatFilter()
         self.progress.start()
 
     def __call__(self, event: ev.Event) -> None:
         if isinstance(event, ev.Progress):
             self._update(event)
             return
-        line = describe(event)
+        line = self._repeats.line(event, time.monotonic())
         if line:
             self.progress.console.print(line, markup=False, highlight=False)
 
