@@ -91,7 +91,9 @@ def generate_city(
     region = (labels == int(np.argmax(sizes))) & safe
     low = region.copy()
     low[:, :, max(2, shape[2] // 5) :] = False  # agents take off near street level
-    starts = _pick(world, low if low.any() else region, n_agents, rng)
+    starts = _pick_columns(world, low if low.any() else region, n_agents, rng)
+    for p in starts:  # a goal never shares a voxel with a start
+        region[world.voxel_of(p)] = False
     goals = _pick(world, region, n_goals, rng)
     return City(world, tuple(boxes), starts, goals)
 
@@ -102,6 +104,19 @@ def _pick(
     cells = np.argwhere(mask)
     chosen = cells[rng.choice(len(cells), size=n, replace=False)]
     return tuple(world.voxel_center((int(i), int(j), int(k))) for i, j, k in chosen)
+
+
+def _pick_columns(
+    world: VoxelWorld, mask: NDArray[np.bool_], n: int, rng: np.random.Generator
+) -> tuple[Vec3, ...]:
+    """n voxel centres in n different (x, y) columns: launch pads are never stacked."""
+    columns = np.argwhere(mask.any(axis=2))
+    chosen = columns[rng.choice(len(columns), size=n, replace=False)]
+    out = []
+    for i, j in chosen:
+        k = int(rng.choice(np.flatnonzero(mask[i, j])))
+        out.append(world.voxel_center((int(i), int(j), k)))
+    return tuple(out)
 
 
 def _vec(v: Vec3) -> str:

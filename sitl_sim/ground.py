@@ -3,7 +3,9 @@
 Each vehicle starts landed on a launch pad at its start position: within ``PAD_RADIUS_M``
 of a pad's (x, y) the ground is at the pad's z (the start z); everywhere else it is the
 world floor, the z of the mission's ``bounds_min_m`` (or the lowest start without a
-mission). Landing descends until the plant's ground contact stops the vehicle.
+mission). Landing descends until the plant's ground contact stops the vehicle. The
+simulator gives each vehicle a model with its own pad only: pads are not in the planner's
+map, so another vehicle's pad must not be an invisible obstacle.
 """
 
 from __future__ import annotations

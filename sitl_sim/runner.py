@@ -86,10 +86,13 @@ class Worker:
         self.rates = config.rates
         self.clock = SimClock(config.rates, config.speed)
         origin = GeoOrigin(*config.origin_lla)
-        pads = [v.start_m for v in config.vehicles]
-        ground = GroundModel(config.floor_z_m, pads)
-        self.ground = ground
-        self.vehicles = [Vehicle(s, config.rates, origin, ground, config.flight) for s in specs]
+        # each vehicle stands on its own launch pad; other vehicles' pads are not in its way
+        # (the planner does not know them, so they must not be invisible obstacles)
+        self.grounds = [GroundModel(config.floor_z_m, [s.start_m]) for s in specs]
+        self.vehicles = [
+            Vehicle(s, config.rates, origin, g, config.flight)
+            for s, g in zip(specs, self.grounds, strict=True)
+        ]
         for v in self.vehicles:
             install(v, config.faults)
         self.plant = Plant(rate_hz=config.rates.plant_hz)
@@ -188,7 +191,9 @@ class Worker:
 
     def _integrate(self) -> None:
         x = np.stack([v.x for v in self.vehicles])
-        ground = np.array([self.ground.height_m(float(p[0]), float(p[1])) for p in x])
+        ground = np.array(
+            [g.height_m(float(p[0]), float(p[1])) for g, p in zip(self.grounds, x, strict=True)]
+        )
         for _ in range(self.rates.substeps):
             x = self.plant.step(x, self.u, ground)
         self.clock.advance()
