@@ -324,7 +324,7 @@ async def _quiet_link(mission_path: Path, offset: int, sim: SimProcess) -> None:
     ("args", "message"),
     [
         (["/nonexistent/m.toml"], "no such file"),
-        ([str(PAPER), "--speed", "0"], "--speed must be > 0"),
+        ([str(PAPER), "--speed", "0"], "--speed must be a finite number > 0"),
         ([str(PAPER), "--connect", "tcp:1"], "bad connection URL"),
     ],
 )
