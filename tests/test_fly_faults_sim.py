@@ -61,7 +61,7 @@ def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicl
         core.close()
         sim.stop()
     (lost,) = [e for e in events if isinstance(e, ev.VehicleLost)]
-    assert lost.agent == victim and lost.t_unix_s - t_off <= 3.0 + 0.5
+    assert lost.agent == victim and 3.0 - 0.5 <= lost.t_unix_s - t_off <= 3.0 + 0.5
     assert success, reason
     (re,) = core.reassignments
     taker = next(a for a, g in re.new_assignment.items() if g == goal)

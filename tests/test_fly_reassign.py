@@ -52,7 +52,8 @@ def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
         write_report(core, folder, success, reason)
     lost = [e for e in events if isinstance(e, ev.VehicleLost)]
     assert [e.agent for e in lost] == [victim]
-    assert lost[0].t_unix_s - (time.time() - (time.monotonic() - t_silent)) <= 3.0 + 1.0
+    silent_for_s = lost[0].t_unix_s - (time.time() - (time.monotonic() - t_silent))
+    assert 3.0 - 0.5 <= silent_for_s <= 3.0 + 1.0  # neither before the 3 s timeout nor late
     assert success, reason
     assert len(core.reassignments) == 1
     re = core.reassignments[0]
