@@ -16,10 +16,10 @@ from typing import Any
 import pytest
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
-from sitl_helpers import SimHandle, port_offset, start_sim
 
 from gcs.frames import GeoOrigin, degE7
 from gcs.mission import DEFAULT_ORIGIN_LLA
+from sitl_sim import Fleet
 
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 MISSION_ACCEPTED, UNSUPPORTED_FRAME, UNSUPPORTED, INVALID_SEQUENCE, CANCELLED = 0, 2, 3, 13, 15
@@ -31,10 +31,10 @@ POSITION_MASK = 0x09F8
 class Client:
     """A pymavlink ground station talking to one vehicle's API port."""
 
-    def __init__(self, sim: SimHandle, index: int) -> None:
-        self.sysid = index + 1
+    def __init__(self, sim: Fleet, index: int) -> None:
+        self.sysid = sim.vehicles[index].sysid
         self.conn: Any = mavutil.mavlink_connection(
-            f"udpin:127.0.0.1:{sim.api_port(index)}", source_system=250, source_component=190
+            sim.vehicles[index].pymavlink_url, source_system=250, source_component=190
         )
         # always MAVLink 2 out (mavutil may default to 1, which drops mission_type)
         self.mav = mavlink2.MAVLink(self.conn, srcSystem=250, srcComponent=190)
@@ -115,18 +115,14 @@ class Client:
 
 
 @pytest.fixture(scope="module")
-def sim() -> Iterator[SimHandle]:
-    args = ["--vehicles", "3", "--speed", "10"]
-    handle = start_sim(args, port_offset(2), n_vehicles=3)
-    try:
-        yield handle
-    finally:
-        handle.stop()
-        assert not handle.group_alive()
+def sim() -> Iterator[Fleet]:
+    with Fleet(vehicles=3, speed=10) as fleet:
+        yield fleet
+    assert fleet.process_ids() == []
 
 
 @pytest.fixture
-def v1(sim: SimHandle) -> Iterator[Client]:
+def v1(sim: Fleet) -> Iterator[Client]:
     client = Client(sim, 0)
     yield client
     client.close()
@@ -238,7 +234,7 @@ def test_set_current_and_clear(v1: Client) -> None:
     assert v1.download() == []
 
 
-def test_target_system_filtering(sim: SimHandle, v1: Client) -> None:
+def test_target_system_filtering(sim: Fleet, v1: Client) -> None:
     assert v1.command(400, 1.0, target=7) is None  # addressed to system 7: ignored
     assert not v1.heartbeat().base_mode & 128
     ack = v1.command(511, 30, 100000, target=0)  # broadcast: answered
@@ -320,7 +316,7 @@ def _position_ned(client: Client) -> tuple[float, float, float]:
     return (msg.x, msg.y, msg.z)
 
 
-def test_offboard_rules_and_bad_setpoints(sim: SimHandle) -> None:
+def test_offboard_rules_and_bad_setpoints(sim: Fleet) -> None:
     c = Client(sim, 2)  # vehicle 3 starts at (4, 0, 0): NED (0, 4, 0)
     try:
         ack = c.command(176, 1, 6, 0)
@@ -388,9 +384,7 @@ def test_crash_into_a_wall(tmp_path: Path) -> None:
     mission = tmp_path / "crash.toml"
     mission.write_text(CRASH_MISSION)
     logs = tmp_path / "logs"
-    with start_sim(
-        ["--mission", str(mission), "--speed", "10"], port_offset(3), 1, log_dir=logs
-    ) as sim:
+    with Fleet(mission, speed=10, log_dir=logs) as sim:
         c = Client(sim, 0)
         try:
             assert c.upload([(0.0, 0.0, 1.0), (6.0, 0.0, 1.0)]) == MISSION_ACCEPTED
@@ -442,28 +436,31 @@ def _children(pid: int) -> list[int]:
 
 def test_dead_worker_is_reported(tmp_path: Path) -> None:
     err = tmp_path / "stderr.txt"
-    args = ["--vehicles", "2", "--workers", "2", "--speed", "5"]
-    sim = start_sim(args, port_offset(5), 2, wait_armable=False, stderr_path=err)
+    sim = Fleet(
+        vehicles=2, speed=5, extra_args=["--workers", "2"], wait_armable=False, output_path=err
+    ).start()
     try:
-        workers = [p for p in _children(sim.proc.pid) if "spawn_main" in _cmdline(p)]
+        assert sim.pid is not None
+        workers = [p for p in _children(sim.pid) if "spawn_main" in _cmdline(p)]
         assert len(workers) == 2
         os.kill(workers[0], signal.SIGKILL)
-        assert sim.proc.wait(10) == 1
+        assert sim.wait(10) == 1
         assert "died" in err.read_text()
     finally:
         sim.stop()
-    assert not sim.group_alive()
+    assert not sim.process_ids()
 
 
 def test_ctrl_c_stops_every_process() -> None:
-    sim = start_sim(["--vehicles", "3", "--speed", "5"], port_offset(6), 3, wait_armable=False)
+    sim = Fleet(vehicles=3, speed=5, wait_armable=False).start()
     try:
-        os.killpg(sim.proc.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
-        assert sim.proc.wait(10) == 0
+        assert sim.pid is not None
+        os.killpg(sim.pid, signal.SIGINT)  # what a terminal's Ctrl-C does
+        assert sim.wait(10) == 0
         deadline = time.monotonic() + 5
-        while sim.group_alive() and time.monotonic() < deadline:
+        while sim.process_ids() and time.monotonic() < deadline:
             time.sleep(0.05)
-        assert not sim.group_alive()
+        assert not sim.process_ids()
     finally:
         sim.stop()
 
