@@ -1,84 +1,56 @@
-"""Start and stop ``sitl-sim`` processes for tests, one port offset per test.
+"""Compatibility shim for tests written before ``sitl_sim.Fleet``: ``start_sim`` over Fleet.
 
-``start_sim(args, port_offset, n_vehicles=N)`` launches ``python -m sitl_sim.cli`` in its
-own session, waits until every vehicle heartbeats (and, with ``wait_armable``, reports the
-PREARM_CHECK health bit, i.e. its NMPC solver is loaded) on the ground-station port
-14550 + offset, and returns a ``SimHandle``. ``handle.stop()`` (also on ``with`` exit and at
-interpreter exit) sends SIGTERM, waits, and kills the whole process group if needed, so no
-process outlives a test. Issue 7 turns this into the public ``sitl_sim.Fleet`` API.
+New tests use the pytest plugin's ``sitl_fleet`` / ``sitl_vehicle`` fixtures (marker
+``@pytest.mark.sitl(...)``) or ``sitl_sim.Fleet`` directly: a Fleet picks and locks a free
+port block itself. ``start_sim(args, port_offset(k), n_vehicles=N)`` still runs
+``sitl-sim ARGS`` at a fixed offset (tests that bind the vehicles' API ports before the
+simulator starts need one); the Fleet locks that block, waits for every vehicle and stops
+the whole process group on ``stop()`` / ``with`` exit / interpreter exit.
 """
 
 from __future__ import annotations
 
-import atexit
-import contextlib
+import argparse
 import os
-import signal
-import socket
-import subprocess
-import sys
-import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
 
-from pymavlink.dialects.v20 import common as mavlink2
-
-PREARM_CHECK = 0x10000000
-_LIVE: set[SimHandle] = set()
+from sitl_sim import Fleet
 
 
-@dataclass(eq=False)
 class SimHandle:
-    """A running simulator."""
+    """A running simulator (a thin view of its ``sitl_sim.Fleet``)."""
 
-    proc: subprocess.Popen[bytes]
-    port_offset: int
-    n_vehicles: int
-    log_dir: Path | None
-    output: list[str] = field(default_factory=list)
+    def __init__(self, fleet: Fleet) -> None:
+        self.fleet = fleet
+        self.port_offset = fleet.port_offset
+        self.n_vehicles = len(fleet.vehicles)
+        self.log_dir = fleet.log_dir
 
     def api_port(self, i: int) -> int:
         """Port a client listens on for vehicle i (udpin)."""
-        return 14540 + self.port_offset + i
+        return self.fleet.vehicles[i].api_port
 
     def vehicle_port(self, i: int) -> int:
         """Port vehicle i listens on."""
-        return 14580 + self.port_offset + i
+        return self.fleet.vehicles[i].listen_port
 
     @property
     def gcs_port(self) -> int:
         """Ground-station port every vehicle also sends to."""
-        return 14550 + self.port_offset
+        return self.fleet.vehicles[0].gcs_port
 
     def alive(self) -> bool:
         """True while the simulator runs."""
-        return self.proc.poll() is None
+        return self.fleet.alive()
 
-    def stop(self, timeout_s: float = 10.0) -> int:
-        """SIGTERM, wait, then kill the process group; returns the exit code."""
-        _LIVE.discard(self)
-        if self.proc.poll() is None:
-            self.proc.send_signal(signal.SIGTERM)
-            with contextlib.suppress(subprocess.TimeoutExpired):
-                self.proc.wait(timeout_s)
-        code = self.proc.wait(timeout_s)
-        deadline = time.monotonic() + 2.0
-        while self.group_alive() and time.monotonic() < deadline:
-            time.sleep(0.05)  # workers and multiprocessing's resource tracker exiting
-        _kill_group(self.proc.pid)
-        return code
+    def stop(self) -> int | None:
+        """Stop the simulator and its whole process group; returns the exit code."""
+        return self.fleet.stop()
 
     def group_alive(self) -> bool:
-        """True while any live (non-zombie) process of the simulator's session remains."""
-        for stat in Path("/proc").glob("[0-9]*/stat"):
-            try:
-                fields = stat.read_text().rsplit(")", 1)[1].split()
-            except OSError:
-                continue
-            if int(fields[2]) == self.proc.pid and fields[0] != "Z":
-                return True
-        return False
+        """True while any live process of the simulator's group remains."""
+        return bool(self.fleet.process_ids())
 
     def __enter__(self) -> SimHandle:
         return self
@@ -90,11 +62,6 @@ class SimHandle:
         tb: TracebackType | None,
     ) -> None:
         self.stop()
-
-
-def _kill_group(pgid: int) -> None:
-    with contextlib.suppress(ProcessLookupError, PermissionError):
-        os.killpg(pgid, signal.SIGKILL)
 
 
 def port_offset(k: int) -> int:
@@ -113,56 +80,30 @@ def start_sim(
     timeout_s: float = 120.0,
     stderr_path: Path | None = None,
 ) -> SimHandle:
-    """Start ``sitl-sim ARGS --port-offset K`` and wait for every vehicle."""
-    cmd = [sys.executable, "-m", "sitl_sim.cli", *args, "--port-offset", str(port_offset)]
-    if log_dir is not None:
-        cmd += ["--log-dir", str(log_dir)]
-    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    sock.bind(("127.0.0.1", 14550 + port_offset))
-    stderr = stderr_path.open("wb") if stderr_path is not None else None
-    try:
-        proc = subprocess.Popen(cmd, start_new_session=True, stderr=stderr)
-    finally:
-        if stderr is not None:
-            stderr.close()
-    handle = SimHandle(proc, port_offset, n_vehicles, log_dir)
-    _LIVE.add(handle)
-    try:
-        _wait_vehicles(handle, sock, wait_armable, timeout_s)
-    except BaseException:
-        handle.stop()
-        raise
-    finally:
-        sock.close()
-    return handle
-
-
-def _wait_vehicles(handle: SimHandle, sock: socket.socket, armable: bool, timeout_s: float) -> None:
-    mav = mavlink2.MAVLink(None)
-    mav.robust_parsing = True
-    seen: set[int] = set()
-    ready: set[int] = set()
-    deadline = time.monotonic() + timeout_s
-    sock.settimeout(0.2)
-    while time.monotonic() < deadline:
-        if not handle.alive():
-            raise RuntimeError(f"sitl-sim exited with code {handle.proc.returncode}")
-        try:
-            data = sock.recv(65535)
-        except TimeoutError:
-            continue
-        for msg in mav.parse_buffer(data) or ():
-            kind = msg.get_type()
-            if kind == "HEARTBEAT":
-                seen.add(msg.get_srcSystem())
-            elif kind == "SYS_STATUS" and msg.onboard_control_sensors_health & PREARM_CHECK:
-                ready.add(msg.get_srcSystem())
-        if len(seen) >= handle.n_vehicles and (not armable or len(ready) >= handle.n_vehicles):
-            return
-    raise TimeoutError(f"vehicles heartbeating {sorted(seen)}, armable {sorted(ready)}")
-
-
-@atexit.register
-def _stop_all() -> None:
-    for handle in list(_LIVE):
-        handle.stop()
+    """``sitl-sim ARGS --port-offset K`` as a started Fleet (exactly these options: no
+    failure injection unless ARGS allow it)."""
+    parser = argparse.ArgumentParser(add_help=False)
+    parser.add_argument("--mission", type=Path)
+    parser.add_argument("--vehicles", type=int)
+    parser.add_argument("--start-m", action="append", default=[])
+    parser.add_argument("--speed", type=float, default=1.0)
+    parser.add_argument("--seed", type=int, default=0)
+    known, extra = parser.parse_known_args(args)
+    fleet = Fleet(
+        known.mission,
+        vehicles=known.vehicles,
+        start_m=[[float(v) for v in s.split(",")] for s in known.start_m] or None,
+        speed=known.speed,
+        seed=known.seed,
+        extra_args=extra,
+        log_dir=log_dir,
+        port_offset=port_offset,
+        wait_armable=wait_armable,
+        start_timeout_s=timeout_s,
+        allow_failure_injection=False,
+        output_path=stderr_path,
+    ).start()
+    if len(fleet.vehicles) != n_vehicles:
+        fleet.stop()
+        raise AssertionError(f"expected {n_vehicles} vehicles, sitl-sim has {len(fleet.vehicles)}")
+    return SimHandle(fleet)
