@@ -1,10 +1,10 @@
-"""MAVSDK 4 (a client nobody here wrote) flies two sitl-sim vehicles over loopback UDP."""
+"""MAVSDK 4 (a client nobody here wrote) flies two sitl-sim vehicles over loopback UDP
+(the simulator comes from the ``sitl_fleet`` fixture of sitl_sim's pytest plugin)."""
 
 from __future__ import annotations
 
 import asyncio
 import math
-from collections.abc import Iterator
 
 import pytest
 from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
@@ -13,27 +13,14 @@ from mavsdk.asyncio.plugins.mission_raw import MissionItem, MissionRawAsync
 from mavsdk.asyncio.plugins.offboard import OffboardAsync
 from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mavsdk.plugins.offboard import PositionNedYaw
-from sitl_helpers import SimHandle, port_offset, start_sim
 
 from gcs.frames import GeoOrigin, degE7
 from gcs.mission import DEFAULT_ORIGIN_LLA
+from sitl_sim import Fleet
 
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 STARTS = [(0.0, 0.0, 0.0), (4.0, 0.0, 0.0)]
 SPEED = 5
-
-
-@pytest.fixture
-def sim() -> Iterator[SimHandle]:
-    args = ["--vehicles", "2", "--speed", str(SPEED)]
-    for s in STARTS:
-        args += ["--start-m", ",".join(str(v) for v in s)]
-    handle = start_sim(args, port_offset(1), n_vehicles=2)
-    try:
-        yield handle
-    finally:
-        handle.stop()
-        assert not handle.group_alive()
 
 
 def mission_items(points: list[tuple[float, float, float]]) -> list[MissionItem]:
@@ -71,11 +58,11 @@ async def wait_for(predicate, timeout_s: float, what: str) -> None:  # type: ign
     raise AssertionError(f"timed out waiting for {what}")
 
 
-async def fly(sim: SimHandle) -> None:
+async def fly(fleet: Fleet) -> None:
     config = Configuration.create_with_component_type(ComponentType.GROUND_STATION)
     async with Mavsdk(config) as mavsdk:
-        for i in range(2):
-            await mavsdk.add_any_connection(f"udpin://127.0.0.1:{sim.api_port(i)}")
+        for vehicle in fleet.vehicles:
+            await mavsdk.add_any_connection(vehicle.connection_url)
         await wait_for(lambda: _count(mavsdk), 15, "two systems")
         systems = {await s.get_system_id(): s for s in await mavsdk.get_systems()}
         assert sorted(systems) == [1, 2]
@@ -157,6 +144,7 @@ async def _near_ned(tel: TelemetryAsync, ned: tuple[float, float, float], tol_m:
     return math.dist((p.north_m, p.east_m, p.down_m), ned) < tol_m
 
 
-def test_mavsdk_flies_two_vehicles(sim: SimHandle) -> None:
-    asyncio.run(asyncio.wait_for(fly(sim), 180))
-    assert sim.alive()
+@pytest.mark.sitl(vehicles=2, start_m=STARTS, speed=SPEED)
+def test_mavsdk_flies_two_vehicles(sitl_fleet: Fleet) -> None:
+    asyncio.run(asyncio.wait_for(fly(sitl_fleet), 180))
+    assert sitl_fleet.alive()
