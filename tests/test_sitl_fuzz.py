@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import socket
 import time
-from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -13,7 +12,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from pymavlink.dialects.v20 import common as mavlink2
-from sitl_helpers import SimHandle, port_offset, start_sim
+
+from sitl_sim import Fleet
 
 HANDLED = [
     "COMMAND_LONG",
@@ -86,16 +86,6 @@ def messages(draw: st.DrawFn) -> Any:
     return cls(*values)
 
 
-@pytest.fixture(scope="module")
-def sim(tmp_path_factory: pytest.TempPathFactory) -> Iterator[SimHandle]:
-    logs = tmp_path_factory.mktemp("fuzz-logs")
-    handle = start_sim(["--vehicles", "1", "--speed", "10"], port_offset(4), 1, log_dir=logs)
-    try:
-        yield handle
-    finally:
-        handle.stop()
-
-
 class Sender:
     def __init__(self, port: int) -> None:
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -130,8 +120,10 @@ def _heartbeats(port: int, seconds: float) -> int:
     return count
 
 
-def test_random_messages_never_crash_a_vehicle(sim: SimHandle) -> None:
-    sender = Sender(sim.vehicle_port(0))
+@pytest.mark.sitl(vehicles=1, speed=10)
+def test_random_messages_never_crash_a_vehicle(sitl_fleet: Fleet) -> None:
+    sim = sitl_fleet
+    sender = Sender(sim.vehicles[0].listen_port)
     # airborne first, so that random input also meets the in-flight logic
     sender.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
     time.sleep(0.3)
@@ -148,7 +140,7 @@ def test_random_messages_never_crash_a_vehicle(sim: SimHandle) -> None:
 
     fuzz()
     assert sim.alive()
-    assert _heartbeats(sim.api_port(0), 1.5) >= 5  # 1 Hz simulated at --speed 10
+    assert _heartbeats(sim.vehicles[0].api_port, 1.5) >= 5  # 1 Hz simulated at --speed 10
     assert sim.log_dir is not None
     log = Path(sim.log_dir) / "vehicle-1.log"
     errors = [json.loads(x) for x in log.read_text().splitlines() if "handler_error" in x]
