@@ -16,11 +16,10 @@ from gcs.frames import degE7
 from gcs.link import Link, TlogWriter, commands
 from gcs.link.mission_upload import download_mission, upload_all, upload_mission
 from gcs.mission import load_mission
-from gcs.sim_launcher import SimProcess, api_urls
+from sitl_sim import Fleet
 
 MISSION = DATA / "fly_2v2g.toml"
 SILENT_PORT = 14540 + offset(14)
-OFFSET = offset(13)
 
 
 @pytest.fixture(scope="module")
@@ -33,9 +32,9 @@ def logs(tmp_path_factory: pytest.TempPathFactory) -> Path:
 def link(logs: Path) -> Iterator[Link]:
     """Two sitl-sim vehicles, and a link on their API ports with a .tlog each."""
     mission = load_mission(MISSION)
-    with SimProcess(MISSION, speed=10, port_offset=OFFSET, log_dir=logs):
+    with Fleet(MISSION, speed=10, log_dir=logs, wait_armable=False) as fleet:
         lk = Link(
-            api_urls(2, OFFSET),
+            [v.pymavlink_url for v in fleet.vehicles],
             mission.world.geo_origin,
             tlog_factory=lambda sysid: TlogWriter(logs / f"sys{sysid}.tlog"),
         )
