@@ -9,7 +9,7 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from fly_support import DATA, offset
+from fly_support import DATA
 from lossy_relay import LossyRelay
 
 from gcs.core.items import MissionItem
@@ -17,7 +17,7 @@ from gcs.frames import degE7
 from gcs.link import Link, commands
 from gcs.link.mission_upload import download_mission, upload_mission
 from gcs.mission import load_mission
-from gcs.sim_launcher import SimProcess
+from sitl_sim import Fleet
 
 MISSION = DATA / "fly_2v2g.toml"
 UPLOADS = 4
@@ -26,14 +26,20 @@ UPLOADS = 4
 def test_uploads_survive_30_percent_loss_each_way(tmp_path: Path) -> None:
     mission = load_mission(MISSION)
     geo = mission.world.geo_origin
-    k = offset(17)
-    relayed_port = 14540 + k + 50  # the relay holds the vehicle's API port 14540 + K
     lat, lon, alt = geo.world_to_global((-2.2, -2.6, 1.0))  # type: ignore[arg-type]
     with (
-        SimProcess(MISSION, speed=10, port_offset=k, log_dir=tmp_path),
-        LossyRelay(14540 + k, 14580 + k, relayed_port, loss=0.3, dup=0.1, seed=7) as relay,
-        Link([f"udpin:127.0.0.1:{relayed_port}"], geo) as lossy,
-        Link([f"udpin:127.0.0.1:{14550 + k}"], geo) as clean,
+        Fleet(MISSION, speed=10, log_dir=tmp_path, wait_armable=False) as fleet,
+        # the relay holds vehicle 1's API port 14540 + K; the client listens 50 ports up
+        LossyRelay(
+            fleet.vehicles[0].api_port,
+            fleet.vehicles[0].listen_port,
+            fleet.vehicles[0].api_port + 50,
+            loss=0.3,
+            dup=0.1,
+            seed=7,
+        ) as relay,  # fmt: skip
+        Link([f"udpin:127.0.0.1:{fleet.vehicles[0].api_port + 50}"], geo) as lossy,
+        Link([fleet.vehicles[0].gcs_pymavlink_url], geo) as clean,
     ):
         lossy.wait_for_vehicles([1], 60.0)
         clean.wait_for_vehicles([1], 10.0)
@@ -62,19 +68,16 @@ def test_fifty_uploads_at_30_percent_loss_with_duplicates_and_reordering(tmp_pat
     lossy link (the standard's 1.5 s first timeout dominates: concurrency keeps it short)."""
     from fly_support import ROOT
 
-    from gcs.sim_launcher import api_urls
-
     city = ROOT / "missions" / "city_16uav.toml"
     mission = load_mission(city)
     geo = mission.world.geo_origin
-    k = offset(18)
     sysids = list(range(1, 11))
     per_vehicle = [5] * len(sysids)
     lat, lon, alt = geo.world_to_global((30.0, 30.0, 3.0))  # type: ignore[arg-type]
     impaired = ["--link-loss", "0.3", "--link-dup", "0.1", "--link-delay-ms", "0:60", "--seed", "9"]
     with (
-        SimProcess(city, speed=1, port_offset=k, log_dir=tmp_path, extra_args=impaired),
-        Link(api_urls(len(mission.agents), k), geo) as link,
+        Fleet(city, speed=1, log_dir=tmp_path, extra_args=impaired, wait_armable=False) as fleet,
+        Link([v.pymavlink_url for v in fleet.vehicles], geo) as link,
     ):
         link.wait_for_vehicles(sysids, 60.0)
 
