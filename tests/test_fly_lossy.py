@@ -7,7 +7,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import pytest
 from fly_support import PAPER, assert_no_traceback, gcs, offset
 
 from gcs.sim_launcher import SimProcess, api_urls
@@ -15,12 +14,6 @@ from gcs.sim_launcher import SimProcess, api_urls
 IMPAIRED = ["--link-loss", "0.2", "--link-dup", "0.05", "--link-delay-ms", "0:40", "--seed", "3"]
 
 
-@pytest.mark.xfail(
-    reason="known bug, open: at 20 % loss with reordering one vehicle's landing is sometimes "
-    "never confirmed by gcs fly (the vehicle disarms on the ground, its disarmed heartbeats "
-    "reach the .tlog, yet the flight times out in 'landing'); found at the end of session 1",
-    strict=False,
-)
 def test_paper_mission_completes_at_20_percent_loss(tmp_path: Path) -> None:
     k = offset(32)
     out = tmp_path / "run"

@@ -140,7 +140,10 @@ class VehicleRun:
             self.airborne = True
             if self.t_start_boot_s is None:
                 self.t_start_boot_s = self.last_boot_s
-        if self.airborne and not self.landed and snap.on_ground:
+        # at high --speed a whole flight can fall between two polls (the goal is still seen,
+        # from the recorded track): a reached goal is proof enough that it flew
+        flew = self.airborne or (self.goal_reached and not snap.armed)
+        if flew and not self.landed and snap.on_ground:
             self.landed, self.airborne = True, False
             self.t_end_boot_s = self.last_boot_s
             out.append(ev.Landed(agent=self.agent.id, sysid=self.sysid))
