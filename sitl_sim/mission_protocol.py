@@ -131,22 +131,7 @@ class MissionProtocol:
         self._request(self.upload)
 
     def _on_item_int(self, msg: Any, partner: Partner) -> None:
-        item = MissionItem(
-            int(msg.seq),
-            int(msg.frame),
-            int(msg.command),
-            int(msg.current),
-            int(msg.autocontinue),
-            float(msg.param1),
-            float(msg.param2),
-            float(msg.param3),
-            float(msg.param4),
-            int(msg.x),
-            int(msg.y),
-            float(msg.z),
-            int(getattr(msg, "mission_type", 0)),
-        )
-        self._on_item(item, partner)
+        self._on_item(_item_of(msg, int(msg.x), int(msg.y)), partner)
 
     def _on_item_float(self, msg: Any, partner: Partner) -> None:
         lat, lon = float(msg.x), float(msg.y)
@@ -154,22 +139,7 @@ class MissionProtocol:
             if self.upload is not None and self.upload.partner == partner:
                 self._fail(MAV_MISSION_INVALID_PARAM5_X)
             return
-        item = MissionItem(
-            int(msg.seq),
-            int(msg.frame),
-            int(msg.command),
-            int(msg.current),
-            int(msg.autocontinue),
-            float(msg.param1),
-            float(msg.param2),
-            float(msg.param3),
-            float(msg.param4),
-            degE7(lat),
-            degE7(lon),
-            float(msg.z),
-            int(getattr(msg, "mission_type", 0)),
-        )
-        self._on_item(item, partner)
+        self._on_item(_item_of(msg, degE7(lat), degE7(lon)), partner)
 
     def _on_item(self, item: MissionItem, partner: Partner) -> None:
         up = self.upload
@@ -283,3 +253,22 @@ class MissionProtocol:
             self._ack(partner, MAV_MISSION_ERROR, mission_type)
             return
         self._ack(partner, MAV_MISSION_ACCEPTED, mission_type)
+
+
+def _item_of(msg: Any, x: int, y: int) -> MissionItem:
+    """A MISSION_ITEM(_INT) as a MissionItem, with x/y already in 1e-7 degrees."""
+    return MissionItem(
+        int(msg.seq),
+        int(msg.frame),
+        int(msg.command),
+        int(msg.current),
+        int(msg.autocontinue),
+        float(msg.param1),
+        float(msg.param2),
+        float(msg.param3),
+        float(msg.param4),
+        x,
+        y,
+        float(msg.z),
+        int(getattr(msg, "mission_type", 0)),
+    )
