@@ -11,8 +11,8 @@ RSS samples over time and their peaks (MB).
     /work/venv/bin/python bench/soak.py --duration-s 1800 --speed 20
     /work/venv/bin/python bench/soak.py --duration-s 600 --sim-arg=--link-loss --sim-arg=0.2
 
-Memory: the ground station keeps every vehicle's flown track for the report (about 6
-samples a second per vehicle), so its RSS grows slowly with flight time; the rest is flat.
+Memory: the ground station keeps only a window of each vehicle's newest track samples
+(gcs.link.vehicle_state.TRACK_WINDOW); whole tracks are in the .tlogs.
 """
 
 from __future__ import annotations
@@ -187,8 +187,8 @@ def main() -> int:
             link = first.link
             if link is None:
                 return 0.0
-            last = [link.vehicle(s).track_since(-1) for s in link.sysids()]
-            return max((t[0].t_boot_s for t in last if t), default=0.0)
+            last = [link.vehicle(s).latest_sample() for s in link.sysids()]
+            return max((t.t_boot_s for t in last if t is not None), default=0.0)
 
         def sampler() -> None:
             while not stop.is_set():

@@ -290,7 +290,7 @@ class FleetCore:
             for _t, severity, text in state.drain_statustexts():
                 self.bus.emit(ev.StatusText(sysid=run.sysid, severity=severity, text=text))
             snap = state.snapshot()
-            samples = state.track_since(run.track_len)
+            samples, run.track_len = state.track_from(run.track_len)
             was_airborne = run.airborne
             happened = run.update(snap, samples, acc, self.lost_after_s, now)
             for event in happened:

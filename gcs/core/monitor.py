@@ -42,6 +42,7 @@ class VehicleRun:
     path: PathPlan | None = None
     mission: VehicleMission | None = None
     track_len: int = 0
+    """Index of the next track sample to read (:meth:`VehicleState.track_from`)."""
     started_wall_s: float | None = None
     airborne: bool = False
     goal_distance_m: float = math.inf
@@ -81,7 +82,6 @@ class VehicleRun:
     ) -> list[ev.Event]:
         """Take new state and samples; return the events they cause."""
         out: list[ev.Event] = []
-        self.track_len += len(samples)
         if samples:
             self.last_boot_s = samples[-1].t_boot_s
         if self.started_wall_s is not None and self.mission is not None:

@@ -9,22 +9,16 @@ from gcs.report import FlownTrack, build_report
 from gcs.run_folder import RunFolder
 
 
-def flown_tracks(core: FleetCore, folder: RunFolder | None = None) -> dict[str, FlownTrack]:
-    """Each vehicle's recorded track since its mission started (all of it if never started).
-
-    With a folder (a resumed flight) the tracks are read back from the .tlogs, which hold
-    what every ground-station process of the run received."""
+def flown_tracks(core: FleetCore, folder: RunFolder) -> dict[str, FlownTrack]:
+    """Each vehicle's recorded track since its mission started (all of it if never started),
+    read back from the run's .tlogs: they hold everything every ground-station process of
+    the run received (the link keeps only a short window in memory)."""
     from gcs.link.tlog import read_track
 
     tracks: dict[str, FlownTrack] = {}
     for aid, run in core.runs.items():
-        samples = []
-        if folder is not None:
-            samples = read_track(
-                folder.path / f"{aid}_sys{run.sysid}.tlog", core.mission.world.geo_origin
-            )
-        elif core.link is not None and run.sysid in core.link.sysids():
-            samples = core.link.vehicle(run.sysid).track_since(0)
+        path = folder.path / f"{aid}_sys{run.sysid}.tlog"
+        samples = read_track(path, core.mission.world.geo_origin)
         tracks[aid] = FlownTrack.of(aid, samples, run.started_wall_s)
     return tracks
 
@@ -36,7 +30,8 @@ def write_report(
     from gcs.report_plot import plot_report
 
     world = core.world()
-    tracks = flown_tracks(core, folder if from_tlogs else None)
+    del from_tlogs  # the tracks always come from the .tlogs now
+    tracks = flown_tracks(core, folder)
     runs = list(core.runs.values())
     report = build_report(
         runs,

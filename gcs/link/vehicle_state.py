@@ -1,7 +1,9 @@
 """Per-vehicle state, updated from received MAVLink messages, read as frozen snapshots.
 
 The receive thread calls :meth:`VehicleState.apply` for every message of one system id;
-everyone else reads :meth:`VehicleState.snapshot` (a frozen copy) and :meth:`track_since`.
+everyone else reads :meth:`VehicleState.snapshot` (a frozen copy) and :meth:`track_from`.
+Only the newest ``TRACK_WINDOW`` track samples stay in memory (a long flight's memory stays
+flat); the whole track is in the vehicle's .tlog (:func:`gcs.link.tlog.read_track`).
 Position is in the world frame (x east, y north, z up), converted from GLOBAL_POSITION_INT
 with the mission's geodetic origin through :mod:`gcs.frames` (frame-independent of where the
 vehicle's local NED origin is).
@@ -9,6 +11,7 @@ vehicle's local NED origin is).
 
 from __future__ import annotations
 
+import itertools
 import threading
 import time
 from collections import deque
@@ -30,6 +33,8 @@ _PX4_MAIN |= {7: "STABILIZED", 8: "RATTITUDE"}
 _PX4_AUTO = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
 _TRACK_MIN_STEP_M = 0.02
 _TRACK_MAX_GAP_S = 1.0
+TRACK_WINDOW = 4096
+"""Track samples kept in memory per vehicle (minutes of flight; older ones are dropped)."""
 
 
 def px4_mode_name(custom_mode: int) -> str:
@@ -87,7 +92,9 @@ class VehicleState:
         self._geo = geo
         self._lock = threading.Lock()
         self._snap = VehicleSnapshot(sysid=sysid)
-        self._track: list[TrackSample] = []
+        self._track: deque[TrackSample] = deque(maxlen=TRACK_WINDOW)
+        self._track_end = 0
+        """Samples ever recorded: the index one past the newest."""
         self.statustexts: deque[tuple[float, int, str]] = deque(maxlen=statustext_maxlen)
 
     def snapshot(self) -> VehicleSnapshot:
@@ -95,10 +102,19 @@ class VehicleState:
         with self._lock:
             return self._snap
 
-    def track_since(self, index: int) -> list[TrackSample]:
-        """Track samples from ``index`` on (pass len of what you already have)."""
+    def track_from(self, index: int) -> tuple[list[TrackSample], int]:
+        """Samples recorded from index ``index`` on (those still in the window), and the
+        index to pass next time. Indices count every sample ever recorded."""
         with self._lock:
-            return self._track[index:]
+            end = self._track_end
+            first = end - len(self._track)
+            skip = min(max(index - first, 0), len(self._track))
+            return list(itertools.islice(self._track, skip, None)), end
+
+    def latest_sample(self) -> TrackSample | None:
+        """The newest track sample, if any."""
+        with self._lock:
+            return self._track[-1] if self._track else None
 
     def last_statustext(self) -> str | None:
         """The newest STATUSTEXT not yet drained, without draining it."""
@@ -155,6 +171,7 @@ class VehicleState:
             if not fresh and seq == last.mission_seq:
                 return
         self._track.append(TrackSample(now, t_boot_s, p, seq))
+        self._track_end += 1
 
     def _on_sys_status(self, msg: Any, now: float) -> None:
         self._set(
