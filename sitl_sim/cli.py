@@ -80,9 +80,12 @@ def _parse_start(text: str) -> tuple[float, float, float]:
 
 
 def _check_ports(offset: int, n: int, gcs_port: int) -> None:
+    """Every vehicle port in 1024..65535 (else --port-offset is wrong), the GCS port a port."""
     top = BASE_LISTEN_PORT + offset + n - 1
-    if BASE_API_PORT + offset < 1024 or top > 65535 or not 1 <= gcs_port <= 65535:
+    if BASE_API_PORT + offset < 1024 or top > 65535:
         raise ConfigError(f"--port-offset {offset} puts ports outside 1024..65535")
+    if not 1 <= gcs_port <= 65535:
+        raise ConfigError(f"--gcs-port must be in 1..65535, got {gcs_port}")
 
 
 def make_config(args: argparse.Namespace) -> SimConfig:
