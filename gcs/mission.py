@@ -204,10 +204,14 @@ def load_mission(path: str | Path) -> Mission:
     from gcs.mission_parse import parse_mission
 
     p = Path(path)
+    if p.is_dir():
+        raise MissionError(str(p), "<file>", "is a directory, not a mission file")
     if not p.is_file():
         raise MissionError(str(p), "<file>", "no such file")
     try:
         data = tomllib.loads(p.read_text(encoding="utf-8"))
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise MissionError(str(p), "<file>", f"not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise MissionError(str(p), "<file>", f"cannot read: {exc.strerror}") from None
     return parse_mission(p, data)

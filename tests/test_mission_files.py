@@ -203,6 +203,14 @@ def test_missing_mission_file_exits_2(tmp_path: Path) -> None:
     assert out.returncode == 2 and "no such file" in out.stderr and "Traceback" not in out.stderr
 
 
+def test_a_directory_named_like_a_mission_exits_2(tmp_path: Path) -> None:
+    folder = tmp_path / "dir.toml"
+    folder.mkdir()
+    out = subprocess.run([*gcs_cmd(), "plan", str(folder)], capture_output=True, text=True)
+    assert out.returncode == 2 and "is a directory" in out.stderr
+    assert str(folder) in out.stderr and "Traceback" not in out.stderr
+
+
 def test_start_inside_an_occupied_voxel_of_the_octomap(tmp_path: Path) -> None:
     """Only the planner knows the .bt map's occupancy: it names the field and the voxel."""
     grid = np.zeros((10, 10, 5), dtype=np.int8)
