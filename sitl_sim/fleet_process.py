@@ -17,39 +17,18 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+
+from sitl_sim.procgroup import group_pids, kill_group, wait_until
+
+__all__ = ["SimProcess", "group_pids"]
 
 PR_SET_PDEATHSIG = 1
 STOP_TIMEOUT_S = 10.0
 """How long the simulator may take to stop after SIGTERM before its group is killed, s."""
 GROUP_EXIT_TIMEOUT_S = 3.0
 """How long the processes of the group may take to exit after the supervisor, s."""
-
-
-def group_pids(pgid: int) -> list[int]:
-    """Live (non-zombie) processes of process group ``pgid``, read from /proc."""
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            continue
-        if len(fields) > 2 and int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
-            found.append(int(stat.parent.name))
-    return sorted(found)
-
-
-def pid_exists(pid: int) -> bool:
-    """True if ``os.kill(pid, 0)`` finds a process (zombies included)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 class SimProcess:
@@ -110,14 +89,12 @@ class SimProcess:
                 self.proc.send_signal(signal.SIGTERM)
             with contextlib.suppress(subprocess.TimeoutExpired):
                 self.proc.wait(timeout_s)
-        deadline = time.monotonic() + GROUP_EXIT_TIMEOUT_S
-        while group_pids(self.pid) and time.monotonic() < deadline:
-            time.sleep(0.05)  # workers and the resource tracker exiting by themselves
+        # workers and the resource tracker exiting by themselves
+        wait_until(lambda: not group_pids(self.pid), GROUP_EXIT_TIMEOUT_S)
         for _ in range(50):
             if self.proc.poll() is not None and not group_pids(self.pid):
                 break
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(self.pid, signal.SIGKILL)
+            kill_group(self.pid)
             with contextlib.suppress(subprocess.TimeoutExpired):
                 self.proc.wait(0.1)
         if not self._log.closed:
