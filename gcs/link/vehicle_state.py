@@ -33,7 +33,7 @@ _PX4_MAIN |= {7: "STABILIZED", 8: "RATTITUDE"}
 _PX4_AUTO = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
 _TRACK_MIN_STEP_M = 0.02
 _TRACK_MAX_GAP_S = 1.0
-TRACK_WINDOW = 4096
+TRACK_WINDOW = 1024
 """Track samples kept in memory per vehicle (minutes of flight; older ones are dropped)."""
 
 
