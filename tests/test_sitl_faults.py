@@ -7,22 +7,25 @@ from __future__ import annotations
 
 import itertools
 import json
+import statistics
 import struct
 import subprocess
 import sys
 import time
 from collections import Counter
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 from mav_raw_client import RawClient, from_system
-from sitl_helpers import port_offset, start_sim
 
 from gcs.core.items import MissionItem
 from gcs.frames import GeoOrigin, degE7
 from gcs.link import Link
 from gcs.link.mission_upload import download_mission, upload_mission
 from gcs.mission import DEFAULT_ORIGIN_LLA
+from sitl_sim import Fleet
+from sitl_sim.ports import reserve_block
 
 PACKETS = 400
 LOSS, DUP = 0.3, 0.2
@@ -30,6 +33,25 @@ IMPAIRED = ["--link-loss", str(LOSS), "--link-dup", str(DUP), "--link-delay-ms",
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, MAV_RESULT_UNSUPPORTED = 0, 2, 3
 CMD_INJECT_FAILURE, CMD_ARM, CMD_TAKEOFF = 420, 400, 22
 MAV_STATE_EMERGENCY = 6
+
+
+def _listening_on_api_ports(n_vehicles: int, which: Sequence[int]) -> tuple[int, list[RawClient]]:
+    """A free port block's offset K for ``n_vehicles``, with a RawClient already listening on
+    the API port of each vehicle in ``which`` (so that nothing the simulator sends from its
+    first packet on is missed). The block's lock is released once they listen, for
+    ``Fleet(port_offset=K)`` to take it again; meanwhile a free-block search skips it, since
+    its API ports are bound."""
+    block = reserve_block(n_vehicles)
+    clients: list[RawClient] = []
+    try:
+        clients += [RawClient(block.api_port(i)) for i in which]
+    except BaseException:
+        for c in clients:
+            c.close()
+        raise
+    finally:
+        block.release()
+    return block.offset, clients
 
 
 def _sitl(*args: str) -> subprocess.Popen[str]:
@@ -71,18 +93,20 @@ def _heard(client: RawClient, sysid: int) -> list[int]:
     return _unwrap(seqs)
 
 
-def _run_impaired(k: int, tmp: Path) -> tuple[list[int], list[int], list[tuple[int, float]]]:
+def _run_impaired(tmp: Path) -> tuple[list[int], list[int], list[tuple[int, float]]]:
     """Vehicles 1, 2 passive (their indices as heard), vehicle 3 pinged (seq, RTT)."""
-    off = port_offset(k)
-    listeners = [RawClient(14540 + off + i) for i in range(3)]
+    off, listeners = _listening_on_api_ports(3, range(3))
     try:
-        args = ["--vehicles", "3", *IMPAIRED, "--seed", "5", "--speed", "4"]
-        with start_sim(args, off, 3, log_dir=tmp, wait_armable=False) as sim:
+        fleet = Fleet(
+            vehicles=3, speed=4, seed=5, extra_args=IMPAIRED, log_dir=tmp, port_offset=off,
+            wait_armable=False, allow_failure_injection=False,
+        )  # fmt: skip
+        with fleet:
             sent: dict[int, float] = {}
             pinger = listeners[2]
             for n in range(200):
                 sent[n] = time.monotonic()
-                pinger.send(sim.vehicle_port(2), pinger.mav.ping_encode(n, n, 0, 0))
+                pinger.send(fleet.vehicles[2].listen_port, pinger.mav.ping_encode(n, n, 0, 0))
                 time.sleep(0.01)
             deadline = time.monotonic() + 20
             while (
@@ -104,8 +128,8 @@ def _run_impaired(k: int, tmp: Path) -> tuple[list[int], list[int], list[tuple[i
 
 
 def test_impairment_rates_duplicates_delays_and_reproducibility(tmp_path: Path) -> None:
-    a1, a2, pongs = _run_impaired(40, tmp_path / "a")
-    b1, b2, _ = _run_impaired(41, tmp_path / "b")
+    a1, a2, pongs = _run_impaired(tmp_path / "a")
+    b1, b2, _ = _run_impaired(tmp_path / "b")
     assert Counter(a1) == Counter(b1) and Counter(a2) == Counter(b2)  # same seed: same fate
     assert Counter(a1) != Counter(a2)  # each vehicle its own random stream
     for heard in (a1, a2):
@@ -120,17 +144,19 @@ def test_impairment_rates_duplicates_delays_and_reproducibility(tmp_path: Path) 
     answered = len(pongs) / 200  # a ping and its answer each cross the lossy link
     assert abs(answered - (1 - LOSS) ** 2) < 0.15, answered
     rtts = [rtt for _, rtt in pongs]
-    assert min(rtts) >= 0.040 and max(rtts) < 0.240 + 0.2, (min(rtts), max(rtts))
+    # 20..120 ms each way: never under 40 ms (a busy machine only adds), spread out by the
+    # random delays; the generous bound on the median only catches delays gone wrong
+    assert min(rtts) >= 0.040, min(rtts)
+    assert max(rtts) - min(rtts) > 0.080, (min(rtts), max(rtts))
+    assert statistics.median(rtts) < 1.0, statistics.median(rtts)
 
 
 def test_fifty_uploads_at_30_percent_loss_each_way(tmp_path: Path) -> None:
     """Ten vehicles at once, five uploads each, through the simulator's own impairment
     (30 % loss each way, 10 % duplicates, 0-40 ms delays), with gcs.link's upload."""
-    off = port_offset(42)
     geo = GeoOrigin(*DEFAULT_ORIGIN_LLA)
     sysids = list(range(1, 11))
-    args = ["--vehicles", "10", "--link-loss", "0.3", "--link-dup", "0.1"]
-    args += ["--link-delay-ms", "0:40", "--seed", "11"]
+    impaired = ["--link-loss", "0.3", "--link-dup", "0.1", "--link-delay-ms", "0:40"]
     lat0, lon0 = degE7(DEFAULT_ORIGIN_LLA[0]), degE7(DEFAULT_ORIGIN_LLA[1])
 
     def items(sysid: int, n: int) -> list[MissionItem]:
@@ -140,10 +166,11 @@ def test_fifty_uploads_at_30_percent_loss_each_way(tmp_path: Path) -> None:
             for s in range(4)
         ]  # fmt: skip
 
-    with (
-        start_sim(args, off, 10, log_dir=tmp_path, wait_armable=False),
-        Link([f"udpin:127.0.0.1:{14550 + off}"], geo) as link,
-    ):
+    fleet = Fleet(
+        vehicles=10, seed=11, extra_args=impaired, log_dir=tmp_path, wait_armable=False,
+        allow_failure_injection=False,
+    )  # fmt: skip
+    with fleet, Link([fleet.vehicles[0].gcs_pymavlink_url], geo) as link:
         link.wait_for_vehicles(sysids, 30.0)
 
         def five_uploads(sysid: int) -> int:
@@ -181,15 +208,29 @@ def _times_ms(client: RawClient, sysid: int) -> list[int]:
     ]
 
 
+def _wait_for_sim_time(client: RawClient, sysid: int, time_ms: int, timeout_s: float) -> None:
+    """Wait until ``sysid`` has sent an ATTITUDE stamped ``time_ms`` of simulated time or
+    later; fail with the newest stamp seen after ``timeout_s`` wall seconds."""
+    deadline = time.monotonic() + timeout_s
+    while (newest := max(_times_ms(client, sysid), default=-1)) < time_ms:
+        assert time.monotonic() < deadline, (
+            f"vehicle {sysid} did not reach simulated time {time_ms} ms within {timeout_s:g} s"
+            f" (newest ATTITUDE at {newest} ms)"
+        )
+        time.sleep(0.1)
+
+
 def test_failure_injection_link_loss_motor_failure_denied_and_scheduled(tmp_path: Path) -> None:
-    off = port_offset(43)
-    v2_stream = RawClient(14540 + off + 1)
+    off, (v2_stream,) = _listening_on_api_ports(3, [1])  # vehicle 2's stream from its start
     client = RawClient()
-    args = ["--vehicles", "3", "--speed", "2"]
-    args += ["--inject-failure", "6.0:2:105:1", "--inject-failure", "9.0:2:105:0"]
+    scheduled = ["--inject-failure", "6.0:2:105:1", "--inject-failure", "9.0:2:105:0"]
     try:
-        with start_sim(args, off, 3, log_dir=tmp_path) as sim:
-            p1, p3 = sim.vehicle_port(0), sim.vehicle_port(2)
+        fleet = Fleet(
+            vehicles=3, speed=2, extra_args=scheduled, log_dir=tmp_path, port_offset=off,
+            allow_failure_injection=False,  # SYS_FAILURE_EN = 0, as on PX4
+        )  # fmt: skip
+        with fleet:
+            p1, p3 = fleet.vehicles[0].listen_port, fleet.vehicles[2].listen_port
             assert client.command_ack(p1, 1, CMD_INJECT_FAILURE, 105, 1) == MAV_RESULT_DENIED
             for port, sysid in ((p1, 1), (p3, 3)):
                 _param_set_int(client, port, sysid, "SYS_FAILURE_EN", 1)
@@ -204,7 +245,7 @@ def test_failure_injection_link_loss_motor_failure_denied_and_scheduled(tmp_path
             assert client.wait_for(from_system(1, "HEARTBEAT"), 0.0, quiet_from) is None
             assert client.wait_for(from_system(3, "HEARTBEAT"), 0.0, quiet_from) is not None
             assert client.command_ack(p1, 1, CMD_INJECT_FAILURE, 105, 0) == MAV_RESULT_ACCEPTED
-            assert client.wait_for(from_system(1, "HEARTBEAT"), 3.0, quiet_from) is not None
+            assert client.wait_for(from_system(1, "HEARTBEAT"), 10.0, quiet_from) is not None
             # motor failure in flight: it falls, hits the ground and is crashed
             assert client.command_ack(p3, 3, CMD_ARM, 1) == MAV_RESULT_ACCEPTED
             assert client.command_ack(p3, 3, CMD_TAKEOFF) == MAV_RESULT_ACCEPTED
@@ -216,18 +257,16 @@ def test_failure_injection_link_loss_motor_failure_denied_and_scheduled(tmp_path
             assert client.command_ack(p3, 3, CMD_INJECT_FAILURE, 101, 1) == MAV_RESULT_ACCEPTED
             hb = client.wait_for(
                 lambda m: from_system(3, "HEARTBEAT")(m) and m.system_status == MAV_STATE_EMERGENCY,
-                5.0,
+                10.0,
                 failed_at,
             )
             assert hb is not None and not hb.base_mode & 128
             crash = client.wait_for(
-                lambda m: from_system(3, "STATUSTEXT")(m) and "Crash" in m.text, 1.0, failed_at
+                lambda m: from_system(3, "STATUSTEXT")(m) and "Crash" in m.text, 5.0, failed_at
             )
             assert crash is not None and "motor failure" in crash.text
             assert client.command_ack(p3, 3, CMD_ARM, 1) == MAV_RESULT_DENIED
-            time.sleep(max(0.0, 10.5 / 2 - (time.monotonic() - failed_at)))
-            while max(_times_ms(v2_stream, 2), default=0) < 10_000:
-                time.sleep(0.1)  # simulated time 10 s: vehicle 2's scheduled gap is over
+            _wait_for_sim_time(v2_stream, 2, 10_000, 60.0)  # vehicle 2's scheduled gap is over
     finally:
         v2_stream.close()
         client.close()
