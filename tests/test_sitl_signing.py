@@ -20,7 +20,8 @@ from typing import Any
 from mav_raw_client import RawClient, from_system
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
-from sitl_helpers import SimHandle, port_offset, start_sim
+
+from sitl_sim import Fleet
 
 PASSPHRASE = "correct-horse-battery-staple"  # MAVProxy takes one word
 KEY = hashlib.sha256(PASSPHRASE.encode()).digest()
@@ -67,8 +68,8 @@ def _armed(client: RawClient, since: float, timeout_s: float) -> bool | None:
     return None if hb is None else bool(hb.base_mode & ARMED)
 
 
-def _unsigned_attempts(sim: SimHandle, client: RawClient) -> None:
-    port = sim.vehicle_port(0)
+def _unsigned_attempts(sim: Fleet, client: RawClient) -> None:
+    port = sim.vehicles[0].listen_port
     assert client.command_ack(port, 1, CMD_ARM, 1, timeout_s=2.0) is None  # no ACK at all
     since = time.monotonic()
     client.send(port, client.mav.mission_count_encode(1, 1, 1, 0))
@@ -80,11 +81,11 @@ def _unsigned_attempts(sim: SimHandle, client: RawClient) -> None:
     assert report is not None
 
 
-def _mavproxy_arms(sim: SimHandle, client: RawClient, state_dir: Path) -> None:
+def _mavproxy_arms(sim: Fleet, client: RawClient, state_dir: Path) -> None:
     """MAVProxy driven through stdin: ``signing key PASS`` then ``arm throttle``."""
     cmd = [
         str(Path(sys.executable).parent / "mavproxy.py"),
-        "--master", f"udpout:127.0.0.1:{sim.vehicle_port(0)}",
+        "--master", sim.vehicles[0].udpout_url,
         "--state-basedir", str(state_dir), "--default-modules", "signing,arm",
     ]  # fmt: skip
     proc = subprocess.Popen(
@@ -175,15 +176,17 @@ def test_signed_vehicle_obeys_only_signed_clients(tmp_path: Path) -> None:
     key_file = tmp_path / "fleet.key"
     key_file.write_text(PASSPHRASE + "\n")
     logs, stderr = tmp_path / "logs", tmp_path / "sim.err"
-    off = port_offset(44)
-    args = ["--vehicles", "1", "--signing-key-file", str(key_file)]
+    fleet = Fleet(
+        vehicles=1, extra_args=["--signing-key-file", str(key_file)], log_dir=logs,
+        output_path=stderr, allow_failure_injection=False,
+    )  # fmt: skip
     client = RawClient()
     had_v2 = "MAVLINK20" in os.environ
     try:
-        with start_sim(args, off, 1, log_dir=logs, stderr_path=stderr) as sim:
+        with fleet as sim:
             _unsigned_attempts(sim, client)
             _mavproxy_arms(sim, client, tmp_path / "mavproxy")
-            conn = _signed_connection(sim.vehicle_port(0))
+            conn = _signed_connection(sim.vehicles[0].listen_port)
             assert _mission_count(conn) == 0  # the unsigned upload changed nothing
             home = client.wait_for(from_system(1, "GLOBAL_POSITION_INT"), 3.0)
             assert home is not None
