@@ -2,13 +2,16 @@
 
 from __future__ import annotations
 
+import socket
+import threading
 import time
 from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from fly_support import DATA, offset, tlog_messages
-from mavsdk_support import heartbeat_sender
+from fly_support import DATA, tlog_messages
+from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.core.items import MissionItem
 from gcs.errors import CommandDenied, LinkError, MissionRejected
@@ -17,9 +20,9 @@ from gcs.link import Link, TlogWriter, commands
 from gcs.link.mission_upload import download_mission, upload_all, upload_mission
 from gcs.mission import load_mission
 from sitl_sim import Fleet
+from sitl_sim.ports import reserve_block
 
 MISSION = DATA / "fly_2v2g.toml"
-SILENT_PORT = 14540 + offset(14)
 
 
 @pytest.fixture(scope="module")
@@ -92,18 +95,68 @@ def test_denied_and_unsupported_commands_are_not_no_answer(link: Link) -> None:
     assert link.snapshot(1).mode == "AUTO.LOITER"
 
 
+@contextmanager
+def silent_vehicle(port: int, sysid: int) -> Iterator[list[tuple[int, int]]]:
+    """A vehicle that heartbeats to 127.0.0.1:port at 5 Hz and never answers; yields the
+    (command, confirmation) of every COMMAND_LONG it receives, as they arrive."""
+    got: list[tuple[int, int]] = []
+    stop = threading.Event()
+    sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    sock.bind(("127.0.0.1", 0))
+    sock.settimeout(0.2)
+    mav = mavlink2.MAVLink(None, sysid, 1)
+    parser = mavlink2.MAVLink(None)
+    parser.robust_parsing = True
+
+    def loop() -> None:
+        next_beat = 0.0
+        while not stop.is_set():
+            if time.monotonic() >= next_beat:
+                sock.sendto(mav.heartbeat_encode(2, 12, 1, 0, 3).pack(mav), ("127.0.0.1", port))
+                mav.seq = (mav.seq + 1) % 256
+                next_beat = time.monotonic() + 0.2
+            try:
+                data = sock.recv(65535)
+            except TimeoutError:
+                continue
+            for m in parser.parse_buffer(data) or ():
+                if m.get_type() == "COMMAND_LONG":
+                    got.append((int(m.command), int(m.confirmation)))
+
+    thread = threading.Thread(target=loop, daemon=True)
+    thread.start()
+    try:
+        yield got
+    finally:
+        stop.set()
+        thread.join()
+        sock.close()
+
+
 def test_a_vehicle_that_never_answers_is_a_link_error() -> None:
     mission = load_mission(MISSION)
-    with Link([f"udpin:127.0.0.1:{SILENT_PORT}"], mission.world.geo_origin) as silent:
-        with heartbeat_sender(SILENT_PORT, sysid=9):
-            silent.wait_for_vehicles([9], 5.0)
-            t0 = time.monotonic()
-            with pytest.raises(LinkError, match="did not answer") as info:
-                commands.arm(silent, 9)
-        assert not isinstance(info.value, CommandDenied)
-        assert 4.4 < time.monotonic() - t0 < 5.5  # 9 tries of 0.5 s
-        with pytest.raises(LinkError, match=r"system id\(s\) 4, 5"):
-            silent.wait_for_vehicles([9, 4, 5], 0.3)
+    block = reserve_block(1)  # a free, locked port for the link to listen on
+    try:
+        port = block.api_port(0)
+        with Link([f"udpin:127.0.0.1:{port}"], mission.world.geo_origin) as silent:
+            with silent_vehicle(port, sysid=9) as got:
+                silent.wait_for_vehicles([9], 5.0)
+                t0 = time.monotonic()
+                with pytest.raises(
+                    LinkError, match=r"did not answer .*\(9 tries, 0.5 s each\)"
+                ) as info:
+                    commands.arm(silent, 9)
+                elapsed = time.monotonic() - t0
+            assert not isinstance(info.value, CommandDenied)
+            # 9 tries, each with the next confirmation, each waiting 0.5 s for its ACK: never
+            # quicker than 4.5 s (a busy machine only adds, hence the generous upper bound)
+            arms = [c for cmd, c in got if cmd == commands.MAV_CMD_COMPONENT_ARM_DISARM]
+            assert arms == list(range(9)), got
+            assert 9 * 0.5 - 0.01 <= elapsed < 30.0, elapsed
+            with pytest.raises(LinkError, match=r"system id\(s\) 4, 5"):
+                silent.wait_for_vehicles([9, 4, 5], 0.3)
+    finally:
+        block.release()
 
 
 def test_tlog_holds_both_directions_per_vehicle(link: Link, logs: Path) -> None:
