@@ -3,6 +3,7 @@ target_system filtering, parameters, time sync, crashes."""
 
 from __future__ import annotations
 
+import itertools
 import json
 import math
 import os
@@ -405,15 +406,16 @@ def test_crash_into_a_wall(tmp_path: Path) -> None:
 
 
 def test_set_message_interval_and_autopilot_version(v1: Client) -> None:
-    ack = v1.command(511, 30, 1_000_000)  # ATTITUDE at 1 Hz simulated (10 Hz wall at x10)
+    ack = v1.command(511, 30, 1_000_000)  # ATTITUDE at 1 Hz simulated
     assert ack is not None and ack.result == 0
-    v1.recv("ATTITUDE", 1.0)
-    start = time.monotonic()
-    count = 0
-    while time.monotonic() - start < 1.0:
-        if v1.recv("ATTITUDE", 0.2) is not None:
-            count += 1
-    assert 5 <= count <= 15  # default 20 Hz simulated would give about 200
+    assert v1.recv("ATTITUDE", 5.0) is not None  # the phase of the new schedule
+    stamps = []
+    for _ in range(4):
+        msg = v1.recv("ATTITUDE", 5.0)
+        assert msg is not None, f"ATTITUDE stopped after {stamps}"
+        stamps.append(int(msg.time_boot_ms))
+    # simulated time, whatever the machine's load: 1000 ms apart (the default is 50 ms)
+    assert [b - a for a, b in itertools.pairwise(stamps)] == [1000] * 3, stamps
     assert v1.command(511, 30, 0).result == 0  # back to the default
     assert v1.command(512, 148).result == 0
     version = v1.recv("AUTOPILOT_VERSION")
