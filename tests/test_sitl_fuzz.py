@@ -1,8 +1,11 @@
-"""Random well-formed MAVLink messages with random field values never crash a vehicle."""
+"""Random well-formed MAVLink messages with random field values never crash a vehicle: it
+keeps running and heartbeating, never crashes or reports a handler error, and afterwards a
+clean ground station still takes it up to a commanded altitude, where it holds."""
 
 from __future__ import annotations
 
 import json
+import math
 import socket
 import time
 from pathlib import Path
@@ -11,9 +14,11 @@ from typing import Any
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from mav_raw_client import RawClient
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sitl_sim import Fleet
+from sitl_sim import Fleet, FleetVehicle
+from sitl_sim.truth import VehicleTruth
 
 HANDLED = [
     "COMMAND_LONG",
@@ -120,6 +125,44 @@ def _heartbeats(port: int, seconds: float) -> int:
     return count
 
 
+CMD_ARM, CMD_TAKEOFF, CMD_SET_MODE = 400, 22, 176
+HOLD = (1, 4, 3)  # DO_SET_MODE: custom mode, PX4 AUTO, LOITER
+TARGET_Z_M = 4.0
+"""Where the clean ground station sends the vehicle after the fuzz (world z, m)."""
+
+
+def _sane(state: VehicleTruth) -> bool:
+    numbers = (*state.position_world_m, *state.velocity_world_mps)
+    return all(math.isfinite(v) for v in numbers) and not state.crashed
+
+
+def _fly_to_target(vehicle: FleetVehicle, client: RawClient, timeout_s: float) -> VehicleTruth:
+    """Whatever state the fuzz left the vehicle in (armed or not, any mode, in the air or on
+    the ground): arm it once it rests if it is disarmed, then take off to TARGET_Z_M, until
+    the simulator shows it holding there. Fails on a crash, non-finite state or timeout."""
+    port, sysid = vehicle.listen_port, vehicle.sysid
+    takeoff = (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, vehicle.origin_lla[2] + TARGET_Z_M)
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        state = vehicle.fresh_truth(timeout_s=10.0)
+        assert _sane(state), state
+        if state.in_air and state.mode == "AUTO.LOITER" and _near_target(state):
+            return state
+        if not state.armed and not state.in_air:  # resting on the ground
+            client.command_ack(port, sysid, CMD_SET_MODE, *HOLD)
+            client.command_ack(port, sysid, CMD_ARM, 1)
+        elif state.armed and state.mode != "AUTO.TAKEOFF":  # AMSL altitude, as PX4 takes it
+            client.command_ack(port, sysid, CMD_TAKEOFF, *takeoff)
+        time.sleep(0.2)  # else: falling after a disarm, or climbing
+    raise AssertionError(
+        f"vehicle {sysid} did not climb to z = {TARGET_Z_M} m after the fuzz: {vehicle.truth()}"
+    )
+
+
+def _near_target(state: VehicleTruth) -> bool:
+    return abs(state.position_world_m[2] - TARGET_Z_M) < 0.3
+
+
 @pytest.mark.sitl(vehicles=1, speed=10)
 def test_random_messages_never_crash_a_vehicle(sitl_fleet: Fleet) -> None:
     sim = sitl_fleet
@@ -141,6 +184,16 @@ def test_random_messages_never_crash_a_vehicle(sitl_fleet: Fleet) -> None:
     fuzz()
     assert sim.alive()
     assert _heartbeats(sim.vehicles[0].api_port, 1.5) >= 5  # 1 Hz simulated at --speed 10
+    # it still flies: a clean ground station takes it to TARGET_Z_M, and it holds there
+    client = RawClient()
+    try:
+        held = _fly_to_target(sim.vehicles[0], client, 90.0)
+        later = sim.vehicles[0].wait_for(lambda s: s.t_s >= held.t_s + 5.0, 30.0, "5 s more")
+        assert _sane(later) and later.in_air and later.mode == "AUTO.LOITER", later
+        drift = math.dist(later.position_world_m, held.position_world_m)
+        assert drift < 0.3, (held, later)
+    finally:
+        client.close()
     assert sim.log_dir is not None
     log = Path(sim.log_dir) / "vehicle-1.log"
     errors = [json.loads(x) for x in log.read_text().splitlines() if "handler_error" in x]
