@@ -6,6 +6,12 @@ MISSION_REQUEST_INT and the deprecated MISSION_REQUEST are answered with MISSION
 a repeated request is answered again (lost item); stray or duplicate items are ignored.
 Every message carries the vehicle's target_system/target_component, and only that
 vehicle's answers are read (subscriptions are per system id).
+
+Stale answers: MAVLink missions carry no transfer id (this pymavlink has no ``opaque_id``),
+so an ACK is taken only once this transfer's last item was requested, and requests only in
+order. A delayed ACK of an earlier transfer can then be mistaken for this one's only when it
+arrives after that last request; the earlier transfer was of the same items (a restart), so
+the vehicle holds this mission either way.
 """
 
 from __future__ import annotations
