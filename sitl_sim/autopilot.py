@@ -12,11 +12,26 @@ from __future__ import annotations
 import math
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
 
 import numpy as np
 
 from gcs.frames import GeoOrigin
+from sitl_sim.autopilot_codes import (
+    LANDED_IN_AIR,
+    LANDED_LANDING,
+    LANDED_ON_GROUND,
+    LANDED_TAKEOFF,
+    MAV_RESULT_ACCEPTED,
+    MAV_RESULT_DENIED,
+    MAV_RESULT_FAILED,
+    MAV_RESULT_TEMPORARILY_REJECTED,
+    MAV_RESULT_UNSUPPORTED,
+    SEV_CRITICAL,
+    SEV_EMERGENCY,
+    SEV_INFO,
+    SEV_WARNING,
+    Event,
+)
 from sitl_sim.ground import GroundModel
 from sitl_sim.guidance import Descend, Hold, HoldFor, Task, Velocity, goto_or_hold
 from sitl_sim.mission_items import (
@@ -31,22 +46,6 @@ from sitl_sim.mission_items import (
 from sitl_sim.modes import FlightMode
 from sitl_sim.params import ParamStore
 from sitl_sim.plant import FloatArray
-
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_TEMPORARILY_REJECTED = 1
-MAV_RESULT_DENIED = 2
-MAV_RESULT_UNSUPPORTED = 3
-MAV_RESULT_FAILED = 4
-
-LANDED_ON_GROUND = 1
-LANDED_IN_AIR = 2
-LANDED_TAKEOFF = 3
-LANDED_LANDING = 4
-
-SEV_EMERGENCY = 0
-SEV_CRITICAL = 2
-SEV_WARNING = 4
-SEV_INFO = 6
 
 LAND_DETECT_HEIGHT_M = 0.05
 """Height above ground under which a slow vehicle counts as touching down, m."""
@@ -63,14 +62,23 @@ LAND_XY_RADIUS_M = 0.1
 
 TaskFactory = Callable[[FloatArray, float], Task]
 
-
-@dataclass(frozen=True)
-class Event:
-    """Something the vehicle must tell the world: kind "text", "reached" or "current"."""
-
-    kind: str
-    value: int = 0
-    text: str = ""
+__all__ = [
+    "LANDED_IN_AIR",
+    "LANDED_LANDING",
+    "LANDED_ON_GROUND",
+    "LANDED_TAKEOFF",
+    "MAV_RESULT_ACCEPTED",
+    "MAV_RESULT_DENIED",
+    "MAV_RESULT_FAILED",
+    "MAV_RESULT_TEMPORARILY_REJECTED",
+    "MAV_RESULT_UNSUPPORTED",
+    "SEV_CRITICAL",
+    "SEV_EMERGENCY",
+    "SEV_INFO",
+    "SEV_WARNING",
+    "Autopilot",
+    "Event",
+]
 
 
 class Autopilot:
