@@ -33,7 +33,7 @@ from sitl_sim.autopilot_codes import (
     Event,
 )
 from sitl_sim.ground import GroundModel
-from sitl_sim.guidance import Descend, Hold, HoldFor, Task, Velocity, goto_or_hold
+from sitl_sim.guidance import Descend, Hold, HoldFor, Task, goto_or_hold
 from sitl_sim.mission_items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_LAND,
@@ -44,6 +44,7 @@ from sitl_sim.mission_items import (
     item_world_point,
 )
 from sitl_sim.modes import FlightMode
+from sitl_sim.offboard import OffboardStream
 from sitl_sim.params import ParamStore
 from sitl_sim.plant import FloatArray
 
@@ -107,11 +108,8 @@ class Autopilot:
         self._flew_since_arm = False
         self._idle_since: float | None = None
         self._touch_since: float | None = None
-        self._sp_wall = -math.inf
-        self._sp_gen = 0
-        self._sp_used_gen = -1
-        self._sp_pos: FloatArray | None = None
-        self._sp_vel: FloatArray | None = None
+        self.offboard = OffboardStream()
+        """The OFFBOARD setpoint stream."""
         self._speed_override: float | None = None
 
     # -- helpers ---------------------------------------------------------------------------
@@ -333,7 +331,7 @@ class Autopilot:
         if mode is FlightMode.HOLD:
             self._run(t, [self._hold()], None)
         else:
-            self._sp_used_gen = -1
+            self.offboard.fly_again()
         return MAV_RESULT_ACCEPTED
 
     def reposition(self, t: float, point_m: FloatArray) -> int:
@@ -467,35 +465,25 @@ class Autopilot:
             if self.armed:
                 self._run(t, [self._hold()], None)
 
-    # -- offboard --------------------------------------------------------------------------
+    # -- offboard (setpoints kept by self.offboard) ----------------------------------------
     def offboard_setpoint(
         self, wall: float, pos_m: FloatArray | None, vel_mps: FloatArray | None
     ) -> None:
         """A valid SET_POSITION_TARGET_* (already checked): keeps the stream alive."""
-        self._sp_wall = wall
-        changed = not (_same(pos_m, self._sp_pos) and _same(vel_mps, self._sp_vel))
-        if changed:
-            self._sp_pos, self._sp_vel = pos_m, vel_mps
-            self._sp_gen += 1
+        self.offboard.receive(wall, pos_m, vel_mps)
 
     def _stream_alive(self, wall: float) -> bool:
-        return wall - self._sp_wall <= self._param("COM_OF_LOSS_T")
+        return self.offboard.alive(wall, self._param("COM_OF_LOSS_T"))
 
     def _offboard_tick(self, t: float, wall: float) -> None:
         if not self._stream_alive(wall):
             self._text(SEV_WARNING, "Offboard setpoints lost: holding position")
             self._enter_hold(t)
             return
-        if self._sp_gen == self._sp_used_gen or not self.armed:
+        if not self.offboard.pending or not self.armed:
             return
-        self._sp_used_gen = self._sp_gen
         start = self._start_point(t) if self.landed_state != LANDED_ON_GROUND else self._p.copy()
-        if self._sp_pos is not None:
-            target = self._sp_pos
-            task: Task = goto_or_hold(start, target, self._cruise(), self._accel(), t, None)
-        else:
-            assert self._sp_vel is not None
-            task = Velocity(start, self._sp_vel, t)
+        task = self.offboard.take_task(start, t, self._cruise(), self._accel())
         self._queue.clear()
         self._on_queue_done = None
         self._task = task
@@ -585,9 +573,3 @@ class Autopilot:
     def in_air(self) -> bool:
         """True unless landed."""
         return self.landed_state != LANDED_ON_GROUND
-
-
-def _same(a: FloatArray | None, b: FloatArray | None) -> bool:
-    if a is None or b is None:
-        return a is None and b is None
-    return bool(np.allclose(a, b, atol=1e-3))
