@@ -35,7 +35,12 @@ def add_parser(subparsers: Any) -> None:
         "--connect", metavar="URL", help="fly running vehicles, e.g. udpin:0.0.0.0:14550"
     )
     p.add_argument("--speed", type=float, default=1.0, help="simulation speed-up (embedded sim)")
-    p.add_argument("--port-offset", type=int, default=0, help="port offset K of the embedded sim")
+    p.add_argument(
+        "--port-offset", type=_port_offset, default="auto", metavar="K|auto",
+        help="UDP port offset K of the embedded sim (PX4 SITL's ports + K). auto (default): a "
+        "free block, locked while the sim runs, never 0 (PX4 SITL's own); K: exactly that "
+        "block (0 = PX4 SITL's ports), an error if it is taken",
+    )  # fmt: skip
     p.add_argument("--out", type=Path, help="run folder (default runs/<timestamp>/)")
     p.add_argument("--json", action="store_true", help="print the report object as JSON")
     p.add_argument("--allow-partial", action="store_true", help="fly the goals that can be reached")
@@ -66,6 +71,16 @@ def add_parser(subparsers: Any) -> None:
 
 MAX_PORT_OFFSET = 65535 - 14580 - 255
 """Largest --port-offset that keeps every vehicle port (14580 + K + i) a valid UDP port."""
+
+
+def _port_offset(text: str) -> int | None:
+    """``--port-offset``: ``auto`` (None: a free block) or a whole number K."""
+    if text.strip().lower() == "auto":
+        return None
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not auto or a whole number: {text!r}") from None
 
 
 def _bad_numbers(args: argparse.Namespace) -> str | None:
@@ -112,6 +127,11 @@ def run(args: argparse.Namespace) -> int:
     except LinkError as exc:
         print(f"gcs: error: {exc}", file=sys.stderr)
         return 2
+    ports = None
+    if args.connect is None:  # the embedded simulator's ports, before anything starts
+        from gcs.sim_launcher import reserve_ports
+
+        ports = reserve_ports(len(mission.agents), args.port_offset)  # taken: exit 2
     options = FlyOptions(
         connect=args.connect,
         speed=args.speed,
@@ -126,7 +146,7 @@ def run(args: argparse.Namespace) -> int:
         lost_after_s=args.lost_after,
         signing_key=key,
     )
-    return _fly(args, lambda bus: Flight(mission, options, bus))
+    return _fly(args, lambda bus: Flight(mission, options, bus, ports=ports))
 
 
 def _resume(args: argparse.Namespace) -> int:

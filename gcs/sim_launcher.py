@@ -6,6 +6,12 @@ last. With a log folder its output goes straight to ``sitl-sim.log`` (not throug
 the simulator outlives a ground station that is killed, and ``gcs fly --resume`` adopts it
 again by pid (:class:`AdoptedSim`). The output is relayed line by line (the first start may
 build the NMPC solver for about a minute, and says so).
+
+Ports: a free, locked block of :mod:`sitl_sim.ports` (``reserve_ports``: PX4 SITL's layout
+shifted by an offset K; K = 0, PX4 SITL's own, only when asked for). The block's lock file
+descriptors are passed to the simulator, so the block stays locked for as long as the
+simulator lives (also after the ground station died); the ground station's own copies are
+closed once it has started.
 """
 
 from __future__ import annotations
@@ -23,7 +29,14 @@ from pathlib import Path
 from types import TracebackType
 
 from gcs.errors import GcsError
-from gcs.mission import Mission
+from gcs.mission import Mission, load_mission
+from sitl_sim.ports import PortBlock, PortsUnavailable, reserve_block
+from sitl_sim.procgroup import group_pids, kill_group, pid_alive, wait_until
+
+__all__ = [
+    "AdoptedSim", "SimLaunchError", "SimProcess", "api_urls", "pid_alive", "reserve_ports",
+    "start_simulator",
+]  # fmt: skip
 
 LineCallback = Callable[[str], None]
 
@@ -48,6 +61,20 @@ def api_urls(n_vehicles: int, port_offset: int) -> list[str]:
     return [f"udpin:127.0.0.1:{14540 + port_offset + i}" for i in range(n_vehicles)]
 
 
+def reserve_ports(n_vehicles: int, port_offset: int | None = None) -> PortBlock:
+    """A free, locked port block for the simulator: at ``port_offset`` if given (K = 0 is
+    PX4 SITL's own block), else the first free one (never 0); SimLaunchError if taken."""
+    try:
+        return reserve_block(n_vehicles, offset=port_offset)
+    except PortsUnavailable:
+        if port_offset is None:
+            raise SimLaunchError(f"no free UDP port block for {n_vehicles} vehicles") from None
+        raise SimLaunchError(
+            f"--port-offset {port_offset}: the simulator's UDP ports are in use or locked by "
+            "another simulator; use another offset, or auto"
+        ) from None
+
+
 class SimProcess:
     """A running ``sitl-sim``; a context manager that always stops it."""
 
@@ -56,11 +83,19 @@ class SimProcess:
         mission_path: Path,
         *,
         speed: float = 1.0,
-        port_offset: int = 0,
+        port_offset: int | None = None,
+        ports: PortBlock | None = None,
         log_dir: Path | None = None,
         on_line: LineCallback | None = None,
         extra_args: list[str] | None = None,
     ) -> None:
+        """``ports``: a reserved block (its locks go to the simulator); None reserves one at
+        ``port_offset`` (None: a free one) for the mission's agents."""
+        if ports is None:
+            ports = reserve_ports(len(load_mission(mission_path).agents), port_offset)
+        self.ports = ports
+        self.port_offset = ports.offset
+        """The offset K of the simulator's ports."""
         self.args = [
             *sitl_sim_command(),
             "--mission",
@@ -68,13 +103,13 @@ class SimProcess:
             "--speed",
             f"{speed:g}",
             "--port-offset",
-            str(port_offset),
+            str(ports.offset),
         ]
         if log_dir is not None:
             self.args += ["--log-dir", str(log_dir)]
         self.args += extra_args or []
-        self.urls: list[str] = []
-        """The API-port URLs of the vehicles (set by start_simulator)."""
+        self.urls = api_urls(ports.n_vehicles, ports.offset)
+        """The API-port URLs of the vehicles (the ground station listens there: udpin)."""
         self._on_line = on_line
         self._log_path = (log_dir / "sitl-sim.log") if log_dir is not None else None
         self._proc: subprocess.Popen[str] | None = None
@@ -100,10 +135,13 @@ class SimProcess:
                 text=True,
                 bufsize=1,
                 start_new_session=True,
+                pass_fds=tuple(self.ports.lock_fds),  # the simulator keeps the block locked
                 env={**os.environ, "PYTHONUNBUFFERED": "1"},
             )
         except OSError as exc:
             raise SimLaunchError(f"cannot start sitl-sim ({self.args[0]}): {exc}") from None
+        finally:
+            self.ports.release()  # this process's copies of the locks
         self._reader = threading.Thread(target=self._relay, daemon=True, name="sitl-sim-out")
         self._reader.start()
         return self
@@ -139,19 +177,10 @@ class SimProcess:
         process group; returns the exit code."""
         proc = self._proc
         if proc is None:
+            self.ports.release()  # never started
             return None
-        for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0)):
-            if proc.poll() is not None:
-                break
-            proc.send_signal(sig)
-            try:
-                proc.wait(timeout=wait_s)
-            except subprocess.TimeoutExpired:
-                continue
-        if proc.poll() is None:
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait(timeout=5.0)
+        stop_process_group(proc.pid, timeout_s)
+        proc.wait(timeout=5.0)
         if self._reader is not None:
             self._reader.join(timeout=2.0)
         if getattr(self, "_log_file", None) is not None:
@@ -190,20 +219,6 @@ def follow_file(path: Path, alive: Callable[[], bool], skip: int = 0) -> Iterato
             time.sleep(0.1)
 
 
-def pid_alive(pid: int) -> bool:
-    """True if a process with this id exists (and is not a zombie)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    with contextlib.suppress(OSError):
-        stat = Path(f"/proc/{pid}/stat").read_text()
-        return stat.rsplit(")", 1)[1].split()[0] != "Z"
-    return True
-
-
 def is_sitl_sim(pid: int) -> bool:
     """True if the process runs sitl-sim (checked before adopting or signalling it)."""
     try:
@@ -240,37 +255,42 @@ class AdoptedSim:
     def stop(self, timeout_s: float = 10.0) -> int | None:
         """SIGINT, then SIGTERM, then SIGKILL of its process group (not our child: no exit
         code, None)."""
-        for sig, wait_s in (
-            (signal.SIGINT, timeout_s),
-            (signal.SIGTERM, 3.0),
-            (signal.SIGKILL, 3.0),
-        ):
-            if not pid_alive(self.pid):
-                break
-            with contextlib.suppress(ProcessLookupError, PermissionError):
-                if sig == signal.SIGKILL:
-                    os.killpg(self.pid, sig)
-                else:
-                    os.kill(self.pid, sig)
-            deadline = time.monotonic() + wait_s
-            while pid_alive(self.pid) and time.monotonic() < deadline:
-                time.sleep(0.05)
+        stop_process_group(self.pid, timeout_s)
         return None
+
+
+def stop_process_group(pid: int, timeout_s: float = 10.0) -> None:
+    """Stop a simulator that leads its own process group: SIGINT (it stops its workers),
+    then SIGTERM, then SIGKILL of whatever is left of the group."""
+    for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0)):
+        if not pid_alive(pid):
+            break
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(pid, sig)
+        wait_until(lambda: not pid_alive(pid), wait_s)
+    if not pid_alive(pid):  # its workers and the resource tracker exit by themselves
+        wait_until(lambda: not group_pids(pid), 3.0)
+    if group_pids(pid):
+        kill_group(pid)
+        wait_until(lambda: not group_pids(pid), 3.0)
 
 
 def start_simulator(
     mission: Mission,
     *,
     speed: float = 1.0,
-    port_offset: int = 0,
+    port_offset: int | None = None,
+    ports: PortBlock | None = None,
     log_dir: Path | None = None,
     on_line: LineCallback | None = None,
     extra_args: list[str] | None = None,
 ) -> SimProcess:
-    """Start sitl-sim for every agent of a mission; ``.urls`` are the links to listen on."""
+    """Start sitl-sim for every agent of a mission on ``ports`` (None: a block reserved at
+    ``port_offset``, None: a free one); ``.urls`` are the links to listen on."""
+    if ports is None:
+        ports = reserve_ports(len(mission.agents), port_offset)
     sim = SimProcess(
-        mission.path, speed=speed, port_offset=port_offset, log_dir=log_dir, on_line=on_line,
+        mission.path, speed=speed, ports=ports, log_dir=log_dir, on_line=on_line,
         extra_args=extra_args,
     )  # fmt: skip
-    sim.urls = api_urls(len(mission.agents), port_offset)
     return sim.start()

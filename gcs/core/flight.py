@@ -7,7 +7,7 @@ import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
@@ -16,6 +16,9 @@ from gcs.errors import GcsError
 from gcs.mission import Goal, Mission
 from gcs.run_folder import RunFolder
 from gcs.signing_key import SigningKey
+
+if TYPE_CHECKING:
+    from sitl_sim.ports import PortBlock
 
 
 @dataclass(frozen=True)
@@ -34,8 +37,8 @@ class FlyOptions:
     """Wall-clock limit of the flight phase (None: the mission's timeout / speed)."""
     connect_timeout_s: float | None = None
     """How long to wait for every vehicle (None: 180 s embedded, 30 s with --connect)."""
-    port_offset: int = 0
-    """Port offset K of the embedded simulator."""
+    port_offset: int | None = None
+    """Port offset K of the embedded simulator (None: a free, locked block, never 0)."""
     mission_file: Path | None = None
     """Fly this .plan / .waypoints on the first agent's vehicle instead of planning."""
     go_on_after_fault: bool = False
@@ -70,8 +73,12 @@ class Flight:
         options: FlyOptions,
         bus: ev.EventBus,
         folder: RunFolder | None = None,
+        ports: PortBlock | None = None,
     ) -> None:
+        """``ports``: the embedded simulator's port block, reserved already (None: reserved
+        when it starts, at ``options.port_offset``)."""
         self.mission = mission
+        self.ports = ports
         self.options = options
         self.bus = bus
         self.core = FleetCore(mission, bus, lost_after_s=options.lost_after_s)
@@ -109,7 +116,8 @@ class Flight:
             "urls": list(self.urls),
             "sim": None if sim is None else {"pid": pid, "log": "sim/sitl-sim.log"},
             "options": {
-                "connect": opts.connect, "speed": opts.speed, "port_offset": opts.port_offset,
+                "connect": opts.connect, "speed": opts.speed,
+                "port_offset": getattr(sim, "port_offset", opts.port_offset),
                 "allow_partial": opts.allow_partial, "go_on_after_fault": opts.go_on_after_fault,
                 "reassign": opts.reassign, "lost_after_s": opts.lost_after_s,
                 "mission_file": str(opts.mission_file) if opts.mission_file else None,
@@ -153,16 +161,21 @@ class Flight:
     def _connect(self) -> None:
         opts, n = self.options, len(self.mission.agents)
         if opts.connect is None:
-            from gcs.sim_launcher import start_simulator
+            from gcs.sim_launcher import reserve_ports, start_simulator
 
-            self.bus.emit(ev.Info(message=f"starting sitl-sim for {n} vehicle(s)"))
+            if self.ports is None:
+                self.ports = reserve_ports(n, opts.port_offset)
+            ports = self.ports
+            self.bus.emit(
+                ev.Info(message=f"starting sitl-sim for {n} vehicle(s), port offset {ports.offset}")
+            )
             sim_dir = self.folder.path / "sim"
             sim_dir.mkdir(exist_ok=True)
             key = opts.signing_key
             self._sim = start_simulator(
                 self.mission,
                 speed=opts.speed,
-                port_offset=opts.port_offset,
+                ports=ports,
                 log_dir=sim_dir,
                 on_line=lambda line: self.bus.emit(ev.Info(message=_sim_line(line))),
                 extra_args=["--signing-key-file", key.source] if key is not None else None,
@@ -252,6 +265,8 @@ class Flight:
     def _stop_sim(self) -> None:
         if self._sim is not None:
             self._sim.stop()
+        if self.ports is not None:
+            self.ports.release()  # a block reserved for a simulator that never started
 
     # --- outputs --------------------------------------------------------------------------
     def _write_outputs(self, outcome: FlightOutcome) -> dict[str, Any] | None:

@@ -76,7 +76,10 @@ class ResumedFlight(Flight):
     def _reconnect(self) -> None:
         self.bus.emit(ev.Info(message=f"resuming {self.folder.path} (stage {self.state['stage']})"))
         if self._sim is not None:
-            self.bus.emit(ev.Info(message=f"adopted sitl-sim (pid {self._sim.pid})"))
+            offset = self.options.port_offset
+            self.bus.emit(
+                ev.Info(message=f"adopted sitl-sim (pid {self._sim.pid}, port offset {offset})")
+            )
         timeout_s = self.options.connect_timeout_s or 30.0
         self._open_link(self.urls, timeout_s, append=True)
 

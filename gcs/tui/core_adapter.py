@@ -22,7 +22,6 @@ from gcs.mission import Mission
 from gcs.plan_types import PlanResult
 from gcs.tui.backend import LogSink
 from gcs.tui.core_events import entry_of
-from gcs.tui.ports import free_port_offset
 from gcs.tui.view_models import LogEntry, VehicleView
 
 CONNECT_TIMEOUT_S = 30.0
@@ -46,7 +45,8 @@ class CoreBackend:
         self.connect_url = connect
         self.speed = speed
         self.port_offset = port_offset
-        """None: the first free offset (a multiple of 100, so tests can run in parallel)."""
+        """None: a free, locked port block (never 0: PX4 SITL's own), so TUIs, tests and a
+        real PX4 SITL run side by side."""
         self.log_dir = log_dir
         self.core = FleetCore(mission)
         self.core.bus.subscribe(self._on_event)
@@ -65,22 +65,23 @@ class CoreBackend:
         """Start sitl-sim unless connecting to running vehicles, then wait for them."""
         sim_alive: Callable[[], None] | None = None
         if self.connect_url is None:
-            from gcs.sim_launcher import SimProcess, api_urls
+            from gcs.sim_launcher import reserve_ports, start_simulator
 
             n = len(self.mission.agents)
-            offset = self.port_offset if self.port_offset is not None else free_port_offset(n)
-            log(LogEntry("info", f"starting sitl-sim for {n} agents at speed {self.speed:g} ..."))
-            self.sim = SimProcess(
-                self.mission.path,
+            ports = reserve_ports(n, self.port_offset)
+            log(LogEntry("info", f"starting sitl-sim for {n} agents at speed {self.speed:g}, "
+                                 f"port offset {ports.offset} ..."))  # fmt: skip
+            self.sim = start_simulator(
+                self.mission,
                 speed=self.speed,
-                port_offset=offset,
+                ports=ports,
                 log_dir=self.log_dir,
                 on_line=lambda line: self._events.append(LogEntry("info", f"sitl-sim: {line}")),
-            ).start()
+            )
             if self._closed:  # closed while starting: do not leave it running
                 self.sim.stop()
                 raise LinkError("closed while starting the simulator")
-            urls = api_urls(n, offset)
+            urls = self.sim.urls
             sim_alive = self.sim.check_alive
             timeout_s = EMBEDDED_CONNECT_TIMEOUT_S
         else:
