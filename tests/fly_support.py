@@ -6,8 +6,12 @@ import json
 import os
 import subprocess
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
+
+from sitl_sim.ports import reserve_block
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -30,6 +34,23 @@ def offset(k: int) -> int:
 def offset_arg(k: int) -> str:
     """The same as a command-line argument."""
     return str(offset(k))
+
+
+@contextmanager
+def free_udp_port() -> Iterator[int]:
+    """A UDP port nothing uses (the API port of a free, locked one-vehicle block), e.g. for
+    a MAVSDK listener; the block is released after the ``with``."""
+    block = reserve_block(1)
+    try:
+        yield block.api_port(0)
+    finally:
+        block.release()
+
+
+def port_offset_of(output: str) -> int:
+    """The port offset gcs fly printed ("... port offset K")."""
+    (line,) = [x for x in output.splitlines() if "starting sitl-sim for" in x]
+    return int(line.rsplit("port offset", 1)[1].split()[0])
 
 
 def gcs(*args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess[str]:

@@ -12,27 +12,33 @@ from fly_support import (
     DATA,
     PAPER,
     assert_no_traceback,
+    free_udp_port,
     gcs,
     load_run,
-    offset,
-    offset_arg,
+    port_offset_of,
     tlog_messages,
 )
 from mavsdk_support import heartbeat_sender, mavsdk_import
 
 from gcs.mission import load_mission
 from gcs.plan import plan_mission
-from gcs.sim_launcher import SimProcess
+from sitl_sim import Fleet
+from sitl_sim.ports import reserve_block
 
 SPEED = "20"
 
 
 def _fly(mission: Path, out: Path, *extra: str) -> dict[str, Any]:
+    """gcs fly on its embedded simulator (ports: auto); the report; the offset it chose is
+    printed once and recorded in state.json."""
     proc = gcs("fly", str(mission), "--speed", SPEED, "--out", str(out), "--json", *extra)
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report: dict[str, Any] = json.loads(proc.stdout)
     assert f"report: {out / 'report.json'}" in proc.stderr
+    k = port_offset_of(proc.stderr)
+    assert k != 0 and json.loads((out / "state.json").read_text())["options"]["port_offset"] == k
+    report["port_offset"] = k
     return report
 
 
@@ -50,7 +56,7 @@ def _check_reached(report: dict[str, Any], mission: Path) -> None:
 
 def test_paper_mission_flies_to_the_planned_assignment(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    report = _fly(PAPER, out, "--port-offset", offset_arg(1), "--timeout", "150")
+    report = _fly(PAPER, out, "--timeout", "150")
     _check_reached(report, PAPER)
     planned = plan_mission(load_mission(PAPER))
     expected = {aid: p.goal for aid, p in planned.paths.items()}
@@ -107,8 +113,8 @@ def _check_mission_files(out: Path, agents: list[str]) -> None:
     folder = out / "missions"
     plans = [folder / f"{a}.plan" for a in agents]
     wpls = [folder / f"{a}.waypoints" for a in agents]
-    with heartbeat_sender(14540 + offset(2)):
-        got = mavsdk_import(14540 + offset(2), plans, wpls)
+    with free_udp_port() as port, heartbeat_sender(port):
+        got = mavsdk_import(port, plans, wpls)
     for a in agents:
         from_plan, from_wpl = got[f"{a}.plan"], got[f"{a}.waypoints"][1:]
         assert from_plan[0].command == 22 and from_plan[-1].command == 21
@@ -119,7 +125,7 @@ def _check_mission_files(out: Path, agents: list[str]) -> None:
 
 def test_more_goals_than_vehicles(tmp_path: Path) -> None:
     mission = DATA / "fly_2v3g.toml"
-    report = _fly(mission, tmp_path / "run", "--port-offset", offset_arg(3), "--timeout", "90")
+    report = _fly(mission, tmp_path / "run", "--timeout", "90")
     _check_reached(report, mission)
     run = load_run(tmp_path / "run")
     assert len(report["assignment"]) == 2
@@ -128,9 +134,15 @@ def test_more_goals_than_vehicles(tmp_path: Path) -> None:
     assert ready["unserved_goals"] == ["T1"]
 
 
-def test_more_vehicles_than_goals(tmp_path: Path) -> None:
+def test_more_vehicles_than_goals_next_to_a_taken_port_block(tmp_path: Path) -> None:
+    """The default (auto) offset flies next to a block that another simulator holds."""
     mission = DATA / "fly_3v2g.toml"
-    report = _fly(mission, tmp_path / "run", "--port-offset", offset_arg(4), "--timeout", "90")
+    held = reserve_block(3)  # the block auto would have taken first
+    try:
+        report = _fly(mission, tmp_path / "run", "--timeout", "90")
+    finally:
+        held.release()
+    assert report["port_offset"] not in (held.offset, 0)
     _check_reached(report, mission)
     idle = [v for v in report["vehicles"] if v["goal"] is None]
     assert [v["agent"] for v in idle] == load_run(tmp_path / "run")["plan"]["unassigned_agents"]
@@ -140,9 +152,9 @@ def test_more_vehicles_than_goals(tmp_path: Path) -> None:
 def test_connect_to_a_separately_started_sim_by_sysid(tmp_path: Path) -> None:
     """sitl-sim started on its own; gcs fly listens on the shared GCS port, matches sysids."""
     mission = DATA / "fly_2v2g_sysids.toml"
-    with SimProcess(mission, speed=20, port_offset=offset(5), log_dir=tmp_path):
+    with Fleet(mission, speed=20, log_dir=tmp_path / "sim") as fleet:
         proc = gcs(
-            "fly", str(mission), "--connect", f"udpin:127.0.0.1:{14550 + offset(5)}",
+            "fly", str(mission), "--connect", fleet.vehicles[0].gcs_pymavlink_url,
             "--out", str(tmp_path / "run"), "--timeout", "90", "--json",
         )  # fmt: skip
     assert_no_traceback(proc)
@@ -160,7 +172,7 @@ def test_fly_a_qgc_plan_file_on_one_vehicle(tmp_path: Path) -> None:
     plan_file = exported / "A2.plan"
     report = _fly(
         mission, tmp_path / "run", "--mission-file", str(plan_file),
-        "--port-offset", offset_arg(6), "--timeout", "60",
+        "--timeout", "60",
     )  # fmt: skip
     flown = {v["agent"]: v for v in report["vehicles"]}
     assert flown["A1"]["goal"] == "A2" and flown["A2"]["goal"] is None

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -12,7 +13,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run, offset, offset_arg
+from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
@@ -22,14 +23,15 @@ from gcs.frames import degE7
 from gcs.interchange import write_qgc_plan
 from gcs.mission import Mission, load_mission
 from gcs.plan import plan_mission
-from gcs.sim_launcher import SimProcess, start_simulator
+from sitl_sim import Fleet
+from sitl_sim.ports import reserve_block
 
 
 def test_vehicle_that_never_appears_is_named(tmp_path: Path) -> None:
     """A 2-vehicle sim, a 3-agent mission: system id 3 never sends a heartbeat."""
-    with SimProcess(DATA / "fly_2v2g.toml", speed=20, port_offset=offset(7), log_dir=tmp_path):
+    with Fleet(DATA / "fly_2v2g.toml", speed=20, log_dir=tmp_path / "sim") as fleet:
         proc = gcs(
-            "fly", str(DATA / "fly_3v2g.toml"), "--connect", f"udpin:127.0.0.1:{14550 + offset(7)}",
+            "fly", str(DATA / "fly_3v2g.toml"), "--connect", fleet.vehicles[0].gcs_pymavlink_url,
             "--connect-timeout", "3", "--out", str(tmp_path / "run"),
         )  # fmt: skip
     assert_no_traceback(proc)
@@ -41,9 +43,7 @@ def test_vehicle_that_never_appears_is_named(tmp_path: Path) -> None:
 
 def test_unreachable_goal_is_reported_before_anything_starts(tmp_path: Path) -> None:
     out = tmp_path / "run"
-    proc = gcs(
-        "fly", str(DATA / "fly_unreachable.toml"), "--out", str(out), "--port-offset", offset_arg(8)
-    )
+    proc = gcs("fly", str(DATA / "fly_unreachable.toml"), "--out", str(out))
     assert_no_traceback(proc)
     assert proc.returncode == 2
     assert "T2 cannot be reached" in proc.stderr and "--allow-partial" in proc.stderr
@@ -54,7 +54,7 @@ def test_allow_partial_flies_the_reachable_goals(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = gcs(
         "fly", str(DATA / "fly_unreachable.toml"), "--allow-partial", "--speed", "20",
-        "--port-offset", offset_arg(9), "--timeout", "90", "--out", str(out), "--json",
+        "--timeout", "90", "--out", str(out), "--json",
     )  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-2000:]
@@ -91,7 +91,7 @@ def test_ctrl_c_holds_then_lands_and_writes_every_output(tmp_path: Path) -> None
     out = tmp_path / "run"
     proc = subprocess.Popen(
         [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
-         "--port-offset", offset_arg(10), "--out", str(out)],
+         "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
     journal = out / "events.jsonl"
@@ -135,7 +135,7 @@ def test_crash_in_flight_is_reported(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = gcs(
         "fly", str(DATA / "fly_2v2g.toml"), "--mission-file", str(plan), "--speed", "20",
-        "--port-offset", offset_arg(11), "--timeout", "60", "--out", str(out), "--json",
+        "--timeout", "60", "--out", str(out), "--json",
     )  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 1
@@ -152,7 +152,7 @@ def test_timeout_lands_every_vehicle_and_fails(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = gcs(
         "fly", str(DATA / "fly_2v2g.toml"), "--speed", "1", "--timeout", "1.5",
-        "--port-offset", offset_arg(12), "--out", str(out), "--json",
+        "--out", str(out), "--json",
     )  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 1
@@ -186,15 +186,14 @@ def test_a_crash_in_flight_lands_the_other_vehicles(tmp_path: Path) -> None:
     a2.mission = build_vehicle_mission(
         far, a2.agent.start_m, a2.goal.position_m, mission.flight, geo
     )
-    sim = start_simulator(mission, speed=5, port_offset=offset(16), log_dir=tmp_path)
-    try:
-        core.connect(sim.urls, 60.0)
-        core.upload()
-        core.go()
-        success, reason = core.fly_until_done(60.0)
-    finally:
-        core.close()
-        sim.stop()
+    with Fleet(mission.path, speed=5, log_dir=tmp_path) as fleet:
+        try:
+            core.connect([v.pymavlink_url for v in fleet.vehicles], 60.0)
+            core.upload()
+            core.go()
+            success, reason = core.fly_until_done(60.0)
+        finally:
+            core.close()
     assert not success and reason == "vehicle(s) A1 crashed or were lost"
     assert core.runs["A1"].crashed
     assert a2.landed and not a2.goal_reached and not a2.crashed
@@ -211,6 +210,7 @@ def test_a_crash_in_flight_lands_the_other_vehicles(tmp_path: Path) -> None:
         (["--connect-timeout", "-5"], "--connect-timeout must be a finite number > 0"),
         (["--timeout", "inf"], "--timeout must be a finite number > 0"),
         (["--port-offset", "60000"], "--port-offset must be in 0..50700"),
+        (["--port-offset", "next"], "--port-offset: not auto or a whole number: 'next'"),
     ],
 )
 def test_bad_numeric_options_exit_2_before_anything_starts(
@@ -225,3 +225,29 @@ def test_bad_numeric_options_exit_2_before_anything_starts(
     )
     assert r.returncode == 2 and words in r.stderr and "Traceback" not in r.stderr
     assert list(tmp_path.iterdir()) == []  # no run folder, no simulator started
+
+
+@pytest.mark.parametrize("how", ["locked", "bound"])
+def test_a_taken_port_offset_exits_2_before_anything_starts(tmp_path: Path, how: str) -> None:
+    """--port-offset K whose block another simulator holds (locked), or whose ground-station
+    port another program has bound: one line, exit 2, no run folder."""
+    held = reserve_block(2)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        if how == "bound":
+            sock.bind(("127.0.0.1", held.gcs_port))
+            held.release()  # unlocked: only the bound port is in the way
+        try:
+            r = subprocess.run(
+                [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v2g.toml"),
+                 "--port-offset", str(held.offset)],
+                capture_output=True, text=True, cwd=tmp_path, timeout=60,
+            )  # fmt: skip
+        finally:
+            held.release()
+    assert_no_traceback(r)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.strip() == (
+        f"gcs: error: --port-offset {held.offset}: the simulator's UDP ports are in use or "
+        "locked by another simulator; use another offset, or auto"
+    )
+    assert list(tmp_path.iterdir()) == []

@@ -8,13 +8,13 @@ import threading
 import time
 from pathlib import Path
 
-from fly_support import DATA, assert_no_traceback, gcs, offset, offset_arg
+from fly_support import DATA, assert_no_traceback, gcs
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.link import commands
 from gcs.mission import load_mission
-from gcs.sim_launcher import SimProcess, api_urls
+from sitl_sim import Fleet
 
 MAV_CMD_INJECT_FAILURE = 420
 UNIT_MAVLINK_SIGNAL, TYPE_OK, TYPE_OFF = 105, 0, 1
@@ -24,15 +24,13 @@ def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicl
     tmp_path: Path,
 ) -> None:
     mission = load_mission(DATA / "fly_3v2g.toml")
-    k = offset(33)
     events: list[ev.Event] = []
     bus = ev.EventBus()
     bus.subscribe(events.append)
     core = FleetCore(mission, bus)
-    sim = SimProcess(mission.path, speed=5, port_offset=k, log_dir=tmp_path,
-                     extra_args=["--allow-failure-injection"]).start()  # fmt: skip
+    sim = Fleet(mission.path, speed=5, log_dir=tmp_path).start()  # failure injection allowed
     try:
-        core.connect(api_urls(3, k), 60.0)
+        core.connect([v.pymavlink_url for v in sim.vehicles], 60.0)
         plan = core.plan()
         victim = sorted(plan.paths)[0]
         sysid, goal = core.runs[victim].sysid, plan.paths[victim].goal
@@ -76,9 +74,8 @@ def test_gcs_flies_a_signed_fleet_with_the_key(tmp_path: Path) -> None:
     key = tmp_path / "fleet.key"
     key.write_text("a passphrase for the fleet\n")
     out = tmp_path / "run"
-    proc = gcs("fly", str(DATA / "fly_2v2g.toml"), "--speed", "20", "--port-offset",
-               offset_arg(34), "--signing-key-file", str(key), "--out", str(out),
-               "--json")  # fmt: skip
+    proc = gcs("fly", str(DATA / "fly_2v2g.toml"), "--speed", "20",
+               "--signing-key-file", str(key), "--out", str(out), "--json")  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout)

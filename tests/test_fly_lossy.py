@@ -7,18 +7,17 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from fly_support import PAPER, assert_no_traceback, gcs, offset
+from fly_support import PAPER, assert_no_traceback, gcs
 
-from gcs.sim_launcher import SimProcess, api_urls
+from sitl_sim import Fleet
 
-IMPAIRED = ["--link-loss", "0.2", "--link-dup", "0.05", "--link-delay-ms", "0:40", "--seed", "3"]
+IMPAIRED = ["--link-loss", "0.2", "--link-dup", "0.05", "--link-delay-ms", "0:40"]
 
 
 def test_paper_mission_completes_at_20_percent_loss(tmp_path: Path) -> None:
-    k = offset(32)
     out = tmp_path / "run"
-    with SimProcess(PAPER, speed=20, port_offset=k, log_dir=tmp_path, extra_args=IMPAIRED):
-        urls = ",".join(api_urls(4, k))
+    with Fleet(PAPER, speed=20, seed=3, log_dir=tmp_path / "sim", extra_args=IMPAIRED) as fleet:
+        urls = ",".join(v.pymavlink_url for v in fleet.vehicles)
         proc = gcs("fly", str(PAPER), "--connect", urls, "--connect-timeout", "120",
                    "--timeout", "150", "--out", str(out), "--json")  # fmt: skip
     assert_no_traceback(proc)

@@ -8,7 +8,7 @@ import time
 from contextlib import ExitStack
 from pathlib import Path
 
-from fly_support import DATA, offset
+from fly_support import DATA
 from lossy_relay import LossyRelay
 
 from gcs.core import events as ev
@@ -16,7 +16,7 @@ from gcs.core.fleet import FleetCore
 from gcs.core.reporting import write_report
 from gcs.mission import load_mission
 from gcs.run_folder import RunFolder
-from gcs.sim_launcher import SimProcess
+from sitl_sim import Fleet
 
 MISSION = DATA / "fly_3v2g.toml"
 
@@ -25,19 +25,20 @@ def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
     """3 vehicles, 2 goals: A3 is a spare on the ground; the first vehicle to be assigned
     goes silent (its relay drops everything) after take-off; the spare takes its goal."""
     mission = load_mission(MISSION)
-    k = offset(30)
     events: list[ev.Event] = []
     bus = ev.EventBus()
     bus.subscribe(events.append)
     core = FleetCore(mission, bus, lost_after_s=3.0)
     with ExitStack() as stack:
-        stack.enter_context(SimProcess(MISSION, speed=5, port_offset=k, log_dir=tmp_path))
+        fleet = stack.enter_context(Fleet(MISSION, speed=5, log_dir=tmp_path / "sim"))
+        # each relay takes the vehicle's API port and hands its packets to the ground
+        # station on API port + 50 (inside the fleet's locked block, used by nothing else)
         relays = [
-            stack.enter_context(LossyRelay(14540 + k + i, 14580 + k + i, 14540 + k + 50 + i,
+            stack.enter_context(LossyRelay(v.api_port, v.listen_port, v.api_port + 50,
                                            loss=0.0, seed=i))
-            for i in range(3)
+            for i, v in enumerate(fleet.vehicles)
         ]  # fmt: skip
-        core.connect([f"udpin:127.0.0.1:{14540 + k + 50 + i}" for i in range(3)], 60.0)
+        core.connect([f"udpin:127.0.0.1:{v.api_port + 50}" for v in fleet.vehicles], 60.0)
         stack.callback(core.close)
         plan = core.plan()
         victim = sorted(plan.paths)[0]
@@ -74,11 +75,11 @@ def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
 def test_reused_vehicle_takes_off_again_for_the_unserved_goal(tmp_path: Path) -> None:
     """Two vehicles, three goals, reuse_vehicles = true: the first to land at its goal takes
     off again for the third; gcs fly ends with every goal reached."""
-    from fly_support import assert_no_traceback, gcs, offset_arg
+    from fly_support import assert_no_traceback, gcs
 
     out = tmp_path / "run"
-    proc = gcs("fly", str(DATA / "fly_2v3g_reuse.toml"), "--speed", "20", "--port-offset",
-               offset_arg(36), "--out", str(out), "--json")  # fmt: skip
+    proc = gcs("fly", str(DATA / "fly_2v3g_reuse.toml"), "--speed", "20", "--out", str(out),
+               "--json")  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout)

@@ -4,6 +4,7 @@ and flies on; the run folder ends complete, with nothing recorded before lost.""
 
 from __future__ import annotations
 
+import fcntl
 import json
 import os
 import signal
@@ -13,9 +14,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from fly_support import DATA, ROOT, assert_no_traceback, gcs, offset_arg, tlog_messages
+from fly_support import DATA, ROOT, assert_no_traceback, gcs, tlog_messages
 
-from gcs.sim_launcher import pid_alive
+from sitl_sim.ports import lock_dir
+from sitl_sim.procgroup import pid_alive
 
 
 def _wait_for(cond: object, timeout_s: float) -> None:
@@ -35,10 +37,22 @@ def _state(out: Path) -> dict[str, Any]:
         return {}
 
 
+def _locked(offset: int) -> bool:
+    """True if some process holds the lock of the port block at ``offset``."""
+    fd = os.open(lock_dir() / f"{offset}.lock", os.O_RDWR)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
+
+
 def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path) -> None:
     out = tmp_path / "run"
     args = [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v2g.toml"), "--speed", "3",
-            "--port-offset", offset_arg(31), "--out", str(out)]  # fmt: skip
+            "--out", str(out)]  # fmt: skip
     first = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         _wait_for(lambda: _state(out).get("stage") == "fly", 120.0)
@@ -49,6 +63,8 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
     state = _state(out)
     sim_pid = state["sim"]["pid"]
     assert pid_alive(sim_pid), "the simulator must outlive the killed ground station"
+    k = state["options"]["port_offset"]
+    assert k != 0 and _locked(k), "the simulator keeps its port block locked"
     journal_before = (out / "events.jsonl").read_text()
     tlog_sizes = {p.name: p.stat().st_size for p in out.glob("*.tlog")}
     assert not (out / "report.json").exists()
@@ -59,6 +75,7 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
     assert all(v["goal_reached"] and v["landed"] for v in report["vehicles"]), report
     assert (out / "events.jsonl").read_text().startswith(journal_before)
     assert "matches the run" in proc.stderr
+    assert f"adopted sitl-sim (pid {sim_pid}, port offset {k})" in proc.stderr
     for name, size in tlog_sizes.items():
         assert (out / name).stat().st_size > size
         assert len(tlog_messages(out / name)) > 0
@@ -77,16 +94,15 @@ def test_resume_refuses_vehicles_that_hold_another_mission(tmp_path: Path) -> No
     from gcs.core.flight import Flight, FlyOptions
     from gcs.mission import load_mission
     from gcs.plan import plan_mission
-    from gcs.sim_launcher import SimProcess, api_urls
+    from sitl_sim import Fleet
 
     mission = load_mission(DATA / "fly_2v2g.toml")
-    k = int(offset_arg(35))
     out = tmp_path / "run"
-    flight = Flight(mission, FlyOptions(out=out, connect="given"), EventBus())
-    flight.core.set_plan(plan_mission(mission))
-    flight.urls, flight.stage = api_urls(2, k), "fly"
-    flight.checkpoint()
-    with SimProcess(mission.path, speed=5, port_offset=k, log_dir=tmp_path):
+    with Fleet(mission.path, speed=5, log_dir=tmp_path / "sim") as fleet:
+        flight = Flight(mission, FlyOptions(out=out, connect="given"), EventBus())
+        flight.core.set_plan(plan_mission(mission))
+        flight.urls, flight.stage = [v.pymavlink_url for v in fleet.vehicles], "fly"
+        flight.checkpoint()
         proc = gcs("fly", "--resume", str(out), "--connect-timeout", "60", timeout_s=120.0)
     assert_no_traceback(proc)
     assert proc.returncode == 1, proc.stderr

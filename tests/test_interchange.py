@@ -6,7 +6,7 @@ import json
 from pathlib import Path
 
 import pytest
-from fly_support import offset
+from fly_support import free_udp_port
 from mavsdk_support import heartbeat_sender, mavsdk_import
 
 from gcs.cli import main
@@ -23,7 +23,6 @@ from gcs.plan import plan_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "missions" / "paper_4uav.toml"
-MAVSDK_PORT = 14540 + offset(15)
 
 
 @pytest.fixture(scope="module")
@@ -86,8 +85,8 @@ def test_waypoints_text_layout(exported: tuple[Path, dict]) -> None:
 
 def test_mavsdk_imports_what_gcs_wrote(exported: tuple[Path, dict]) -> None:
     out, expected = exported
-    with heartbeat_sender(MAVSDK_PORT):
-        got = mavsdk_import(MAVSDK_PORT, [out / "A3.plan"], [out / "A3.waypoints"])
+    with free_udp_port() as port, heartbeat_sender(port):
+        got = mavsdk_import(port, [out / "A3.plan"], [out / "A3.waypoints"])
     items = expected["A3"]
     plan_items = got["A3.plan"]
     wpl_items = got["A3.waypoints"][1:]  # Mission Planner files keep the home row

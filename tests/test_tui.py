@@ -32,25 +32,19 @@ from rich.table import Table
 from rich.text import Text
 
 from gcs.mission import load_mission
-from gcs.sim_launcher import SimProcess
 from gcs.tui.app import GcsApp
 from gcs.tui.confirm import ConfirmAbort, ConfirmQuit
 from gcs.tui.core_adapter import CoreBackend
 from gcs.tui.palette import QUIET_STYLE
-from gcs.tui.ports import free_port_offset
 from gcs.tui.widgets.cost_matrix import CHOSEN_STYLE, CostMatrix
 from gcs.tui.widgets.event_log import EventLog
 from gcs.tui.widgets.fleet_table import FleetTable
 from gcs.tui.widgets.map_view import MapView
+from sitl_sim import Fleet
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "missions" / "paper_4uav.toml"
 CONNECT_S = 150.0  # the very first sitl-sim start may build the NMPC solver
-
-
-def port_offset(n: int) -> int:
-    """A free PX4 port range, away from the default one and from parallel tests."""
-    return free_port_offset(n, start=3000 + (os.getpid() % 40) * 100)
 
 
 async def wait_until(pilot: Any, cond: Callable[[], bool], timeout_s: float, what: str) -> None:
@@ -121,7 +115,7 @@ def test_plan_go_abort_at_80x24() -> None:
 
 async def _plan_go_abort() -> None:
     mission = load_mission(PAPER)
-    backend = CoreBackend(mission, connect=None, speed=2.0, port_offset=port_offset(4))
+    backend = CoreBackend(mission, connect=None, speed=2.0)  # a free, locked port block
     app = GcsApp(mission.path, backend)
     async with app.run_test(size=(80, 24)) as pilot:
         await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
@@ -239,11 +233,11 @@ def child_pids(pid: int) -> list[int]:
     return out
 
 
-def worker_pids(sim: SimProcess) -> list[int]:
+def worker_pids(sim: Fleet) -> list[int]:
     """The simulator's vehicle worker processes (not multiprocessing's resource tracker)."""
-    assert sim._proc is not None
+    assert sim.pid is not None
     pids = []
-    for pid in child_pids(sim._proc.pid):
+    for pid in child_pids(sim.pid):
         cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
         if b"resource_tracker" not in cmdline:
             pids.append(pid)
@@ -251,29 +245,23 @@ def worker_pids(sim: SimProcess) -> list[int]:
 
 
 @pytest.fixture
-def two_vehicle_sim(tmp_path: Path) -> Iterator[tuple[Path, int, SimProcess]]:
+def two_vehicle_sim(tmp_path: Path) -> Iterator[tuple[Path, Fleet]]:
     """Two vehicles in two worker processes (one each), started outside the TUI."""
     mission_path = tmp_path / "two.toml"
     mission_path.write_text(TWO_AGENTS)
-    offset = port_offset(2)
-    sim = SimProcess(
-        mission_path, speed=2.0, port_offset=offset, extra_args=["--workers", "2"]
-    ).start()
-    try:
-        yield mission_path, offset, sim
-    finally:
-        sim.stop()
+    with Fleet(
+        mission_path, speed=2.0, extra_args=["--workers", "2"], log_dir=tmp_path / "sim"
+    ) as fleet:
+        yield mission_path, fleet
 
 
-def test_quiet_link_turns_row_red_at_200x60(
-    two_vehicle_sim: tuple[Path, int, SimProcess],
-) -> None:
+def test_quiet_link_turns_row_red_at_200x60(two_vehicle_sim: tuple[Path, Fleet]) -> None:
     asyncio.run(_quiet_link(*two_vehicle_sim))
 
 
-async def _quiet_link(mission_path: Path, offset: int, sim: SimProcess) -> None:
+async def _quiet_link(mission_path: Path, sim: Fleet) -> None:
     mission = load_mission(mission_path)
-    backend = CoreBackend(mission, connect=f"udpin:127.0.0.1:{14550 + offset}")
+    backend = CoreBackend(mission, connect=sim.vehicles[0].gcs_pymavlink_url)
     app = GcsApp(mission.path, backend)
     async with app.run_test(size=(200, 60)) as pilot:
         await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
