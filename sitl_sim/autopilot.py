@@ -33,6 +33,7 @@ from sitl_sim.autopilot_codes import (
 from sitl_sim.flight_tasks import FlightTasks
 from sitl_sim.ground import GroundModel
 from sitl_sim.guidance import goto_or_hold
+from sitl_sim.land_detector import LAND_DETECT_HEIGHT_M, LandDetector, touching
 from sitl_sim.mission_items import MissionItem
 from sitl_sim.modes import FlightMode
 from sitl_sim.offboard import OffboardStream
@@ -45,9 +46,6 @@ __all__ = [
     "LANDED_LANDING",
     "LANDED_ON_GROUND",
     "LANDED_TAKEOFF",
-    "LAND_DETECT_HEIGHT_M",
-    "LAND_DETECT_SPEED_MPS",
-    "LAND_DETECT_TIME_S",
     "MAV_RESULT_ACCEPTED",
     "MAV_RESULT_DENIED",
     "MAV_RESULT_FAILED",
@@ -57,17 +55,9 @@ __all__ = [
     "SEV_EMERGENCY",
     "SEV_INFO",
     "SEV_WARNING",
-    "TAKEOFF_DETECT_HEIGHT_M",
     "Autopilot",
     "Event",
 ]
-
-LAND_DETECT_HEIGHT_M = 0.05
-"""Height above ground under which a slow vehicle counts as touching down, m."""
-LAND_DETECT_SPEED_MPS = 0.25
-LAND_DETECT_TIME_S = 0.5
-"""Touch-down must last this long before the vehicle counts as landed, s."""
-TAKEOFF_DETECT_HEIGHT_M = 0.15
 
 
 class Autopilot:
@@ -94,10 +84,9 @@ class Autopilot:
         """The stored mission and its execution in AUTO.MISSION."""
         self.offboard = OffboardStream()
         """The OFFBOARD setpoint stream."""
+        self.land_detector = LandDetector(params)
+        """Take-off and touch-down detection, auto-disarm timers."""
         self._p = self.home_m.copy()
-        self._flew_since_arm = False
-        self._idle_since: float | None = None
-        self._touch_since: float | None = None
 
     # -- state -----------------------------------------------------------------------------
     @property
@@ -155,8 +144,7 @@ class Autopilot:
             return MAV_RESULT_DENIED if self.crashed else MAV_RESULT_TEMPORARILY_REJECTED
         self.armed = True
         self.home_m = self._p.copy()
-        self._flew_since_arm = False
-        self._idle_since = None
+        self.land_detector.on_arm()
         self.text(SEV_INFO, "Armed by external command")
         if self.mode is FlightMode.MISSION:
             self.auto_mission.start_item(t)
@@ -338,54 +326,32 @@ class Autopilot:
         return task.horizon(t, n, dt_s)
 
     def after_step(self, t: float, x: FloatArray, wall: float) -> None:
-        """Landing / take-off detection and auto-disarm after the plant step.
-
-        Auto-disarm on the ground: COM_DISARM_LAND simulated seconds after a landing, or
-        COM_DISARM_PRFLT WALL seconds after arming without taking off (an operator's or a
-        link's delay, which --speed must not shorten)."""
+        """Landing / take-off detection and auto-disarm after the plant step (see
+        :mod:`sitl_sim.land_detector`)."""
         self._p = x[0:3].copy()
         if self.crashed:
             return
         height = float(x[2]) - self.ground_here_m()
         speed = float(np.linalg.norm(x[3:6]))
         if not self.armed:  # e.g. force-disarmed in flight: it falls until it rests
-            if height < LAND_DETECT_HEIGHT_M and speed < LAND_DETECT_SPEED_MPS:
+            if touching(height, speed):
                 self.landed_state = LANDED_ON_GROUND
             return
+        detector = self.land_detector
         if self.landed_state == LANDED_ON_GROUND:
-            self._on_ground(t, wall, height)
+            if detector.took_off(self.flying, height):
+                self.landed_state = LANDED_TAKEOFF
+            elif detector.idle_too_long(t, wall, self.flying):
+                self._disarm(t, "Auto-disarmed on the ground")
             return
         wants_ground = self.plan.task is not None and self.plan.task.wants_ground
-        touching = height < LAND_DETECT_HEIGHT_M and speed < LAND_DETECT_SPEED_MPS
-        if touching and wants_ground:
-            self._touch_since = t if self._touch_since is None else self._touch_since
-            if t - self._touch_since >= LAND_DETECT_TIME_S:
-                self._touch_down(t)
-        else:
-            self._touch_since = None
+        if detector.touched_down(t, height, speed, wants_ground):
+            self._touch_down(t)
         if self.landed_state != LANDED_ON_GROUND:
             self.landed_state = LANDED_LANDING if wants_ground else LANDED_IN_AIR
 
-    def _on_ground(self, t: float, wall: float, height: float) -> None:
-        if self.flying and height > TAKEOFF_DETECT_HEIGHT_M:
-            self.landed_state = LANDED_TAKEOFF
-            self._flew_since_arm = True
-            self._idle_since = None
-            return
-        if self.flying:
-            self._idle_since = None
-            return
-        now = t if self._flew_since_arm else wall
-        self._idle_since = now if self._idle_since is None else self._idle_since
-        name = "COM_DISARM_LAND" if self._flew_since_arm else "COM_DISARM_PRFLT"
-        limit = self.params.get(name)
-        if limit >= 0 and now - self._idle_since >= limit:
-            self._disarm(t, "Auto-disarmed on the ground")
-
     def _touch_down(self, t: float) -> None:
         self.landed_state = LANDED_ON_GROUND
-        self._touch_since = None
-        self._idle_since = t
         self.text(SEV_INFO, "Landing detected")
         task = self.plan.task
         if task is not None:
