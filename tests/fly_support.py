@@ -1,9 +1,8 @@
-"""Helpers of the gcs fly tests: run the real CLI, read a run folder, start sitl-sim."""
+"""Helpers of the gcs fly tests: run the real CLI, read a run folder, a free UDP port."""
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
 from collections.abc import Iterator
@@ -16,24 +15,6 @@ from sitl_sim.ports import reserve_block
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
 PAPER = ROOT / "missions" / "paper_4uav.toml"
-PORT_BASE = 11000
-"""Port offsets of these tests: 11000 + 4000 w + 100 k (k < 40) for pytest-xdist worker w
-(offsets 11000..18900, UDP 25540..33500 for two workers), clear of the sitl_sim tests
-(1000..7400) and the TUI tests (3000..10900). Per worker too, since a module fixture may be
-set up on both workers."""
-
-
-def offset(k: int) -> int:
-    """The port offset K of test number k (each test its own, so tests run in parallel)."""
-    worker = os.environ.get("PYTEST_XDIST_WORKER", "gw0")
-    index = int(worker[2:]) if worker[2:].isdigit() else 0
-    assert 0 <= k < 40, k
-    return PORT_BASE + 4000 * index + 100 * k
-
-
-def offset_arg(k: int) -> str:
-    """The same as a command-line argument."""
-    return str(offset(k))
 
 
 @contextmanager

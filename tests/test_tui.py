@@ -189,7 +189,7 @@ async def _plan_go_abort() -> None:
         await wait_until(pilot, all_down, 60, "every vehicle landed and disarmed")
         lines = app.query_one(EventLog).plain_lines
         for a in mission.agents:
-            assert any(f"{a.id}: land ok" in line for line in lines), a.id
+            assert any(f"{a.id}: land ok" in line for line in lines), (a.id, lines[-40:])
 
 
 TWO_AGENTS = """
