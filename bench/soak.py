@@ -26,6 +26,7 @@ import sys
 import tempfile
 import threading
 import time
+import tracemalloc
 from dataclasses import replace
 from pathlib import Path
 
@@ -139,8 +140,14 @@ def main() -> int:
     ap.add_argument("--duration-s", type=float, default=1800.0, help="simulated seconds")
     ap.add_argument("--speed", type=float, default=20.0, help="simulation speed-up")
     ap.add_argument("--seed", type=int, default=1)
-    ap.add_argument("--port-offset", type=int, default=21000)
+    ap.add_argument(
+        "--port-offset", type=int, default=None, help="port offset K (default: a free block)"
+    )
     ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period, wall s")
+    ap.add_argument(
+        "--tracemalloc", action="store_true",
+        help="print the Python allocations that grew most from round 3 to the end (slower)",
+    )  # fmt: skip
     ap.add_argument(
         "--sim-arg", action="append", default=[], metavar="ARG",
         help="extra sitl-sim argument (repeatable), e.g. --sim-arg=--link-loss --sim-arg=0.1",
@@ -202,12 +209,15 @@ def main() -> int:
 
         threading.Thread(target=sampler, daemon=True).start()
         try:
-            first.connect(api_urls(len(base.agents), args.port_offset), 300.0,
+            first.connect(api_urls(len(base.agents), sim.port_offset), 300.0,
                           poll=sim.check_alive)  # fmt: skip
             link, core, sim_t = first.link, None, 0.0
             world = first.world()
             while sim_t < args.duration_s:
                 counts["rounds"] += 1
+                if args.tracemalloc and counts["rounds"] == 3:
+                    tracemalloc.start(8)
+                    first_snapshot = tracemalloc.take_snapshot()
                 goals = random_goals(world, len(base.agents), rng, counts["rounds"])
                 core = one_round(base, core, link, goals, bus)
                 limit = 600.0 / args.speed + 120.0
@@ -254,6 +264,10 @@ def main() -> int:
         "wall_s": round(time.monotonic() - t0, 1), "speed": args.speed,
         "peak_rss_mb": peak, "rss_samples": samples,
     }  # fmt: skip
+    if args.tracemalloc and tracemalloc.is_tracing():
+        grown = tracemalloc.take_snapshot().compare_to(first_snapshot, "lineno")
+        for stat in grown[:12]:
+            print(f"  grew: {stat}", file=sys.stderr)
     print(json.dumps(result))
     return 0 if counts["failed"] == 0 else 1
 
