@@ -17,8 +17,7 @@ from hypothesis import strategies as st
 from mav_raw_client import RawClient
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sitl_sim import Fleet, FleetVehicle
-from sitl_sim.truth import VehicleTruth
+from sitl_sim import Fleet, FleetVehicle, VehicleTruth
 
 HANDLED = [
     "COMMAND_LONG",
@@ -142,17 +141,19 @@ def _fly_to_target(vehicle: FleetVehicle, client: RawClient, timeout_s: float) -
     the simulator shows it holding there. Fails on a crash, non-finite state or timeout."""
     port, sysid = vehicle.listen_port, vehicle.sysid
     takeoff = (0.0, 0.0, 0.0, math.nan, math.nan, math.nan, vehicle.origin_lla[2] + TARGET_Z_M)
+    ours = False  # our take-off is the one flown (not one the fuzz sent)
     deadline = time.monotonic() + timeout_s
     while time.monotonic() < deadline:
         state = vehicle.fresh_truth(timeout_s=10.0)
         assert _sane(state), state
         if state.in_air and state.mode == "AUTO.LOITER" and _near_target(state):
             return state
+        ours = ours and state.mode == "AUTO.TAKEOFF"
         if not state.armed and not state.in_air:  # resting on the ground
             client.command_ack(port, sysid, CMD_SET_MODE, *HOLD)
             client.command_ack(port, sysid, CMD_ARM, 1)
-        elif state.armed and state.mode != "AUTO.TAKEOFF":  # AMSL altitude, as PX4 takes it
-            client.command_ack(port, sysid, CMD_TAKEOFF, *takeoff)
+        elif state.armed and not ours:  # AMSL altitude, as PX4 takes it
+            ours = client.command_ack(port, sysid, CMD_TAKEOFF, *takeoff) == 0
         time.sleep(0.2)  # else: falling after a disarm, or climbing
     raise AssertionError(
         f"vehicle {sysid} did not climb to z = {TARGET_Z_M} m after the fuzz: {vehicle.truth()}"

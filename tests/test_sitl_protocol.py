@@ -409,7 +409,7 @@ def test_set_message_interval_and_autopilot_version(v1: Client) -> None:
     ack = v1.command(511, 30, 1_000_000)  # ATTITUDE at 1 Hz simulated
     assert ack is not None and ack.result == 0
     assert v1.recv("ATTITUDE", 5.0) is not None  # the phase of the new schedule
-    stamps = []
+    stamps: list[int] = []
     for _ in range(4):
         msg = v1.recv("ATTITUDE", 5.0)
         assert msg is not None, f"ATTITUDE stopped after {stamps}"
