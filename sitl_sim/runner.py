@@ -43,6 +43,7 @@ from sitl_sim.clock import Rates, SimClock
 from sitl_sim.errors import SimError, SolverBuildError
 from sitl_sim.fault_config import FaultConfig, install
 from sitl_sim.ground import GroundModel
+from sitl_sim.tick_stats import TickTimes
 from sitl_sim.truth import TruthPublisher
 from sitl_sim.vehicle import Vehicle, VehicleSpec
 
@@ -103,7 +104,7 @@ class Worker:
         self.solver_error: str | None = None
         self.crash: Any = None
         """Built with the solvers, after the vehicles heartbeat (nobody flies before)."""
-        self.tick_ms: list[float] = []
+        self.tick_ms = TickTimes()
         self._weights: list[tuple[int, Any]] = [(-1, None)] * self.n
         self._socks = [v.endpoint.sock for v in self.vehicles]
         self._by_fd = {v.endpoint.fileno(): v for v in self.vehicles}
@@ -187,7 +188,7 @@ class Worker:
                 self.u[i] = self.solvers[i].solve(v.x, self.u_prev[i], ref, self._weights_for(i))
         self.u_prev[:] = self.u
         self._integrate()
-        self.tick_ms.append((time.perf_counter() - started) * 1e3)
+        self.tick_ms.add((time.perf_counter() - started) * 1e3)
 
     def _integrate(self) -> None:
         x = np.stack([v.x for v in self.vehicles])
@@ -222,7 +223,7 @@ class Worker:
 
     def stats(self) -> dict[str, Any]:
         """Timing summary of this worker."""
-        ticks = np.asarray(self.tick_ms) if self.tick_ms else np.zeros(1)
+        median_ms, p99_ms = self.tick_ms.summary()
         return {
             "worker": self.worker_id,
             "vehicles": [v.sysid for v in self.vehicles],
@@ -230,8 +231,8 @@ class Worker:
             "wall_time_s": time.monotonic() - self.clock.started_wall,
             "real_time_factor": self.clock.real_time_factor(),
             "lag_events": self.clock.lag_events,
-            "tick_ms_median": float(np.median(ticks)),
-            "tick_ms_p99": float(np.percentile(ticks, 99)),
+            "tick_ms_median": median_ms,
+            "tick_ms_p99": p99_ms,
         }
 
 
