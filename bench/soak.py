@@ -3,10 +3,12 @@ with live re-assignment on, until a simulated duration has passed.
 
 Each round draws a random goal per vehicle (free voxel centres, seeded), plans from where the
 vehicles stand (D*+ and the Hungarian method, exact matrix up to 400 pairs), uploads, flies
-and lands. Memory of the ground station (this process) and of the simulator (its process
-tree) is sampled every few seconds. Prints progress to stderr and, last, one JSON line:
-missions completed / failed, upload retries, re-assignments, rounds, simulated and wall time,
-RSS samples over time and their peaks (MB).
+and lands. Memory of the ground station (this process alone) and of the simulator (its
+process tree) is sampled every few seconds. Prints progress to stderr and, last, one JSON
+line: missions completed / failed, upload retries, re-assignments, rounds, simulated and wall
+time, RSS samples over time, their peaks (MB) and their growth after a warm-up of 300
+simulated seconds (least-squares slope, MB per simulated minute). No faults are injected
+unless asked with --sim-arg (the fault tests in tests/ cover re-assignment).
 
     /work/venv/bin/python bench/soak.py --duration-s 1800 --speed 20
     /work/venv/bin/python bench/soak.py --duration-s 600 --sim-arg=--link-loss --sim-arg=0.2
@@ -44,8 +46,8 @@ from gcs.sim_launcher import SimProcess, api_urls  # noqa: E402
 from gcs.world import OCCUPIED, VoxelWorld  # noqa: E402
 
 
-def rss_mb(pid: int) -> float:
-    """Resident memory of a process and all its descendants, MB."""
+def rss_mb(pid: int, *, descendants: bool = True) -> float:
+    """Resident memory of a process (and all its descendants unless told not to), MB."""
     total, todo = 0.0, [pid]
     while todo:
         p = todo.pop()
@@ -53,12 +55,30 @@ def rss_mb(pid: int) -> float:
             for line in Path(f"/proc/{p}/status").read_text().splitlines():
                 if line.startswith("VmRSS:"):
                     total += int(line.split()[1]) / 1024.0
+            if not descendants:
+                break
             for task in Path(f"/proc/{p}/task").iterdir():
                 kids = (task / "children").read_text().split()
                 todo += [int(k) for k in kids]
         except OSError:
             continue
     return total
+
+
+WARM_UP_SIM_S = 300.0
+"""Memory growth is judged after this much simulated time (caches, allocator pools)."""
+
+
+def growth(samples: list[dict[str, float]], key: str) -> dict[str, float]:
+    """Memory after warm-up: first and last MB, and the least-squares slope in MB per
+    simulated minute (flat: a slope near 0)."""
+    warm = [s for s in samples if s["t_sim_s"] >= WARM_UP_SIM_S]
+    if len(warm) < 3:
+        return {}
+    t = np.array([s["t_sim_s"] for s in warm]) / 60.0
+    mb = np.array([s[key] for s in warm])
+    slope = float(np.polyfit(t, mb, 1)[0]) if np.ptp(t) > 0 else 0.0
+    return {"first_mb": mb[0], "last_mb": mb[-1], "mb_per_sim_min": round(slope, 4)}
 
 
 def random_goals(world: VoxelWorld, n: int, rng: np.random.Generator, round_: int) -> list[Goal]:
@@ -201,7 +221,7 @@ def main() -> int:
             while not stop.is_set():
                 samples.append({"t_wall_s": round(time.monotonic() - t0, 1),
                                 "t_sim_s": round(sim_now(), 1),
-                                "gcs_mb": round(rss_mb(os.getpid()), 1),
+                                "gcs_mb": round(rss_mb(os.getpid(), descendants=False), 1),
                                 "sim_mb": round(rss_mb(sim.pid or 0), 1)})  # fmt: skip
                 if len(samples) % 6 == 0:
                     print(f"  {samples[-1]}", file=sys.stderr)
@@ -262,7 +282,9 @@ def main() -> int:
         "round_errors": counts["round_errors"],
         "sim_time_s": round(sim_t, 1),
         "wall_s": round(time.monotonic() - t0, 1), "speed": args.speed,
-        "peak_rss_mb": peak, "rss_samples": samples,
+        "peak_rss_mb": peak,
+        "growth_after_warm_up": {k: growth(samples, k) for k in ("gcs_mb", "sim_mb")},
+        "rss_samples": samples,
     }  # fmt: skip
     if args.tracemalloc and tracemalloc.is_tracing():
         grown = tracemalloc.take_snapshot().compare_to(first_snapshot, "lineno")
