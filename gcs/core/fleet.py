@@ -32,6 +32,12 @@ HEARTBEAT_TIMEOUT_S = 3.0
 _PROGRESS_PERIOD_S = 0.5
 _GCS_HEARTBEAT_PERIOD_S = 1.0
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
+VEHICLE_COMMANDS: dict[str, Callable[[Link, int], None]] = {
+    "hold": commands.hold,
+    "rtl": commands.return_to_launch,
+    "land": commands.land,
+}
+"""The operator commands one vehicle can be sent (:meth:`FleetCore.command_vehicle`)."""
 
 
 def expected_sysids(mission: Mission) -> dict[str, int]:
@@ -272,6 +278,15 @@ class FleetCore:
         self.hold_all()
         self.land_all()
 
+    def command_vehicle(self, agent: str, action: str) -> None:
+        """Send one operator command (hold, rtl or land) to one agent's vehicle, flying or
+        not: a CommandResult event, and CommandDenied (naming the MAV_RESULT) or LinkError
+        (no answer) raised."""
+        if agent not in self.runs or action not in VEHICLE_COMMANDS:
+            raise GcsError(f"no command {action!r} for agent {agent!r}")
+        link, send = self._link(), VEHICLE_COMMANDS[action]
+        self._for_each([agent], lambda a: send(link, self.runs[a].sysid), action, strict=True)
+
     # --- monitoring -----------------------------------------------------------------------
     def poll(self) -> None:
         """Read every vehicle's new state once and emit what it implies."""
@@ -375,6 +390,29 @@ class FleetCore:
             self.land_all(dropped)
         self.changed()
         return re
+
+    def operator_replan(self) -> ra.Reassignment:
+        """The operator's re-plan in flight: :meth:`reassign` with the reason
+        ``ra.OPERATOR_REPLAN``; GcsError when no vehicle flies to a goal (before take-off
+        ``plan`` is the way) or nothing was re-assigned (the Alert says why)."""
+        if not any(ra.is_flying_to_goal(r) for r in self.runs.values()):
+            raise GcsError("no vehicle is flying to a goal: nothing to re-plan in flight")
+        re = self.reassign(ra.OPERATOR_REPLAN)
+        if re is None:
+            raise GcsError("nothing re-assigned (see the alert)")
+        return re
+
+    def start_over(self) -> None:
+        """Fresh flight watches for another flight of the same fleet (the TUI uploads a new
+        plan after landing): goals reached are forgotten; track read positions, crashes and
+        the record of re-assignments are kept."""
+        for aid, run in list(self.runs.items()):
+            fresh = VehicleRun(run.agent, run.sysid)
+            fresh.track_len, fresh.crashed = run.track_len, run.crashed
+            self.runs[aid] = fresh
+        self.reached_goals.clear()
+        self._held.clear()
+        self._failed_replans.clear()
 
     def _tick_reassign(self) -> None:
         """Hold vehicles heard again after being lost; give unserved goals to freed ones."""

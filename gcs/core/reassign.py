@@ -27,6 +27,8 @@ if TYPE_CHECKING:
 
 FULL_MATRIX_MAX_PAIRS = 400
 """Exact costs of every pair up to this many pairs; lazy (bounded) evaluation above."""
+OPERATOR_REPLAN = "operator re-plan"
+"""The reason recorded when the operator asks for a re-plan (the TUI's R)."""
 
 
 @dataclass(frozen=True)
