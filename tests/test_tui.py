@@ -33,7 +33,7 @@ from rich.text import Text
 
 from gcs.mission import load_mission
 from gcs.tui.app import GcsApp
-from gcs.tui.confirm import ConfirmAbort, ConfirmQuit
+from gcs.tui.confirm import ConfirmAbort, ConfirmAbortVehicle, ConfirmQuit
 from gcs.tui.core_adapter import CoreBackend
 from gcs.tui.palette import QUIET_STYLE
 from gcs.tui.widgets.cost_matrix import CHOSEN_STYLE, CostMatrix
@@ -294,15 +294,39 @@ async def _quiet_link(mission_path: Path, sim: Fleet) -> None:
             await wait_until(pilot, lambda: bool(lost_lines()), 10, "a link-lost log line")
             assert [f"[{quiet}]" in x for x in lost_lines()] == [True]
 
-            # re-plan from where the vehicles are: the silent one is left out
-            await run_action(pilot, "R", "re-plan", 60)
-            plan = app.controller.plan
-            assert plan is not None
-            assert plan.agents == (f"A{talking}",)
-            here = next(v for v in app.controller.latest if v.sysid == talking).p_world_m
-            assert here is not None
-            start = mission.world.voxel_center(mission.world.voxel_of(here))
-            assert plan.paths[f"A{talking}"].waypoints_m[0] == pytest.approx(start)
+            # on the ground nothing flies to a goal: the in-flight re-plan says so
+            app.history.clear()
+            await pilot.press("R")
+            await wait_until(pilot, lambda: finished(app, "re-plan") is not None, 30, "re-plan")
+            assert finished(app, "re-plan") == (
+                "re-plan", False, "no vehicle is flying to a goal: nothing to re-plan in flight"
+            )  # fmt: skip
+
+            # one-vehicle commands: the silent vehicle does not answer, the landed one denies
+            await pilot.press("f")
+            assert table.selected_sysid() == 1
+            if quiet == 2:
+                await pilot.press("down")
+            assert table.selected_sysid() == quiet
+            app.history.clear()
+            await pilot.press("H")
+            name = f"hold A{quiet}"
+            await wait_until(pilot, lambda: finished(app, name) is not None, 30, name)
+            result = finished(app, name)
+            assert result is not None and not result[1]
+            assert f"system id {quiet} did not answer MAV_CMD_DO_SET_MODE" in result[2]
+            await pilot.press("up" if quiet == 2 else "down")
+            assert table.selected_sysid() == talking
+            app.history.clear()
+            await pilot.press("L")
+            name = f"land A{talking}"
+            await wait_until(pilot, lambda: finished(app, name) is not None, 30, name)
+            assert finished(app, name) == (
+                name, False, f"system id {talking} denied MAV_CMD_NAV_LAND: MAV_RESULT_DENIED"
+            )  # fmt: skip
+            lines = log.plain_lines
+            assert any(f"A{talking}: MAV_CMD_NAV_LAND sent" in x for x in lines), lines[-20:]
+            assert any(f"{name} failed: system id {talking} denied" in x for x in lines)
         finally:
             os.kill(workers[0], signal.SIGCONT)
         await wait_until(pilot, lambda: not table.quiet_sysids, 15, "the row back to normal")
@@ -590,3 +614,129 @@ def test_layering(modules: str, forbidden: str) -> None:
         check=True,
     )
     assert proc.stdout.strip() == ""
+
+
+def test_core_refuses_an_operator_replan_before_take_off() -> None:
+    """No vehicle flies to a goal yet: nothing for the in-flight re-assignment (no link)."""
+    from gcs.core.fleet import FleetCore
+    from gcs.errors import GcsError
+
+    core = FleetCore(load_mission(PAPER))
+    with pytest.raises(GcsError, match="no vehicle is flying to a goal"):
+        core.operator_replan()
+    with pytest.raises(GcsError, match="no command 'spin' for agent 'A1'"):
+        core.command_vehicle("A1", "spin")
+    assert core.reassignments == []
+
+
+SLOW_TWO = TWO_AGENTS + "\n[flight]\ncruise_speed_mps = 0.15\n"
+"""The two-vehicle room flown slowly: about 45 s of simulated flight to each goal, time
+to act on one vehicle while the other still flies its mission."""
+
+
+def test_replan_in_flight_and_one_vehicle_commands(tmp_path: Path) -> None:
+    path = tmp_path / "slow_two.toml"
+    path.write_text(SLOW_TWO)
+    asyncio.run(_replan_and_one_vehicle(path))
+
+
+def modes(app: GcsApp) -> dict[int, str]:
+    """Every vehicle's mode as its last HEARTBEAT reported it."""
+    return {v.sysid: v.mode for v in app.controller.latest}
+
+
+async def _replan_and_one_vehicle(path: Path) -> None:
+    mission = load_mission(path)
+    backend = CoreBackend(mission, connect=None, speed=2.0)
+    app = GcsApp(mission.path, backend)
+    async with app.run_test(size=(100, 30)) as pilot:
+        await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
+        await run_action(pilot, "p", "plan", 120)
+        plan = app.controller.plan
+        assert plan is not None
+        before = {aid: p.goal for aid, p in plan.paths.items()}
+        await run_action(pilot, "u", "upload", 30)
+        await run_action(pilot, "g", "go", 30)
+        starts = {a.id: a.start_m for a in mission.agents}
+
+        def climbed() -> bool:
+            vs = app.controller.latest
+            return len(vs) == 2 and all(
+                v.p_world_m and v.p_world_m[2] > starts[v.agent][2] + 0.5  # type: ignore[index]
+                for v in vs
+            )
+
+        await wait_until(pilot, climbed, 30, "both vehicles 0.5 m up")
+
+        # R: the core's re-assignment from where they are, recorded as the operator's
+        await run_action(pilot, "R", "re-plan", 60)
+        core = backend.core
+        assert len(core.reassignments) == 1
+        re = core.reassignments[0]
+        assert re.reason == "operator re-plan"
+        assert re.old_assignment == before
+        assert set(re.new_assignment) == {"A1", "A2"}
+        assert set(re.new_assignment.values()) == {"T1", "T2"}
+        assert set(re.costs) == {"A1", "A2"} and all(c > 0 for c in re.costs.values())
+        assert re.total_cost == pytest.approx(sum(re.costs.values()))
+        assert app.controller.plan is re.plan and app.query_one(CostMatrix).plan is re.plan
+        here = {v.agent: v.p_world_m for v in app.controller.latest}
+        for aid, p in re.plan.paths.items():  # type: ignore[union-attr]
+            assert math.dist(p.waypoints_m[0], here[aid]) < 1.0  # type: ignore[arg-type]
+        log = app.query_one(EventLog)
+
+        def replan_logged() -> bool:
+            return any("re-assigned (operator re-plan): " in x for x in log.plain_lines)
+
+        await wait_until(pilot, replan_logged, 10, "the re-assignment in the event log")
+        assert {core.runs[a].goal.id for a in core.runs} == set(re.new_assignment.values())  # type: ignore[union-attr]
+        app.history.clear()
+        await pilot.press("u")  # the re-plan is flying already: no second upload
+        await wait_until(pilot, lambda: finished(app, "upload") is not None, 10, "upload")
+        assert finished(app, "upload") == (
+            "upload", False, "the re-plan is flown already: plan (p) for a new flight"
+        )  # fmt: skip
+
+        # one vehicle holds (from the palette); the other flies its mission on
+        table = app.query_one(FleetTable)
+        assert table.selected_sysid() is None  # nothing selected before f
+        await pilot.press("f")
+        assert app.focused is table and table.selected_sysid() == 1
+        app.history.clear()
+        await pilot.press("ctrl+p")
+        await pilot.press(*"Hold selected")
+        await pilot.pause(0.3)
+        await pilot.press("enter")
+        await wait_until(pilot, lambda: finished(app, "hold A1") is not None, 30, "hold A1")
+        assert finished(app, "hold A1") == ("hold A1", True, "accepted by system id 1")
+        await wait_until(pilot, lambda: modes(app)[1] == "AUTO.LOITER", 10, "A1 holding")
+        assert modes(app)[2] == "AUTO.MISSION"
+
+        # abort one vehicle: asks; n cancels, y lands only that one
+        await pilot.press("down")
+        assert table.selected_sysid() == 2
+        await pilot.press("X")
+        assert isinstance(app.screen, ConfirmAbortVehicle)
+        await pilot.press("n")
+        assert not isinstance(app.screen, ConfirmAbortVehicle)
+        assert any("abort A2: cancelled" in x for x in app.query_one(EventLog).plain_lines)
+        assert modes(app)[2] == "AUTO.MISSION"
+        await pilot.press("X")
+        assert isinstance(app.screen, ConfirmAbortVehicle)
+        app.history.clear()
+        await pilot.press("y")
+        await wait_until(pilot, lambda: finished(app, "abort A2") is not None, 30, "abort A2")
+        aborted = finished(app, "abort A2")
+        assert aborted == ("abort A2", True, "accepted by system id 2"), log.plain_lines[-30:]
+        await wait_until(pilot, lambda: modes(app)[2] == "AUTO.LAND", 10, "A2 landing")
+        assert modes(app)[1] == "AUTO.LOITER"
+
+        # L lands the selected one
+        await pilot.press("up")
+        await run_action(pilot, "L", "land A1", 30)
+        await wait_until(pilot, lambda: modes(app)[1] == "AUTO.LAND", 10, "A1 landing")
+
+        def both_down() -> bool:
+            return all(v.landed and not v.armed for v in app.controller.latest)
+
+        await wait_until(pilot, both_down, 60, "both vehicles landed and disarmed")

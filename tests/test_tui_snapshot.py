@@ -126,3 +126,25 @@ def test_abort_dialog_80x24(snap_compare: Any, paper_plan: PlanResult) -> None:
         await pilot.press("x")
 
     assert snap_compare(app, terminal_size=(80, 24), run_before=fill_then_abort)
+
+
+def test_abort_one_vehicle_dialog_80x24(snap_compare: Any, paper_plan: PlanResult) -> None:
+    """f selects in the fleet table (the cursor shows), down moves to A2, X asks about it."""
+    app, fill = make_app(paper_plan)
+
+    async def fill_then_abort_one(pilot: Any) -> None:
+        await fill(pilot)
+        await pilot.press("f", "down", "X")
+
+    assert snap_compare(app, terminal_size=(80, 24), run_before=fill_then_abort_one)
+
+
+def test_fleet_table_selected_160x48(snap_compare: Any, paper_plan: PlanResult) -> None:
+    """The focused fleet table: the cursor on A3 and the one-vehicle keys in the footer."""
+    app, fill = make_app(paper_plan)
+
+    async def fill_then_select(pilot: Any) -> None:
+        await fill(pilot)
+        await pilot.press("f", "down", "down")
+
+    assert snap_compare(app, terminal_size=(160, 48), run_before=fill_then_select)

@@ -14,10 +14,10 @@ from textual.widgets import Footer, Header
 from gcs.mission import Objective
 from gcs.tui.backend import FleetBackend
 from gcs.tui.commands import FleetCommands
-from gcs.tui.confirm import ConfirmAbort, ConfirmQuit, OpenMission
+from gcs.tui.confirm import ConfirmAbort, ConfirmAbortVehicle, ConfirmQuit, OpenMission
 from gcs.tui.controller import Controller
 from gcs.tui.messages import ActionFinished, LogLines, MissionLoaded, PlanReady, Telemetry
-from gcs.tui.view_models import LogEntry
+from gcs.tui.view_models import LogEntry, VehicleView
 from gcs.tui.widgets.cost_matrix import CostMatrix
 from gcs.tui.widgets.event_log import EventLog
 from gcs.tui.widgets.fleet_table import FleetTable
@@ -28,6 +28,8 @@ class GcsApp(App[int]):
     """``gcs tui``: one screen to plan, assign, upload and fly the fleet."""
 
     CSS_PATH = "app.tcss"
+    AUTO_FOCUS = "#map"
+    """The map has the keys first; the fleet table only when the operator selects (f)."""
     TITLE = "gcs"
     COMMANDS = App.COMMANDS | {FleetCommands}
     BINDINGS: ClassVar[list[BindingType]] = [
@@ -41,8 +43,13 @@ class GcsApp(App[int]):
         Binding("l", "land", "Land"),
         Binding("x", "abort", "Abort"),
         Binding("R", "replan", "Re-plan", show=False),
+        Binding("H", "vehicle('hold')", "Hold one", show=False),
+        Binding("T", "vehicle('rtl')", "RTL one", show=False),
+        Binding("L", "vehicle('land')", "Land one", show=False),
+        Binding("X", "abort_vehicle", "Abort one", show=False),
         Binding("o", "open", "Open", show=False),
         Binding("q", "request_quit", "Quit"),
+        Binding("f", "select_vehicle", "Vehicle"),  # after Quit: at 80 columns it is cut
     ]
 
     def __init__(
@@ -117,8 +124,8 @@ class GcsApp(App[int]):
         self.controller.plan_mission(objective)
 
     def action_replan(self) -> None:
-        """Plan and assign again from the vehicles' current positions."""
-        self.controller.plan_mission(from_current=True)
+        """Re-assign the open goals in flight, from where the vehicles are now."""
+        self.controller.replan()
 
     def action_upload(self) -> None:
         """Upload each vehicle's mission."""
@@ -151,6 +158,40 @@ class GcsApp(App[int]):
 
         count = len(self.controller.latest)
         self.push_screen(ConfirmAbort(count), answered)
+
+    def action_select_vehicle(self) -> None:
+        """Focus the fleet table: arrows choose the vehicle the one-vehicle keys act on."""
+        self.query_one(FleetTable).focus()
+
+    def _selected(self) -> VehicleView | None:
+        """The vehicle of the fleet table's selected row (None, and said so, if none)."""
+        sysid = self.query_one(FleetTable).selected_sysid()
+        vehicle = next((v for v in self.controller.latest if v.sysid == sysid), None)
+        if vehicle is None:
+            text = "no vehicle selected: f, then the arrows, chooses one in the fleet table"
+            self.query_one(EventLog).add(LogEntry("warn", text))
+        return vehicle
+
+    def action_vehicle(self, action: str) -> None:
+        """Hold, return to launch or land the selected vehicle only."""
+        v = self._selected()
+        if v is not None:
+            self.controller.vehicle_command(action, v.sysid, v.agent)
+
+    def action_abort_vehicle(self) -> None:
+        """Ask, then stop the selected vehicle's mission and land it."""
+        v = self._selected()
+        if v is None:
+            return
+        name = v.agent or f"system id {v.sysid}"
+
+        def answered(yes: bool | None) -> None:
+            if yes:
+                self.controller.vehicle_command("abort", v.sysid, v.agent)
+            else:
+                self.query_one(EventLog).add(LogEntry("info", f"abort {name}: cancelled"))
+
+        self.push_screen(ConfirmAbortVehicle(name, v.sysid), answered)
 
     def action_request_quit(self) -> None:
         """Quit; asks first while vehicles are armed."""

@@ -8,7 +8,7 @@ every failure is raised as a :class:`gcs.errors.GcsError`.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Protocol
+from typing import Literal, Protocol
 
 from gcs.mission import Mission
 from gcs.plan_types import PlanResult
@@ -16,6 +16,8 @@ from gcs.tui.view_models import LogEntry, VehicleView
 
 LogSink = Callable[[LogEntry], None]
 """Thread-safe callback for progress lines and vehicle events."""
+VehicleAction = Literal["hold", "rtl", "land"]
+"""What one vehicle can be told (the TUI's abort of one vehicle is land)."""
 
 
 class FleetBackend(Protocol):
@@ -40,6 +42,10 @@ class FleetBackend(Protocol):
     def upload(self, plan: PlanResult, log: LogSink) -> str:
         """Upload each assigned agent's path to its vehicle; returns a one-line result."""
 
+    def replan(self, log: LogSink) -> tuple[PlanResult, str]:
+        """Re-assign the open goals in flight from where the vehicles are (the core's
+        re-assignment, recorded as such); returns the new plan and a one-line result."""
+
     def go(self, log: LogSink) -> str:
         """Arm, take off and start every uploaded mission together."""
 
@@ -54,6 +60,10 @@ class FleetBackend(Protocol):
 
     def abort(self, log: LogSink) -> str:
         """Stop every mission (hold) and land every vehicle now."""
+
+    def command_vehicle(self, sysid: int, action: VehicleAction, log: LogSink) -> str:
+        """One command to one vehicle; returns its answer, raises GcsError if it denies it
+        (naming the MAV_RESULT) or does not answer."""
 
     def close(self) -> None:
         """Disconnect, and stop the simulator if this backend started it."""

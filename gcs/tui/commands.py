@@ -16,7 +16,16 @@ ACTIONS: tuple[tuple[str, str, str], ...] = (
     ("Return to launch", "rtl", "every vehicle returns to its launch point (r)"),
     ("Land", "land", "every vehicle lands where it is (l)"),
     ("Abort all", "abort", "stop every mission and land, after a confirmation (x)"),
-    ("Re-plan from current positions", "replan", "plan and assign from where vehicles are (R)"),
+    ("Re-plan from current positions", "replan", "re-assign open goals in flight (R)"),
+    ("Select a vehicle", "select_vehicle", "focus the fleet table; arrows choose a row (f)"),
+    ("Hold selected vehicle", "vehicle('hold')", "only the selected vehicle holds (H)"),
+    ("Return selected vehicle to launch", "vehicle('rtl')", "only the selected one (T)"),
+    ("Land selected vehicle", "vehicle('land')", "only the selected vehicle lands (L)"),
+    (
+        "Abort selected vehicle",
+        "abort_vehicle",
+        "stop its mission and land, after asking (X)",
+    ),
     ("Open mission file", "open", "load another mission (o)"),
 )
 

@@ -1,4 +1,4 @@
-"""Modal dialogs: the abort-all confirmation and the open-mission prompt."""
+"""Modal dialogs: the abort confirmations (all, one vehicle) and the open-mission prompt."""
 
 from __future__ import annotations
 
@@ -14,6 +14,7 @@ from textual.widgets import Button, Input, Label
 class Confirm(ModalScreen[bool]):
     """A yes/no question; dismisses with True to go ahead (y), False to cancel (n, escape)."""
 
+    AUTO_FOCUS = "#no"
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("y", "answer(True)", "Yes"),
         Binding("n,escape", "answer(False)", "Cancel"),
@@ -49,6 +50,17 @@ class ConfirmAbort(Confirm):
         super().__init__("Abort all?", detail, "Abort all")
 
 
+class ConfirmAbortVehicle(Confirm):
+    """Asks before one vehicle is told to stop its mission and land."""
+
+    def __init__(self, name: str, sysid: int) -> None:
+        detail = (
+            f"{name} (system id {sysid}) stops its mission and lands where it is. "
+            "The other vehicles fly on."
+        )
+        super().__init__(f"Abort {name}?", detail, f"Abort {name}")
+
+
 class ConfirmQuit(Confirm):
     """Asks before quitting while vehicles are armed."""
 
@@ -64,6 +76,7 @@ class ConfirmQuit(Confirm):
 class OpenMission(ModalScreen[str | None]):
     """Asks for the path of another mission file; dismisses with the path or None."""
 
+    AUTO_FOCUS = "#path"
     BINDINGS: ClassVar[list[BindingType]] = [Binding("escape", "cancel", "Cancel")]
 
     def __init__(self, current: str) -> None:

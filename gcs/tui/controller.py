@@ -21,9 +21,9 @@ from textual.message import Message
 from gcs.errors import GcsError
 from gcs.mission import Mission, Objective, load_mission
 from gcs.plan_types import PlanResult
-from gcs.tui.backend import FleetBackend
+from gcs.tui.backend import FleetBackend, VehicleAction
 from gcs.tui.messages import ActionFinished, LogLines, MissionLoaded, PlanReady, Telemetry
-from gcs.tui.view_models import LogEntry, LogLevel, MapModel, Vec3, VehicleView
+from gcs.tui.view_models import LogEntry, LogLevel, MapModel, VehicleView
 
 TELEMETRY_PERIOD_S = 0.2
 """Widgets are refreshed at 5 Hz whatever the vehicles stream."""
@@ -38,6 +38,13 @@ LINK_ACTIONS = {
 }
 """Backend method -> the action's name in the log."""
 SAFETY_ACTIONS = ("hold", "return_to_launch", "land", "abort")
+VEHICLE_ACTIONS: dict[str, tuple[str, VehicleAction]] = {
+    "hold": ("hold", "hold"),
+    "rtl": ("return to launch", "rtl"),
+    "land": ("land", "land"),
+    "abort": ("abort", "land"),
+}
+"""Per-vehicle action -> (its name in the log, what the vehicle is sent)."""
 
 
 def map_model_of(mission: Mission) -> MapModel:
@@ -54,12 +61,7 @@ def map_model_of(mission: Mission) -> MapModel:
     )
 
 
-def plan_for(
-    mission: Mission,
-    objective: Objective,
-    starts_m: dict[str, Vec3] | None = None,
-    agent_ids: list[str] | None = None,
-) -> PlanResult:
+def plan_for(mission: Mission, objective: Objective) -> PlanResult:
     """Full cost matrix, assignment with the given objective and paths (as ``gcs plan``).
 
     Goals nobody can reach are left unserved (and shown so) rather than failing the plan.
@@ -67,9 +69,7 @@ def plan_for(
     from gcs.plan import plan_mission
 
     m = replace(mission, planner=replace(mission.planner, objective=objective))
-    return plan_mission(
-        m, full_matrix=True, starts_m=starts_m, agent_ids=agent_ids, allow_partial=True
-    )
+    return plan_mission(m, full_matrix=True, allow_partial=True)
 
 
 class Controller:
@@ -81,6 +81,8 @@ class Controller:
         self.mission: Mission | None = None
         self.plan: PlanResult | None = None
         self.objective: Objective = "sum"
+        self.plan_flying = False
+        """The plan shown is an in-flight re-plan: the core uploaded and flies it already."""
         self.connected = False
         self.latest: tuple[VehicleView, ...] = ()
         self._busy = threading.Lock()
@@ -144,40 +146,47 @@ class Controller:
 
         self._run("open", job)
 
-    def plan_mission(self, objective: Objective | None = None, from_current: bool = False) -> None:
-        """Plan and assign (optionally from the vehicles' current positions)."""
-        name = "re-plan" if from_current else ("assign" if objective else "plan")
+    def plan_mission(self, objective: Objective | None = None) -> None:
+        """Plan and assign from the mission's start positions."""
+        name = "assign" if objective else "plan"
 
         def job() -> str:
             mission = self._need_mission()
             obj: Objective = objective or self.objective
-            starts = self.current_starts() if from_current else None
-            if from_current and not starts:
-                raise GcsError("no vehicle position known yet: connect first")
-            agents = list(starts) if starts else None  # re-plans leave out silent or crashed
             self.log("info", f"{name}: D*+ costs and {obj} assignment ...")
-            plan = plan_for(mission, obj, starts, agents)
-            self.plan, self.objective = plan, obj
+            plan = plan_for(mission, obj)
+            self.plan, self.objective, self.plan_flying = plan, obj, False
             self.post(PlanReady(plan, obj))
-            a = plan.assignment
-            if a.unserved_goals:
-                unserved = ", ".join(plan.goals[j] for j in a.unserved_goals)
-                self.log("warn", f"{name}: nobody serves {unserved}")
-            if a.unassigned_agents:
-                idle = ", ".join(plan.agents[i] for i in a.unassigned_agents)
-                self.log("info", f"{name}: no goal for {idle}")
-            pairs = ", ".join(f"{plan.agents[i]}-{plan.goals[j]}" for i, j in plan.assignment.pairs)
-            return f"{pairs}; total {plan.assignment.total_cost:.4f}"
+            return self._summary(name, plan)
 
         self._run(name, job)
 
-    def current_starts(self) -> dict[str, Vec3]:
-        """Current world position of every agent whose vehicle is talking and not crashed."""
-        return {
-            v.agent: v.p_world_m
-            for v in self.latest
-            if v.agent and v.p_world_m is not None and not v.quiet and not v.crashed
-        }
+    def replan(self) -> None:
+        """The core's in-flight re-assignment from where the vehicles are (it uploads and
+        flies the new missions itself)."""
+
+        def job() -> str:
+            backend, mission = self._need_backend(), self._need_mission()
+            self.log("info", "re-plan: open goals from where the vehicles are ...")
+            plan, detail = backend.replan(self._sink)
+            self.plan, self.plan_flying = plan, True
+            self.post(PlanReady(plan, mission.planner.objective))
+            self._summary("re-plan", plan)
+            return detail
+
+        self._run("re-plan", job)
+
+    def _summary(self, name: str, plan: PlanResult) -> str:
+        """Log unserved goals and idle agents; the pairs and total as one line."""
+        a = plan.assignment
+        if a.unserved_goals:
+            unserved = ", ".join(plan.goals[j] for j in a.unserved_goals)
+            self.log("warn", f"{name}: nobody serves {unserved}")
+        if a.unassigned_agents:
+            idle = ", ".join(plan.agents[i] for i in a.unassigned_agents)
+            self.log("info", f"{name}: no goal for {idle}")
+        pairs = ", ".join(f"{plan.agents[i]}-{plan.goals[j]}" for i, j in a.pairs)
+        return f"{pairs}; total {a.total_cost:.4f}"
 
     def _need_mission(self) -> Mission:
         if self.mission is None:
@@ -211,12 +220,25 @@ class Controller:
             if action == "upload":
                 if self.plan is None:
                     raise GcsError("nothing to upload: plan first (p)")
+                if self.plan_flying:
+                    raise GcsError("the re-plan is flown already: plan (p) for a new flight")
                 return backend.upload(self.plan, self._sink)
             result: str = getattr(backend, action)(self._sink)
             return result
 
         # hold / land / abort never wait behind an upload
         self._run(label, job, exclusive=action not in SAFETY_ACTIONS)
+
+    def vehicle_command(self, action: str, sysid: int, agent: str | None) -> None:
+        """One command (hold, rtl, land or abort = land) to one vehicle; never waits
+        behind another action. The log says what was sent and the vehicle's answer."""
+        label, sent = VEHICLE_ACTIONS[action]
+        name = f"{label} {agent or f'system id {sysid}'}"
+
+        def job() -> str:
+            return self._need_backend().command_vehicle(sysid, sent, self._sink)
+
+        self._run(name, job, exclusive=False)
 
     @property
     def embedded(self) -> bool:

@@ -10,19 +10,20 @@ import math
 import threading
 from collections import deque
 from collections.abc import Callable
-from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore, expected_sysids
-from gcs.core.monitor import VehicleRun
 from gcs.errors import LinkError
 from gcs.mission import Mission
 from gcs.plan_types import PlanResult
-from gcs.tui.backend import LogSink
+from gcs.tui.backend import LogSink, VehicleAction
 from gcs.tui.core_events import entry_of
 from gcs.tui.view_models import LogEntry, VehicleView
+
+if TYPE_CHECKING:
+    from gcs.link.connection import Link
 
 CONNECT_TIMEOUT_S = 30.0
 EMBEDDED_CONNECT_TIMEOUT_S = 120.0
@@ -175,9 +176,17 @@ class CoreBackend:
 
     # -- actions ------------------------------------------------------------------------
     def upload(self, plan: PlanResult, log: LogSink) -> str:
-        """Adopt the plan (re-plans: take off where the vehicle is) and upload every mission."""
+        """Fresh flight watches, the plan adopted and every mission uploaded (on the ground:
+        in flight, :meth:`replan` re-assigns the vehicles where they are)."""
         with self._lock:  # not while the telemetry thread polls the flight watches
-            self._adopt(plan)
+            link = self.core.link
+            up = [r.agent.id for r in self.core.runs.values() if link and _airborne(link, r.sysid)]
+            if up:
+                raise LinkError(
+                    f"{', '.join(up)} in the air: re-plan (R) re-assigns them in flight"
+                )
+            self.core.start_over()
+            self.core.set_plan(plan)
         missions = self.core.missions()
         if not missions:
             raise LinkError("the plan assigns no vehicle")
@@ -185,22 +194,14 @@ class CoreBackend:
         self.core.upload()
         return f"{len(missions)} missions accepted"
 
-    def _adopt(self, plan: PlanResult) -> None:
-        """Fresh flight watches; missions start where the vehicle hovers after a re-plan."""
-        takeoff = self.mission.flight.takeoff_alt_m
-        link = self.core.link
-        for aid, run in list(self.core.runs.items()):
-            original = next(a for a in self.mission.agents if a.id == aid)
-            start = original.start_m
-            if link is not None and aid in plan.paths:
-                snap = link.snapshot(run.sysid)
-                if snap.p_world_m is not None and not snap.on_ground:
-                    x, y, z = snap.p_world_m
-                    start = (x, y, z - takeoff)  # the take-off item is where it hovers
-            fresh = VehicleRun(replace(original, start_m=start), run.sysid)
-            fresh.track_len, fresh.crashed = run.track_len, run.crashed
-            self.core.runs[aid] = fresh
-        self.core.set_plan(plan)
+    def replan(self, log: LogSink) -> tuple[PlanResult, str]:
+        """The core's in-flight re-assignment (:meth:`FleetCore.operator_replan`): open goals
+        planned from where the vehicles are, new missions uploaded and flown on, recorded."""
+        with self._lock:  # the flight watches do not move while they are re-assigned
+            re = self.core.operator_replan()
+        assert re.plan is not None
+        pairs = ", ".join(f"{a}-{g}" for a, g in re.new_assignment.items())
+        return re.plan, f"{pairs}; total {re.total_cost:.4f}"
 
     def go(self, log: LogSink) -> str:
         """Arm and start every uploaded mission together."""
@@ -230,3 +231,25 @@ class CoreBackend:
         """Hold, then land every flying vehicle."""
         self.core.abort()
         return "every vehicle told to hold and land"
+
+    def command_vehicle(self, sysid: int, action: VehicleAction, log: LogSink) -> str:
+        """One command to one vehicle (:meth:`FleetCore.command_vehicle`); raises
+        CommandDenied naming the MAV_RESULT, or LinkError when the vehicle does not answer."""
+        agent = next((a for a, r in self.core.runs.items() if r.sysid == sysid), None)
+        if agent is None:
+            raise LinkError(f"no agent flies system id {sysid}")
+        log(LogEntry("info", f"{agent}: {VEHICLE_SENT[action]} sent", sysid))
+        self.core.command_vehicle(agent, action)
+        return f"accepted by system id {sysid}"
+
+
+VEHICLE_SENT: dict[VehicleAction, str] = {
+    "hold": "MAV_CMD_DO_SET_MODE AUTO.LOITER (hold)",
+    "rtl": "MAV_CMD_NAV_RETURN_TO_LAUNCH",
+    "land": "MAV_CMD_NAV_LAND",
+}
+"""What goes out for each per-vehicle action (as the event log says)."""
+
+
+def _airborne(link: Link, sysid: int) -> bool:
+    return sysid in link.sysids() and not link.snapshot(sysid).on_ground

@@ -37,6 +37,11 @@ def entry_of(event: ev.Event) -> LogEntry | None:
         return LogEntry("error", f"{event.agent} CRASHED", event.sysid)
     if isinstance(event, ev.VehicleLost):
         return LogEntry("error", f"{event.agent}: link lost ({event.silent_s:.1f} s)", event.sysid)
+    if isinstance(event, ev.Reassigned):
+        new = ", ".join(f"{a}-{g}" for a, g in event.new_assignment.items())
+        old = ", ".join(f"{a}-{g}" for a, g in event.old_assignment.items()) or "none"
+        text = f"re-assigned ({event.reason}): {new}, total {event.total_cost:.4f} (was {old})"
+        return LogEntry("warn", text)
     if isinstance(event, ev.FlightEnded):
         return LogEntry("ok" if event.success else "warn", f"flight ended: {event.reason}")
     return None

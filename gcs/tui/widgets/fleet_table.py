@@ -1,10 +1,15 @@
-"""The fleet table: one row per vehicle; a row turns red when its link goes quiet."""
+"""The fleet table: one row per vehicle; a row turns red when its link goes quiet.
+
+Focused (f), the arrows select a vehicle: the one-vehicle commands (H, T, L, X) act on it.
+"""
 
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import ClassVar
 
 from rich.text import Text
+from textual.binding import Binding, BindingType
 from textual.widgets import DataTable
 from textual.widgets.data_table import ColumnKey
 
@@ -56,16 +61,35 @@ def vehicle_cells(v: VehicleView) -> list[str]:
 
 
 class FleetTable(DataTable[Text]):
-    """DataTable of vehicles keyed by system id; cells are updated in place."""
+    """DataTable of vehicles keyed by system id; cells are updated in place.
+
+    The row cursor shows once the table was focused: no vehicle is selected before that."""
+
+    BINDINGS: ClassVar[list[BindingType]] = [  # shown in the footer while focused
+        Binding("H", "app.vehicle('hold')", "Hold one"),
+        Binding("T", "app.vehicle('rtl')", "RTL one"),
+        Binding("L", "app.vehicle('land')", "Land one"),
+        Binding("X", "app.abort_vehicle", "Abort one"),
+    ]
 
     def __init__(self, *, id: str | None = None) -> None:
-        super().__init__(id=id, cursor_type="none", zebra_stripes=False)
+        super().__init__(id=id, cursor_type="row", show_cursor=False, zebra_stripes=False)
         self.agents: tuple[str, ...] = ()
         self.quiet_sysids: set[int] = set()
 
     def on_mount(self) -> None:
         for key, label in COLUMNS:
             self.add_column(label, key=key)
+
+    def on_focus(self) -> None:
+        self.show_cursor = True
+
+    def selected_sysid(self) -> int | None:
+        """System id of the selected row (None before the operator selected one)."""
+        if not self.show_cursor or not self.is_valid_row_index(self.cursor_row):
+            return None
+        key = self.coordinate_to_cell_key(self.cursor_coordinate).row_key.value
+        return int(key) if key is not None else None
 
     def set_agents(self, agents: Sequence[str]) -> None:
         """The mission's agent ids (to colour each row's agent column); clears the rows."""
