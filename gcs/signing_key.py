@@ -1,10 +1,13 @@
 """MAVLink 2 signing keys from a file (pure: no pymavlink; sitl_sim imports it too).
 
-A file of exactly 32 bytes is the raw secret key. Anything else is a passphrase: its text
-(UTF-8, surrounding white space stripped) hashed with SHA-256, as MAVProxy's
-``signing key PASSPHRASE`` does. A missing or empty file, an empty passphrase, or bytes that
-are neither 32 long nor UTF-8 text raise :class:`SigningKeyError`. The key itself never
-appears in a message, a repr or a log: :class:`SigningKey` shows only where it came from.
+A file of exactly 32 bytes that is not all printable ASCII text is the raw secret key.
+Anything else is a passphrase: its text (UTF-8, surrounding white space stripped) hashed
+with SHA-256, as MAVProxy's ``signing key PASSPHRASE`` does. So a 31-character passphrase
+with its newline, or 32 typed characters, is a passphrase, not a raw key (a random raw key
+is all printable ASCII with a chance of about 1e-14). A missing or empty file, an empty
+passphrase, or bytes that are neither 32 long nor UTF-8 text raise :class:`SigningKeyError`.
+The key itself never appears in a message, a repr or a log: :class:`SigningKey` shows only
+where it came from.
 """
 
 from __future__ import annotations
@@ -45,6 +48,11 @@ def passphrase_key(passphrase: str) -> bytes:
     return hashlib.sha256(passphrase.encode("utf-8")).digest()
 
 
+def _is_text(data: bytes) -> bool:
+    """True if every byte is printable ASCII or white space (typed text)."""
+    return all(32 <= b < 127 or b in b"\t\n\r" for b in data)
+
+
 def load_signing_key(path: Path | str) -> SigningKey:
     """Read a key file (32 raw bytes, or a passphrase); SigningKeyError says what is wrong."""
     p = Path(path)
@@ -56,7 +64,7 @@ def load_signing_key(path: Path | str) -> SigningKey:
         raise SigningKeyError(f"signing key file {p} is a directory") from None
     except OSError as exc:
         raise SigningKeyError(f"cannot read signing key file {p}: {exc.strerror}") from None
-    if len(data) == KEY_BYTES:
+    if len(data) == KEY_BYTES and not _is_text(data):
         return SigningKey(data, str(p), "raw")
     if not data:
         raise SigningKeyError(f"signing key file {p} is empty")

@@ -27,6 +27,14 @@ def test_raw_and_passphrase_keys(tmp_path: Path) -> None:
     assert "correct" not in repr(key)
 
 
+@pytest.mark.parametrize("text", ["a" * 31 + "\n", "b" * 32])
+def test_a_32_byte_passphrase_file_is_a_passphrase_not_a_raw_key(tmp_path: Path, text: str) -> None:
+    (tmp_path / "pass.txt").write_text(text)
+    key = load_signing_key(tmp_path / "pass.txt")
+    assert key.kind == "passphrase"
+    assert key.secret == hashlib.sha256(text.strip().encode()).digest()
+
+
 @pytest.mark.parametrize(
     ("content", "words"),
     [(None, "does not exist"), (b"", "is empty"), (b" \n\t", "white space"),
