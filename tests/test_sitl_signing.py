@@ -215,7 +215,8 @@ def test_signed_vehicle_obeys_only_signed_clients(tmp_path: Path) -> None:
     reports = [
         t for t, m in client.messages() if m.get_type() == "STATUSTEXT" and "Signing:" in m.text
     ]
-    assert all(b - a >= 4.5 for a, b in itertools.pairwise(reports)), reports
+    assert len(reports) >= 2, reports  # rejected messages are reported, more than once...
+    assert all(b - a >= 4.5 for a, b in itertools.pairwise(reports)), reports  # ...rate-limited
     run_log = (logs / "vehicle-1.log").read_text()
     assert '"event": "signing_rejected"' in run_log
     for path in [stderr, *logs.iterdir()]:
