@@ -23,7 +23,7 @@ from gcs.errors import AssignmentError, CommandDenied, GcsError, LinkError
 from gcs.link import commands
 from gcs.link.connection import Link, TlogFactory
 from gcs.link.mission_upload import upload_mission
-from gcs.mission import Mission
+from gcs.mission import Mission, Objective
 from gcs.plan_types import PlanResult
 from gcs.signing_key import SigningKey
 from gcs.world import VoxelWorld
@@ -342,12 +342,14 @@ class FleetCore:
         return served <= self.reached_goals and active_landed
 
     # --- re-assignment --------------------------------------------------------------------
-    def reassign(self, reason: str, *, include_flying: bool = True) -> ra.Reassignment | None:
+    def reassign(
+        self, reason: str, *, include_flying: bool = True, objective: Objective | None = None
+    ) -> ra.Reassignment | None:
         """Assign the goals not reached yet again, from where the vehicles are, upload the new
         missions in flight and go on (see :mod:`gcs.core.reassign`); None if nothing to do
         or planning failed (said in an Alert: the flight goes on as it was)."""
         try:
-            re = ra.replan(self, reason, include_flying=include_flying)
+            re = ra.replan(self, reason, include_flying=include_flying, objective=objective)
         except GcsError as exc:
             self.bus.emit(ra.planning_failed(reason, exc))
             return None
@@ -391,13 +393,14 @@ class FleetCore:
         self.changed()
         return re
 
-    def operator_replan(self) -> ra.Reassignment:
+    def operator_replan(self, objective: Objective | None = None) -> ra.Reassignment:
         """The operator's re-plan in flight: :meth:`reassign` with the reason
-        ``ra.OPERATOR_REPLAN``; GcsError when no vehicle flies to a goal (before take-off
-        ``plan`` is the way) or nothing was re-assigned (the Alert says why)."""
+        ``ra.OPERATOR_REPLAN`` (and the operator's objective, if given); GcsError when no
+        vehicle flies to a goal (before take-off ``plan`` is the way) or nothing was
+        re-assigned (the Alert says why)."""
         if not any(ra.is_flying_to_goal(r) for r in self.runs.values()):
             raise GcsError("no vehicle is flying to a goal: nothing to re-plan in flight")
-        re = self.reassign(ra.OPERATOR_REPLAN)
+        re = self.reassign(ra.OPERATOR_REPLAN, objective=objective)
         if re is None:
             raise GcsError("nothing re-assigned (see the alert)")
         return re

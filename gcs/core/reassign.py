@@ -12,14 +12,14 @@ to every open goal, then the Hungarian method; goals left over stay unserved (re
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any
 
 from gcs.core import events as ev
 from gcs.core.mission_build import VehicleMission, build_continuation_mission
 from gcs.core.monitor import VehicleRun
 from gcs.errors import GcsError
-from gcs.mission import Vec3
+from gcs.mission import Objective, Vec3
 from gcs.plan_types import PlanResult
 
 if TYPE_CHECKING:
@@ -121,8 +121,15 @@ def candidates(core: FleetCore, *, include_flying: bool) -> dict[str, Vec3]:
     return out
 
 
-def replan(core: FleetCore, reason: str, *, include_flying: bool = True) -> Reassignment | None:
-    """Plan the open goals for the candidate vehicles; None when there is nothing to do.
+def replan(
+    core: FleetCore,
+    reason: str,
+    *,
+    include_flying: bool = True,
+    objective: Objective | None = None,
+) -> Reassignment | None:
+    """Plan the open goals for the candidate vehicles (with the mission's objective unless
+    one is given); None when there is nothing to do.
 
     Raises GcsError when planning fails (a vehicle inside an obstacle's voxel, ...).
     """
@@ -133,8 +140,11 @@ def replan(core: FleetCore, reason: str, *, include_flying: bool = True) -> Reas
     if not goals or not starts:
         return None
     t0 = time.monotonic()
+    mission = core.mission
+    if objective is not None:
+        mission = replace(mission, planner=replace(mission.planner, objective=objective))
     plan = plan_mission(
-        core.mission,
+        mission,
         full_matrix=full_matrix_for(len(starts), len(goals)),
         starts_m=starts,
         agent_ids=list(starts),

@@ -10,7 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal, Protocol
 
-from gcs.mission import Mission
+from gcs.mission import Mission, Objective
 from gcs.plan_types import PlanResult
 from gcs.tui.view_models import LogEntry, VehicleView
 
@@ -42,9 +42,10 @@ class FleetBackend(Protocol):
     def upload(self, plan: PlanResult, log: LogSink) -> str:
         """Upload each assigned agent's path to its vehicle; returns a one-line result."""
 
-    def replan(self, log: LogSink) -> tuple[PlanResult, str]:
-        """Re-assign the open goals in flight from where the vehicles are (the core's
-        re-assignment, recorded as such); returns the new plan and a one-line result."""
+    def replan(self, objective: Objective, log: LogSink) -> tuple[PlanResult, str]:
+        """Re-assign the open goals in flight from where the vehicles are, with the given
+        objective (the core's re-assignment, recorded as such); returns the new plan and a
+        one-line result."""
 
     def go(self, log: LogSink) -> str:
         """Arm, take off and start every uploaded mission together."""

@@ -162,15 +162,15 @@ class Controller:
         self._run(name, job)
 
     def replan(self) -> None:
-        """The core's in-flight re-assignment from where the vehicles are (it uploads and
-        flies the new missions itself)."""
+        """The core's in-flight re-assignment from where the vehicles are, with the objective
+        of the last plan (the core uploads and flies the new missions itself)."""
 
         def job() -> str:
-            backend, mission = self._need_backend(), self._need_mission()
-            self.log("info", "re-plan: open goals from where the vehicles are ...")
-            plan, detail = backend.replan(self._sink)
+            backend, obj = self._need_backend(), self.objective
+            self.log("info", f"re-plan: open goals from where the vehicles are, {obj} ...")
+            plan, detail = backend.replan(obj, self._sink)
             self.plan, self.plan_flying = plan, True
-            self.post(PlanReady(plan, mission.planner.objective))
+            self.post(PlanReady(plan, obj))
             self._summary("re-plan", plan)
             return detail
 

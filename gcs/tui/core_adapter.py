@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore, expected_sysids
 from gcs.errors import LinkError
-from gcs.mission import Mission
+from gcs.mission import Mission, Objective
 from gcs.plan_types import PlanResult
 from gcs.tui.backend import LogSink, VehicleAction
 from gcs.tui.core_events import entry_of
@@ -194,11 +194,11 @@ class CoreBackend:
         self.core.upload()
         return f"{len(missions)} missions accepted"
 
-    def replan(self, log: LogSink) -> tuple[PlanResult, str]:
+    def replan(self, objective: Objective, log: LogSink) -> tuple[PlanResult, str]:
         """The core's in-flight re-assignment (:meth:`FleetCore.operator_replan`): open goals
         planned from where the vehicles are, new missions uploaded and flown on, recorded."""
         with self._lock:  # the flight watches do not move while they are re-assigned
-            re = self.core.operator_replan()
+            re = self.core.operator_replan(objective)
         assert re.plan is not None
         pairs = ", ".join(f"{a}-{g}" for a, g in re.new_assignment.items())
         return re.plan, f"{pairs}; total {re.total_cost:.4f}"
