@@ -6,6 +6,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from sitl_sim.ports import reserve_block
+
 MISSION = """\
 [world]
 bounds_min_m = [0.0, 0.0, 0.0]
@@ -25,12 +27,17 @@ def test_unreadable_octomap_stops_the_simulator_with_exit_2(tmp_path: Path) -> N
     (tmp_path / "bad.bt").write_bytes(b"# Octomap OcTree binary file\ngarbage\n")
     mission = tmp_path / "m.toml"
     mission.write_text(MISSION)
-    r = subprocess.run(
-        [sys.executable, "-m", "sitl_sim.cli", "--mission", str(mission), "--port-offset", "23400"],
-        capture_output=True,
-        text=True,
-        timeout=90,
-    )
+    block = reserve_block(1)  # free ports, locked against other fleets while this runs
+    try:
+        r = subprocess.run(
+            [sys.executable, "-m", "sitl_sim.cli", "--mission", str(mission),
+             "--port-offset", str(block.offset)],
+            capture_output=True,
+            text=True,
+            timeout=90,
+        )  # fmt: skip
+    finally:
+        block.release()
     assert r.returncode == 2
     assert "world unavailable" in r.stderr and "bad.bt" in r.stderr
     assert "Traceback" not in r.stderr
