@@ -34,7 +34,9 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--connect", metavar="URL", help="fly running vehicles, e.g. udpin:0.0.0.0:14550"
     )
-    p.add_argument("--speed", type=float, default=1.0, help="simulation speed-up (embedded sim)")
+    p.add_argument(
+        "--speed", type=float, default=None, help="simulation speed-up (embedded sim; default 1)"
+    )
     p.add_argument(
         "--port-offset", type=_port_offset, default="auto", metavar="K|auto",
         help="UDP port offset K of the embedded sim (PX4 SITL's ports + K). auto (default): a "
@@ -56,8 +58,9 @@ def add_parser(subparsers: Any) -> None:
         help="do not re-assign open goals when a vehicle is lost or crashes (land the others)",
     )
     p.add_argument(
-        "--lost-after", type=float, default=3.0, metavar="S",
-        help="declare a vehicle lost after S seconds without a heartbeat (default 3)",
+        "--lost-after", type=float, default=None, metavar="S",
+        help="declare a vehicle lost after S wall-clock seconds in which nothing was heard "
+        "from it (any message counts, not only heartbeats; default 3)",
     )  # fmt: skip
     p.add_argument(
         "--signing-key-file", type=Path, metavar="FILE",
@@ -65,10 +68,14 @@ def add_parser(subparsers: Any) -> None:
     )  # fmt: skip
     p.add_argument(
         "--resume", type=Path, metavar="RUN_DIR",
-        help="go on with the flight of a run folder whose ground station stopped",
+        help="go on with the flight of a run folder whose ground station stopped, with the "
+        "run's recorded settings (options that contradict them are refused; "
+        "--signing-key-file, --timeout and --connect-timeout are used)",
     )  # fmt: skip
 
 
+DEFAULT_SPEED = 1.0
+DEFAULT_LOST_AFTER_S = 3.0
 MAX_PORT_OFFSET = 65535 - 14580 - 255
 """Largest --port-offset that keeps every vehicle port (14580 + K + i) a valid UDP port."""
 
@@ -116,7 +123,7 @@ def run(args: argparse.Namespace) -> int:
         return 2
     key = load_signing_key(args.signing_key_file) if args.signing_key_file else None
     if args.resume is not None:
-        return _resume(args)
+        return _resume(args, key)
     mission = load_mission(args.mission)
     if args.mission_file is not None:
         read_mission_file(args.mission_file)  # bad input fails here, before anything starts
@@ -134,7 +141,7 @@ def run(args: argparse.Namespace) -> int:
         ports = reserve_ports(len(mission.agents), args.port_offset)  # taken: exit 2
     options = FlyOptions(
         connect=args.connect,
-        speed=args.speed,
+        speed=args.speed if args.speed is not None else DEFAULT_SPEED,
         out=args.out,
         allow_partial=args.allow_partial,
         timeout_s=args.timeout,
@@ -143,18 +150,29 @@ def run(args: argparse.Namespace) -> int:
         mission_file=args.mission_file,
         go_on_after_fault=args.go_on,
         reassign=not args.no_reassign,
-        lost_after_s=args.lost_after,
+        lost_after_s=args.lost_after if args.lost_after is not None else DEFAULT_LOST_AFTER_S,
         signing_key=key,
     )
     return _fly(args, lambda bus: Flight(mission, options, bus, ports=ports))
 
 
-def _resume(args: argparse.Namespace) -> int:
+def _resume(args: argparse.Namespace, key: Any) -> int:
+    """``--resume``: the recorded settings; the ones given must agree (exit 2 otherwise)."""
     from gcs.core.flight import FlyOptions
-    from gcs.core.resume import resumed_flight
+    from gcs.core.resume import GivenSettings, resumed_flight
 
     options = FlyOptions(timeout_s=args.timeout, connect_timeout_s=args.connect_timeout)
-    return _fly(args, lambda bus: resumed_flight(args.resume, bus, options))
+    given = GivenSettings(
+        speed=args.speed,
+        lost_after_s=args.lost_after,
+        reassign=False if args.no_reassign else None,
+        go_on_after_fault=True if args.go_on else None,
+        allow_partial=True if args.allow_partial else None,
+        connect=args.connect,
+        port_offset=args.port_offset,
+        mission_file=args.mission_file,
+    )
+    return _fly(args, lambda bus: resumed_flight(args.resume, bus, options, given, key))
 
 
 def _fly(args: argparse.Namespace, make: Any) -> int:
@@ -177,6 +195,9 @@ def _fly(args: argparse.Namespace, make: Any) -> int:
     print(f"run folder: {outcome.run_dir}", file=out)
     if outcome.error is not None:
         print(f"gcs: error: {outcome.error}", file=sys.stderr)
+        if outcome.retry is not None:
+            print(f"gcs: the run is left as it was (no report); retry: {outcome.retry}",
+                  file=sys.stderr)  # fmt: skip
         bad_input = (MissionError, PlanningError, AssignmentError)
         return 2 if isinstance(outcome.error, bad_input) else 1
     return 0 if outcome.success else 1

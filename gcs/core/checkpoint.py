@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import asdict
+from pathlib import Path
 from typing import Any
 
 from gcs.core.fleet import FleetCore
@@ -26,6 +27,59 @@ STAGES = ("plan", "connect", "upload", "go", "fly", "ended")
 
 class ResumeError(GcsError):
     """A run folder cannot be resumed (no checkpoint, finished, or vehicles disagree)."""
+
+
+_TOP_KEYS: dict[str, type] = {
+    "stage": str, "mission_path": str, "urls": list, "options": dict, "runs": dict,
+    "reached_goals": list, "reassignments": list,
+}  # fmt: skip
+_OPTION_KEYS = (
+    "connect", "speed", "port_offset", "allow_partial", "go_on_after_fault", "reassign",
+    "lost_after_s", "mission_file", "signing_key_file",
+)  # fmt: skip
+_RUN_KEYS = (
+    "sysid", "goal", "path", "items", "history", "started_unix_s", "mission_since_unix_s",
+    "goal_reached", "goal_distance_m", "landed", "airborne", "crashed", "lost", "returned",
+    "t_start_boot_s",
+)  # fmt: skip
+
+
+def validate_state(state: Any, where: Path) -> dict[str, Any]:
+    """The checkpoint object if it has this version and every key resume reads; else a
+    one-line ResumeError naming the file and the first missing or bad key."""
+
+    def bad(what: str) -> ResumeError:
+        return ResumeError(f"{where}: not a checkpoint gcs fly --resume can use: {what}")
+
+    if not isinstance(state, dict):
+        raise bad("not a JSON object")
+    if "version" not in state:
+        raise bad("missing key 'version' (written by an older gcs?)")
+    if state["version"] != STATE_VERSION:
+        raise bad(f"key 'version' is {state['version']!r}, not {STATE_VERSION}")
+    for key, kind in _TOP_KEYS.items():
+        if key not in state:
+            raise bad(f"missing key {key!r}")
+        if not isinstance(state[key], kind):
+            raise bad(f"key {key!r} is not a JSON {_JSON_NAME[kind]}")
+    if state["stage"] not in STAGES:
+        raise bad(f"key 'stage' is {state['stage']!r}, not one of {', '.join(STAGES)}")
+    for key in _OPTION_KEYS:
+        if key not in state["options"]:
+            raise bad(f"missing key 'options.{key}'")
+    for aid, rec in state["runs"].items():
+        if not isinstance(rec, dict):
+            raise bad(f"key 'runs.{aid}' is not a JSON object")
+        for key in _RUN_KEYS:
+            if key not in rec:
+                raise bad(f"missing key 'runs.{aid}.{key}'")
+    sim = state.get("sim")
+    if sim is not None and not (isinstance(sim, dict) and "pid" in sim and "log" in sim):
+        raise bad("key 'sim' is not an object with 'pid' and 'log'")
+    return state
+
+
+_JSON_NAME: dict[type, str] = {str: "string", list: "array", dict: "object"}
 
 
 def _unix(t_monotonic: float | None) -> float | None:
@@ -87,8 +141,17 @@ def items_of(data: list[dict[str, Any]]) -> tuple[MissionItem, ...]:
     )
 
 
-def restore(core: FleetCore, state: dict[str, Any]) -> None:
-    """Put the recorded goals, missions and progress back into a fresh fleet core."""
+def restore(core: FleetCore, state: dict[str, Any], where: Path = Path("state.json")) -> None:
+    """Put the recorded goals, missions and progress back into a fresh fleet core (a value
+    of the wrong shape: one-line ResumeError naming ``where``)."""
+    try:
+        _restore(core, state)
+    except (KeyError, TypeError, ValueError, AttributeError, IndexError) as exc:
+        what = f"missing key {exc}" if isinstance(exc, KeyError) else f"{type(exc).__name__}: {exc}"
+        raise ResumeError(f"{where}: not a checkpoint gcs fly --resume can use: {what}") from None
+
+
+def _restore(core: FleetCore, state: dict[str, Any]) -> None:
     geo = core.mission.world.geo_origin
     goals = {g.id: g for g in core.mission.goals}
     for aid, rec in state["runs"].items():

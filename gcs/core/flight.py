@@ -62,6 +62,9 @@ class FlightOutcome:
     error: GcsError | None = None
     stage: str = ""
     """Stage an error happened in: connect, plan, upload, go, fly ("" if none)."""
+    retry: str | None = None
+    """A resumed flight that failed before monitoring: the run is left as it was (stage,
+    no report, simulator running) and this command tries again."""
 
 
 class Flight:
@@ -87,8 +90,9 @@ class Flight:
         self.stage = "plan"
         self.urls: list[str] = []
         self._state_lock = threading.Lock()
-        self.report_from_tlogs = False
-        """Build the report's tracks from the .tlogs (a resumed flight: every process's)."""
+        self.resume_hint: str | None = None
+        """Set by a resumed flight: a failure before monitoring leaves the run for a retry
+        with this command."""
         self.core.on_change.append(self.checkpoint)
 
     def stages(self) -> list[tuple[str, Callable[[], None]]]:
@@ -99,6 +103,11 @@ class Flight:
             ("upload", lambda: self.core.upload(self._file_items())),
             ("go", self.core.go),
         ]
+
+    def recorded_stage(self, step: str) -> str:
+        """The stage state.json records while ``step`` runs (a resumed flight keeps its own
+        while it reconnects)."""
+        return step
 
     def checkpoint(self) -> None:
         """Rewrite state.json (atomically) from the core's records."""
@@ -111,6 +120,7 @@ class Flight:
         """What --resume needs to reach the vehicles again (never the signing key itself)."""
         opts, sim = self.options, self._sim
         pid = getattr(sim, "pid", None)
+        key = opts.signing_key
         return {
             "mission_path": str(self.mission.path.resolve()),
             "urls": list(self.urls),
@@ -120,8 +130,8 @@ class Flight:
                 "port_offset": getattr(sim, "port_offset", opts.port_offset),
                 "allow_partial": opts.allow_partial, "go_on_after_fault": opts.go_on_after_fault,
                 "reassign": opts.reassign, "lost_after_s": opts.lost_after_s,
-                "mission_file": str(opts.mission_file) if opts.mission_file else None,
-                "signing_key_file": opts.signing_key.source if opts.signing_key else None,
+                "mission_file": str(opts.mission_file.resolve()) if opts.mission_file else None,
+                "signing_key_file": str(Path(key.source).resolve()) if key else None,
             },
         }  # fmt: skip
 
@@ -130,14 +140,15 @@ class Flight:
         self.folder.open_journal()
         self.bus.subscribe(self.folder.journal)
         outcome = FlightOutcome(False, "not started", self.folder.path)
-        stage = "plan"
+        stage, monitoring = "plan", False
         try:
             for stage, step in self.stages():
-                self.stage = stage
+                self.stage = self.recorded_stage(stage)
                 self.checkpoint()
                 step()
             stage = self.stage = "fly"
             self.checkpoint()
+            monitoring = True
             outcome.success, outcome.reason = self._monitor()
             stage = ""
         except KeyboardInterrupt:
@@ -145,17 +156,39 @@ class Flight:
             self._interrupted()
         except GcsError as exc:
             outcome.reason, outcome.error, outcome.stage = str(exc), exc, stage
-            if stage in ("go", "fly"):
+            if self.resume_hint is not None and not monitoring:
+                outcome.retry = self.resume_hint
+            elif stage in ("go", "fly"):
                 self._safe_abort()
         finally:
-            self.bus.emit(ev.FlightEnded(success=outcome.success, reason=outcome.reason))
-            outcome.report = self._write_outputs(outcome)
-            self.stage = "ended"
-            self.checkpoint()
-            self.core.close()
-            self._stop_sim()
-            self.folder.close()
+            if outcome.retry is not None:
+                self._leave_for_retry(outcome)
+            else:
+                self._end(outcome)
         return outcome
+
+    def _end(self, outcome: FlightOutcome) -> None:
+        """The flight is over: report, stage "ended", link closed, simulator stopped."""
+        self.bus.emit(ev.FlightEnded(success=outcome.success, reason=outcome.reason))
+        outcome.report = self._write_outputs(outcome)
+        self.stage = "ended"
+        self.checkpoint()
+        self.core.close()
+        self._stop_sim()
+        self.folder.close()
+
+    def _leave_for_retry(self, outcome: FlightOutcome) -> None:
+        """A resumed flight failed before monitoring: the run stays as it was recorded (its
+        stage, no report, the simulator left running) to be resumed again."""
+        self.bus.emit(
+            ev.Alert(
+                message=f"resume failed before monitoring ({outcome.reason}): run left at stage "
+                f"{self.stage}, no report written, simulator left running; retry: {outcome.retry}"
+            )
+        )
+        self.checkpoint()
+        self.core.close()
+        self.folder.close()
 
     # --- stages ---------------------------------------------------------------------------
     def _connect(self) -> None:
@@ -274,10 +307,7 @@ class Flight:
             return None
         from gcs.core.reporting import write_report
 
-        return write_report(
-            self.core, self.folder, outcome.success, outcome.reason,
-            from_tlogs=self.report_from_tlogs,
-        )  # fmt: skip
+        return write_report(self.core, self.folder, outcome.success, outcome.reason)
 
 
 def _sim_line(line: str) -> str:

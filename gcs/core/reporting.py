@@ -1,4 +1,5 @@
-"""Writes report.json and report.png of a flight from the fleet core's records."""
+"""Writes report.json and report.png of a flight from the fleet core's records and the
+tracks read back from the run's .tlogs."""
 
 from __future__ import annotations
 
@@ -23,14 +24,11 @@ def flown_tracks(core: FleetCore, folder: RunFolder) -> dict[str, FlownTrack]:
     return tracks
 
 
-def write_report(
-    core: FleetCore, folder: RunFolder, success: bool, reason: str, *, from_tlogs: bool = False
-) -> dict[str, Any]:
+def write_report(core: FleetCore, folder: RunFolder, success: bool, reason: str) -> dict[str, Any]:
     """Build the report, write report.json and report.png; returns the report object."""
     from gcs.report_plot import plot_report
 
     world = core.world()
-    del from_tlogs  # the tracks always come from the .tlogs now
     tracks = flown_tracks(core, folder)
     runs = list(core.runs.values())
     report = build_report(

@@ -2,44 +2,117 @@
 
 From the run folder's ``state.json``: reconnect to the same vehicles (the recorded URLs; the
 embedded simulator, which outlives the ground station, adopted again by its pid and stopped
-at the end), download every vehicle's mission and check it against the recorded one, put
-back goals, progress and re-assignments, and go on monitoring and re-assigning. A mission
-that differs is a clear error (:class:`ResumeError`, nothing is re-uploaded behind the
-operator's back); a flight that had not started flying yet is uploaded and started again.
-The journal and the .tlogs are appended to; report.json is written at the end.
+at the end), waiting only for the vehicles not recorded lost or crashed (one that answers
+again is reported and held, as in a normal flight), download every vehicle's mission and
+check it against the recorded one, start the vehicles a kill in the "go" stage left on the
+ground, put back goals, progress and re-assignments, and go on monitoring and re-assigning.
+A mission that differs is a clear error (:class:`ResumeError`, nothing is re-uploaded behind
+the operator's back); a flight that had not started flying yet is uploaded and started again.
+The recorded settings are used (options that contradict them are refused, the signing key
+file excepted: given, it is used). A failure before monitoring starts leaves the run as it
+was (stage, no report, simulator running) to be resumed again. The journal and the .tlogs
+are appended to; report.json is written at the end.
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
-from dataclasses import replace
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
 from gcs.core import events as ev
-from gcs.core.checkpoint import ResumeError, items_of, restore
+from gcs.core.checkpoint import ResumeError, items_of, restore, validate_state
+from gcs.core.fleet import expected_sysids
 from gcs.core.flight import Flight, FlyOptions
+from gcs.link.connection import Link
 from gcs.link.mission_upload import download_mission
 from gcs.mission import load_mission
-from gcs.run_folder import RunFolder
-from gcs.signing_key import load_signing_key
+from gcs.run_folder import STATE_FILE, RunFolder
+from gcs.signing_key import SigningKey, load_signing_key
+
+MISSION_MODE = "AUTO.MISSION"
+_SEQ_WAIT_S = 5.0
 
 
-def resumed_flight(run_dir: Path, bus: ev.EventBus, options: FlyOptions) -> Flight:
-    """A Flight that goes on from a run folder (``options``: the timeouts given now)."""
+@dataclass(frozen=True)
+class GivenSettings:
+    """Settings given on the command line of ``--resume`` (None: not given)."""
+
+    speed: float | None = None
+    lost_after_s: float | None = None
+    reassign: bool | None = None
+    go_on_after_fault: bool | None = None
+    allow_partial: bool | None = None
+    connect: str | None = None
+    port_offset: int | None = None
+    mission_file: Path | None = None
+
+
+_FLAG_OF = {
+    "speed": ("--speed", "speed"), "lost_after_s": ("--lost-after", "lost_after_s"),
+    "reassign": ("--no-reassign", "reassign"),
+    "go_on_after_fault": ("--go-on", "go_on_after_fault"),
+    "allow_partial": ("--allow-partial", "allow_partial"), "connect": ("--connect", "connect"),
+    "port_offset": ("--port-offset", "port_offset"),
+    "mission_file": ("--mission-file", "mission_file"),
+}  # fmt: skip
+"""Field of GivenSettings -> (its flag, its key in the recorded options)."""
+
+
+def check_given(given: GivenSettings, recorded: dict[str, Any], where: Path) -> None:
+    """A resumed flight keeps its recorded settings: an option given that says otherwise is a
+    one-line ResumeError."""
+    for name, (flag, key) in _FLAG_OF.items():
+        value = getattr(given, name)
+        if value is None:
+            continue
+        want = recorded[key]
+        if name == "mission_file":
+            same = want is not None and Path(want).resolve() == Path(value).resolve()
+        elif isinstance(value, float):
+            same = isinstance(want, int | float) and float(want) == value
+        else:
+            same = value == want
+        if not same:
+            shown = "" if isinstance(value, bool) else f" {value}"
+            raise ResumeError(
+                f"{flag}{shown} contradicts the run's recorded setting {key} = {want!r} "
+                f"({where}): a resumed flight keeps its settings; leave {flag} out"
+            )
+
+
+def resumed_flight(
+    run_dir: Path,
+    bus: ev.EventBus,
+    options: FlyOptions,
+    given: GivenSettings = GivenSettings(),
+    signing_key: SigningKey | None = None,
+) -> Flight:
+    """A Flight that goes on from a run folder (``options``: the timeouts given now;
+    ``given``: other settings given now, which must agree with the recorded ones;
+    ``signing_key``: the key given now, else the recorded key file is read)."""
     folder = RunFolder.reopen(run_dir)
-    state = folder.read_state()
-    if state.get("stage") == "ended":
+    where = folder.path / STATE_FILE
+    state = validate_state(folder.read_state(), where)
+    if state["stage"] == "ended":
         raise ResumeError(f"{run_dir}: this flight has ended, nothing to resume")
-    mission = load_mission(Path(state["mission_path"]))
+    if not any(rec["items"] for rec in state["runs"].values()):
+        raise ResumeError(f"{run_dir}: stopped before a plan was recorded: fly it from a new run")
     rec = state["options"]
-    key_file = rec.get("signing_key_file")
+    check_given(given, rec, where)
+    mission = load_mission(Path(state["mission_path"]))
+    key_file = rec["signing_key_file"]
+    if signing_key is None and key_file:
+        signing_key = load_signing_key(key_file)
     opts = replace(
         options,
         connect=rec["connect"], speed=rec["speed"], port_offset=rec["port_offset"],
         allow_partial=rec["allow_partial"], go_on_after_fault=rec["go_on_after_fault"],
         reassign=rec["reassign"], lost_after_s=rec["lost_after_s"],
-        signing_key=load_signing_key(key_file) if key_file else None, out=run_dir,
+        mission_file=Path(rec["mission_file"]) if rec["mission_file"] else None,
+        signing_key=signing_key, out=run_dir,
     )  # fmt: skip
     return ResumedFlight(mission, opts, bus, folder, state)
 
@@ -53,8 +126,8 @@ class ResumedFlight(Flight):
         self.state = state
         self.urls = list(state["urls"])
         self.stage = state["stage"]
-        self.report_from_tlogs = True
-        restore(self.core, state)  # before the first checkpoint rewrites state.json
+        self.resume_hint = f"gcs fly --resume {folder.path}"
+        restore(self.core, state, folder.path / STATE_FILE)  # before the first checkpoint
         sim = state.get("sim")
         if sim is not None and sim.get("pid") is not None:
             from gcs.sim_launcher import AdoptedSim
@@ -65,13 +138,20 @@ class ResumedFlight(Flight):
             )  # fmt: skip
 
     def stages(self) -> list[tuple[str, Callable[[], None]]]:
-        started = self.state["stage"] in ("go", "fly")
+        recorded = self.state["stage"]
         out: list[tuple[str, Callable[[], None]]] = [("connect", self._reconnect)]
-        if started:
-            out.append(("fly", self._check_missions))
+        if recorded == "fly":
+            out.append(("check", self._check_missions))
+        elif recorded == "go":
+            out += [("check", self._check_missions), ("go", self._go_rest)]
         else:
             out += [("upload", self.core.upload), ("go", self.core.go)]
         return out
+
+    def recorded_stage(self, step: str) -> str:
+        """Reconnecting and checking keep the stage the run recorded (a kill meanwhile
+        resumes the same way again)."""
+        return self.state["stage"] if step in ("connect", "check") else step
 
     def _reconnect(self) -> None:
         self.bus.emit(ev.Info(message=f"resuming {self.folder.path} (stage {self.state['stage']})"))
@@ -81,7 +161,28 @@ class ResumedFlight(Flight):
                 ev.Info(message=f"adopted sitl-sim (pid {self._sim.pid}, port offset {offset})")
             )
         timeout_s = self.options.connect_timeout_s or 30.0
-        self._open_link(self.urls, timeout_s, append=True)
+        self._connect_required(timeout_s)
+
+    def _connect_required(self, timeout_s: float) -> None:
+        """FleetCore.connect, waiting only for the vehicles not recorded lost or crashed."""
+        core = self.core
+        agent_of = {run.sysid: aid for aid, run in core.runs.items()}
+        name_of = lambda sysid: f"{agent_of.get(sysid, 'vehicle')}_sys{sysid}"  # noqa: E731
+        dropped = {r.sysid: aid for aid, r in core.runs.items() if r.lost or r.crashed}
+        for sysid, aid in sorted(dropped.items()):
+            what = "lost" if core.runs[aid].lost else "crashed"
+            self.bus.emit(ev.Info(message=f"{aid} (system id {sysid}) was {what}: not waiting "
+                                  "for it (held if it answers again)"))  # fmt: skip
+        sysid_of = expected_sysids(self.mission)
+        core.link = Link(
+            self.urls, self.mission.world.geo_origin,
+            tlog_factory=self.folder.tlog_factory(name_of, append=True),
+            signing_key=self.options.signing_key,
+        )  # fmt: skip
+        required = [s for s in sysid_of.values() if s not in dropped]
+        poll = self._sim.check_alive if self._sim else None
+        core.link.wait_for_vehicles(required, timeout_s, poll=poll)
+        self.bus.emit(ev.VehiclesConnected(sysid_of=sysid_of))
 
     def _check_missions(self) -> None:
         """Each vehicle still in contact must hold the mission the run recorded."""
@@ -102,3 +203,33 @@ class ResumedFlight(Flight):
             self.bus.emit(
                 ev.Info(message=f"{aid}: mission on board matches the run ({len(got)} items)")
             )
+
+    def _go_rest(self) -> None:
+        """After a kill in the "go" stage: arm and start the vehicles that had not started
+        (on the ground, not in AUTO.MISSION, at item 0); one found started without a
+        recorded start time is taken as started when "go" was recorded."""
+        link = self.core._link()
+        since = self.state.get("updated_unix_s")
+        go_at = time.monotonic() - (time.time() - since) if isinstance(since, float) else None
+        runs = {
+            aid: r for aid, r in self.core.runs.items()
+            if r.assigned and not (r.lost or r.crashed)
+        }  # fmt: skip
+        deadline = time.monotonic() + _SEQ_WAIT_S  # MISSION_CURRENT comes after the heartbeat
+        while time.monotonic() < deadline and any(
+            link.snapshot(r.sysid).mission_seq < 0 for r in runs.values()
+        ):
+            time.sleep(0.05)
+        todo = []
+        for aid, run in runs.items():
+            snap = link.snapshot(run.sysid)
+            started = (snap.armed and snap.mode == MISSION_MODE) or not snap.on_ground
+            if started or snap.mission_seq > 0:
+                if run.started_wall_s is None:
+                    run.started_wall_s = go_at if go_at is not None else time.monotonic()
+                continue
+            todo.append(aid)
+        if todo:
+            self.bus.emit(ev.Info(message=f"starting {', '.join(todo)}: not started before"))
+            self.core.go(todo)
+        self.core.changed()
