@@ -180,10 +180,11 @@ class Flight:
     def _leave_for_retry(self, outcome: FlightOutcome) -> None:
         """A resumed flight failed before monitoring: the run stays as it was recorded (its
         stage, no report, the simulator left running) to be resumed again."""
+        sim = ", its simulator left running" if self._sim is not None else ""
         self.bus.emit(
             ev.Alert(
                 message=f"resume failed before monitoring ({outcome.reason}): run left at stage "
-                f"{self.stage}, no report written, simulator left running; retry: {outcome.retry}"
+                f"{self.stage}, no report written{sim}; retry: {outcome.retry}"
             )
         )
         self.checkpoint()
