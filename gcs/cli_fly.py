@@ -3,8 +3,10 @@
 Exit codes: 0 every assigned vehicle reached its goal and landed (after a re-assignment:
 every goal was reached by some vehicle); 1 the flight failed (a vehicle missing, refused a
 mission or command, crashed or was lost without re-assignment, a timeout, a resumed run whose
-vehicles hold other missions); 2 bad input (mission file, mission-file to fly, unreachable
-goal without --allow-partial, a missing, empty or malformed signing key file).
+vehicles hold other missions: the run is left as it was, to be resumed again); 2 bad input
+(mission file, mission-file to fly, unreachable goal without --allow-partial, a missing, empty
+or malformed signing key file, a run folder whose state.json cannot be resumed, options given
+with --resume that contradict the run's recorded settings).
 """
 
 from __future__ import annotations

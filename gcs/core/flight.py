@@ -46,7 +46,7 @@ class FlyOptions:
     reassign: bool = True
     """Re-assign the open goals when a vehicle is lost or crashes (not for --mission-file)."""
     lost_after_s: float = 3.0
-    """Heartbeat timeout after which a vehicle is declared lost, s."""
+    """Wall-clock seconds without any message from a vehicle after which it is lost."""
     signing_key: SigningKey | None = None
     """Sign everything sent with this MAVLink 2 key (and start the embedded sim with it)."""
 
