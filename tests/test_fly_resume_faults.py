@@ -159,8 +159,8 @@ def test_kill_in_go_stage_failed_resume_then_resume_starts_only_the_unstarted(
 
 def test_resume_after_a_vehicle_was_lost_waits_only_for_the_others(tmp_path: Path) -> None:
     """3 vehicles, 2 goals: the first assigned vehicle's link is cut in flight, it is lost
-    and its goal re-assigned, then gcs is killed; --resume does not wait for the lost vehicle
-    and the flight completes with every goal reached."""
+    and its goal re-assigned, then gcs is killed; --resume does not wait for the lost vehicle,
+    holds it when it answers again, and the flight completes with every goal reached."""
     mission = load_mission(DATA / "fly_3v2g.toml")
     out = tmp_path / "run"
     with ExitStack() as stack:
@@ -187,13 +187,26 @@ def test_resume_after_a_vehicle_was_lost_waits_only_for_the_others(tmp_path: Pat
             first.wait()
         state = _state(out)
         assert state["runs"][victim]["lost"]
-        proc = gcs("fly", "--resume", str(out), "--json", timeout_s=180.0)
-    assert_no_traceback(proc)
-    assert proc.returncode == 0, proc.stderr[-3000:]
+        checked = (out / "events.jsonl").read_text().count("matches the run")
+        with (tmp_path / "out.json").open("w") as fo, (tmp_path / "err.txt").open("w") as fe:
+            cmd = [sys.executable, "-m", "gcs.cli", "fly", "--resume", str(out), "--json"]
+            resume = subprocess.Popen(cmd, cwd=ROOT, stdout=fo, stderr=fe)
+            try:  # once the others' missions are checked, the lost vehicle answers again
+                _wait_for(lambda: (out / "events.jsonl").read_text().count("matches the run")
+                          > checked, 60.0, "the missions checked")  # fmt: skip
+                relays[state["runs"][victim]["sysid"] - 1].loss = 0.0
+                code = resume.wait(timeout=180.0)
+            finally:
+                if resume.poll() is None:
+                    resume.kill()
+    stderr = (tmp_path / "err.txt").read_text()
+    assert "Traceback" not in stderr
+    assert code == 0, stderr[-3000:]
     sysid = state["runs"][victim]["sysid"]
-    assert f"{victim} (system id {sysid}) was lost: not waiting for it" in proc.stderr
-    report = json.loads(proc.stdout)
+    assert f"{victim} (system id {sysid}) was lost: not waiting for it" in stderr
+    assert f"{victim} (system id {sysid}) is back: holding it, not re-using it" in stderr
+    report = json.loads((tmp_path / "out.json").read_text())
     assert sorted(report["reached_goals"]) == ["T1", "T2"]
     entry = next(v for v in report["vehicles"] if v["agent"] == victim)
-    assert entry["lost"] and not entry["goal_reached"]
+    assert entry["lost"]  # held when back (it may have reached its old goal unattended)
     assert len(report["reassignments"]) == 1
