@@ -173,6 +173,7 @@ def _resume(args: argparse.Namespace, key: Any) -> int:
         connect=args.connect,
         port_offset=args.port_offset,
         mission_file=args.mission_file,
+        out=args.out,
     )
     return _fly(args, lambda bus: resumed_flight(args.resume, bus, options, given, key))
 

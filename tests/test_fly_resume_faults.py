@@ -85,12 +85,13 @@ def test_options_that_contradict_the_run_are_refused(tmp_path: Path) -> None:
         (["--lost-after", "1"], "--lost-after 1.0 contradicts"),
         (["--no-reassign"], "--no-reassign contradicts the run's recorded setting reassign"),
         (["--connect", "udpin:127.0.0.1:11"], "--connect udpin:127.0.0.1:11 contradicts"),
+        (["--out", str(path.parent.parent / "elsewhere")], f"writes into {path.parent};"),
     ):
         proc = gcs("fly", "--resume", str(path.parent), *args)
         assert_no_traceback(proc)
         assert proc.returncode == 2, (args, proc.stderr)
         (line,) = proc.stderr.strip().splitlines()
-        assert want in line and str(path) in line, line
+        assert want in line and str(path.parent) in line, line
     assert path.read_bytes() == before
     assert not (path.parent / "events.jsonl").exists()
 

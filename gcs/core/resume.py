@@ -48,6 +48,7 @@ class GivenSettings:
     connect: str | None = None
     port_offset: int | None = None
     mission_file: Path | None = None
+    out: Path | None = None
 
 
 _FLAG_OF = {
@@ -102,6 +103,10 @@ def resumed_flight(
         raise ResumeError(f"{run_dir}: stopped before a plan was recorded: fly it from a new run")
     rec = state["options"]
     check_given(given, rec, where)
+    if given.out is not None and given.out.resolve() != folder.path.resolve():
+        raise ResumeError(
+            f"--out {given.out}: a resumed flight writes into {run_dir}; leave --out out"
+        )
     mission = load_mission(Path(state["mission_path"]))
     key_file = rec["signing_key_file"]
     if signing_key is None and key_file:
