@@ -2,8 +2,10 @@
 
 PX4 SITL layout: vehicle i (system id i + 1, component 1) listens on 127.0.0.1:14580 + i and
 sends to 127.0.0.1:14540 + i (API / offboard link) and to 127.0.0.1:14550 (ground station
-link); every address that sends the vehicle a valid packet also receives its stream while it
-keeps talking (PX4 answers the address a packet came from), so ``udpout`` clients work too.
+link); every address that sends the vehicle a valid packet (a known message with a good CRC;
+with signing on, also correctly signed) also receives its stream while it keeps talking (PX4
+answers the address a packet came from), so ``udpout`` clients work too. Garbage, unknown
+message ids and, with signing, unsigned senders get no stream.
 
 Hook points for later layers:
 - ``packet_filter`` (``PacketFilter``) sees every raw datagram in both directions and returns
@@ -82,7 +84,7 @@ class MavEndpoint:
         self.last_source: Address | None = None
         self.bad_packets = 0
         self.sent_packets = 0
-        self._delayed: list[tuple[float, int, bool, bytes]] = []
+        self._delayed: list[tuple[float, int, bool, bytes, Address | None]] = []
         self._delay_seq = 0
         self._tlog: BinaryIO | None = tlog_path.open("ab") if tlog_path is not None else None
 
@@ -136,12 +138,11 @@ class MavEndpoint:
                 break
             except OSError:
                 break
-            self._note_peer(addr, now)
             if self.packet_filter is None:
-                messages.extend(self._decode(data))
+                messages.extend(self._decode(data, addr, now))
             else:
                 for delay_s, got in self.packet_filter.incoming(data):
-                    self._schedule(delay_s, True, got)
+                    self._schedule(delay_s, True, got, addr)
         messages.extend(self._release_due(now))
         return messages
 
@@ -154,7 +155,10 @@ class MavEndpoint:
                 if now - seen > PEER_TIMEOUT_S:
                     del self.peers[peer]
 
-    def _decode(self, data: bytes) -> list[Any]:
+    def _decode(self, data: bytes, addr: Address, now: float) -> list[Any]:
+        """The messages of one datagram; its sender becomes a stream peer only if one is a
+        known, CRC-checked message (with signing: correctly signed), so garbage or unsigned
+        senders get no stream."""
         self._log(data)
         try:
             parsed = self.mav.parse_buffer(data)
@@ -167,22 +171,27 @@ class MavEndpoint:
                 self.bad_packets += 1
             else:
                 out.append(msg)
+        if any(not m.get_type().startswith("UNKNOWN") for m in out):  # unknown ids: no CRC
+            self._note_peer(addr, now)
         return out
 
     # -- delayed delivery (packet filter) --------------------------------------------------
-    def _schedule(self, delay_s: float, inbound: bool, data: bytes) -> None:
+    def _schedule(
+        self, delay_s: float, inbound: bool, data: bytes, source: Address | None = None
+    ) -> None:
         if delay_s <= 0.0 and not inbound:
             self._transmit(data)
             return
         self._delay_seq += 1
-        heapq.heappush(self._delayed, (time.monotonic() + delay_s, self._delay_seq, inbound, data))
+        due = time.monotonic() + delay_s
+        heapq.heappush(self._delayed, (due, self._delay_seq, inbound, data, source))
 
     def _release_due(self, now: float) -> list[Any]:
         out: list[Any] = []
         while self._delayed and self._delayed[0][0] <= now:
-            _, _, inbound, data = heapq.heappop(self._delayed)
-            if inbound:
-                out.extend(self._decode(data))
+            _, _, inbound, data, source = heapq.heappop(self._delayed)
+            if inbound and source is not None:
+                out.extend(self._decode(data, source, now))
             else:
                 self._transmit(data)
         return out

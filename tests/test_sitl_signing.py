@@ -110,8 +110,8 @@ def _mavproxy_arms(sim: Fleet, client: RawClient, state_dir: Path) -> None:
         return False
 
     try:
+        say(f"signing key {PASSPHRASE}")  # a signed vehicle streams only to signed senders
         assert wait_line("online system 1", 20.0), lines
-        say(f"signing key {PASSPHRASE}")
         since = time.monotonic()
         say("arm throttle")
         assert wait_line("COMPONENT_ARM_DISARM: ACCEPTED", 10.0), "".join(lines)
@@ -180,10 +180,12 @@ def test_signed_vehicle_obeys_only_signed_clients(tmp_path: Path) -> None:
         vehicles=1, extra_args=["--signing-key-file", str(key_file)], log_dir=logs,
         output_path=stderr, allow_failure_injection=False,
     )  # fmt: skip
-    client = RawClient()
+    client: RawClient | None = None
     had_v2 = "MAVLINK20" in os.environ
     try:
         with fleet as sim:
+            # the vehicle streams to its API port; an unsigned sender gets no stream of its own
+            client = RawClient(bind_port=sim.vehicles[0].api_port)
             _unsigned_attempts(sim, client)
             _mavproxy_arms(sim, client, tmp_path / "mavproxy")
             conn = _signed_connection(sim.vehicles[0].listen_port)
@@ -208,10 +210,12 @@ def test_signed_vehicle_obeys_only_signed_clients(tmp_path: Path) -> None:
             conn.close()
             time.sleep(5.5)  # the next rate-limited report
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         if not had_v2:
             os.environ.pop("MAVLINK20", None)
         mavutil.set_dialect(os.environ.get("MAVLINK_DIALECT", "ardupilotmega"))  # as imported
+    assert client is not None
     reports = [
         t for t, m in client.messages() if m.get_type() == "STATUSTEXT" and "Signing:" in m.text
     ]
