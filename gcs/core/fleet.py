@@ -197,6 +197,7 @@ class FleetCore:
         self._for_each(
             chosen, lambda a: commands.start_mission(link, self.runs[a].sysid), "start", True
         )
+        self.changed()  # the start times go to the checkpoint (a resume knows who flies)
 
     def _arm(self, link: Link, agent: str, patience_s: float = 180.0) -> None:
         """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:
