@@ -38,6 +38,11 @@ def add_parser(subparsers: Any) -> None:
         help="simulation speed factor of the embedded simulator (default 1)",
     )
     p.add_argument("--no-link", action="store_true", help="plan only: no simulator, no vehicles")
+    p.add_argument(
+        "--signing-key-file", metavar="FILE",
+        help="sign MAVLink 2 with this key (32 raw bytes, or a passphrase hashed with SHA-256 "
+        "as MAVProxy does); the embedded simulator gets the same key; never printed",
+    )  # fmt: skip
 
 
 def run(args: argparse.Namespace) -> int:
@@ -53,11 +58,16 @@ def run(args: argparse.Namespace) -> int:
 
         for url in args.connect.split(","):
             EndpointUrl.parse(url)
+    key = None
+    if args.signing_key_file is not None:
+        from gcs.signing_key import load_signing_key
+
+        key = load_signing_key(args.signing_key_file)  # a bad file: one line, exit 2
     backend = None
     if not args.no_link:
         from gcs.tui.core_adapter import CoreBackend
 
-        backend = CoreBackend(mission, connect=args.connect, speed=args.speed)
+        backend = CoreBackend(mission, connect=args.connect, speed=args.speed, signing_key=key)
     app = GcsApp(mission.path, backend)
     app.run()
     return 0

@@ -338,6 +338,7 @@ async def _quiet_link(mission_path: Path, sim: Fleet) -> None:
         (["/nonexistent/m.toml"], "no such file"),
         ([str(PAPER), "--speed", "0"], "--speed must be a finite number > 0"),
         ([str(PAPER), "--connect", "tcp:1"], "bad connection URL"),
+        ([str(PAPER), "--signing-key-file", "/nonexistent/key"], "does not exist"),
     ],
 )
 def test_cli_bad_input_exits_2_without_traceback(args: list[str], message: str) -> None:
@@ -347,6 +348,28 @@ def test_cli_bad_input_exits_2_without_traceback(args: list[str], message: str) 
     assert proc.returncode == 2
     assert message in proc.stderr
     assert "Traceback" not in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_signed_console_uploads_to_a_signed_simulator(tmp_path: Path) -> None:
+    """With --signing-key-file the embedded simulator takes the key and the console signs:
+    the vehicles (which drop anything unsigned) accept its mission uploads."""
+    key_file = tmp_path / "fleet.key"
+    key_file.write_text("tui-signing-passphrase\n")
+    asyncio.run(_signed_upload(key_file))
+
+
+async def _signed_upload(key_file: Path) -> None:
+    from gcs.signing_key import load_signing_key
+
+    mission = load_mission(ROOT / "tests" / "data" / "fly_2v2g.toml")
+    backend = CoreBackend(mission, connect=None, speed=2.0, signing_key=load_signing_key(key_file))
+    app = GcsApp(mission.path, backend)
+    async with app.run_test(size=(120, 40)) as pilot:
+        await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
+        assert finished(app, "connect") == ("connect", True, "2 vehicles")
+        assert backend.sim is not None and "--signing-key-file" in backend.sim.args
+        await run_action(pilot, "p", "plan", 120)
+        await run_action(pilot, "u", "upload", 60)  # refused by the vehicles if unsigned
 
 
 def test_cli_starts_the_simulator_and_stops_it_on_quit() -> None:

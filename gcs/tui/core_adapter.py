@@ -18,6 +18,7 @@ from gcs.core.fleet import FleetCore, expected_sysids
 from gcs.errors import LinkError
 from gcs.mission import Mission, Objective
 from gcs.plan_types import PlanResult
+from gcs.signing_key import SigningKey
 from gcs.tui.backend import LogSink, VehicleAction
 from gcs.tui.core_events import entry_of
 from gcs.tui.view_models import LogEntry, VehicleView
@@ -41,8 +42,11 @@ class CoreBackend:
         speed: float = 1.0,
         port_offset: int | None = None,
         log_dir: Path | None = None,
+        signing_key: SigningKey | None = None,
     ) -> None:
         self.mission = mission
+        self.signing_key = signing_key
+        """Signs everything sent (MAVLink 2); the embedded simulator gets the same key file."""
         self.connect_url = connect
         self.speed = speed
         self.port_offset = port_offset
@@ -78,6 +82,7 @@ class CoreBackend:
                 ports=ports,
                 log_dir=self.log_dir,
                 on_line=lambda line: self._events.append(LogEntry("info", f"sitl-sim: {line}")),
+                extra_args=self._sim_signing_args(),
             )
             if self._closed:  # closed while starting: do not leave it running
                 self.sim.stop()
@@ -96,7 +101,11 @@ class CoreBackend:
             if sim_alive is not None:
                 sim_alive()
 
-        self.core.connect(urls, timeout_s, poll=poll)
+        self.core.connect(urls, timeout_s, poll=poll, signing_key=self.signing_key)
+
+    def _sim_signing_args(self) -> list[str] | None:
+        key = self.signing_key
+        return ["--signing-key-file", key.source] if key is not None else None
 
     def close(self) -> None:
         """Close the link and stop the simulator (idempotent)."""
