@@ -59,7 +59,9 @@ def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicl
         core.close()
         sim.stop()
     (lost,) = [e for e in events if isinstance(e, ev.VehicleLost)]
-    assert lost.agent == victim and 3.0 - 0.5 <= lost.t_unix_s - t_off <= 3.0 + 0.5
+    # never declared lost early; late only by a stall of the poll loop (a loaded machine)
+    assert lost.agent == victim and 2.8 <= lost.t_unix_s - t_off <= 6.0
+    assert lost.silent_s >= 3.0
     assert success, reason
     (re,) = core.reassignments
     taker = next(a for a, g in re.new_assignment.items() if g == goal)

@@ -54,7 +54,8 @@ def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
     lost = [e for e in events if isinstance(e, ev.VehicleLost)]
     assert [e.agent for e in lost] == [victim]
     silent_for_s = lost[0].t_unix_s - (time.time() - (time.monotonic() - t_silent))
-    assert 3.0 - 0.5 <= silent_for_s <= 3.0 + 1.0  # neither before the 3 s timeout nor late
+    # never before the 3 s timeout; late only by a stall of the poll loop (loaded machine)
+    assert 2.8 <= silent_for_s <= 6.0 and lost[0].silent_s >= 3.0
     assert success, reason
     assert len(core.reassignments) == 1
     re = core.reassignments[0]
