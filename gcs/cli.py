@@ -13,6 +13,7 @@ import os
 import sys
 from collections.abc import Sequence
 
+from gcs.cli_parser import OneLineArgumentParser
 from gcs.errors import GcsError, MissionError
 
 _COMMANDS = {
@@ -33,7 +34,7 @@ _HELP = {
 
 def build_parser(argv: Sequence[str]) -> argparse.ArgumentParser:
     """The top-level parser, with only the sub-command that argv names loaded."""
-    parser = argparse.ArgumentParser(
+    parser = OneLineArgumentParser(
         prog="gcs",
         description="Fleet ground station: plan (D*+ and Hungarian), upload and fly UAV missions.",
     )

@@ -17,6 +17,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+from gcs.cli_parser import OneLineArgumentParser
 from gcs.errors import GcsError
 from gcs.mission import DEFAULT_ORIGIN_LLA, FlightSpec, load_mission
 from sitl_sim import fault_config
@@ -35,7 +36,7 @@ DEFAULT_SPACING_M = 2.0
 
 def build_parser() -> argparse.ArgumentParser:
     """Argument parser of sitl-sim."""
-    p = argparse.ArgumentParser(
+    p = OneLineArgumentParser(
         prog="sitl-sim",
         description="PX4-like simulated UAVs that speak MAVLink on loopback UDP and fly the "
         "paper's NMPC onboard.",

@@ -226,3 +226,12 @@ def test_start_inside_an_occupied_voxel_of_the_octomap(tmp_path: Path) -> None:
     assert (
         out.returncode == 2 and "agents[1].start_m" in out.stderr and "Traceback" not in out.stderr
     )
+
+
+def test_a_usage_error_is_one_line_pointing_to_help() -> None:
+    out = subprocess.run(
+        [*gcs_cmd(), "plan", "--no-such-option", "x.toml"], capture_output=True, text=True
+    )
+    assert out.returncode == 2
+    lines = out.stderr.strip().splitlines()
+    assert lines == ["gcs: error: unrecognized arguments: --no-such-option (see gcs --help)"]

@@ -34,3 +34,11 @@ def test_bad_port_offset_is_still_blamed_on_port_offset() -> None:
     lines = r.stderr.strip().splitlines()
     assert lines == ["sitl-sim: error: --port-offset 60000 puts ports outside 1024..65535"]
     assert "--gcs-port" not in r.stderr and "Traceback" not in r.stderr
+
+
+def test_a_usage_error_is_one_line_pointing_to_help() -> None:
+    r = _run("--link-loss", "abc")
+    assert r.returncode == 2
+    assert r.stderr.strip().splitlines() == [
+        "sitl-sim: error: argument --link-loss: invalid float value: 'abc' (see sitl-sim --help)"
+    ]
