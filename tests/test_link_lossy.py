@@ -1,15 +1,14 @@
-"""Mission uploads through a lossy relay (30 % loss each way, 10 % duplicates) to a real
-sitl-sim vehicle; each result is checked over a second, clean link on the vehicle's GCS port.
-And 50 uploads to two vehicles at once at 30 % loss each way with duplicates and reordering
-(random delays), each checked by a download over the same lossy link."""
+"""Mission uploads and commands through a lossy relay (30 % loss each way, 10 % duplicates) to
+a real sitl-sim vehicle; each upload is checked over a second, clean link on the vehicle's GCS
+port, and the vehicle's tlog shows the commands' retries. (The 50 uploads at 30 % loss with
+duplicates and reordering are in test_sitl_faults.py.)"""
 
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-from fly_support import DATA
+from fly_support import DATA, tlog_messages
 from lossy_relay import LossyRelay
 
 from gcs.core.items import MissionItem
@@ -21,6 +20,10 @@ from sitl_sim import Fleet
 
 MISSION = DATA / "fly_2v2g.toml"
 UPLOADS = 4
+HOLDS = 12
+"""At 30 % loss each way a command's first try fails about half the time: 12 holds all
+succeeding on the first try has a chance of 0.49**12 = 2e-4."""
+MAV_CMD_DO_SET_MODE = 176
 
 
 def test_uploads_survive_30_percent_loss_each_way(tmp_path: Path) -> None:
@@ -55,54 +58,12 @@ def test_uploads_survive_30_percent_loss_each_way(tmp_path: Path) -> None:
             got = download_mission(clean, 1)
             assert len(got) == len(items)
             assert all(a.same_content(b) for a, b in zip(got, items, strict=True)), n
-        commands.hold(lossy, 1)  # commands retry through the loss too
         elapsed = time.monotonic() - t0
+        for _ in range(HOLDS):  # commands retry through the loss too: every one succeeds
+            commands.hold(lossy, 1)
     assert relay.dropped > 20 and sum(retries) > 0
+    # the vehicle's own tlog shows retries (confirmation > 0) of the hold command arriving
+    tries = [m.confirmation for m in tlog_messages(fleet.vehicles[0].tlog_path)
+             if m.get_type() == "COMMAND_LONG" and m.command == MAV_CMD_DO_SET_MODE]  # fmt: skip
+    assert len(tries) >= HOLDS and max(tries) > 0, tries
     print(f"{UPLOADS} uploads at 30 % loss each way: {elapsed:.1f} s, retries {retries}")
-
-
-def test_fifty_uploads_at_30_percent_loss_with_duplicates_and_reordering(tmp_path: Path) -> None:
-    """sitl-sim's own link impairment (30 % loss each way, 10 % duplicates, 0-60 ms delays
-    that reorder), ten vehicles of the city mission at once, five uploads each: all 50 are
-    accepted; each vehicle's first and last are also checked by a download over the same
-    lossy link (the standard's 1.5 s first timeout dominates: concurrency keeps it short)."""
-    from fly_support import ROOT
-
-    city = ROOT / "missions" / "city_16uav.toml"
-    mission = load_mission(city)
-    geo = mission.world.geo_origin
-    sysids = list(range(1, 11))
-    per_vehicle = [5] * len(sysids)
-    lat, lon, alt = geo.world_to_global((30.0, 30.0, 3.0))  # type: ignore[arg-type]
-    impaired = ["--link-loss", "0.3", "--link-dup", "0.1", "--link-delay-ms", "0:60", "--seed", "9"]
-    with (
-        Fleet(city, speed=1, log_dir=tmp_path, extra_args=impaired, wait_armable=False) as fleet,
-        Link([v.pymavlink_url for v in fleet.vehicles], geo) as link,
-    ):
-        link.wait_for_vehicles(sysids, 60.0)
-
-        def uploads(sysid: int) -> list[int]:
-            retries = []
-            for n in range(per_vehicle[sysid - 1]):
-                items = [
-                    MissionItem(s, 16, lat_e7=degE7(lat) + 1000 * n + s, lon_e7=degE7(lon) + sysid,
-                                alt_m=alt + 0.01 * s, current=s == 0)
-                    for s in range(5)
-                ]  # fmt: skip
-                retries.append(upload_mission(link, sysid, items))
-                if n in (0, 4):
-                    got = download_mission(link, sysid)
-                    assert [g.lat_e7 for g in got] == [i.lat_e7 for i in items], (sysid, n)
-                    assert all(a.same_content(b) for a, b in zip(got, items, strict=True))
-            return retries
-
-        t0 = time.monotonic()
-        with ThreadPoolExecutor(len(sysids)) as pool:
-            results = list(pool.map(uploads, sysids))
-        elapsed = time.monotonic() - t0
-    assert sum(len(r) for r in results) == 50
-    assert all(sum(r) > 0 for r in results)  # the loss was real
-    print(
-        f"50 uploads at 30 % loss, dup 10 %, delay 0-60 ms, 10 vehicles: {elapsed:.1f} s, "
-        f"retries per vehicle {[sum(r) for r in results]}"
-    )
