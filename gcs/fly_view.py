@@ -80,11 +80,12 @@ def describe(event: ev.Event) -> str | None:
 
 
 class PlainView:
-    """Event lines and a progress line per vehicle every few seconds."""
+    """Event lines, and a progress line per vehicle every few seconds when it changed."""
 
     def __init__(self, stream: TextIO) -> None:
         self.stream = stream
         self._last: dict[str, float] = {}
+        self._last_line: dict[str, str] = {}
         self._repeats = RepeatFilter()
 
     def __call__(self, event: ev.Event) -> None:
@@ -92,8 +93,10 @@ class PlainView:
             now = time.monotonic()
             if now - self._last.get(event.agent, 0.0) < _PLAIN_PROGRESS_PERIOD_S:
                 return
-            self._last[event.agent] = now
             line = f"{event.agent}: {event.mode}, {_fmt_m(event.distance_to_go_m)} to go"
+            if self._last_line.get(event.agent) == line:
+                return  # nothing new (a vehicle waiting at its goal or on the ground)
+            self._last[event.agent], self._last_line[event.agent] = now, line
         else:
             line = self._repeats.line(event, time.monotonic()) or ""
         if line:

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import io
 
+import pytest
+
 from gcs.core import events as ev
 from gcs.fly_view import PlainView, RepeatFilter
 
@@ -31,4 +33,29 @@ def test_plain_view_prints_a_retry_storm_once() -> None:
     assert lines == [
         "sys3: Arming denied: NMPC solver not ready",
         "sys3: Armed by external command",
+    ]
+
+
+def test_plain_view_prints_a_progress_line_only_when_it_changed(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import gcs.fly_view as fly_view
+
+    clock = [100.0]
+    monkeypatch.setattr(fly_view.time, "monotonic", lambda: clock[0])  # a test clock
+    out = io.StringIO()
+    view = PlainView(out)
+
+    def progress(to_go_m: float) -> ev.Progress:
+        return ev.Progress(agent="A1", sysid=1, mode="AUTO.MISSION", armed=True,
+                           landed_state="IN_AIR", mission_seq=1, distance_to_go_m=to_go_m,
+                           p_world_m=None)  # fmt: skip
+
+    for t, to_go in [(0, 5.0), (1, 4.0), (2.5, 3.0), (5, 0.0), (7.5, 0.0), (10, 0.0)]:
+        clock[0] = 100.0 + t
+        view(progress(to_go))
+    assert out.getvalue().splitlines() == [
+        "A1: AUTO.MISSION, 5.00 m to go",  # 1 s later: too soon
+        "A1: AUTO.MISSION, 3.00 m to go",
+        "A1: AUTO.MISSION, 0.00 m to go",  # then the same line again: not repeated
     ]
