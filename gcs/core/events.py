@@ -181,6 +181,10 @@ class Reassigned(Event):
     unserved_goals: tuple[str, ...]
     plan_s: float
     """Wall time the re-planning took, seconds."""
+    uploaded: dict[str, bool] = field(default_factory=dict)
+    """Agent -> whether its new mission was uploaded and started."""
+    failed: dict[str, str] = field(default_factory=dict)
+    """Agent -> "goal: error" of the new missions that failed (those vehicles are held)."""
 
 
 @dataclass(frozen=True)

@@ -29,6 +29,9 @@ from gcs.signing_key import SigningKey
 from gcs.world import VoxelWorld
 
 HEARTBEAT_TIMEOUT_S = 3.0
+HELD_LANDING_PATIENCE_S = 30.0
+"""At least this long (else what is left of the flight's timeout) for the held vehicles to
+land at the end of a flight, s."""
 _PROGRESS_PERIOD_S = 0.5
 _GCS_HEARTBEAT_PERIOD_S = 1.0
 MAV_CMD_DO_SET_MISSION_CURRENT = 224
@@ -70,7 +73,6 @@ class FleetCore:
         self.on_change: list[Callable[[], None]] = []
         """Called after every change of assignment, missions or reached goals (checkpoint)."""
         self._world: VoxelWorld | None = None
-        self._held: set[str] = set()
         self._failed_replans: set[tuple[frozenset[str], frozenset[str]]] = set()
         self.link: Link | None = None
         self.plan_result: PlanResult | None = None
@@ -249,7 +251,7 @@ class FleetCore:
         link = self._link()
         out = []
         for aid, r in self.runs.items():
-            if r.lost or r.crashed or r.sysid not in link.sysids():
+            if (r.lost and not r.returned) or r.crashed or r.sysid not in link.sysids():
                 continue
             snap = link.snapshot(r.sysid)
             if snap.armed or not snap.on_ground:
@@ -325,8 +327,8 @@ class FleetCore:
         return [r for r in self.runs.values() if r.assigned]
 
     def done(self) -> bool:
-        """Every assigned vehicle reached its goal and landed, or dropped out."""
-        return all(r.finished for r in self.assigned_runs())
+        """Every assigned vehicle reached its goal and landed, dropped out or is held."""
+        return all(r.finished or r.held for r in self.assigned_runs())
 
     def succeeded(self) -> bool:
         """Every assigned vehicle reached its goal and landed, none crashed or was lost;
@@ -358,31 +360,12 @@ class FleetCore:
             self.bus.emit(ev.Alert(message=f"{reason}: no vehicle can take an open goal"))
             return None
         missions = ra.continuation_missions(self, re)
-        goals = {g.id: g for g in self.mission.goals}
-        assert re.plan is not None
+        failed = self._fly_new_missions(re, missions)
+        re = re.flown({a: a not in failed for a in missions}, failed)
         self.reassignments.append(re)
         self.bus.emit(re.event())
-        link = self._link()
-
-        def fly(aid: str) -> None:
-            mission, airborne = missions[aid]
-            run = self.runs[aid]
-            retries = upload_mission(link, run.sysid, mission.items)
-            self.bus.emit(
-                ev.MissionUploaded(
-                    agent=aid, sysid=run.sysid, items=len(mission.items), retries=retries
-                )
-            )
-            run.take_mission(goals[mission.goal], re.plan.paths[aid], mission, time.monotonic())  # type: ignore[union-attr]
-            if airborne:  # go on from item 0 of the new mission without landing
-                commands.send_command(link, run.sysid, MAV_CMD_DO_SET_MISSION_CURRENT, (0.0,))
-                if link.snapshot(run.sysid).mode != "AUTO.MISSION":
-                    commands.start_mission(link, run.sysid)
-            else:
-                self._arm(link, aid)
-                commands.start_mission(link, run.sysid)
-
-        self._for_each(list(missions), fly, "reassign")
+        for aid, why in failed.items():
+            self._hold(aid, f"new mission ({why}) failed: holding it, re-planning without it")
         dropped = [
             a
             for a in re.old_assignment
@@ -392,7 +375,59 @@ class FleetCore:
             self.bus.emit(ev.Alert(message=f"no goal left for {', '.join(dropped)}: landing"))
             self.land_all(dropped)
         self.changed()
+        if failed:  # the held vehicles are no candidates: bounded by the fleet's size
+            why = f"{reason}; upload to {', '.join(failed)} failed"
+            self.reassign(why, include_flying=include_flying, objective=objective)
         return re
+
+    def _fly_new_missions(
+        self, re: ra.Reassignment, missions: dict[str, tuple[VehicleMission, bool]]
+    ) -> dict[str, str]:
+        """Upload and start every new mission, all at once; agent -> "goal: error" of each
+        that failed (that vehicle keeps its old mission in the records)."""
+        goals = {g.id: g for g in self.mission.goals}
+        assert re.plan is not None
+        paths, link = re.plan.paths, self._link()
+        failed: dict[str, str] = {}
+
+        def fly(aid: str) -> None:
+            mission, airborne = missions[aid]
+            run = self.runs[aid]
+            try:
+                retries = upload_mission(link, run.sysid, mission.items)
+                n = len(mission.items)
+                self.bus.emit(
+                    ev.MissionUploaded(agent=aid, sysid=run.sysid, items=n, retries=retries)
+                )
+                if airborne:  # go on from item 0 of the new mission without landing
+                    commands.send_command(link, run.sysid, MAV_CMD_DO_SET_MISSION_CURRENT, (0.0,))
+                    if link.snapshot(run.sysid).mode != "AUTO.MISSION":
+                        commands.start_mission(link, run.sysid)
+                else:
+                    self._arm(link, aid)
+                    commands.start_mission(link, run.sysid)
+            except Exception as exc:
+                failed[aid] = f"{mission.goal}: {exc}"
+                raise
+            run.take_mission(goals[mission.goal], paths[aid], mission, time.monotonic())
+
+        self._for_each(list(missions), fly, "reassign")
+        return failed
+
+    def _hold(self, aid: str, why: str) -> None:
+        """Hold one vehicle (in the air: AUTO.LOITER) and never re-use it; a refused or
+        unanswered hold is an Alert naming the vehicle and the result, nothing more."""
+        run, link = self.runs[aid], self._link()
+        run.held = True
+        self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) {why}"))
+        try:
+            if not link.snapshot(run.sysid).on_ground:
+                commands.hold(link, run.sysid)
+        except GcsError as exc:
+            self.bus.emit(ev.CommandResult(
+                action="hold", agent=aid, sysid=run.sysid, ok=False, message=str(exc)))  # fmt: skip
+            self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) not held: {exc}"))
+        self.changed()
 
     def operator_replan(self, objective: Objective | None = None) -> ra.Reassignment:
         """The operator's re-plan in flight: :meth:`reassign` with the reason
@@ -415,20 +450,13 @@ class FleetCore:
             fresh.track_len, fresh.crashed = run.track_len, run.crashed
             self.runs[aid] = fresh
         self.reached_goals.clear()
-        self._held.clear()
         self._failed_replans.clear()
 
     def _tick_reassign(self) -> None:
         """Hold vehicles heard again after being lost; give unserved goals to freed ones."""
-        link = self._link()
         for aid, run in self.runs.items():
-            if run.returned and aid not in self._held:
-                self._held.add(aid)
-                self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) is back: "
-                                       "holding it, not re-using it"))  # fmt: skip
-                with contextlib.suppress(LinkError):
-                    if not link.snapshot(run.sysid).on_ground:
-                        commands.hold(link, run.sysid)
+            if run.returned and not run.held:
+                self._hold(aid, "is back: holding it, not re-using it")
         open_ = ra.unserved_goals(self)
         if not open_:
             return
@@ -467,14 +495,22 @@ class FleetCore:
             time.sleep(period_s)
 
     def fly_until_done(
-        self, timeout_s: float, *, land_others_on_fault: bool = True, reassign: bool = False
+        self,
+        timeout_s: float,
+        *,
+        land_others_on_fault: bool = True,
+        reassign: bool = False,
+        land_patience_s: float | None = None,
     ) -> tuple[bool, str]:
         """Monitor the flight until every assigned vehicle is done or the timeout.
 
         A vehicle that crashes or is lost is reported. With ``reassign`` the goals not yet
         reached are assigned again and the flight goes on (a vehicle heard again is held;
         freed vehicles take unserved goals); otherwise, unless told to go on, every other
-        vehicle is landed. Returns (success, reason).
+        vehicle is landed. At the end, held vehicles still in the air are landed and waited
+        for (``land_patience_s``; default: what is left of the timeout, at least
+        HELD_LANDING_PATIENCE_S); one that does not land fails the flight. Returns (success,
+        reason).
         """
 
         def on_fault(run: VehicleRun) -> None:
@@ -487,16 +523,52 @@ class FleetCore:
                 self.land_all()
 
         tick = self._tick_reassign if reassign else None
+        deadline = time.monotonic() + timeout_s
         if not self.wait(self.done, timeout_s, on_fault=on_fault, on_tick=tick):
             self.bus.emit(ev.Alert(message=f"flight timed out after {timeout_s:g} s: landing"))
             return False, f"timed out after {timeout_s:g} s"
+        patience_s = land_patience_s
+        if patience_s is None:
+            patience_s = max(HELD_LANDING_PATIENCE_S, deadline - time.monotonic())
+        still_up = self.land_held(patience_s)
+        success, reason = self._outcome()
+        if still_up:
+            names, wait_s = ", ".join(still_up), round(patience_s)
+            return False, f"{reason}; held vehicle(s) {names} did not land within {wait_s} s"
+        return success, reason
+
+    def _outcome(self) -> tuple[bool, str]:
         if self.succeeded():
             if self.reassignments:
                 why = "; ".join(r.reason for r in self.reassignments)
                 return True, f"every goal reached after re-assignment ({why})"
             return True, "every assigned vehicle reached its goal and landed"
         faulted = [r.agent.id for r in self.assigned_runs() if r.crashed or r.lost]
+        if not faulted:
+            return False, "not every goal was reached"
         return False, f"vehicle(s) {', '.join(faulted)} crashed or were lost"
+
+    def land_held(self, patience_s: float) -> list[str]:
+        """Land the held vehicles still in the air (said in an Alert) and wait for them;
+        returns the ones not on the ground within ``patience_s``."""
+        link = self._link()
+        heard = set(link.sysids())
+        up = [
+            a
+            for a, r in self.runs.items()
+            if r.held and not r.crashed and r.sysid in heard
+            and not link.snapshot(r.sysid).on_ground
+        ]  # fmt: skip
+        if not up:
+            return []
+        self.bus.emit(ev.Alert(message=f"the flight is over: landing held {', '.join(up)}"))
+        self.land_all(up)
+
+        def airborne() -> list[str]:
+            return [a for a in up if not link.snapshot(self.runs[a].sysid).on_ground]
+
+        self.wait(lambda: not airborne(), patience_s)
+        return airborne()
 
     def all_landed(self) -> bool:
         """Every vehicle that was armed is on the ground again (or out of contact)."""

@@ -52,6 +52,9 @@ class VehicleRun:
     lost: bool = False
     returned: bool = False
     """Heard again after being declared lost (held, never re-used)."""
+    held: bool = False
+    """Held by the ground station (a returned vehicle, or one whose new mission could not be
+    uploaded): flies to no goal, takes none, and is landed at the end of the flight."""
     mission_since_wall_s: float | None = None
     """When the current mission started (a re-assigned vehicle's new mission)."""
     history: list[tuple[str, VehicleMission]] = field(default_factory=list)

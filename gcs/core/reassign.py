@@ -12,7 +12,7 @@ to every open goal, then the Hungarian method; goals left over stay unserved (re
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from typing import TYPE_CHECKING, Any
 
 from gcs.core import events as ev
@@ -45,6 +45,23 @@ class Reassignment:
     unserved_goals: tuple[str, ...]
     plan_s: float
     plan: PlanResult | None = None
+    uploaded: dict[str, bool] = field(default_factory=dict)
+    """Agent -> whether its new mission was uploaded and started (vehicles given one)."""
+    failed: dict[str, str] = field(default_factory=dict)
+    """Agent -> "goal: error" of each new mission that could not be uploaded or started:
+    that vehicle is held and is not in ``new_assignment`` (nor ``costs``)."""
+
+    def flown(self, uploaded: dict[str, bool], failed: dict[str, str]) -> Reassignment:
+        """This re-assignment as it was flown: the failed vehicles dropped from the new
+        assignment and the costs (kept in ``failed``), the upload results recorded."""
+        new = {a: g for a, g in self.new_assignment.items() if a not in failed}
+        costs = {a: c for a, c in self.costs.items() if a in new}
+        left = [g for g in self.new_assignment.values() if g not in new.values()]
+        return replace(
+            self, new_assignment=new, costs=costs, total_cost=float(sum(costs.values())),
+            unserved_goals=self.unserved_goals + tuple(left), uploaded=dict(uploaded),
+            failed=dict(failed),
+        )  # fmt: skip
 
     def to_json(self) -> dict[str, Any]:
         """The record of report.json / state.json."""
@@ -58,6 +75,8 @@ class Reassignment:
             "total_cost": self.total_cost,
             "unserved_goals": list(self.unserved_goals),
             "plan_s": round(self.plan_s, 3),
+            "uploaded": dict(self.uploaded),
+            "failed": dict(self.failed),
         }
 
     def event(self) -> ev.Reassigned:
@@ -66,7 +85,7 @@ class Reassignment:
             reason=self.reason, t_sim_s=self.t_sim_s, old_assignment=dict(self.old_assignment),
             new_assignment=dict(self.new_assignment), costs=dict(self.costs),
             total_cost=self.total_cost, unserved_goals=self.unserved_goals, plan_s=self.plan_s,
-            t_unix_s=self.t_unix_s,
+            t_unix_s=self.t_unix_s, uploaded=dict(self.uploaded), failed=dict(self.failed),
         )  # fmt: skip
 
 
@@ -80,13 +99,13 @@ def is_flying_to_goal(run: VehicleRun) -> bool:
     return (
         run.assigned
         and run.started_wall_s is not None
-        and not (run.finished or run.goal_reached or run.returned)
+        and not (run.finished or run.goal_reached or run.returned or run.held)
     )
 
 
 def is_free(run: VehicleRun, reuse: bool) -> bool:
     """On the ground and free to take a goal: a spare, or (reuse) done with its own."""
-    if run.lost or run.crashed or run.returned:
+    if run.lost or run.crashed or run.returned or run.held:
         return False
     spare = not run.assigned and not run.history
     done = run.assigned and run.goal_reached and run.landed
