@@ -39,6 +39,7 @@ def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicl
         assert core.wait(lambda: core.runs[victim].airborne, 30.0)
         assert core.link is not None
         link = core.link
+        commands.hold(link, sysid)  # silent, it would fly on: it hovers until landed
         commands.send_command(
             link, sysid, MAV_CMD_INJECT_FAILURE, (UNIT_MAVLINK_SIGNAL, TYPE_OFF, 0)
         )
@@ -46,15 +47,14 @@ def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicl
 
         def restore(e: ev.Event) -> None:
             if isinstance(e, ev.Reassigned):  # the vehicle comes back a little later
-                threading.Timer(1.0, lambda: commands.send_command(
+                threading.Timer(0.5, lambda: commands.send_command(
                     link, sysid, MAV_CMD_INJECT_FAILURE, (UNIT_MAVLINK_SIGNAL, TYPE_OK, 0),
                     timeout_s=0.5, retries=5)).start()  # fmt: skip
 
         bus.subscribe(restore)
         success, reason = core.fly_until_done(120.0, reassign=True)
-        core.wait(lambda: any(isinstance(e, ev.VehicleReturned) for e in events), 10.0)
-        core.wait(lambda: False, 1.0)
-        mode = core.link.snapshot(sysid).mode
+        returned_in_flight = core.runs[victim].returned
+        on_ground_at_end = core.link.snapshot(sysid).on_ground
     finally:
         core.close()
         sim.stop()
@@ -69,7 +69,10 @@ def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicl
     assert [e.agent for e in events if isinstance(e, ev.VehicleReturned)] == [victim]
     assert any(isinstance(e, ev.Alert) and "holding it" in e.message for e in events)
     assert victim not in re.new_assignment and not core.runs[victim].goal_reached
-    assert mode in ("AUTO.LOITER", "AUTO.LAND") or core.runs[victim].landed, mode
+    # back (hovering) before the spare reached the goal: held, landed at the end of the flight
+    assert returned_in_flight and core.runs[victim].held
+    assert any(isinstance(e, ev.Alert) and f"landing held {victim}" in e.message for e in events)
+    assert on_ground_at_end and "did not land" not in reason
 
 
 def test_gcs_flies_a_signed_fleet_with_the_key(tmp_path: Path) -> None:
