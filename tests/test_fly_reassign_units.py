@@ -11,7 +11,13 @@ from gcs.core.checkpoint import restore, state_json
 from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import build_continuation_mission, build_vehicle_mission
 from gcs.core.monitor import VehicleRun, silence_s
-from gcs.core.reassign import is_flying_to_goal, is_free, open_goals, unserved_goals
+from gcs.core.reassign import (
+    Reassignment,
+    is_flying_to_goal,
+    is_free,
+    open_goals,
+    unserved_goals,
+)
 from gcs.frames import GeoOrigin
 from gcs.link.vehicle_state import VehicleSnapshot
 from gcs.mission import Agent, FlightSpec, load_mission
@@ -92,3 +98,37 @@ def test_checkpoint_round_trip_keeps_goals_missions_and_progress() -> None:
     assert b1.mission.goal_seq == a1.mission.goal_seq
     assert fresh.reached_goals == core.reached_goals
     assert b1.started_wall_s is not None and abs(b1.started_wall_s - 5.0) < 0.01
+
+
+def test_held_vehicles_neither_fly_to_a_goal_nor_take_one() -> None:
+    m = build_vehicle_mission(PATH, (0.0, 0.0, 0.0), (4.0, 0.0, 1.0), FlightSpec(), GEO)
+    assert not is_flying_to_goal(_run(mission=m, started_wall_s=1.0, held=True))
+    assert not is_free(_run(held=True), reuse=True)
+    done = _run(mission=m, started_wall_s=1.0, goal_reached=True, landed=True, held=True)
+    assert not is_free(done, reuse=True)
+
+
+def test_a_failed_upload_leaves_the_record_and_survives_the_checkpoint() -> None:
+    import json
+
+    from gcs.run_folder import json_safe
+
+    planned = Reassignment(
+        t_unix_s=1.0, t_sim_s=2.0, reason="A1 was lost (no heartbeat)",
+        old_assignment={"A1": "T1", "A2": "T2"}, new_assignment={"A2": "T1", "A3": "T2"},
+        costs={"A2": 3.0, "A3": 4.0}, total_cost=7.0, unserved_goals=(), plan_s=0.1,
+    )  # fmt: skip
+    flown = planned.flown({"A2": True, "A3": False}, {"A3": "T2: rejected"})
+    assert flown.new_assignment == {"A2": "T1"} and flown.costs == {"A2": 3.0}
+    assert flown.total_cost == 3.0 and flown.unserved_goals == ("T2",)
+    rec = flown.to_json()
+    assert rec["uploaded"] == {"A2": True, "A3": False} and rec["failed"] == {"A3": "T2: rejected"}
+    assert flown.event().failed == {"A3": "T2: rejected"}
+    mission = load_mission(DATA / "fly_3v2g.toml")
+    core = FleetCore(mission)
+    core.reassignments.append(flown)
+    state = json.loads(json.dumps(json_safe(state_json(core, "fly", {"urls": []}))))
+    fresh = FleetCore(mission)
+    restore(fresh, state)
+    (back,) = fresh.reassignments
+    assert back.to_json() == rec
