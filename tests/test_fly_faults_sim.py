@@ -46,8 +46,8 @@ def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicl
         t_off = time.time()
 
         def restore(e: ev.Event) -> None:
-            if isinstance(e, ev.Reassigned):  # the vehicle comes back a little later
-                threading.Timer(0.5, lambda: commands.send_command(
+            if isinstance(e, ev.Reassigned):  # the vehicle comes back at once
+                threading.Timer(0.1, lambda: commands.send_command(
                     link, sysid, MAV_CMD_INJECT_FAILURE, (UNIT_MAVLINK_SIGNAL, TYPE_OK, 0),
                     timeout_s=0.5, retries=5)).start()  # fmt: skip
 
