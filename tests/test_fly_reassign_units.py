@@ -84,6 +84,7 @@ def test_checkpoint_round_trip_keeps_goals_missions_and_progress() -> None:
     core.reached_goals.add(a1.goal.id)
     assert open_goals(core) == [g.id for g in mission.goals if g.id != a1.goal.id]
     assert unserved_goals(core) == [g for g in open_goals(core) if g != a2.goal.id]
+    a2.held = True  # e.g. its re-assigned mission failed to upload: never re-used
     import json
 
     from gcs.run_folder import json_safe
@@ -98,6 +99,7 @@ def test_checkpoint_round_trip_keeps_goals_missions_and_progress() -> None:
     assert b1.mission.goal_seq == a1.mission.goal_seq
     assert fresh.reached_goals == core.reached_goals
     assert b1.started_wall_s is not None and abs(b1.started_wall_s - 5.0) < 0.01
+    assert fresh.runs["A2"].held and not b1.held
 
 
 def test_held_vehicles_neither_fly_to_a_goal_nor_take_one() -> None:

@@ -83,6 +83,15 @@ def test_rejected_mission_names_the_result(link: Link) -> None:
         upload_mission(link, 1, bad)
 
 
+def test_a_refused_count_fails_at_once_not_after_the_retries(link: Link) -> None:
+    """A vehicle that refuses MISSION_COUNT itself (1001 items: NO_SPACE) answers before any
+    item is requested; that ACK is this transfer's, not a stale one to wait out (~36 s)."""
+    t0 = time.monotonic()
+    with pytest.raises(MissionRejected, match=r"rejected the mission: MAV_MISSION_NO_SPACE"):
+        upload_mission(link, 1, _items(1001, 0))
+    assert time.monotonic() - t0 < 10.0  # the retries would take 6 x 1.5 s x 4 restarts
+
+
 def test_denied_and_unsupported_commands_are_not_no_answer(link: Link) -> None:
     with pytest.raises(CommandDenied, match="MAV_CMD_NAV_LAND: MAV_RESULT_DENIED"):
         commands.land(link, 2)  # on the ground
@@ -160,7 +169,8 @@ def test_a_vehicle_that_never_answers_is_a_link_error() -> None:
 
 
 def test_tlog_holds_both_directions_per_vehicle(link: Link, logs: Path) -> None:
-    commands.set_message_interval(link, 2, 33, 0.1)
+    for sysid in (1, 2):  # something sent to each (not left to the tests that ran before)
+        commands.set_message_interval(link, sysid, 33, 0.1)
     time.sleep(0.3)
     for sysid in (1, 2):
         msgs = tlog_messages(logs / f"sys{sysid}.tlog")

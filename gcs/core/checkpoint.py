@@ -116,6 +116,7 @@ def _run_json(run: VehicleRun) -> dict[str, Any]:
         "crashed": run.crashed,
         "lost": run.lost,
         "returned": run.returned,
+        "held": run.held,
         "t_start_boot_s": run.t_start_boot_s,
     }
 
@@ -175,6 +176,7 @@ def _restore(core: FleetCore, state: dict[str, Any]) -> None:
         run.goal_reached, run.landed = rec["goal_reached"], rec["landed"]
         run.airborne = rec["airborne"]
         run.crashed, run.lost, run.returned = rec["crashed"], rec["lost"], rec["returned"]
+        run.held = bool(rec.get("held", rec["returned"]))  # older checkpoints: returned = held
         run.t_start_boot_s = rec["t_start_boot_s"]
         if rec["goal_distance_m"] is not None:
             run.goal_distance_m = rec["goal_distance_m"]

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Collection, Sequence
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -92,15 +92,19 @@ class FleetCore:
         tlog_factory: TlogFactory | None = None,
         poll: Callable[[], None] | None = None,
         signing_key: SigningKey | None = None,
+        optional_sysids: Collection[int] = (),
     ) -> dict[str, int]:
-        """Open the link and wait for every agent's vehicle (LinkError names missing ids).
+        """Open the link and wait for every agent's vehicle but the optional ones (LinkError
+        names missing ids); an optional vehicle that shows up later is heard as usual.
 
         With a signing key, everything sent is signed (MAVLink 2)."""
         sysid_of = expected_sysids(self.mission)
         self.link = Link(
             urls, self.mission.world.geo_origin, tlog_factory=tlog_factory, signing_key=signing_key
         )
-        self.link.wait_for_vehicles(list(sysid_of.values()), timeout_s, poll=poll)
+        optional = set(optional_sysids)
+        required = [s for s in sysid_of.values() if s not in optional]
+        self.link.wait_for_vehicles(required, timeout_s, poll=poll)
         self.bus.emit(ev.VehiclesConnected(sysid_of=sysid_of))
         return sysid_of
 

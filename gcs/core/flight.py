@@ -4,7 +4,7 @@ go, monitor, and (whatever happens) the report. Ctrl-C holds then lands every ve
 from __future__ import annotations
 
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Collection
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -222,7 +222,14 @@ class Flight:
         self.checkpoint()
         self._open_link(urls, timeout_s)
 
-    def _open_link(self, urls: list[str], timeout_s: float, *, append: bool = False) -> None:
+    def _open_link(
+        self,
+        urls: list[str],
+        timeout_s: float,
+        *,
+        append: bool = False,
+        optional_sysids: Collection[int] = (),
+    ) -> None:
         agent_of = {run.sysid: aid for aid, run in self.core.runs.items()}
         name_of = lambda sysid: f"{agent_of.get(sysid, 'vehicle')}_sys{sysid}"  # noqa: E731
         self.core.connect(
@@ -231,6 +238,7 @@ class Flight:
             tlog_factory=self.folder.tlog_factory(name_of, append=append),
             poll=self._sim.check_alive if self._sim else None,
             signing_key=self.options.signing_key,
+            optional_sysids=optional_sysids,
         )
 
     def _plan(self) -> None:

@@ -24,9 +24,7 @@ from typing import Any
 
 from gcs.core import events as ev
 from gcs.core.checkpoint import ResumeError, items_of, restore, validate_state
-from gcs.core.fleet import expected_sysids
 from gcs.core.flight import Flight, FlyOptions
-from gcs.link.connection import Link
 from gcs.link.mission_upload import download_mission
 from gcs.mission import load_mission
 from gcs.run_folder import STATE_FILE, RunFolder
@@ -171,23 +169,12 @@ class ResumedFlight(Flight):
     def _connect_required(self, timeout_s: float) -> None:
         """FleetCore.connect, waiting only for the vehicles not recorded lost or crashed."""
         core = self.core
-        agent_of = {run.sysid: aid for aid, run in core.runs.items()}
-        name_of = lambda sysid: f"{agent_of.get(sysid, 'vehicle')}_sys{sysid}"  # noqa: E731
         dropped = {r.sysid: aid for aid, r in core.runs.items() if r.lost or r.crashed}
         for sysid, aid in sorted(dropped.items()):
             what = "lost" if core.runs[aid].lost else "crashed"
             self.bus.emit(ev.Info(message=f"{aid} (system id {sysid}) was {what}: not waiting "
                                   "for it (held if it answers again)"))  # fmt: skip
-        sysid_of = expected_sysids(self.mission)
-        core.link = Link(
-            self.urls, self.mission.world.geo_origin,
-            tlog_factory=self.folder.tlog_factory(name_of, append=True),
-            signing_key=self.options.signing_key,
-        )  # fmt: skip
-        required = [s for s in sysid_of.values() if s not in dropped]
-        poll = self._sim.check_alive if self._sim else None
-        core.link.wait_for_vehicles(required, timeout_s, poll=poll)
-        self.bus.emit(ev.VehiclesConnected(sysid_of=sysid_of))
+        self._open_link(self.urls, timeout_s, append=True, optional_sysids=set(dropped))
 
     def _check_missions(self) -> None:
         """Each vehicle still in contact must hold the mission the run recorded."""

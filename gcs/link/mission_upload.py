@@ -123,6 +123,11 @@ def _upload_once(
             if not _for_us(msg):
                 continue
             if msg.get_type() == "MISSION_ACK":
+                refused = msg.type not in (MAV_MISSION_ACCEPTED, MAV_MISSION_OPERATION_CANCELLED)
+                if highest < 0 and refused:  # the vehicle refuses the count (NO_SPACE, DENIED)
+                    raise MissionRejected(
+                        f"system id {sysid} rejected the mission: {mission_result_name(msg.type)}"
+                    )
                 if highest < len(items) - 1:
                     continue  # stale: an ACK of an earlier transfer (not every item was sent)
                 if msg.type == MAV_MISSION_OPERATION_CANCELLED:
