@@ -71,7 +71,10 @@ def describe(event: ev.Event) -> str | None:
     if isinstance(event, ev.Reassigned):
         pairs = ", ".join(f"{a} -> {g}" for a, g in sorted(event.new_assignment.items()))
         left = f"; unserved {', '.join(event.unserved_goals)}" if event.unserved_goals else ""
-        return f"RE-ASSIGNED ({event.reason}): {pairs}{left} (planned in {event.plan_s:.2f} s)"
+        failed = "".join(f"; {a} failed ({why}), held" for a, why in sorted(event.failed.items()))
+        return (
+            f"RE-ASSIGNED ({event.reason}): {pairs}{left}{failed} (planned in {event.plan_s:.2f} s)"
+        )
     if isinstance(event, ev.VehicleReturned):
         return f"{event.agent} (system id {event.sysid}) is heard again"
     if isinstance(event, ev.FlightEnded):

@@ -59,3 +59,17 @@ def test_plain_view_prints_a_progress_line_only_when_it_changed(
         "A1: AUTO.MISSION, 3.00 m to go",
         "A1: AUTO.MISSION, 0.00 m to go",  # then the same line again: not repeated
     ]
+
+
+def test_a_reassignment_line_names_a_failed_upload() -> None:
+    from gcs.fly_view import describe
+
+    event = ev.Reassigned(
+        reason="A1 lost", t_sim_s=12.0, old_assignment={"A1": "T1", "A2": "T2"},
+        new_assignment={"A2": "T2"}, costs={"A2": 3.0}, total_cost=3.0, unserved_goals=("T1",),
+        plan_s=0.05, uploaded={"A2": True, "A3": False}, failed={"A3": "T1: no answer"},
+    )  # fmt: skip
+    assert describe(event) == (
+        "RE-ASSIGNED (A1 lost): A2 -> T2; unserved T1; A3 failed (T1: no answer), held "
+        "(planned in 0.05 s)"
+    )
