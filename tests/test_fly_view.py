@@ -73,3 +73,15 @@ def test_a_reassignment_line_names_a_failed_upload() -> None:
         "RE-ASSIGNED (A1 lost): A2 -> T2; unserved T1; A3 failed (T1: no answer), held "
         "(planned in 0.05 s)"
     )
+
+
+def test_the_console_log_line_of_a_reassignment_names_a_failed_upload() -> None:
+    from gcs.tui.core_events import entry_of
+
+    event = ev.Reassigned(
+        reason="A1 lost", t_sim_s=None, old_assignment={"A1": "T1"}, new_assignment={},
+        costs={}, total_cost=0.0, unserved_goals=("T1",), plan_s=0.01,
+        uploaded={"A3": False}, failed={"A3": "T1: denied"},
+    )  # fmt: skip
+    entry = entry_of(event)
+    assert entry is not None and entry.text.endswith("; A3 failed (T1: denied), held")

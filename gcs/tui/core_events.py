@@ -41,6 +41,7 @@ def entry_of(event: ev.Event) -> LogEntry | None:
         new = ", ".join(f"{a}-{g}" for a, g in event.new_assignment.items())
         old = ", ".join(f"{a}-{g}" for a, g in event.old_assignment.items()) or "none"
         text = f"re-assigned ({event.reason}): {new}, total {event.total_cost:.4f} (was {old})"
+        text += "".join(f"; {a} failed ({why}), held" for a, why in sorted(event.failed.items()))
         return LogEntry("warn", text)
     if isinstance(event, ev.FlightEnded):
         return LogEntry("ok" if event.success else "warn", f"flight ended: {event.reason}")
