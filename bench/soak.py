@@ -6,8 +6,8 @@ vehicles stand (D*+ and the Hungarian method, exact matrix up to 400 pairs), upl
 and lands. Memory of the ground station (this process alone) and of the simulator (its
 process tree) is sampled every few seconds. Prints progress to stderr and, last, one JSON
 line: missions completed / failed, upload retries, re-assignments, rounds, simulated and wall
-time, RSS samples over time, their peaks (MB) and their growth after a warm-up of 300
-simulated seconds (least-squares slope, MB per simulated minute). No faults are injected
+time, RSS samples over time, their peaks (MB) and their growth over the second half of the
+simulated time (after the warm-up: least-squares slope, MB per simulated minute). No faults are injected
 unless asked with --sim-arg (the fault tests in tests/ cover re-assignment).
 
     /work/venv/bin/python bench/soak.py --duration-s 1800 --speed 20
@@ -65,20 +65,22 @@ def rss_mb(pid: int, *, descendants: bool = True) -> float:
     return total
 
 
-WARM_UP_SIM_S = 300.0
-"""Memory growth is judged after this much simulated time (caches, allocator pools)."""
+WARM_UP_FRACTION = 0.5
+"""Memory growth is judged over the second half of the simulated time (the first rounds
+compile the planner's numba kernels and fill caches and allocator pools)."""
 
 
 def growth(samples: list[dict[str, float]], key: str) -> dict[str, float]:
     """Memory after warm-up: first and last MB, and the least-squares slope in MB per
     simulated minute (flat: a slope near 0)."""
-    warm = [s for s in samples if s["t_sim_s"] >= WARM_UP_SIM_S]
+    end_s = max((s["t_sim_s"] for s in samples), default=0.0)
+    warm = [s for s in samples if s["t_sim_s"] >= WARM_UP_FRACTION * end_s]
     if len(warm) < 3:
         return {}
     t = np.array([s["t_sim_s"] for s in warm]) / 60.0
     mb = np.array([s[key] for s in warm])
     slope = float(np.polyfit(t, mb, 1)[0]) if np.ptp(t) > 0 else 0.0
-    return {"first_mb": mb[0], "last_mb": mb[-1], "mb_per_sim_min": round(slope, 4)}
+    return {"first_mb": float(mb[0]), "last_mb": float(mb[-1]), "mb_per_sim_min": round(slope, 4)}
 
 
 def random_goals(world: VoxelWorld, n: int, rng: np.random.Generator, round_: int) -> list[Goal]:
