@@ -7,8 +7,8 @@ and lands. Memory of the ground station (this process alone) and of the simulato
 process tree) is sampled every few seconds. Prints progress to stderr and, last, one JSON
 line: missions completed / failed, upload retries, re-assignments, rounds, simulated and wall
 time, RSS samples over time, their peaks (MB) and their growth over the second half of the
-simulated time (after the warm-up: least-squares slope, MB per simulated minute). No faults are injected
-unless asked with --sim-arg (the fault tests in tests/ cover re-assignment).
+simulated time (after the warm-up: least-squares slope, MB per simulated minute). No faults
+are injected unless asked with --sim-arg (the fault tests in tests/ cover re-assignment).
 
     /work/venv/bin/python bench/soak.py --duration-s 1800 --speed 20
     /work/venv/bin/python bench/soak.py --duration-s 600 --sim-arg=--link-loss --sim-arg=0.2
