@@ -6,7 +6,7 @@ import json
 import subprocess
 import sys
 from collections.abc import Iterator
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -70,3 +70,35 @@ def load_run(run_dir: Path) -> dict[str, Any]:
 def assert_no_traceback(proc: subprocess.CompletedProcess[str]) -> None:
     """Bad input and failures print one line, never a traceback."""
     assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout, proc.stderr
+
+
+def read_state(run_dir: Path) -> dict[str, Any]:
+    """A run folder's state.json ({} while it is missing or half written)."""
+    try:
+        state: dict[str, Any] = json.loads((run_dir / "state.json").read_text())
+        return state
+    except (OSError, ValueError):
+        return {}
+
+
+RELAY_PORT_SHIFT = 50
+"""A relay hands a vehicle's packets to the ground station 50 ports above the vehicle's API
+port (inside the fleet's locked block, used by nothing else)."""
+
+
+def relay_fleet(
+    stack: ExitStack, fleet: Any, relay_cls: type[Any] | None = None
+) -> tuple[list[Any], list[str]]:
+    """One relay per vehicle of a started ``sitl_sim.Fleet`` (lossless ``LossyRelay`` unless
+    another class is given), closed by ``stack``; returns the relays and the udpin URLs the
+    ground station listens on."""
+    from lossy_relay import LossyRelay
+
+    cls = relay_cls or LossyRelay
+    relays = [
+        stack.enter_context(cls(v.api_port, v.listen_port, v.api_port + RELAY_PORT_SHIFT,
+                                loss=0.0, seed=i))
+        for i, v in enumerate(fleet.vehicles)
+    ]  # fmt: skip
+    urls = [f"udpin:127.0.0.1:{v.api_port + RELAY_PORT_SHIFT}" for v in fleet.vehicles]
+    return relays, urls

@@ -18,7 +18,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from fly_support import DATA, free_udp_port
+from fly_support import DATA, free_udp_port, relay_fleet
 from lossy_relay import LossyRelay
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -206,12 +206,8 @@ def test_a_failed_upload_is_recorded_the_vehicle_held_and_the_goal_replanned(
     core = FleetCore(mission, bus, lost_after_s=3.0)
     with ExitStack() as stack:
         fleet = stack.enter_context(Fleet(mission.path, speed=5, log_dir=tmp_path / "sim"))
-        relays = [
-            stack.enter_context(LastItemSpoiler(v.api_port, v.listen_port, v.api_port + 50,
-                                                loss=0.0, seed=i))
-            for i, v in enumerate(fleet.vehicles)
-        ]  # fmt: skip
-        core.connect([f"udpin:127.0.0.1:{v.api_port + 50}" for v in fleet.vehicles], 60.0)
+        relays, urls = relay_fleet(stack, fleet, LastItemSpoiler)
+        core.connect(urls, 60.0)
         stack.callback(core.close)
         plan = core.plan()
         victim = sorted(plan.paths)[0]

@@ -8,8 +8,7 @@ import time
 from contextlib import ExitStack
 from pathlib import Path
 
-from fly_support import DATA
-from lossy_relay import LossyRelay
+from fly_support import DATA, relay_fleet
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
@@ -31,14 +30,8 @@ def test_lost_vehicle_goal_is_flown_by_the_spare(tmp_path: Path) -> None:
     core = FleetCore(mission, bus, lost_after_s=3.0)
     with ExitStack() as stack:
         fleet = stack.enter_context(Fleet(MISSION, speed=5, log_dir=tmp_path / "sim"))
-        # each relay takes the vehicle's API port and hands its packets to the ground
-        # station on API port + 50 (inside the fleet's locked block, used by nothing else)
-        relays = [
-            stack.enter_context(LossyRelay(v.api_port, v.listen_port, v.api_port + 50,
-                                           loss=0.0, seed=i))
-            for i, v in enumerate(fleet.vehicles)
-        ]  # fmt: skip
-        core.connect([f"udpin:127.0.0.1:{v.api_port + 50}" for v in fleet.vehicles], 60.0)
+        relays, urls = relay_fleet(stack, fleet)  # each relay takes the vehicle's API port
+        core.connect(urls, 60.0)
         stack.callback(core.close)
         plan = core.plan()
         victim = sorted(plan.paths)[0]

@@ -13,9 +13,8 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
-from fly_support import DATA, assert_no_traceback, gcs, tlog_messages
+from fly_support import DATA, assert_no_traceback, gcs, read_state, tlog_messages
 
 from sitl_sim.ports import lock_dir
 from sitl_sim.procgroup import pid_alive
@@ -28,14 +27,6 @@ def _wait_for(cond: object, timeout_s: float) -> None:
             return
         time.sleep(0.1)
     raise AssertionError("timed out waiting")
-
-
-def _state(out: Path) -> dict[str, Any]:
-    try:
-        state: dict[str, Any] = json.loads((out / "state.json").read_text())
-        return state
-    except (OSError, ValueError):
-        return {}
 
 
 def _locked(offset: int) -> bool:
@@ -66,7 +57,7 @@ def _flown_m(data: bytes, started_unix_s: float | None, scratch: Path) -> float:
 
 def _well_under_way(out: Path, scratch: Path) -> bool:
     """Every vehicle airborne, short of its goal, and 0.5 m flown (its .tlog so far)."""
-    runs = _state(out).get("runs", {})
+    runs = read_state(out).get("runs", {})
     if not runs or not all(r["airborne"] and not r["goal_reached"] for r in runs.values()):
         return False
     return all(
@@ -95,7 +86,7 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
     finally:
         first.send_signal(signal.SIGKILL)
         first.wait()
-    state = _state(out)
+    state = read_state(out)
     sim_pid = state["sim"]["pid"]
     try:
         assert pid_alive(sim_pid), "the simulator must outlive the killed ground station"
@@ -132,7 +123,7 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
         assert (out / name).stat().st_size > size
         assert len(tlog_messages(out / name)) > 0
     assert (out / "report.png").stat().st_size > 0
-    assert _state(out)["stage"] == "ended"
+    assert read_state(out)["stage"] == "ended"
     _wait_for(lambda: not pid_alive(sim_pid), 15.0)
     again = gcs("fly", "--resume", str(out))
     assert again.returncode == 2 and "nothing to resume" in again.stderr

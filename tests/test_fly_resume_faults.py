@@ -15,8 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
-from fly_support import DATA, ROOT, assert_no_traceback, gcs
-from lossy_relay import LossyRelay
+from fly_support import DATA, ROOT, assert_no_traceback, gcs, read_state, relay_fleet
 
 from gcs.core.events import EventBus
 from gcs.core.fleet import FleetCore
@@ -35,14 +34,6 @@ def _wait_for(cond: Any, timeout_s: float, what: str) -> None:
             return
         time.sleep(0.1)
     raise AssertionError(f"timed out waiting for {what}")
-
-
-def _state(out: Path) -> dict[str, Any]:
-    try:
-        state: dict[str, Any] = json.loads((out / "state.json").read_text())
-        return state
-    except (OSError, ValueError):
-        return {}
 
 
 def _planned_checkpoint(out: Path, stage: str = "fly") -> Path:
@@ -136,7 +127,7 @@ def test_kill_in_go_stage_failed_resume_then_resume_starts_only_the_unstarted(
         assert first.returncode == 1, first.stderr
         assert "A2 (system id 2) holds another mission than this run recorded" in first.stderr
         assert f"retry: gcs fly --resume {out}" in first.stderr
-        assert _state(out)["stage"] == "go" and not (out / "report.json").exists()
+        assert read_state(out)["stage"] == "go" and not (out / "report.json").exists()
         assert fleet.pid is not None and pid_alive(fleet.pid), "the simulator is left running"
         (out / "state.json").write_text(good)
         core = FleetCore(mission)  # the killed ground station had started A1 only
@@ -153,7 +144,7 @@ def test_kill_in_go_stage_failed_resume_then_resume_starts_only_the_unstarted(
     second = events[max(i for i, e in enumerate(events) if "resuming" in e.get("message", "")) :]
     armed = [e["agent"] for e in second if e.get("action") == "arm"]
     assert armed == ["A2"], armed
-    state = _state(out)
+    state = read_state(out)
     assert state["stage"] == "ended"
     assert all(r["started_unix_s"] is not None for r in state["runs"].values())
 
@@ -166,27 +157,23 @@ def test_resume_after_a_vehicle_was_lost_waits_only_for_the_others(tmp_path: Pat
     out = tmp_path / "run"
     with ExitStack() as stack:
         fleet = stack.enter_context(Fleet(mission.path, speed=0.5, log_dir=tmp_path / "sim"))
-        relays = [  # vehicle <-> relay <-> gcs on API port + 50 (inside the locked block)
-            stack.enter_context(LossyRelay(v.api_port, v.listen_port, v.api_port + 50,
-                                           loss=0.0, seed=i))
-            for i, v in enumerate(fleet.vehicles)
-        ]  # fmt: skip
-        urls = ",".join(f"udpin:127.0.0.1:{v.api_port + 50}" for v in fleet.vehicles)
+        relays, udpin = relay_fleet(stack, fleet)  # vehicle <-> relay <-> gcs
+        urls = ",".join(udpin)
         args = [sys.executable, "-m", "gcs.cli", "fly", str(mission.path), "--connect", urls,
                 "--lost-after", "1", "--out", str(out)]  # fmt: skip
         first = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)  # fmt: skip
         try:
-            _wait_for(lambda: _state(out).get("stage") == "fly", 120.0, "stage fly")
-            runs = _state(out)["runs"]
+            _wait_for(lambda: read_state(out).get("stage") == "fly", 120.0, "stage fly")
+            runs = read_state(out)["runs"]
             victim = sorted(a for a, r in runs.items() if r["goal"] is not None)[0]
-            _wait_for(lambda: _state(out)["runs"][victim]["airborne"], 60.0, "take-off")
+            _wait_for(lambda: read_state(out)["runs"][victim]["airborne"], 60.0, "take-off")
             relays[runs[victim]["sysid"] - 1].loss = 1.0
-            _wait_for(lambda: len(_state(out)["reassignments"]) == 1, 60.0, "re-assignment")
+            _wait_for(lambda: len(read_state(out)["reassignments"]) == 1, 60.0, "re-assignment")
         finally:
             first.send_signal(signal.SIGKILL)
             first.wait()
-        state = _state(out)
+        state = read_state(out)
         assert state["runs"][victim]["lost"]
         checked = (out / "events.jsonl").read_text().count("matches the run")
         with (tmp_path / "out.json").open("w") as fo, (tmp_path / "err.txt").open("w") as fe:
