@@ -166,6 +166,7 @@ def main() -> int:
         "--port-offset", type=int, default=None, help="port offset K (default: a free block)"
     )
     ap.add_argument("--sample-s", type=float, default=5.0, help="RSS sampling period, wall s")
+    ap.add_argument("--log-dir", type=Path, help="keep the simulator's logs and tlogs here")
     ap.add_argument(
         "--tracemalloc", action="store_true",
         help="print the Python allocations that grew most from round 3 to the end (slower)",
@@ -206,7 +207,8 @@ def main() -> int:
     samples: list[dict[str, float]] = []
     stop = threading.Event()
     t0 = time.monotonic()
-    with tempfile.TemporaryDirectory() as tmp:
+    with tempfile.TemporaryDirectory() as scratch:
+        tmp = args.log_dir or Path(scratch)
         sim = SimProcess(base.path, speed=args.speed, port_offset=args.port_offset,
                          log_dir=Path(tmp), extra_args=args.sim_arg).start()  # fmt: skip
 
