@@ -8,9 +8,10 @@ import socket
 import time
 from pathlib import Path
 
+import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-from sitl_sim import Fleet
+from sitl_sim import Fleet, FleetVehicle
 
 KEY = hashlib.sha256(b"peer-test-passphrase").digest()
 
@@ -41,11 +42,11 @@ def _stream_after(port: int, datagrams: list[bytes], listen_s: float = 1.5) -> i
         return got
 
 
-def test_garbage_gets_no_stream_a_heartbeat_does() -> None:
-    with Fleet(vehicles=1, speed=1, allow_failure_injection=False) as fleet:
-        port = fleet.vehicles[0].listen_port
-        assert _stream_after(port, [b"\x00garbage\xfd\x01" * 8]) == 0
-        assert _stream_after(port, [_heartbeat(signed=False)]) > 10
+@pytest.mark.sitl(vehicles=1, speed=1)
+def test_garbage_gets_no_stream_a_heartbeat_does(sitl_vehicle: FleetVehicle) -> None:
+    port = sitl_vehicle.listen_port
+    assert _stream_after(port, [b"\x00garbage\xfd\x01" * 8]) == 0
+    assert _stream_after(port, [_heartbeat(signed=False)]) > 10
 
 
 def test_with_signing_only_a_signed_sender_gets_the_stream(tmp_path: Path) -> None:
