@@ -9,7 +9,8 @@ vehicle's answers are read (subscriptions are per system id).
 
 Stale answers: MAVLink missions carry no transfer id (this pymavlink has no ``opaque_id``),
 so an ACK is taken only once this transfer's last item was requested, and requests only in
-order. A delayed ACK of an earlier transfer can then be mistaken for this one's only when it
+order; the one exception is a refusal of the count itself (NO_SPACE, UNSUPPORTED, DENIED),
+which fails the upload at once. A delayed ACK of an earlier transfer can then be mistaken for this one's only when it
 arrives after that last request: after a restart the earlier transfer had the same items, so
 the vehicle holds this mission either way; a duplicate ACK of an earlier, different upload
 would have to be delayed longer than this whole transfer (at least one round trip per item)
@@ -41,6 +42,9 @@ answers requests), so one step fails when request or answer is lost: at 30 % los
 a try fails with p = 1 - 0.7**2 = 0.51, and the standard's 5 retries lose a step with
 0.51**6 = 1.8 % (a 10-item mission fails one download in six); 15 retries: 2e-5."""
 MAV_MISSION_OPERATION_CANCELLED = 15
+_COUNT_REFUSALS = (3, 4, 14)
+"""MAV_MISSION_UNSUPPORTED, NO_SPACE and DENIED: a vehicle's answer to MISSION_COUNT itself,
+taken at once (any other early ACK, e.g. INVALID_SEQUENCE, belongs to an earlier transfer)."""
 MAV_MISSION_ACCEPTED = 0
 MAV_MISSION_TYPE_MISSION = 0
 _TARGET_COMPONENT = 1
@@ -123,8 +127,7 @@ def _upload_once(
             if not _for_us(msg):
                 continue
             if msg.get_type() == "MISSION_ACK":
-                refused = msg.type not in (MAV_MISSION_ACCEPTED, MAV_MISSION_OPERATION_CANCELLED)
-                if highest < 0 and refused:  # the vehicle refuses the count (NO_SPACE, DENIED)
+                if highest < 0 and msg.type in _COUNT_REFUSALS:  # the vehicle refuses the count
                     raise MissionRejected(
                         f"system id {sysid} rejected the mission: {mission_result_name(msg.type)}"
                     )
