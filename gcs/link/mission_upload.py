@@ -10,11 +10,11 @@ vehicle's answers are read (subscriptions are per system id).
 Stale answers: MAVLink missions carry no transfer id (this pymavlink has no ``opaque_id``),
 so an ACK is taken only once this transfer's last item was requested, and requests only in
 order; the one exception is a refusal of the count itself (NO_SPACE, UNSUPPORTED, DENIED),
-which fails the upload at once. A delayed ACK of an earlier transfer can then be mistaken for this one's only when it
-arrives after that last request: after a restart the earlier transfer had the same items, so
-the vehicle holds this mission either way; a duplicate ACK of an earlier, different upload
-would have to be delayed longer than this whole transfer (at least one round trip per item)
-and is not guarded against (known limit).
+which fails the upload at once. A delayed ACK of an earlier transfer can then be mistaken
+for this one's only when it arrives after that last request: after a restart the earlier
+transfer had the same items, so the vehicle holds this mission either way; a duplicate ACK
+of an earlier, different upload would have to be delayed longer than this whole transfer
+(at least one round trip per item) and is not guarded against (known limit).
 """
 
 from __future__ import annotations
