@@ -34,7 +34,7 @@ from sitl_sim.ports import PortBlock, PortsUnavailable, reserve_block
 from sitl_sim.procgroup import group_pids, kill_group, pid_alive, wait_until
 
 __all__ = [
-    "AdoptedSim", "SimLaunchError", "SimProcess", "api_urls", "pid_alive", "reserve_ports",
+    "AdoptedSim", "SimLaunchError", "SimProcess", "api_urls", "reserve_ports",
     "start_simulator",
 ]  # fmt: skip
 

@@ -37,9 +37,10 @@ from sitl_sim.fleet_mavlink import (
     inject_failure,
     wait_heartbeats,
 )
-from sitl_sim.fleet_process import SimProcess, group_pids
+from sitl_sim.fleet_process import SimProcess
 from sitl_sim.fleet_vehicle import FleetVehicle
 from sitl_sim.ports import HOST, PortBlock, PortsUnavailable, reserve_block
+from sitl_sim.procgroup import group_pids
 from sitl_sim.truth import ENV_PORT, TruthListener
 
 START_TIMEOUT_S = 120.0

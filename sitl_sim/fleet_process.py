@@ -22,7 +22,7 @@ from pathlib import Path
 
 from sitl_sim.procgroup import group_pids, kill_group, wait_until
 
-__all__ = ["SimProcess", "group_pids"]
+__all__ = ["SimProcess"]
 
 PR_SET_PDEATHSIG = 1
 STOP_TIMEOUT_S = 10.0

@@ -190,10 +190,10 @@ class MavEndpoint:
         out: list[Any] = []
         while self._delayed and self._delayed[0][0] <= now:
             _, _, inbound, data, source = heapq.heappop(self._delayed)
-            if inbound and source is not None:
-                out.extend(self._decode(data, source, now))
-            else:
+            if not inbound:
                 self._transmit(data)
+            elif source is not None:
+                out.extend(self._decode(data, source, now))
         return out
 
     def _log(self, data: bytes) -> None:

@@ -16,8 +16,8 @@ from pymavlink import mavutil
 
 import sitl_sim
 from sitl_sim.errors import ConfigError, SimError
-from sitl_sim.fleet_process import group_pids
 from sitl_sim.ports import PortsUnavailable, lock_dir, reserve_block, try_block
+from sitl_sim.procgroup import group_pids
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "missions" / "paper_4uav.toml"

@@ -107,9 +107,8 @@ class VehicleState:
         index to pass next time. Indices count every sample ever recorded."""
         with self._lock:
             end = self._track_end
-            first = end - len(self._track)
-            skip = min(max(index - first, 0), len(self._track))
-            return list(itertools.islice(self._track, skip, None)), end
+            n = min(max(end - index, 0), len(self._track))  # read from the newest end
+            return list(itertools.islice(reversed(self._track), n))[::-1], end
 
     def latest_sample(self) -> TrackSample | None:
         """The newest track sample, if any."""
