@@ -141,12 +141,16 @@ class CoreBackend:
 
     # -- state --------------------------------------------------------------------------
     def vehicles(self) -> list[VehicleView]:
-        """Poll the core once (events, goal and landing watch) and read every vehicle."""
+        """Poll the core once (events, goal and landing watch) and read every vehicle; while a
+        re-plan runs (it holds the lock) the rows still come from the link's live state."""
         link = self.core.link
         if link is None:
             return []
-        with self._lock:
-            self.core.poll()
+        if self._lock.acquire(blocking=False):  # a re-plan holds it: show the link's state
+            try:
+                self.core.poll()
+            finally:
+                self._lock.release()
         out = []
         for aid, run in self.core.runs.items():
             snap = link.snapshot(run.sysid)
