@@ -8,7 +8,7 @@ import threading
 import time
 from pathlib import Path
 
-from fly_support import DATA, assert_no_traceback, gcs
+from fly_support import DATA, assert_no_traceback, gcs, tlog_messages
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
@@ -18,6 +18,7 @@ from sitl_sim import Fleet
 
 MAV_CMD_INJECT_FAILURE = 420
 UNIT_MAVLINK_SIGNAL, TYPE_OK, TYPE_OFF = 105, 0, 1
+MAV_CMD_DO_SET_MODE = 176
 
 
 def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicle_held(
@@ -73,6 +74,15 @@ def test_injected_link_loss_is_detected_goal_reassigned_and_the_returning_vehicl
     assert returned_in_flight and core.runs[victim].held
     assert any(isinstance(e, ev.Alert) and f"landing held {victim}" in e.message for e in events)
     assert on_ground_at_end and "did not land" not in reason
+    # the core's own hold went out to the returned vehicle (its tlog: DO_SET_MODE after return)
+    (back,) = [e for e in events if isinstance(e, ev.VehicleReturned)]
+    tlog = sim.vehicle(sysid).tlog_path
+    holds = [
+        m for m in tlog_messages(tlog)
+        if m.get_type() == "COMMAND_LONG" and m.command == MAV_CMD_DO_SET_MODE
+        and m._timestamp >= back.t_unix_s - 0.2
+    ]  # fmt: skip
+    assert holds, "the core never sent the returned vehicle a hold"
 
 
 def test_gcs_flies_a_signed_fleet_with_the_key(tmp_path: Path) -> None:
