@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+import time
 from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
@@ -72,6 +73,16 @@ def assert_no_traceback(proc: subprocess.CompletedProcess[str]) -> None:
     assert "Traceback" not in proc.stderr and "Traceback" not in proc.stdout, proc.stderr
 
 
+def wait_for(cond: Any, timeout_s: float, what: str = "a condition") -> None:
+    """Poll cond() every 0.1 s; AssertionError naming what after timeout_s."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if cond():
+            return
+        time.sleep(0.1)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
 def read_state(run_dir: Path) -> dict[str, Any]:
     """A run folder's state.json ({} while it is missing or half written)."""
     try:
@@ -83,7 +94,8 @@ def read_state(run_dir: Path) -> dict[str, Any]:
 
 RELAY_PORT_SHIFT = 50
 """A relay hands a vehicle's packets to the ground station 50 ports above the vehicle's API
-port (inside the fleet's locked block, used by nothing else)."""
+port: inside the fleet's locked block and used by nothing else for fleets of up to 10
+vehicles (from 11 on, API port + 50 is a vehicle's listening port)."""
 
 
 def relay_fleet(
@@ -94,6 +106,7 @@ def relay_fleet(
     ground station listens on."""
     from lossy_relay import LossyRelay
 
+    assert len(fleet.vehicles) <= 10, "API port + RELAY_PORT_SHIFT would be a listening port"
     cls = relay_cls or LossyRelay
     relays = [
         stack.enter_context(cls(v.api_port, v.listen_port, v.api_port + RELAY_PORT_SHIFT,

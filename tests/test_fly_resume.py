@@ -14,19 +14,10 @@ import sys
 import time
 from pathlib import Path
 
-from fly_support import DATA, assert_no_traceback, gcs, read_state, tlog_messages
+from fly_support import DATA, assert_no_traceback, gcs, read_state, tlog_messages, wait_for
 
 from sitl_sim.ports import lock_dir
 from sitl_sim.procgroup import pid_alive
-
-
-def _wait_for(cond: object, timeout_s: float) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if cond():  # type: ignore[operator]
-            return
-        time.sleep(0.1)
-    raise AssertionError("timed out waiting")
 
 
 def _locked(offset: int) -> bool:
@@ -82,7 +73,7 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
     first = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)  # fmt: skip
     try:
-        _wait_for(lambda: _well_under_way(out, tmp_path / "scratch.tlog"), 120.0)
+        wait_for(lambda: _well_under_way(out, tmp_path / "scratch.tlog"), 120.0)
     finally:
         first.send_signal(signal.SIGKILL)
         first.wait()
@@ -124,7 +115,7 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
         assert len(tlog_messages(out / name)) > 0
     assert (out / "report.png").stat().st_size > 0
     assert read_state(out)["stage"] == "ended"
-    _wait_for(lambda: not pid_alive(sim_pid), 15.0)
+    wait_for(lambda: not pid_alive(sim_pid), 15.0)
     again = gcs("fly", "--resume", str(out))
     assert again.returncode == 2 and "nothing to resume" in again.stderr
     assert os.path.exists(out / "plan.json")

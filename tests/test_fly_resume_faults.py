@@ -9,13 +9,11 @@ import json
 import signal
 import subprocess
 import sys
-import time
 from contextlib import ExitStack
 from pathlib import Path
-from typing import Any
 
 import pytest
-from fly_support import DATA, ROOT, assert_no_traceback, gcs, read_state, relay_fleet
+from fly_support import DATA, ROOT, assert_no_traceback, gcs, read_state, relay_fleet, wait_for
 
 from gcs.core.events import EventBus
 from gcs.core.fleet import FleetCore
@@ -25,15 +23,6 @@ from gcs.plan import plan_mission
 from gcs.signing_key import load_signing_key
 from sitl_sim import Fleet
 from sitl_sim.procgroup import pid_alive
-
-
-def _wait_for(cond: Any, timeout_s: float, what: str) -> None:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if cond():
-            return
-        time.sleep(0.1)
-    raise AssertionError(f"timed out waiting for {what}")
 
 
 def _planned_checkpoint(out: Path, stage: str = "fly") -> Path:
@@ -164,12 +153,12 @@ def test_resume_after_a_vehicle_was_lost_waits_only_for_the_others(tmp_path: Pat
         first = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)  # fmt: skip
         try:
-            _wait_for(lambda: read_state(out).get("stage") == "fly", 120.0, "stage fly")
+            wait_for(lambda: read_state(out).get("stage") == "fly", 120.0, "stage fly")
             runs = read_state(out)["runs"]
             victim = sorted(a for a, r in runs.items() if r["goal"] is not None)[0]
-            _wait_for(lambda: read_state(out)["runs"][victim]["airborne"], 60.0, "take-off")
+            wait_for(lambda: read_state(out)["runs"][victim]["airborne"], 60.0, "take-off")
             relays[runs[victim]["sysid"] - 1].loss = 1.0
-            _wait_for(lambda: len(read_state(out)["reassignments"]) == 1, 60.0, "re-assignment")
+            wait_for(lambda: len(read_state(out)["reassignments"]) == 1, 60.0, "re-assignment")
         finally:
             first.send_signal(signal.SIGKILL)
             first.wait()
@@ -180,7 +169,7 @@ def test_resume_after_a_vehicle_was_lost_waits_only_for_the_others(tmp_path: Pat
             cmd = [sys.executable, "-m", "gcs.cli", "fly", "--resume", str(out), "--json"]
             resume = subprocess.Popen(cmd, cwd=ROOT, stdout=fo, stderr=fe)
             try:  # once the others' missions are checked, the lost vehicle answers again
-                _wait_for(lambda: (out / "events.jsonl").read_text().count("matches the run")
+                wait_for(lambda: (out / "events.jsonl").read_text().count("matches the run")
                           > checked, 60.0, "the missions checked")  # fmt: skip
                 relays[state["runs"][victim]["sysid"] - 1].loss = 0.0
                 code = resume.wait(timeout=180.0)

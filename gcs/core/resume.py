@@ -50,24 +50,21 @@ class GivenSettings:
 
 
 _FLAG_OF = {
-    "speed": ("--speed", "speed"), "lost_after_s": ("--lost-after", "lost_after_s"),
-    "reassign": ("--no-reassign", "reassign"),
-    "go_on_after_fault": ("--go-on", "go_on_after_fault"),
-    "allow_partial": ("--allow-partial", "allow_partial"), "connect": ("--connect", "connect"),
-    "port_offset": ("--port-offset", "port_offset"),
-    "mission_file": ("--mission-file", "mission_file"),
+    "speed": "--speed", "lost_after_s": "--lost-after", "reassign": "--no-reassign",
+    "go_on_after_fault": "--go-on", "allow_partial": "--allow-partial", "connect": "--connect",
+    "port_offset": "--port-offset", "mission_file": "--mission-file",
 }  # fmt: skip
-"""Field of GivenSettings -> (its flag, its key in the recorded options)."""
+"""Field of GivenSettings (also its key in the recorded options) -> its flag."""
 
 
 def check_given(given: GivenSettings, recorded: dict[str, Any], where: Path) -> None:
     """A resumed flight keeps its recorded settings: an option given that says otherwise is a
     one-line ResumeError."""
-    for name, (flag, key) in _FLAG_OF.items():
+    for name, flag in _FLAG_OF.items():
         value = getattr(given, name)
         if value is None:
             continue
-        want = recorded[key]
+        want = recorded[name]
         if name == "mission_file":
             same = want is not None and Path(want).resolve() == Path(value).resolve()
         elif isinstance(value, float):
@@ -77,7 +74,7 @@ def check_given(given: GivenSettings, recorded: dict[str, Any], where: Path) -> 
         if not same:
             shown = "" if isinstance(value, bool) else f" {value}"
             raise ResumeError(
-                f"{flag}{shown} contradicts the run's recorded setting {key} = {want!r} "
+                f"{flag}{shown} contradicts the run's recorded setting {name} = {want!r} "
                 f"({where}): a resumed flight keeps its settings; leave {flag} out"
             )
 
