@@ -16,10 +16,8 @@ closed once it has started.
 
 from __future__ import annotations
 
-import contextlib
 import os
 import shutil
-import signal
 import subprocess
 import sys
 import threading
@@ -31,7 +29,7 @@ from types import TracebackType
 from gcs.errors import GcsError
 from gcs.mission import Mission, load_mission
 from sitl_sim.ports import PortBlock, PortsUnavailable, reserve_block
-from sitl_sim.procgroup import group_pids, kill_group, pid_alive, wait_until
+from sitl_sim.procgroup import pid_alive, stop_process_group
 
 __all__ = [
     "AdoptedSim", "SimLaunchError", "SimProcess", "api_urls", "reserve_ports",
@@ -257,22 +255,6 @@ class AdoptedSim:
         code, None)."""
         stop_process_group(self.pid, timeout_s)
         return None
-
-
-def stop_process_group(pid: int, timeout_s: float = 10.0) -> None:
-    """Stop a simulator that leads its own process group: SIGINT (it stops its workers),
-    then SIGTERM, then SIGKILL of whatever is left of the group."""
-    for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0)):
-        if not pid_alive(pid):
-            break
-        with contextlib.suppress(ProcessLookupError, PermissionError):
-            os.kill(pid, sig)
-        wait_until(lambda: not pid_alive(pid), wait_s)
-    if not pid_alive(pid):  # its workers and the resource tracker exit by themselves
-        wait_until(lambda: not group_pids(pid), 3.0)
-    if group_pids(pid):
-        kill_group(pid)
-        wait_until(lambda: not group_pids(pid), 3.0)
 
 
 def start_simulator(

@@ -55,3 +55,19 @@ def wait_until(done: Callable[[], bool], timeout_s: float, poll_s: float = 0.05)
             return False
         time.sleep(poll_s)
     return True
+
+
+def stop_process_group(pid: int, timeout_s: float = 10.0) -> None:
+    """Stop a simulator that leads its own process group: SIGINT (it stops its workers),
+    then SIGTERM, then SIGKILL of whatever is left of the group."""
+    for sig, wait_s in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 3.0)):
+        if not pid_alive(pid):
+            break
+        with contextlib.suppress(ProcessLookupError, PermissionError):
+            os.kill(pid, sig)
+        wait_until(lambda: not pid_alive(pid), wait_s)
+    if not pid_alive(pid):  # its workers and the resource tracker exit by themselves
+        wait_until(lambda: not group_pids(pid), 3.0)
+    if group_pids(pid):
+        kill_group(pid)
+        wait_until(lambda: not group_pids(pid), 3.0)

@@ -63,7 +63,7 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
     with the key moved (given again: used); the report's tracks hold the flight before the
     kill too."""
     from gcs.mission import load_mission
-    from gcs.sim_launcher import stop_process_group
+    from sitl_sim.procgroup import stop_process_group
 
     mission = load_mission(DATA / "fly_2v2g.toml")
     (tmp_path / "fleet.key").write_text("the fleet's passphrase\n")
