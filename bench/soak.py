@@ -42,7 +42,7 @@ from gcs.core.fleet import FleetCore  # noqa: E402
 from gcs.errors import GcsError  # noqa: E402
 from gcs.mission import Goal, Mission, load_mission  # noqa: E402
 from gcs.plan import plan_mission  # noqa: E402
-from gcs.sim_launcher import SimProcess, api_urls  # noqa: E402
+from gcs.sim_launcher import SimProcess  # noqa: E402
 from gcs.world import OCCUPIED, VoxelWorld  # noqa: E402
 
 
@@ -233,7 +233,7 @@ def main() -> int:
 
         threading.Thread(target=sampler, daemon=True).start()
         try:
-            first.connect(api_urls(len(base.agents), sim.port_offset), 300.0,
+            first.connect(sim.urls, 300.0,
                           poll=sim.check_alive)  # fmt: skip
             link, core, sim_t = first.link, None, 0.0
             world = first.world()
