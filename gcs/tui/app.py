@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from collections.abc import Callable
+from contextlib import suppress
 from pathlib import Path
 from typing import ClassVar
 
 from textual.app import App, ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
+from textual.css.query import NoMatches
 from textual.widgets import Footer, Header
 
 from gcs.mission import Objective
@@ -99,17 +101,20 @@ class GcsApp(App[int]):
         self.query_one(CostMatrix).show(None)
 
     def on_plan_ready(self, message: PlanReady) -> None:
-        self.query_one(CostMatrix).show(message.plan, message.objective)
-        self.query_one(MapView).set_plan(message.plan)
+        with suppress(NoMatches):  # a worker's late message while the app shuts down
+            self.query_one(CostMatrix).show(message.plan, message.objective)
+            self.query_one(MapView).set_plan(message.plan)
 
     def on_telemetry(self, message: Telemetry) -> None:
-        self.query_one(FleetTable).update_vehicles(message.vehicles)
-        self.query_one(MapView).set_vehicles(message.vehicles)
+        with suppress(NoMatches):
+            self.query_one(FleetTable).update_vehicles(message.vehicles)
+            self.query_one(MapView).set_vehicles(message.vehicles)
 
     def on_log_lines(self, message: LogLines) -> None:
-        log = self.query_one(EventLog)
-        for entry in message.entries:
-            log.add(entry)
+        with suppress(NoMatches):
+            log = self.query_one(EventLog)
+            for entry in message.entries:
+                log.add(entry)
 
     def on_action_finished(self, message: ActionFinished) -> None:
         self.history.append((message.action, message.ok, message.detail))
