@@ -181,6 +181,8 @@ class FleetCore:
         if items_of is None:
             items_of = {aid: m.items for aid, m in self.missions().items()}
 
+        self._hold_landed_in_mission(list(items_of))
+
         def one(aid: str) -> None:
             run = self.runs[aid]
             retries = upload_mission(link, run.sysid, items_of[aid])
@@ -193,17 +195,36 @@ class FleetCore:
         self._for_each(list(items_of), one, "upload", strict=True)
 
     def go(self, agents: Sequence[str] | None = None) -> None:
-        """Arm the assigned vehicles, then start all their missions together."""
+        """Arm the assigned vehicles, then start all their missions together.
+
+        Vehicles on the ground still in AUTO.MISSION are put in AUTO.LOITER first (see
+        :meth:`_hold_landed_in_mission`)."""
         link = self._link()
         chosen = list(agents) if agents is not None else list(self.missions())
-        self._for_each(chosen, lambda a: self._arm(link, a), "arm", strict=True)
-        now = time.monotonic()
+        self._hold_landed_in_mission(chosen)
+        now = time.monotonic()  # from here on a vehicle may fly: its goal is watched
         for aid in chosen:
             self.runs[aid].started_wall_s = now
+        self._for_each(chosen, lambda a: self._arm(link, a), "arm", strict=True)
         self._for_each(
             chosen, lambda a: commands.start_mission(link, self.runs[a].sysid), "start", True
         )
         self.changed()  # the start times go to the checkpoint (a resume knows who flies)
+
+    def _hold_landed_in_mission(self, agents: Sequence[str]) -> None:
+        """AUTO.LOITER for the vehicles on the ground still in AUTO.MISSION (they landed at the
+        end of an earlier mission). As PX4 does, such a vehicle starts a mission when it is
+        armed, or at once when a new one is uploaded while it is still armed: before the
+        others, and at a high --speed it may even finish before MISSION_START, which then
+        flies the mission again or finds it finished. Vehicles in the air are left alone."""
+        link = self._link()
+
+        def landed_in_mission(aid: str) -> bool:
+            snap = link.snapshot(self.runs[aid].sysid)
+            return snap.mode == "AUTO.MISSION" and snap.on_ground
+
+        chosen = [a for a in agents if landed_in_mission(a)]
+        self._for_each(chosen, lambda a: commands.hold(link, self.runs[a].sysid), "hold", True)
 
     def _arm(self, link: Link, agent: str, patience_s: float = 180.0) -> None:
         """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:
