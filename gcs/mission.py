@@ -19,6 +19,7 @@ from gcs.frames import GeoOrigin
 Vec3 = tuple[float, float, float]
 Objective = Literal["sum", "bottleneck"]
 OccupiedMode = Literal["impassable", "reference"]
+AtGoal = Literal["land", "hover"]
 
 INSIDE_TOL_M = 1e-9
 """A point this close to an obstacle's surface counts as inside (voxel centres computed in
@@ -153,6 +154,24 @@ class FlightSpec:
     """Re-assignment may send vehicles that already reached their goal to unserved goals."""
     body_radius_m: float = 0.15
     """Radius of the sphere that models a vehicle's body for crash checks, metres."""
+    separation_m: float = 1.0
+    """Least distance kept between two vehicles' centres (planned and watched), metres."""
+    at_goal: AtGoal = "land"
+    """"land" at each goal (default) or "hover" there (then landed only where it is safe)."""
+
+
+@dataclass(frozen=True)
+class SimSpec:
+    """Disturbances of the simulator that flies this mission (all off by default)."""
+
+    wind_mps: Vec3 = (0.0, 0.0, 0.0)
+    """Mean wind (x east, y north, z up), m/s, acting through the plant's drag."""
+    gust_mps: float = 0.0
+    """Standard deviation of the gusts around the mean wind, m/s (0: no gusts)."""
+    gps_noise_m: float = 0.0
+    """Standard deviation of the noise on the reported position, metres (0: exact)."""
+    seed: int = 0
+    """Seed of the disturbances: the same seed flies the same gusts and noise."""
 
 
 @dataclass(frozen=True)
@@ -195,6 +214,8 @@ class Mission:
     """The targets."""
     name: str = ""
     """Optional human-readable name."""
+    sim: SimSpec = field(default_factory=SimSpec)
+    """Simulator disturbances ([sim] table; used by sitl-sim --mission and gcs fly's simulator)."""
     extra: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
     """Reserved for tools; always empty from load_mission."""
 

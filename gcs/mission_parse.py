@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from gcs.mission import (
     Mission,
     Obstacle,
     PlannerSpec,
+    SimSpec,
     Vec3,
     WorldSpec,
 )
@@ -26,7 +28,11 @@ MAX_VOXELS = 500_000_000
 MAX_RISK_RADIUS_VOX = 32
 """Largest D*+ safety distance r, voxels (the risk cube has (2r+1)^3 cells per obstacle)."""
 
-_TOP_KEYS = {"name", "world", "planner", "flight", "agents", "goals"}
+ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,31}")
+"""Agent and goal ids: printable, safe as file names (they name .plan, .tlog files), <= 32."""
+
+_TOP_KEYS = {"name", "world", "planner", "flight", "agents", "goals", "sim"}
+_SIM_KEYS = {"wind_mps", "gust_mps", "gps_noise_m", "seed"}
 _WORLD_KEYS = {"bounds_min_m", "bounds_max_m", "resolution_m", "origin_lla", "map", "obstacles"}
 _PLANNER_KEYS = {"risk_radius_vox", "unknown_cost", "objective", "occupied"}
 _FLIGHT_KEYS = {
@@ -36,6 +42,8 @@ _FLIGHT_KEYS = {
     "timeout_s",
     "reuse_vehicles",
     "body_radius_m",
+    "separation_m",
+    "at_goal",
 }
 
 
@@ -85,6 +93,17 @@ class _Ctx:
             raise self.fail(fld, "must be a non-empty string")
         return value
 
+    def ident(self, value: Any, fld: str) -> str:
+        text = self.string(value, fld)
+        if not ID_PATTERN.fullmatch(text):
+            shown = repr(text[:40]) + ("..." if len(text) > 40 else "")
+            raise self.fail(
+                fld,
+                f"{shown} is not a valid id: 1 to 32 of A-Z a-z 0-9 _ . - (starting with a "
+                "letter or digit)",
+            )
+        return text
+
     def required(self, table: dict[str, Any], key: str, fld: str) -> Any:
         if key not in table:
             raise self.fail(f"{fld}.{key}" if fld else key, "missing")
@@ -106,7 +125,8 @@ def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
         raise ctx.fail("goals", "at least one goal is needed")
     _no_shared_voxel(ctx, world, agents, goals)
     name = data.get("name", path.stem)
-    return Mission(path, world, planner, flight, agents, goals, ctx.string(name, "name"))
+    sim = _sim(ctx, data.get("sim", {}))
+    return Mission(path, world, planner, flight, agents, goals, ctx.string(name, "name"), sim)
 
 
 def _world(ctx: _Ctx, raw: Any) -> WorldSpec:
@@ -215,7 +235,30 @@ def _flight(ctx: _Ctx, raw: Any) -> FlightSpec:
         timeout_s=ctx.positive(t.get("timeout_s", d.timeout_s), "flight.timeout_s"),
         reuse_vehicles=reuse,
         body_radius_m=ctx.positive(t.get("body_radius_m", d.body_radius_m), "flight.body_radius_m"),
+        separation_m=ctx.positive(t.get("separation_m", d.separation_m), "flight.separation_m"),
+        at_goal=_at_goal(ctx, t.get("at_goal", d.at_goal)),
     )
+
+
+def _at_goal(ctx: _Ctx, raw: Any) -> Any:
+    if raw not in ("land", "hover"):
+        raise ctx.fail("flight.at_goal", f'must be "land" or "hover", got {raw!r}')
+    return raw
+
+
+def _sim(ctx: _Ctx, raw: Any) -> SimSpec:
+    t = ctx.table(raw, "sim", _SIM_KEYS)
+    d = SimSpec()
+    wind = ctx.vec3(t.get("wind_mps", list(d.wind_mps)), "sim.wind_mps")
+    gust = ctx.number(t.get("gust_mps", d.gust_mps), "sim.gust_mps")
+    noise = ctx.number(t.get("gps_noise_m", d.gps_noise_m), "sim.gps_noise_m")
+    for fld, v in (("sim.gust_mps", gust), ("sim.gps_noise_m", noise)):
+        if v < 0:
+            raise ctx.fail(fld, f"must be >= 0, got {v:g}")
+    seed = t.get("seed", d.seed)
+    if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
+        raise ctx.fail("sim.seed", "must be an integer in 0..2**32-1")
+    return SimSpec(wind, gust, noise, seed)
 
 
 def _agents(ctx: _Ctx, raw: Any, world: WorldSpec) -> tuple[Agent, ...]:
@@ -224,7 +267,7 @@ def _agents(ctx: _Ctx, raw: Any, world: WorldSpec) -> tuple[Agent, ...]:
     for i, t in enumerate(items):
         fld = f"agents[{i}]"
         ctx.table(t, fld, {"id", "start_m", "sysid"})
-        aid = ctx.string(ctx.required(t, "id", fld), f"{fld}.id")
+        aid = ctx.ident(ctx.required(t, "id", fld), f"{fld}.id")
         start = ctx.vec3(ctx.required(t, "start_m", fld), f"{fld}.start_m")
         sysid = t.get("sysid")
         if sysid is not None and (
@@ -244,7 +287,7 @@ def _goals(ctx: _Ctx, raw: Any, world: WorldSpec) -> tuple[Goal, ...]:
     for i, t in enumerate(items):
         fld = f"goals[{i}]"
         ctx.table(t, fld, {"id", "position_m"})
-        gid = ctx.string(ctx.required(t, "id", fld), f"{fld}.id")
+        gid = ctx.ident(ctx.required(t, "id", fld), f"{fld}.id")
         pos = ctx.vec3(ctx.required(t, "position_m", fld), f"{fld}.position_m")
         _check_point(ctx, world, pos, f"{fld}.position_m", gid)
         goals.append(Goal(gid, pos))

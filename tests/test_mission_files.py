@@ -141,6 +141,34 @@ CASES = [
         "goals[0].position_m",
         ["T1", "same voxel [0, 0, 0]", "A1"],
     ),
+    ("traversing id", 'id = "A1"', 'id = "../../../../tmp/x"', "agents[0].id", ["not a valid id"]),
+    ("id with a newline", 'id = "T1"', 'id = "T1\\nWARNING"', "goals[0].id", ["not a valid id"]),
+    ("id with an escape", 'id = "A2"', 'id = "\\u001b[2J"', "agents[1].id", ["not a valid id"]),
+    ("too long id", 'id = "A2"', f'id = "{"A" * 100_000}"', "agents[1].id", ["not a valid id"]),
+    (
+        "bad at_goal",
+        "[[agents]]",
+        '[flight]\nat_goal = "orbit"\n[[agents]]',
+        "flight.at_goal",
+        ["land"],
+    ),
+    (
+        "bad separation",
+        "[[agents]]",
+        "[flight]\nseparation_m = 0\n[[agents]]",
+        "flight.separation_m",
+        ["> 0"],
+    ),
+    ("unknown sim key", "[[agents]]", "[sim]\nrain = 1\n[[agents]]", "sim.rain", ["unknown key"]),
+    (
+        "bad wind",
+        "[[agents]]",
+        "[sim]\nwind_mps = [1, 2]\n[[agents]]",
+        "sim.wind_mps",
+        ["3 numbers"],
+    ),
+    ("negative gust", "[[agents]]", "[sim]\ngust_mps = -1\n[[agents]]", "sim.gust_mps", [">= 0"]),
+    ("bad seed", "[[agents]]", "[sim]\nseed = 1.5\n[[agents]]", "sim.seed", ["integer"]),
 ]
 
 
@@ -163,6 +191,30 @@ def test_base_mission_is_valid(tmp_path: Path) -> None:
     m = load_mission(path)
     assert [a.id for a in m.agents] == ["A1", "A2"]
     assert len(plan_mission(m).paths) == 1  # 2 agents, 1 goal: one surplus agent
+
+
+def test_sim_and_flight_safety_fields_are_read(tmp_path: Path) -> None:
+    text = BASE.replace(
+        "[[agents]]",
+        '[flight]\nseparation_m = 1.5\nat_goal = "hover"\n'
+        "[sim]\nwind_mps = [1.0, -0.5, 0.0]\ngust_mps = 0.3\ngps_noise_m = 0.05\nseed = 7\n"
+        "[[agents]]",
+        1,
+    )
+    path = tmp_path / "mission.toml"
+    path.write_text(text)
+    m = load_mission(path)
+    assert (m.flight.separation_m, m.flight.at_goal) == (1.5, "hover")
+    assert m.sim.wind_mps == (1.0, -0.5, 0.0)
+    assert (m.sim.gust_mps, m.sim.gps_noise_m, m.sim.seed) == (0.3, 0.05, 7)
+    d = load_mission(_base(tmp_path))
+    assert (d.flight.separation_m, d.flight.at_goal, d.sim.gust_mps) == (1.0, "land", 0.0)
+
+
+def _base(tmp_path: Path) -> Path:
+    path = tmp_path / "base.toml"
+    path.write_text(BASE)
+    return path
 
 
 @pytest.mark.parametrize(("name", "old", "new", "fld", "words"), CASES, ids=[c[0] for c in CASES])
