@@ -84,7 +84,7 @@ class GeoOrigin:
         lon = lon0 + math.atan2(
             y_rad * sin_c, c * math.cos(lat0) * cos_c - x_rad * math.sin(lat0) * sin_c
         )
-        return math.degrees(lat), math.degrees(lon)
+        return math.degrees(lat), wrap_lon_deg(math.degrees(lon))
 
     def latlon_to_ned(self, lat_deg: float, lon_deg: float) -> tuple[float, float]:
         """PX4 MapProjection::project: lat/lon degrees to local north/east metres."""
@@ -100,6 +100,11 @@ class GeoOrigin:
         )
         east = k * math.cos(lat) * math.sin(d_lon)
         return north * EARTH_RADIUS_M, east * EARTH_RADIUS_M
+
+
+def wrap_lon_deg(lon_deg: float) -> float:
+    """A longitude in [-180, 180): points east of the antimeridian wrap to the west."""
+    return (lon_deg + 180.0) % 360.0 - 180.0
 
 
 def degE7(value_deg: float) -> int:

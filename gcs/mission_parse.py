@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import re
 from pathlib import Path
 from typing import Any
@@ -25,6 +26,21 @@ from gcs.mission import (
 
 MAX_VOXELS = 500_000_000
 """Largest grid a mission may ask for (voxel ids must fit the search's int32 heap)."""
+PLANNER_BYTES_PER_VOXEL = 64
+"""Memory the planner may use per voxel (world, risk layer, search state): the bench target."""
+MAX_ORIGIN_LAT_DEG = 89.9
+"""Origins nearer a pole are refused: the local frame's north is undefined at a pole."""
+
+
+def max_voxels() -> int:
+    """The largest grid this machine can plan: MAX_VOXELS, or less when memory is smaller."""
+    try:
+        phys_bytes = os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return MAX_VOXELS
+    return int(min(MAX_VOXELS, 0.8 * phys_bytes / PLANNER_BYTES_PER_VOXEL))
+
+
 MAX_RISK_RADIUS_VOX = 32
 """Largest D*+ safety distance r, voxels (the risk cube has (2r+1)^3 cells per obstacle)."""
 
@@ -140,15 +156,20 @@ def _world(ctx: _Ctx, raw: Any) -> WorldSpec:
             )
     res = ctx.positive(ctx.required(t, "resolution_m", "world"), "world.resolution_m")
     n_vox = math.prod(max(1, round((b - a) / res)) for a, b in zip(lo, hi, strict=True))
-    if n_vox > MAX_VOXELS:
+    cap = max_voxels()
+    if n_vox > cap:
+        why = "the search's limit" if cap == MAX_VOXELS else "what this machine's memory can plan"
         raise ctx.fail(
             "world.resolution_m",
-            f"the bounds at {res:g} m make {n_vox:.3g} voxels, more than {MAX_VOXELS:.0e}",
+            f"the bounds at {res:g} m make {n_vox:.3g} voxels, more than {cap:.3g} ({why}, "
+            f"{PLANNER_BYTES_PER_VOXEL} B per voxel)",
         )
     lla = ctx.vec3(t.get("origin_lla", list(DEFAULT_ORIGIN_LLA)), "world.origin_lla")
-    if not (-90.0 <= lla[0] <= 90.0 and -180.0 <= lla[1] <= 180.0):
+    if not (-MAX_ORIGIN_LAT_DEG <= lla[0] <= MAX_ORIGIN_LAT_DEG and -180.0 <= lla[1] <= 180.0):
         raise ctx.fail(
-            "world.origin_lla", "latitude must be in [-90, 90], longitude in [-180, 180]"
+            "world.origin_lla",
+            f"latitude must be in [-{MAX_ORIGIN_LAT_DEG:g}, {MAX_ORIGIN_LAT_DEG:g}] (north is "
+            "undefined at a pole), longitude in [-180, 180]",
         )
     map_path = _map_path(ctx, t.get("map"))
     raw_obs = t.get("obstacles", [])
@@ -164,8 +185,10 @@ def _map_path(ctx: _Ctx, raw: Any) -> Path | None:
     p = Path(ctx.string(raw, "world.map"))
     if not p.is_absolute():
         p = ctx.path.parent / p
-    if not p.is_file():
+    if not p.exists():
         raise ctx.fail("world.map", f"map file {p} does not exist")
+    if not p.is_file():
+        raise ctx.fail("world.map", f"{p} is not a regular file (a directory, FIFO or device)")
     with p.open("rb") as fh:
         head = fh.read(64)
     if not head.startswith(b"# Octomap OcTree binary file"):

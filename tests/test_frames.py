@@ -66,6 +66,14 @@ def test_round_trip_through_mavlink_integers_stays_within_a_centimetre() -> None
     assert np.allclose(back, p, atol=0.01)
 
 
+def test_longitude_wraps_at_the_antimeridian() -> None:
+    origin = GeoOrigin(0.0, 179.9999, 0.0)
+    lat_deg, lon_deg, _ = origin.world_to_global(np.array([100.0, 0.0, 0.0]))
+    assert -180.0 <= lon_deg < 180.0
+    assert lon_deg == pytest.approx(-179.9992, abs=1e-4)
+    assert lat_deg == pytest.approx(0.0, abs=1e-9)
+
+
 def test_mavlink_altitudes_to_world_z() -> None:
     # AMSL: 12.5 m above sea level is 2.5 m above the origin at 10 m
     assert ORIGIN.mavlink_alt_to_world_z(12.5, relative=False, home_z_m=-1.0) == 2.5

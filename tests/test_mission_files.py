@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -11,6 +12,7 @@ import pytest
 
 from gcs.errors import MissionError
 from gcs.mission import load_mission
+from gcs.mission_parse import MAX_VOXELS, max_voxels
 from gcs.octomap_io import write_bt_grid
 from gcs.plan import plan_mission
 
@@ -141,6 +143,13 @@ CASES = [
         "goals[0].position_m",
         ["T1", "same voxel [0, 0, 0]", "A1"],
     ),
+    (
+        "origin at the pole",
+        "resolution_m = 0.4",
+        "resolution_m = 0.4\norigin_lla = [90.0, 0.0, 0.0]",
+        "world.origin_lla",
+        ["pole"],
+    ),
     ("traversing id", 'id = "A1"', 'id = "../../../../tmp/x"', "agents[0].id", ["not a valid id"]),
     ("id with a newline", 'id = "T1"', 'id = "T1\\nWARNING"', "goals[0].id", ["not a valid id"]),
     ("id with an escape", 'id = "A2"', 'id = "\\u001b[2J"', "agents[1].id", ["not a valid id"]),
@@ -253,6 +262,30 @@ def test_missing_mission_file_exits_2(tmp_path: Path) -> None:
         [*gcs_cmd(), "plan", str(tmp_path / "no.toml")], capture_output=True, text=True
     )
     assert out.returncode == 2 and "no such file" in out.stderr and "Traceback" not in out.stderr
+
+
+def test_the_voxel_cap_follows_this_machines_memory(tmp_path: Path) -> None:
+    cap = max_voxels()
+    assert cap <= MAX_VOXELS
+    side_vox = math.ceil((1.05 * cap / 250) ** 0.5)  # just over the cap, 250 voxels high
+    path = write_case(
+        tmp_path,
+        "bounds_max_m = [4.0, 4.0, 2.0]",
+        f"bounds_max_m = [{side_vox * 0.4:.1f}, {side_vox * 0.4:.1f}, 100.0]",
+    )
+    with pytest.raises(MissionError) as err:
+        load_mission(path)
+    assert err.value.field == "world.resolution_m"
+    assert f"{cap:.3g}" in str(err.value)
+
+
+def test_a_map_that_is_a_directory_is_not_a_regular_file(tmp_path: Path) -> None:
+    (tmp_path / "maps.bt").mkdir()
+    path = write_case(tmp_path, "resolution_m = 0.4", 'resolution_m = 0.4\nmap = "maps.bt"')
+    with pytest.raises(MissionError) as err:
+        load_mission(path)
+    assert err.value.field == "world.map"
+    assert "not a regular file" in str(err.value)
 
 
 def test_a_directory_named_like_a_mission_exits_2(tmp_path: Path) -> None:
