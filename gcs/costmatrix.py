@@ -4,8 +4,9 @@ Full: one multi-target search per agent, or per goal when goals are fewer (edge 
 are symmetric), never one search per pair. Pairs in different connected regions of the
 passable grid are unreachable without any search (a connected-component labelling).
 
-Lazy exact: start from admissible lower bounds (``2 x octile distance`` plus half the
-excess cell value of the start and goal voxels), solve the assignment on them, compute the
+Lazy exact: start from admissible lower bounds (``2 x octile distance`` plus the larger of
+half the excess cell value of the start and goal voxels and their escape-ball excess, see
+:func:`gcs.search.escape_excess`), solve the assignment on them, compute the
 exact cost (A*) of every picked pair that is still a bound, and repeat until every picked
 pair is exact. Then the assignment is optimal for the true costs, because every other
 assignment costs at least its bound sum (for the bottleneck objective: its bound maximum).
@@ -21,7 +22,7 @@ from numpy.typing import NDArray
 
 from gcs.errors import PlanningError
 from gcs.plan_types import Assignment
-from gcs.search import SQRT2, SQRT3, astar_pairs, multi_target_costs, voxel_ids
+from gcs.search import SQRT2, SQRT3, astar_pairs, escape_excess, multi_target_costs, voxel_ids
 
 Solver = Callable[[NDArray[np.float64]], Assignment]
 
@@ -55,7 +56,10 @@ def lower_bounds(
     octile = SQRT3 * c + SQRT2 * (b - c) + (a - b)
     cs = cost[s[..., 0], s[..., 1], s[..., 2]]
     cg = cost[g[..., 0], g[..., 1], g[..., 2]]
-    bound = 2.0 * octile + 0.5 * (cs - 1.0) + 0.5 * (cg - 1.0)
+    first_last = 0.5 * (cs - 1.0) + 0.5 * (cg - 1.0)
+    sid = voxel_ids(cost.shape, starts)  # type: ignore[arg-type]
+    gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
+    bound = 2.0 * octile + np.maximum(first_last, escape_excess(cost, sid, gid))
     same = np.all(d == 0, axis=2)
     return np.asarray(np.where(same, 0.0, bound), dtype=np.float64)
 
@@ -81,23 +85,27 @@ def components(
 def full_matrix(
     cost: NDArray[np.float64], starts: NDArray[np.int64], goals: NDArray[np.int64]
 ) -> CostMatrix:
-    """Exact cost of every pair: multi-target searches from the smaller side, per region."""
+    """Exact cost of every pair and its path: multi-target searches from the smaller side."""
     sid = voxel_ids(cost.shape, starts)  # type: ignore[arg-type]
     gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
     s_lab, g_lab = components(cost, starts, goals)
     m = np.full((len(sid), len(gid)), np.inf)
+    paths: dict[tuple[int, int], NDArray[np.int64]] = {}
     expanded = searches = 0
     for region in np.intersect1d(s_lab, g_lab):
         rows, cols = np.flatnonzero(s_lab == region), np.flatnonzero(g_lab == region)
+        found: dict[tuple[int, int], NDArray[np.int64]] = {}
         if len(rows) <= len(cols):
-            sub, e = multi_target_costs(cost, sid[rows], gid[cols])
+            sub, e = multi_target_costs(cost, sid[rows], gid[cols], paths=found)
+            paths.update({(int(rows[r]), int(cols[c])): p for (r, c), p in found.items()})
         else:
-            sub_t, e = multi_target_costs(cost, gid[cols], sid[rows])
+            sub_t, e = multi_target_costs(cost, gid[cols], sid[rows], paths=found)
             sub = sub_t.T
+            paths.update({(int(rows[r]), int(cols[c])): p[::-1] for (c, r), p in found.items()})
         m[np.ix_(rows, cols)] = sub
         expanded += e
         searches += min(len(rows), len(cols))
-    return CostMatrix(m, np.ones(m.shape, dtype=bool), {}, searches, expanded)
+    return CostMatrix(m, np.ones(m.shape, dtype=bool), paths, searches, expanded)
 
 
 def exact_pairs(

@@ -2,9 +2,15 @@
 
 Two searches share one kernel: a multi-target search from one source that stops once every
 target is settled (a whole row of the cost matrix; guided by the nearest unsettled target
-when there are few targets, plain Dijkstra otherwise), and A* for one pair with the heuristic
-``2 x octile distance`` (the exact step-length of an empty 26-connected grid times the
-cheapest cell value pair, so admissible and consistent, and never below 2 x Euclidean).
+when there are few targets, plain Dijkstra otherwise), and A* for one pair. The heuristic
+towards a target t is ``h(v) = 2 x octile(v, t) + min(X_t(v), M_t)``: X_t is the least
+*excess* (edge cost minus 2 x step length, >= 0) of a path from v to t, known exactly on
+the escape ball of t (a Dijkstra in the excess metric from t until it settles a free voxel
+or ESCAPE_CAP voxels), M_t the last value it settled (every voxel outside has X_t >= M_t).
+Admissible and consistent: a path costs 2 x its length (>= 2 x octile) plus its excess
+(>= X_t), and for an edge (u, w) h(u) - h(w) <= 2 |uw| + excess(u, w) = edge(u, w), since
+octile and min(X_t, M_t) each change by at most their part of the edge. So a start or
+goal deep in a risk zone or in unknown space no longer makes A* flood every cheaper voxel.
 Ties of f are broken towards larger g, which keeps A* from flooding plateaus.
 
 The grid is never turned into a graph: a search needs per voxel 8 B (g) + 2 B (generation
@@ -21,14 +27,40 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.search_kernel import SQRT2, SQRT3, _search, _settled, _trace
+from gcs.search_kernel import SQRT2, SQRT3, _balls, _search, _settled, _trace
 
-__all__ = ["SQRT2", "SQRT3", "Workspace", "astar_pairs", "multi_target_costs", "voxel_ids"]
+__all__ = [
+    "SQRT2",
+    "SQRT3",
+    "Workspace",
+    "astar_pairs",
+    "escape_excess",
+    "multi_target_costs",
+    "voxel_ids",
+]
 
 STAMP_MAX = np.iinfo(np.int16).max
 """Searches per workspace before the stamps are cleared."""
 MAX_HEURISTIC_TARGETS = 32
 """Multi-target searches use the min-over-targets A* heuristic up to this many targets."""
+ESCAPE_CAP = 4096
+"""Voxels an escape ball may settle (a risk cube of radius 2 holds 125)."""
+
+Balls = tuple[
+    NDArray[np.int64],
+    NDArray[np.int64],
+    NDArray[np.float64],
+    NDArray[np.float64],
+    NDArray[np.int64],
+]
+"""Escape balls of a search's targets: (starts, sorted ids, excess, M, boxes), see _escape."""
+NO_BALLS: Balls = (
+    np.zeros(1, np.int64),
+    np.zeros(0, np.int64),
+    np.zeros(0, np.float64),
+    np.zeros(0, np.float64),
+    np.zeros((0, 6), np.int64),
+)
 
 
 class Workspace:
@@ -56,9 +88,17 @@ class Workspace:
         use_h: bool,
     ) -> NDArray[np.float64]:
         """One search; costs of the sorted distinct targets (inf where unreachable)."""
-        if self.gen == STAMP_MAX:
+        if self.gen + len(targets) + 1 >= STAMP_MAX:
             self.stamp[:] = 0
             self.gen = 0
+        balls: Balls = NO_BALLS
+        if use_h:
+            balls, *heap = _balls(
+                cost, shape, targets, ESCAPE_CAP, self.g, self.stamp, self.pos, self.gen + 1,
+                *self.heap,
+            )  # fmt: skip
+            self.heap = (heap[0], heap[1], heap[2])
+            self.gen += len(targets)
         self.gen += 1
         hf, hg, hn, expanded = _search(
             cost,
@@ -66,6 +106,7 @@ class Workspace:
             src,
             targets,
             use_h,
+            balls,
             self.g,
             self.stamp,
             self.pos,
@@ -91,13 +132,22 @@ def multi_target_kernel(
     sources: NDArray[np.int64],
     targets: NDArray[np.int64],
     use_h: bool,
+    paths: dict[tuple[int, int], NDArray[np.int64]] | None = None,
 ) -> tuple[NDArray[np.float64], int]:
-    """Costs (len(sources), len(targets)) of multi-target searches, one thread; expanded."""
+    """Costs (len(sources), len(targets)) of multi-target searches, one thread; expanded.
+
+    With ``paths`` given, the path (source first) of every reachable (s, t) index pair is
+    stored in it, traced from the search that found it.
+    """
     ws = Workspace(len(cost))
     distinct, inverse = np.unique(targets, return_inverse=True)
     out = np.empty((len(sources), len(targets)), np.float64)
     for s, src in enumerate(sources):
         out[s] = ws.run(cost, shape, int(src), distinct, use_h)[inverse]
+        if paths is not None:
+            for t, dst in enumerate(targets):
+                if out[s, t] < np.inf:
+                    paths[(s, t)] = ws.path_to(int(dst))
     return out, ws.expanded
 
 
@@ -151,11 +201,13 @@ def multi_target_costs(
     sources: NDArray[np.int64],
     targets: NDArray[np.int64],
     threads: int | None = None,
+    paths: dict[tuple[int, int], NDArray[np.int64]] | None = None,
 ) -> tuple[NDArray[np.float64], int]:
     """Cost from every source voxel id to every target voxel id; (matrix, voxels expanded).
 
     With up to MAX_HEURISTIC_TARGETS distinct targets each search is an A* guided by the
     nearest unsettled target; with more, the heuristic costs more than it saves: Dijkstra.
+    ``paths``: filled with the path of every reachable (source index, target index) pair.
     """
     flat, shape = _prep(cost)
     src = np.asarray(sources, dtype=np.int64)
@@ -165,8 +217,11 @@ def multi_target_costs(
     chunks = _chunks(len(src), threads or default_threads(len(flat), len(src)))
 
     def work(idx: NDArray[np.int64]) -> int:
-        rows, expanded = multi_target_kernel(flat, shape, src[idx], tgt, use_h)
+        found: dict[tuple[int, int], NDArray[np.int64]] | None = None if paths is None else {}
+        rows, expanded = multi_target_kernel(flat, shape, src[idx], tgt, use_h, found)
         out[idx] = rows
+        if paths is not None and found is not None:
+            paths.update({(int(idx[s]), t): p for (s, t), p in found.items()})
         return expanded
 
     return out, _run(work, chunks)
@@ -194,6 +249,35 @@ def astar_pairs(
         return expanded
 
     return costs, paths, _run(work, chunks)
+
+
+def escape_excess(
+    cost: NDArray[np.float64], sources: NDArray[np.int64], targets: NDArray[np.int64]
+) -> NDArray[np.float64]:
+    """Lower bound (S, T) of every path's cost above ``2 x octile distance``, from escape balls.
+
+    The excess of a path (its cost minus 2 x its length, never below 2 x octile) is at least
+    min(X_t(s), M_t) for the ball of t and min(X_s(t), M_s) for the ball of s; the larger.
+    """
+    flat, shape = _prep(cost)
+    src = np.asarray(sources, dtype=np.int64)
+    tgt = np.asarray(targets, dtype=np.int64)
+    ws = Workspace(len(flat))
+    ends = np.unique(np.concatenate([src, tgt]))
+    (start, ids, xs, m, _), *_ = _balls(
+        flat, shape, ends, ESCAPE_CAP, ws.g, ws.stamp, ws.pos, 1, *ws.heap
+    )
+
+    def excess(frm: NDArray[np.int64], to: NDArray[np.int64]) -> NDArray[np.float64]:
+        out = np.empty((len(frm), len(to)), np.float64)
+        for c, t in enumerate(np.searchsorted(ends, to)):
+            ball = ids[start[t] : start[t + 1]]
+            q = np.minimum(np.searchsorted(ball, frm), len(ball) - 1)
+            inside = ball[q] == frm
+            out[:, c] = np.where(inside, xs[start[t] + q], m[t])
+        return out
+
+    return np.maximum(excess(src, tgt), excess(tgt, src).T)
 
 
 def voxel_ids(shape: tuple[int, int, int], voxels: NDArray[np.int64]) -> NDArray[np.int64]:

@@ -2,7 +2,8 @@
 
 An indexed binary heap keyed by (f, g) with ties broken towards larger g, and one search
 routine over the implicit 26-connected grid: multi-target, with an optional A* heuristic
-``min over unsettled targets of 2 x octile distance`` (re-keyed when a target settles).
+``min over unsettled targets t of 2 x octile distance + escape excess of t`` (re-keyed when
+a target settles; see :mod:`gcs.search` for the escape balls and the proof).
 Per voxel it uses g (float64), a stamp (int16) and a heap slot (int32): the stamp tells which
 entries belong to the current search, so the arrays are never cleared between searches.
 No parent links are stored: a path is recovered by descending g from the target (the
@@ -92,23 +93,123 @@ def _offsets():  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, nogil=True)
-def _h(a, b, c, tc, alive):  # type: ignore[no-untyped-def]
-    """min over the unsettled targets of 2 x octile distance (consistent)."""
+def _h(a, b, c, v, tc, alive, balls):  # type: ignore[no-untyped-def]
+    """min over the unsettled targets t of 2 x octile(v, t) + excess_t(v) (consistent)."""
+    bstart, bid, bx, bm, box = balls
     best = np.inf
     for t in range(len(alive)):
-        if alive[t]:
-            d = _octile2(a, b, c, tc[t, 0], tc[t, 1], tc[t, 2])
-            if d < best:
-                best = d
+        if not alive[t]:
+            continue
+        d = _octile2(a, b, c, tc[t, 0], tc[t, 1], tc[t, 2])
+        x = bm[t]
+        if x > 0.0:
+            inside = box[t, 0] <= a <= box[t, 1] and box[t, 2] <= b <= box[t, 3]
+            if inside and box[t, 4] <= c <= box[t, 5]:
+                q = _find(bid[bstart[t] : bstart[t + 1]], v)
+                if q >= 0:
+                    x = bx[bstart[t] + q]
+        d += x
+        if d < best:
+            best = d
     return best
 
 
 @numba.njit(cache=True, nogil=True)
-def _rekey(hf, hg, hn, pos, size, tc, alive, nyz, ny, nz):  # type: ignore[no-untyped-def]
+def _escape(cost, shape, t, cap, g, stamp, pos, gen, hf, hg, hn):  # type: ignore[no-untyped-def]
+    """Dijkstra from t in the excess metric ``edge(u, w) - 2 |uw|`` (>= 0) up to free space.
+
+    Stops when it settles a voxel of cell value 1 (or after cap voxels): the settled voxels
+    get their exact least excess X_t(v) of a path to t, every other voxel has X_t >= M, the
+    last settled value. Returns (sorted ids, their X, M, bounding box, hf, hg, hn).
+    """
+    nx, ny, nz = shape[0], shape[1], shape[2]
+    nyz = ny * nz
+    off, length = _offsets()
+    ids = np.empty(cap, np.int64)
+    xs = np.empty(cap, np.float64)
+    stamp[t], g[t] = gen, 0.0
+    hf[0], hg[0], hn[0] = 0.0, 0.0, t
+    pos[t] = 0
+    size, count, m = 1, 0, 0.0
+    while size > 0 and count < cap:
+        v = hn[0]
+        size -= 1
+        if size > 0:
+            hf[0], hg[0], hn[0] = hf[size], hg[size], hn[size]
+            pos[hn[0]] = 0
+            _sift_down(hf, hg, hn, pos, 0, size)
+        pos[v] = _CLOSED
+        ids[count], xs[count], m = v, g[v], g[v]
+        count += 1
+        cv = cost[v]
+        if cv == 1.0:
+            break
+        i, j, k = v // nyz, (v // nz) % ny, v % nz
+        for n in range(26):
+            a, b, c = i + off[n, 0], j + off[n, 1], k + off[n, 2]
+            if a < 0 or a >= nx or b < 0 or b >= ny or c < 0 or c >= nz:
+                continue
+            w = a * nyz + b * nz + c
+            cw = cost[w]
+            if not cw < np.inf:
+                continue
+            fresh = stamp[w] != gen
+            if not fresh and pos[w] == _CLOSED:
+                continue
+            xw = g[v] + (0.5 * (cv + cw) - 1.0) * length[n]
+            if fresh or xw < g[w]:
+                if fresh:
+                    stamp[w] = gen
+                    if size == len(hn):
+                        hf, hg, hn = _grow(hf, hg, hn)
+                    slot = size
+                    size += 1
+                else:
+                    slot = pos[w]
+                g[w] = xw
+                hf[slot], hg[slot], hn[slot] = xw, xw, w
+                _sift_up(hf, hg, hn, pos, slot)
+    order = np.argsort(ids[:count])
+    box = np.empty(6, np.int64)
+    box[0::2] = nx, ny, nz
+    box[1::2] = -1
+    for q in range(count):
+        v = ids[q]
+        for ax, coord in enumerate((v // nyz, (v // nz) % ny, v % nz)):
+            box[2 * ax] = min(box[2 * ax], coord)
+            box[2 * ax + 1] = max(box[2 * ax + 1], coord)
+    return ids[:count][order].copy(), xs[:count][order].copy(), m, box, hf, hg, hn
+
+
+@numba.njit(cache=True, nogil=True)
+def _balls(cost, shape, targets, cap, g, stamp, pos, gen0, hf, hg, hn):  # type: ignore[no-untyped-def]
+    """Escape balls of the targets (generations gen0, gen0 + 1, ...), packed for :func:`_h`."""
+    nt = len(targets)
+    bstart = np.zeros(nt + 1, np.int64)
+    bid = np.empty(nt * cap, np.int64)
+    bx = np.empty(nt * cap, np.float64)
+    bm = np.empty(nt, np.float64)
+    box = np.empty((nt, 6), np.int64)
+    for t in range(nt):
+        ids, xs, m, bb, hf, hg, hn = _escape(
+            cost, shape, targets[t], cap, g, stamp, pos, gen0 + t, hf, hg, hn
+        )
+        n0 = bstart[t]
+        bid[n0 : n0 + len(ids)] = ids
+        bx[n0 : n0 + len(ids)] = xs
+        bstart[t + 1] = n0 + len(ids)
+        bm[t] = m
+        box[t] = bb
+    n = bstart[nt]
+    return (bstart, bid[:n].copy(), bx[:n].copy(), bm, box), hf, hg, hn
+
+
+@numba.njit(cache=True, nogil=True)
+def _rekey(hf, hg, hn, pos, size, tc, alive, balls, nyz, ny, nz):  # type: ignore[no-untyped-def]
     """New heuristic after a target was settled: recompute every key and re-heapify."""
     for s in range(size):
         v = hn[s]
-        hf[s] = hg[s] + _h(v // nyz, (v // nz) % ny, v % nz, tc, alive)
+        hf[s] = hg[s] + _h(v // nyz, (v // nz) % ny, v % nz, v, tc, alive, balls)
     for s in range(size // 2 - 1, -1, -1):
         _sift_down(hf, hg, hn, pos, s, size)
 
@@ -127,11 +228,12 @@ def _find(sorted_ids, v):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, nogil=True)
-def _search(cost, shape, src, targets, use_h, g, stamp, pos, gen, hf, hg, hn):  # type: ignore[no-untyped-def]
+def _search(cost, shape, src, targets, use_h, balls, g, stamp, pos, gen, hf, hg, hn):  # type: ignore[no-untyped-def]
     """One search from src until every (sorted, distinct) target is settled.
 
-    use_h: A* with the heuristic min over unsettled targets of 2 x octile (re-keyed each
-    time a target is settled); otherwise Dijkstra. Returns (hf, hg, hn, expanded): the
+    use_h: A* with the heuristic min over unsettled targets of 2 x octile plus the
+    target's escape excess from ``balls`` (re-keyed each time a target is settled);
+    otherwise Dijkstra. Returns (hf, hg, hn, expanded): the
     heap arrays (grown if needed) and the number of voxels expanded.
     """
     nx, ny, nz = shape[0], shape[1], shape[2]
@@ -159,7 +261,7 @@ def _search(cost, shape, src, targets, use_h, g, stamp, pos, gen, hf, hg, hn):  
             remaining -= 1
             alive[t] = False
             if use_h and remaining > 0:
-                _rekey(hf, hg, hn, pos, size, tc, alive, nyz, ny, nz)
+                _rekey(hf, hg, hn, pos, size, tc, alive, balls, nyz, ny, nz)
         gv, cv = g[v], cost[v]
         i, j, k = v // nyz, (v // nz) % ny, v % nz
         for n in range(26):
@@ -175,7 +277,7 @@ def _search(cost, shape, src, targets, use_h, g, stamp, pos, gen, hf, hg, hn):  
                 continue
             gw = gv + (1.0 + 0.5 * (cv + cw)) * length[n]
             if fresh or gw < g[w]:
-                h = _h(a, b, c, tc, alive) if use_h else 0.0
+                h = _h(a, b, c, w, tc, alive, balls) if use_h else 0.0
                 if fresh:
                     stamp[w] = gen
                     if size == len(hn):
