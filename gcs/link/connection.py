@@ -7,10 +7,18 @@ transfers run in the caller's thread (several at once for a fleet) and block on 
 subscription. Threads rather than asyncio: pymavlink is synchronous, and the TUI calls the
 same blocking core from Textual thread workers.
 
-Every packet sent names one vehicle: it goes only to the address that vehicle's packets come
-from, and is logged to that vehicle's .tlog. URLs: ``udpin:HOST:PORT`` (listen; learn each
-vehicle's address from its packets; several vehicles may share it), ``udpout:HOST:PORT``
-(send to a fixed address); ``udp:`` means ``udpin:`` and ``udpin://HOST:PORT`` is accepted too.
+Every packet sent names one vehicle: it goes only to that vehicle's route, and is logged to
+that vehicle's .tlog. URLs: ``udpin:HOST:PORT`` (listen; several vehicles may share it),
+``udpout:HOST:PORT`` (send to a fixed address); ``udp:`` means ``udpin:`` and
+``udpin://HOST:PORT`` is accepted too.
+
+Trust: a vehicle is discovered by its first accepted HEARTBEAT, and its route is then fixed:
+to the address that heartbeat came from (udpin) or to the udpout address. A later packet
+claiming its system id from any other address is dropped. With a signing key, a packet that
+is not correctly signed MAVLink 2 with a fresh timestamp (:mod:`gcs.signing_check`) is
+dropped too, so only a signed packet can discover a vehicle. Dropped packets change no
+state, reach no subscriber and no .tlog; they are counted (:meth:`Link.rejected_counts`) and
+reported through ``on_warning`` at a limited rate (:mod:`gcs.link.rejects`).
 """
 
 from __future__ import annotations
@@ -28,15 +36,16 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.errors import LinkError
 from gcs.frames import GeoOrigin
+from gcs.link.rejects import OTHER_ADDRESS, RejectLog, Warn
 from gcs.link.tlog import TlogWriter
 from gcs.link.vehicle_state import MAV_TYPE_GCS, VehicleSnapshot, VehicleState
+from gcs.signing_check import SignatureChecker, signing_timestamp
 from gcs.signing_key import SigningKey
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl
 _RX_POLL_S = 0.2
-SIGNING_EPOCH_UNIX_S = 1420070400
-"""MAVLink 2 signing timestamps count 10 us units since 2015-01-01 00:00 UTC."""
+_WAIT_STEP_S = 0.05
 
 TlogFactory = Callable[[int], TlogWriter | None]
 
@@ -66,31 +75,25 @@ class EndpointUrl:
         return EndpointUrl(kind, parts[1] or "0.0.0.0", port)
 
 
-def signing_timestamp(t_unix_s: float | None = None) -> int:
-    """The signing timestamp of a wall-clock time (10 us units since 2015-01-01)."""
-    t = time.time() if t_unix_s is None else t_unix_s
-    return max(0, int((t - SIGNING_EPOCH_UNIX_S) * 100_000))
-
-
 def link_id_of(sysid: int) -> int:
     """The fixed signing link id of the link to one vehicle (its system id)."""
     return sysid & 0xFF
 
 
 def _sign(mav: Any, key: SigningKey, link_id: int) -> None:
-    """Make a MAVLink object sign what it packs (as mavutil's setup_signing does) and
-    check the signatures of signed packets it parses (unsigned ones are still read)."""
+    """Make a MAVLink object sign what it packs (as mavutil's setup_signing does). Only
+    encoders get the key: received packets are checked by :class:`SignatureChecker`, not by
+    pymavlink (whose check lets a wrong key poison a stream's timestamp)."""
     mav.signing.secret_key = key.secret
     mav.signing.sign_outgoing = True
     mav.signing.link_id = link_id
     mav.signing.timestamp = signing_timestamp()
-    mav.signing.allow_unsigned_callback = lambda _mav, _msgid: True
 
 
 class _Endpoint:
     """One UDP socket with its own parser."""
 
-    def __init__(self, url: EndpointUrl, key: SigningKey | None = None) -> None:
+    def __init__(self, url: EndpointUrl) -> None:
         self.url = url
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         self.sock.settimeout(_RX_POLL_S)
@@ -99,17 +102,21 @@ class _Endpoint:
             if url.kind == "udpin":
                 self.sock.bind((url.host, url.port))
             else:
-                self.fixed_addr = (url.host, url.port)
+                self.fixed_addr = _resolve(url.host, url.port)
                 self.sock.bind(("0.0.0.0", 0))
         except OSError as exc:
             self.sock.close()
-            raise LinkError(
-                f"cannot open {url.kind}:{url.host}:{url.port}: {exc.strerror}"
-            ) from None
+            why = exc.strerror or str(exc)
+            raise LinkError(f"cannot open {url.kind}:{url.host}:{url.port}: {why}") from None
         self.parser = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
         self.parser.robust_parsing = True
-        if key is not None:
-            _sign(self.parser, key, 0)
+
+
+def _resolve(host: str, port: int) -> tuple[str, int]:
+    """The IPv4 address packets from a udpout peer come from (0.0.0.0 answers as loopback)."""
+    info = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    addr = str(info[0][4][0])
+    return ("127.0.0.1" if addr == "0.0.0.0" else addr, port)
 
 
 class Subscription:
@@ -142,9 +149,14 @@ class Link:
         *,
         tlog_factory: TlogFactory | None = None,
         signing_key: SigningKey | None = None,
+        on_warning: Warn | None = None,
     ) -> None:
+        """``on_warning`` gets one line per (vehicle, reason) of dropped packets per
+        :data:`gcs.link.rejects.REPORT_PERIOD_S`, from a receive thread (keep it quick)."""
         self._geo = geo
         self._key = signing_key
+        self._checker = None if signing_key is None else SignatureChecker(signing_key.secret)
+        self._rejects = RejectLog(on_warning)
         self._packers: dict[int, Any] = {}
         self._tlog_factory = tlog_factory
         self._lock = threading.Lock()
@@ -153,6 +165,8 @@ class Link:
         self._vehicles: dict[int, VehicleState] = {}
         self._tlogs: dict[int, TlogWriter | None] = {}
         self._routes: dict[int, tuple[_Endpoint, tuple[str, int]]] = {}
+        self._sources: dict[int, tuple[str, int]] = {}
+        """Where each vehicle's packets must come from (fixed when it was discovered)."""
         self._subs: list[Subscription] = []
         self.mav = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
         """Encoder of messages (``link.mav.X_encode``); packing is per vehicle."""
@@ -161,7 +175,7 @@ class Link:
         self._endpoints: list[_Endpoint] = []
         try:
             for url in urls:
-                self._endpoints.append(_Endpoint(EndpointUrl.parse(url), signing_key))
+                self._endpoints.append(_Endpoint(EndpointUrl.parse(url)))
         except LinkError:
             self.close()
             raise
@@ -212,7 +226,16 @@ class Link:
                 )
             if poll is not None:
                 poll()
-            time.sleep(0.05)
+            time.sleep(min(_WAIT_STEP_S, max(0.0, deadline - time.monotonic())))
+
+    def rejected_counts(self, sysid: int | None = None) -> dict[str, int]:
+        """Packets dropped so far, by reason (signing reasons of :mod:`gcs.signing_check`,
+        or ``"other address"``): those claiming one system id, or all."""
+        return self._rejects.counts(sysid)
+
+    def rejected_by_vehicle(self) -> dict[int, dict[str, int]]:
+        """Packets dropped so far: claimed system id -> reason -> count."""
+        return self._rejects.by_vehicle()
 
     # --- sending --------------------------------------------------------------------------
     def send(self, sysid: int, msg: Any) -> None:
@@ -286,6 +309,7 @@ class Link:
             try:
                 data, addr = endpoint.sock.recvfrom(65535)
             except TimeoutError:
+                self._rejects.flush()
                 continue
             except OSError:
                 if self._stop.is_set():
@@ -299,19 +323,38 @@ class Link:
                 if msg.get_type() != "BAD_DATA":
                     self._dispatch(endpoint, addr, msg)
 
+    def _refusal(self, endpoint: _Endpoint, addr: tuple[str, int], msg: Any) -> str | None:
+        """Why a packet is dropped (None: accepted); call with the lock held. With a key, a
+        forgery is counted by what is wrong with its signature; a packet from another address
+        than its vehicle's never advances the signing timestamps, even if correctly signed."""
+        pinned = self._sources.get(msg.get_srcSystem())
+        if pinned is None and endpoint.fixed_addr is not None:
+            pinned = endpoint.fixed_addr  # a udpout peer: its address is configured
+        elsewhere = pinned is not None and addr != pinned
+        if self._checker is not None:
+            reason = self._checker.check(bytes(msg.get_msgbuf()), record=not elsewhere)
+            if reason is not None:
+                return reason
+        return OTHER_ADDRESS if elsewhere else None
+
     def _dispatch(self, endpoint: _Endpoint, addr: tuple[str, int], msg: Any) -> None:
         sysid = msg.get_srcSystem()
         now = time.monotonic()
         with self._lock:
-            state = self._vehicles.get(sysid)
-            if state is None:
+            reason = self._refusal(endpoint, addr, msg)
+            state = self._vehicles.get(sysid) if reason is None else None
+            if reason is None and state is None:
                 if not _is_vehicle_heartbeat(msg):
                     return
                 state = self._vehicles[sysid] = VehicleState(sysid, self._geo)
                 self._tlogs[sysid] = self._tlog_factory(sysid) if self._tlog_factory else None
-            self._routes[sysid] = (endpoint, endpoint.fixed_addr or addr)
+                self._sources[sysid] = addr
+                self._routes[sysid] = (endpoint, endpoint.fixed_addr or addr)
             tlog = self._tlogs.get(sysid)
             subs = list(self._subs)
+        if state is None:
+            self._rejects.drop(sysid, reason or "", addr)
+            return
         if tlog is not None:
             tlog.write(msg.get_msgbuf())
         state.apply(msg, now)
