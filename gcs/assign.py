@@ -4,6 +4,13 @@
 - ``bottleneck``: minimum largest single cost first (the makespan), then minimum total, by a
   binary search over the sorted distinct costs with a bipartite-matching feasibility test.
 
+Ties (``capt_ties``, what the planner asks for): among assignments of equal total cost
+(within ``TIE_REL``, relative to the largest cost) the one with the smallest sum of squared
+costs is chosen (CAPT's rule, Turpin et al.: in open space its straight paths do not cross),
+by adding a squared-cost term too small to change any other choice. Off for a cost matrix
+given as a file (``gcs assign --costs``): costs printed to a few decimals tie by rounding
+(the paper's Table I has such a tie, and its Table II keeps the plain Hungarian choice).
+
 Rectangular matrices assign min(agents, goals) pairs and list the surplus. An unreachable
 pair is never chosen. When no complete assignment exists, :class:`AssignmentError` names
 the goals that cannot be served, or, with ``allow_partial``, the largest possible partial
@@ -24,6 +31,9 @@ from gcs.errors import AssignmentError
 from gcs.mission import Objective
 from gcs.plan_types import Assignment
 
+TIE_REL = 1e-7
+"""Totals closer than this (relative to the largest finite cost) count as equal."""
+
 
 def max_matching_size(reachable: NDArray[np.bool_]) -> int:
     """Size of a maximum matching of the agent-goal graph of reachable pairs."""
@@ -32,18 +42,22 @@ def max_matching_size(reachable: NDArray[np.bool_]) -> int:
 
 
 def _min_sum(
-    costs: NDArray[np.float64], reachable: NDArray[np.bool_], k: int
+    costs: NDArray[np.float64], reachable: NDArray[np.bool_], k: int, capt_ties: bool = False
 ) -> list[tuple[int, int]]:
     """Minimum-cost matching of size k (the maximum) among reachable pairs."""
     if k == 0:
         return []
     finite = np.where(reachable, costs, 0.0)
+    top = float(np.abs(finite).max())
+    # CAPT tie-break: + lam * c^2, summed over k pairs at most TIE_REL * top / 2 in all
+    lam = 0.5 * TIE_REL * top / (k * top * top) if top > 0 and capt_ties else 0.0
+    tied = finite + lam * finite * finite
     if k == min(costs.shape):
-        rows, cols = linear_sum_assignment(np.where(reachable, costs, np.inf))
+        rows, cols = linear_sum_assignment(np.where(reachable, tied, np.inf))
     else:
         # every forbidden pair costs more than any full set of allowed ones: fewest forbidden first
-        big = (float(np.abs(finite).max()) + 1.0) * (min(costs.shape) + 1)
-        rows, cols = linear_sum_assignment(np.where(reachable, costs, big))
+        big = (top * (1.0 + TIE_REL) + 1.0) * (min(costs.shape) + 1)
+        rows, cols = linear_sum_assignment(np.where(reachable, tied, big))
     return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if reachable[r, c]]
 
 
@@ -80,6 +94,7 @@ def solve_assignment(
     *,
     allow_partial: bool = False,
     goal_names: Sequence[str] | None = None,
+    capt_ties: bool = False,
 ) -> Assignment:
     """Optimal assignment of agents (rows) to goals (columns); inf entries are unreachable."""
     c = np.asarray(costs, dtype=np.float64)
@@ -97,7 +112,7 @@ def solve_assignment(
         allowed = reachable & (c <= _bottleneck_threshold(c, reachable, k))
     elif objective not in ("sum", "bottleneck"):
         raise AssignmentError(f'objective must be "sum" or "bottleneck", got {objective!r}')
-    pairs = sorted(_min_sum(c, allowed, k))
+    pairs = sorted(_min_sum(c, allowed, k, capt_ties))
     chosen = [c[i, j] for i, j in pairs]
     agents_used = {i for i, _ in pairs}
     goals_used = {j for _, j in pairs}

@@ -1,4 +1,5 @@
-"""Plan a mission: voxel world, D*+ costs, cost matrix, assignment and flyable paths."""
+"""Plan a mission: voxel world, D*+ costs, cost matrix, assignment, flyable paths, and their
+deconfliction in time (:mod:`gcs.deconflict`)."""
 
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ from gcs.assign import solve_assignment
 from gcs.costmatrix import CostMatrix, lazy_matrix
 from gcs.costmatrix import full_matrix as compute_full_matrix
 from gcs.costmodel import cell_costs
+from gcs.deconflict.refuse import check_endpoints
+from gcs.deconflict.schedule import deconflict_paths
 from gcs.errors import MissionError, PlanningError
 from gcs.mission import Mission, Vec3
 from gcs.plan_types import Assignment, PathPlan, PlanResult
@@ -139,14 +142,22 @@ def plan_mission(
     goal_ids: list[str] | None = None,
     world: VoxelWorld | None = None,
     allow_partial: bool = False,
+    deconflict: bool = True,
 ) -> PlanResult:
     """Cost matrix, optimal assignment and paths for a mission (or a subset, from given starts).
 
     ``full_matrix=False`` evaluates lazily: exact costs only for pairs the assignment can
     pick, lower bounds elsewhere (see :mod:`gcs.costmatrix`). ``starts_m`` overrides agents'
     start positions (re-planning in flight); ``agent_ids`` / ``goal_ids`` select a subset.
-    Raises MissionError (a start or goal in an occupied voxel of the map), PlanningError
-    and AssignmentError (no complete assignment, unless ``allow_partial``).
+    Raises MissionError (a start or goal in an occupied voxel of the map; starts or goals
+    closer than ``separation_m``; a goal whose landing is blocked, see
+    :mod:`gcs.deconflict.refuse`), PlanningError and AssignmentError (no complete assignment,
+    unless ``allow_partial``).
+
+    From the mission's starts (no ``starts_m``) the paths are deconflicted: predicted in
+    time, and given start delays or re-planned until every pair keeps ``separation_m``
+    (``deconflict=False``: predicted and checked only). A re-plan in flight (``starts_m``)
+    is deconflicted by its caller, who knows which vehicles fly (:mod:`gcs.core.reassign`).
     """
     timings: dict[str, float] = {}
     ai = _select([a.id for a in mission.agents], agent_ids, "agent")
@@ -157,6 +168,7 @@ def plan_mission(
     g_names = [mission.goals[j].id for j in gi]
     with _timed(timings, "world"):
         world = world if world is not None else VoxelWorld.from_spec(mission.world)
+    check_endpoints(mission, world, starts=starts_m is None, goal_ids=g_names)
     with _timed(timings, "costs"):
         cost = cell_costs(world.occupancy, mission.planner)
         starts, goals = _endpoints(world, mission, ai, gi, starts_m)
@@ -164,7 +176,11 @@ def plan_mission(
     def solve(m: NDArray[np.float64]) -> Assignment:
         with _timed(timings, "assignment"):
             return solve_assignment(
-                m, mission.planner.objective, allow_partial=allow_partial, goal_names=g_names
+                m,
+                mission.planner.objective,
+                allow_partial=allow_partial,
+                goal_names=g_names,
+                capt_ties=True,
             )
 
     if full_matrix:
@@ -177,7 +193,17 @@ def plan_mission(
         timings["matrix"] = time.perf_counter() - t0 - timings.get("assignment", 0.0)
     with _timed(timings, "paths"):
         paths = _paths(world, cost, matrix, assignment, starts, goals, a_names, g_names)
+    dec = None
+    if starts_m is None:
+        with _timed(timings, "deconflict"):
+            pads = {a.id: a.start_m for a in mission.agents}
+            parked = {a: p for a, p in pads.items() if a not in paths}
+            dec = deconflict_paths(
+                mission, world, cost, paths, pads, parked_m=parked, enabled=deconflict
+            )
+            paths = dec.paths
     timings["total"] = sum(timings.values())
     return PlanResult(
-        tuple(a_names), tuple(g_names), matrix.costs, matrix.exact, assignment, paths, timings
-    )
+        tuple(a_names), tuple(g_names), matrix.costs, matrix.exact, assignment, paths, timings,
+        dec,
+    )  # fmt: skip

@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
+
+if TYPE_CHECKING:
+    from gcs.deconflict.schedule import Deconfliction
 
 Vec3 = tuple[float, float, float]
 
@@ -29,6 +32,12 @@ class PathPlan:
     """Length of the voxel-centre path, metres."""
     min_clearance_m: float
     """Smallest distance from a path voxel centre to an occupied voxel centre, metres."""
+    start_delay_s: float = 0.0
+    """Wait on the ground before the take-off (the deconfliction's schedule), s."""
+    holds_s: tuple[float, ...] = ()
+    """Hold time at each waypoint after the start (``waypoints_m[1:]``; empty: none), s."""
+    speed_mps: float | None = None
+    """Cruise speed of this vehicle (None: the mission's), m/s."""
 
 
 @dataclass(frozen=True)
@@ -64,7 +73,9 @@ class PlanResult:
     paths: dict[str, PathPlan]
     """Planned path of every assigned agent, by agent id."""
     timings_s: dict[str, float] = field(default_factory=dict)
-    """Seconds per stage (world, costs, matrix, assignment, paths)."""
+    """Seconds per stage (world, costs, matrix, assignment, paths, deconflict)."""
+    deconfliction: Deconfliction | None = None
+    """Schedules, predicted separation and conflict resolution (None: not deconflicted)."""
 
     def goal_of(self, agent_id: str) -> str | None:
         """Goal id assigned to an agent, or None."""
@@ -106,4 +117,5 @@ class PlanResult:
                 for aid, p in self.paths.items()
             },
             "timings_s": dict(self.timings_s),
+            **(self.deconfliction.to_json() if self.deconfliction is not None else {}),
         }

@@ -1,6 +1,13 @@
 """AUTO.MISSION execution, PX4's way: the stored mission, its current item, and each item
-turned into flight tasks (take-off, waypoints with hold times and acceptance radii, speed
-changes, land, RTL), reporting MISSION_CURRENT and MISSION_ITEM_REACHED as events.
+turned into flight tasks (delays, take-off, waypoints with hold times and acceptance radii,
+speed changes, land, RTL), reporting MISSION_CURRENT and MISSION_ITEM_REACHED as events.
+
+NAV_DELAY (PX4 semantics): param1 seconds of waiting before the next item, where the vehicle
+is: on the ground it stays there with its motors idle (a start delay before the take-off),
+in the air it holds. PX4's time-of-day form (param1 < 0, param2..4 hour, minute, second) is
+not simulated: it waits 0 s. On the ground the wait counts against COM_DISARM_PRFLT as on
+PX4 (a vehicle armed that long without taking off disarms): give a delay on the ground only
+while it fits in that timeout (or raise the parameter).
 
 It flies through its host, the autopilot (:class:`MissionHost`): mode, arming state, plan.
 """
@@ -22,6 +29,7 @@ from sitl_sim.autopilot_codes import (
 from sitl_sim.flight_tasks import FlightTasks, TaskFactory
 from sitl_sim.mission_items import (
     MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_RETURN_TO_LAUNCH,
     MAV_CMD_NAV_TAKEOFF,
@@ -152,6 +160,12 @@ class AutoMission:
             if math.isfinite(item.param2) and item.param2 > 0:
                 h.tasks.speed_override_mps = float(item.param2)
             return None
+        if item.command == MAV_CMD_NAV_DELAY:
+            delay_s = item.param1 if math.isfinite(item.param1) else 0.0
+            if delay_s <= 0.0:
+                return None
+            here = h.position_m.copy() if h.landed_state == LANDED_ON_GROUND else None
+            return [h.tasks.hold_for_here(min(delay_s, MAX_HOLD_S), here)]
         if item.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return h.tasks.return_to_launch(h.position_m, h.home_m)
         if item.command == MAV_CMD_NAV_TAKEOFF:

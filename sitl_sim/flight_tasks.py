@@ -89,6 +89,13 @@ class FlightTasks:
         """Hold at a point for a while."""
         return lambda start, t: HoldFor(point_m, t, duration_s)
 
+    def hold_for_here(self, duration_s: float, point_m: FloatArray | None) -> TaskFactory:
+        """Wait a while at ``point_m`` (None: where the task starts, e.g. a delay in the air);
+        a point on the ground keeps the motors idle (a delay before the take-off)."""
+        if point_m is not None:
+            return self.hold_for(point_m, duration_s)
+        return lambda start, t: HoldFor(start, t, duration_s)
+
     def hold(self) -> TaskFactory:
         """Hold where the task starts, until replaced."""
         return lambda start, t: Hold(start)

@@ -1,9 +1,13 @@
-"""Per-vehicle missions from planned paths: take off, fly the simplified waypoints, land.
+"""Per-vehicle missions from planned paths: wait, take off, fly the waypoints, land or hover.
 
-Item 0 is NAV_TAKEOFF straight above the start (start z + takeoff_alt); then the planner's
-simplified waypoints after the start voxel, in MAV_FRAME_GLOBAL_INT (degE7, altitude AMSL =
-origin altitude + z), the last one replaced by the exact goal position (the planner's ends at
-the goal voxel's centre); then NAV_LAND at the goal.
+The items are made from the path's legs (:func:`gcs.deconflict.legs.path_legs`, the same
+description the deconfliction predicts): NAV_DELAY with the schedule's start delay (only when
+there is one: the vehicle waits on its pad), NAV_TAKEOFF straight above the start (start z +
+takeoff_alt), DO_CHANGE_SPEED when the schedule sets a speed, then the planner's simplified
+waypoints after the start voxel in MAV_FRAME_GLOBAL_INT (degE7, altitude AMSL = origin
+altitude + z) with the schedule's hold times in param1, the last one replaced by the exact
+goal position (the planner's ends at the goal voxel's centre); then NAV_LAND at the goal, or
+nothing with ``at_goal = "hover"`` (the vehicle holds at its goal).
 """
 
 from __future__ import annotations
@@ -13,14 +17,19 @@ import math
 from dataclasses import dataclass
 
 from gcs.core.items import (
+    MAV_CMD_DO_CHANGE_SPEED,
+    MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
     MAV_CMD_NAV_TAKEOFF,
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL_INT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT,
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+    MAV_FRAME_MISSION,
     MissionItem,
 )
+from gcs.deconflict.legs import path_legs
+from gcs.deconflict.predict import FlightLegs
 from gcs.frames import GeoOrigin, degE7
 from gcs.mission import FlightSpec, Vec3
 from gcs.plan_types import PathPlan
@@ -41,16 +50,19 @@ class VehicleMission:
 
     @property
     def land_seq(self) -> int:
-        """Seq of the landing item."""
+        """Seq of the landing item (the goal's with a hover at the goal)."""
         return len(self.items) - 1
 
 
-def _global_item(seq: int, command: int, p_world_m: Vec3, geo: GeoOrigin) -> MissionItem:
+def _global_item(
+    seq: int, command: int, p_world_m: Vec3, geo: GeoOrigin, hold_s: float = 0.0
+) -> MissionItem:
     lat, lon, alt = geo.world_to_global(p_world_m)  # type: ignore[arg-type]
     return MissionItem(
         seq=seq,
         command=command,
         frame=MAV_FRAME_GLOBAL_INT,
+        params=(hold_s, 0.0, 0.0, 0.0),
         lat_e7=degE7(lat),
         lon_e7=degE7(lon),
         alt_m=alt,
@@ -58,18 +70,43 @@ def _global_item(seq: int, command: int, p_world_m: Vec3, geo: GeoOrigin) -> Mis
     )
 
 
+def _plain_item(seq: int, command: int, params: tuple[float, float, float, float]) -> MissionItem:
+    """An item without a position (NAV_DELAY, DO_CHANGE_SPEED), MAV_FRAME_MISSION."""
+    return MissionItem(seq, command, MAV_FRAME_MISSION, params, current=seq == 0)
+
+
+def mission_from_legs(legs: FlightLegs, goal: str, geo: GeoOrigin) -> VehicleMission:
+    """The uploadable mission that flies these legs (see the module docstring)."""
+    items: list[MissionItem] = []
+    route: list[Vec3] = []
+    here = legs.start_m
+    if legs.start_delay_s > 0:  # PX4 NAV_DELAY: param1 seconds, param2..4 -1 (no time of day)
+        items.append(_plain_item(0, MAV_CMD_NAV_DELAY, (legs.start_delay_s, -1.0, -1.0, -1.0)))
+        route.append(here)
+    if legs.takeoff_z_m is not None:
+        here = (here[0], here[1], legs.takeoff_z_m)
+        items.append(_global_item(len(items), MAV_CMD_NAV_TAKEOFF, here, geo))
+        route.append(here)
+    if legs.speed_mps is not None:  # param1 1 = ground speed, param2 the speed, param3 -1
+        params = (1.0, legs.speed_mps, -1.0, 0.0)
+        items.append(_plain_item(len(items), MAV_CMD_DO_CHANGE_SPEED, params))
+        route.append(here)
+    for k, p in enumerate(legs.waypoints_m):
+        items.append(_global_item(len(items), MAV_CMD_NAV_WAYPOINT, p, geo, legs.hold_at(k)))
+        route.append(p)
+    goal_seq = len(items) - 1
+    goal_m = legs.waypoints_m[-1]
+    if legs.lands:
+        items.append(_global_item(goal_seq + 1, MAV_CMD_NAV_LAND, goal_m, geo))
+        route.append(goal_m)
+    return VehicleMission(legs.agent, goal, tuple(items), tuple(route), goal_seq, goal_m)
+
+
 def build_vehicle_mission(
     path: PathPlan, start_m: Vec3, goal_m: Vec3, flight: FlightSpec, geo: GeoOrigin
 ) -> VehicleMission:
-    """The uploadable mission for one agent's planned path."""
-    takeoff_m = (start_m[0], start_m[1], start_m[2] + flight.takeoff_alt_m)
-    route: list[Vec3] = [takeoff_m, *path.waypoints_m[1:-1], goal_m]
-    items = [_global_item(0, MAV_CMD_NAV_TAKEOFF, takeoff_m, geo)]
-    items += [_global_item(seq, MAV_CMD_NAV_WAYPOINT, p, geo) for seq, p in enumerate(route[1:], 1)]
-    goal_seq = len(items) - 1
-    items.append(_global_item(goal_seq + 1, MAV_CMD_NAV_LAND, goal_m, geo))
-    route.append(goal_m)
-    return VehicleMission(path.agent, path.goal, tuple(items), tuple(route), goal_seq, goal_m)
+    """The uploadable mission for one agent's planned path (with its schedule, if any)."""
+    return mission_from_legs(path_legs(path, start_m, goal_m, flight), path.goal, geo)
 
 
 def route_length_m(route_m: tuple[Vec3, ...] | list[Vec3]) -> float:
@@ -127,11 +164,5 @@ def build_continuation_mission(
     take-off: the vehicle goes on without landing in between). On the ground (a vehicle
     re-used after landing at its goal, or a spare one): take off above where it stands first.
     """
-    if not airborne:
-        return build_vehicle_mission(path, p_now_m, goal_m, flight, geo)
-    route: list[Vec3] = [*path.waypoints_m[1:-1], goal_m]
-    items = [_global_item(seq, MAV_CMD_NAV_WAYPOINT, p, geo) for seq, p in enumerate(route)]
-    goal_seq = len(items) - 1
-    items.append(_global_item(goal_seq + 1, MAV_CMD_NAV_LAND, goal_m, geo))
-    route.append(goal_m)
-    return VehicleMission(path.agent, path.goal, tuple(items), tuple(route), goal_seq, goal_m)
+    legs = path_legs(path, p_now_m, goal_m, flight, airborne=airborne)
+    return mission_from_legs(legs, path.goal, geo)

@@ -1,0 +1,80 @@
+"""Re-planning one vehicle in space: the D*+ search again, with the voxels near other
+vehicles' predicted tracks made impassable (its own start and goal stay reachable)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.ndimage import binary_dilation
+
+from gcs.mission import Vec3
+from gcs.plan_types import PathPlan
+from gcs.search import astar_pairs, voxel_ids, voxel_indices
+from gcs.simplify import path_clearance_m, path_length_m, waypoints_m
+from gcs.world import VoxelWorld
+
+FloatArray = NDArray[np.float64]
+
+
+def _ball(radius_vox: int) -> NDArray[np.bool_]:
+    r = radius_vox
+    g = np.arange(-r, r + 1)
+    return np.asarray(
+        (g[:, None, None] ** 2 + g[None, :, None] ** 2 + g[None, None, :] ** 2) <= r * r
+    )
+
+
+def blocked_near(world: VoxelWorld, points_m: FloatArray, distance_m: float) -> NDArray[np.bool_]:
+    """Voxels whose centre may lie within distance_m of one of the points."""
+    mask = np.zeros(world.shape, dtype=bool)
+    if points_m.size == 0:
+        return mask
+    idx = np.floor((points_m - np.asarray(world.origin_m)) / world.resolution_m).astype(np.int64)
+    inside = ((idx >= 0) & (idx < np.asarray(world.shape))).all(axis=1)
+    idx = idx[inside]
+    mask[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    r = max(1, math.ceil(distance_m / world.resolution_m))
+    return np.asarray(binary_dilation(mask, structure=_ball(r)))
+
+
+def replan_path(
+    world: VoxelWorld,
+    cost: NDArray[np.float64],
+    path: PathPlan,
+    avoid_m: FloatArray,
+    distance_m: float,
+    keep_m: tuple[Vec3, ...] = (),
+) -> PathPlan | None:
+    """The agent's path again, keeping ``distance_m`` from every point of ``avoid_m``;
+    the voxels near its own start, goal and ``keep_m`` are never blocked. None: no path."""
+    blocked = blocked_near(world, avoid_m, distance_m)
+    ends = np.array([path.voxels[0], path.voxels[-1]], dtype=np.int64)
+    free = np.zeros(world.shape, dtype=bool)
+    free[ends[:, 0], ends[:, 1], ends[:, 2]] = True
+    for p in keep_m:
+        i = world.voxel_of(p)
+        if world.index_in_bounds(i):
+            free[i] = True
+    free = np.asarray(
+        binary_dilation(free, structure=_ball(max(1, math.ceil(distance_m / world.resolution_m))))
+    )
+    c2 = cost.copy()
+    c2[blocked & ~free] = np.inf
+    src = voxel_ids(world.shape, ends[:1])
+    dst = voxel_ids(world.shape, ends[1:])
+    costs, found, _ = astar_pairs(c2, src, dst, threads=1)
+    if not np.isfinite(costs[0]) or found[0].size == 0:
+        return None
+    vox = voxel_indices(world.shape, found[0])
+    clearance = world.clearance_m()
+    return dataclasses.replace(
+        path,
+        cost=float(costs[0]),
+        voxels=tuple((int(a), int(b), int(c)) for a, b, c in vox),
+        waypoints_m=tuple(waypoints_m(vox, c2, clearance, world.origin_m, world.resolution_m)),
+        length_m=path_length_m(vox, world.resolution_m),
+        min_clearance_m=path_clearance_m(vox, clearance),
+    )
