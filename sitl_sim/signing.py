@@ -3,38 +3,38 @@
 The key file is read by ``gcs.signing_key.load_signing_key`` (32 raw bytes, or a passphrase
 hashed with SHA-256 as MAVProxy does); a missing, empty or malformed file is an error (exit
 2). ``SigningGuard`` configures the vehicle's pymavlink codec as mavutil's ``setup_signing``
-does, with ``sign_outgoing=True`` and an ``allow_unsigned_callback`` that refuses everything:
-pymavlink then drops every unsigned packet, every bad signature, every replay (a timestamp
-not above the last one of its stream ``(link id, system, component)``) and every new stream
-more than a minute older than the vehicle's clock. Rejections are counted
-(``signing.reject_count``) and reported at most every ``REPORT_PERIOD_S`` wall seconds by a
-STATUSTEXT and a run-log line. The outgoing timestamp follows the wall clock (10 us units
-since 2015-01-01, never going back), so clients that join later accept the vehicle's stream.
-The key itself is never printed or logged.
+does, with ``sign_outgoing=True`` and an ``allow_unsigned_callback`` that refuses everything,
+so pymavlink drops every unsigned and MAVLink 1 packet. Signed packets are checked by
+:class:`gcs.signing_check.SignatureChecker` in place of pymavlink's own check: it drops a bad
+signature, a replay (a timestamp not above the last one of its stream ``(link id, system,
+component)``), a new stream more than a minute older than the vehicle's clock, and a
+timestamp more than ``MAX_FUTURE_S`` ahead of it; only an accepted packet advances the stored
+timestamps (pymavlink stores a stream's timestamp before checking the signature, and takes any
+future one, so one packet stamped a year ahead locked the ground station out). Rejections are
+counted (``signing.reject_count``, and by reason in ``reasons``) and reported at most every
+``REPORT_PERIOD_S`` wall seconds by a STATUSTEXT and a run-log line. The outgoing timestamp
+follows the wall clock (10 us units since 2015-01-01, never going back), so clients that join
+later accept the vehicle's stream. The key itself is never printed or logged.
 """
 
 from __future__ import annotations
 
 import math
-import time
+from collections import Counter
 from typing import TYPE_CHECKING, Any
 
+from gcs.signing_check import MAX_FUTURE_S, SIGNING_EPOCH_UNIX_S, SignatureChecker
+from gcs.signing_check import signing_timestamp as signing_timestamp_now
 from gcs.signing_key import SigningKey
 
 if TYPE_CHECKING:
     from sitl_sim.vehicle import Vehicle
 
-SIGNING_EPOCH_UNIX_S = 1_420_070_400
-"""2015-01-01T00:00:00Z, the origin of MAVLink signing timestamps."""
+__all__ = ["MAX_FUTURE_S", "SIGNING_EPOCH_UNIX_S", "SigningGuard", "signing_timestamp_now"]
 REPORT_PERIOD_S = 5.0
 """At most one report of rejected messages per this many seconds (wall)."""
 SEV_WARNING = 4
 VEHICLE_LINK_ID = 0
-
-
-def signing_timestamp_now() -> int:
-    """The current signing timestamp: 10 us units since 2015-01-01."""
-    return max(0, int((time.time() - SIGNING_EPOCH_UNIX_S) * 100_000))
 
 
 def _refuse_unsigned(mav: Any, msg_id: int) -> bool:
@@ -52,9 +52,23 @@ class SigningGuard:
         signing.link_id = VEHICLE_LINK_ID
         signing.timestamp = signing_timestamp_now()
         signing.allow_unsigned_callback = _refuse_unsigned
+        self._checker = SignatureChecker(key.secret)
+        self.reasons: Counter[str] = Counter()
+        """Signed packets rejected, by reason (:data:`gcs.signing_check.REASONS`)."""
+        vehicle.mav.check_signature = self._check_signature  # replaces pymavlink's check
         self.reported = 0
         self._report_wall = -math.inf
         vehicle.record("signing", enabled=True, key_kind=key.kind)
+
+    def _check_signature(self, msgbuf: bytearray, src_system: int, src_component: int) -> bool:
+        """pymavlink's ``check_signature`` hook: True if the signed packet is accepted."""
+        signing = self.vehicle.mav.signing
+        reason = self._checker.check(bytes(msgbuf), int(signing.timestamp))
+        if reason is not None:
+            self.reasons[reason] += 1
+            return False
+        signing.timestamp = max(int(signing.timestamp), self._checker.newest)
+        return True
 
     @property
     def rejected(self) -> int:
@@ -70,4 +84,5 @@ class SigningGuard:
             new = total - self.reported
             self.reported, self._report_wall = total, wall
             self.vehicle.statustext(SEV_WARNING, f"Signing: rejected {new} msgs ({total} total)")
-            self.vehicle.record("signing_rejected", new=new, total=total)
+            reasons = dict(self.reasons)
+            self.vehicle.record("signing_rejected", new=new, total=total, reasons=reasons)
