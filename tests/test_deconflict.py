@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from deconflict_support import deconflict_forced, write_mission
 
 from gcs.core.items import MAV_CMD_NAV_DELAY, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF
 from gcs.core.mission_build import build_vehicle_mission
@@ -18,7 +19,6 @@ from gcs.deconflict.predict import FlightLegs, predict
 from gcs.deconflict.profile import VehicleProfile
 from gcs.mission import FlightSpec, load_mission
 from gcs.plan import plan_mission
-from deconflict_support import deconflict_forced, write_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 PROFILE = VehicleProfile()
