@@ -1,9 +1,11 @@
 """``gcs fly``: plan, assign, upload and fly a mission on simulated or real vehicles.
 
 Exit codes: 0 every assigned vehicle reached its goal and landed (after a re-assignment:
-every goal was reached by some vehicle); 1 the flight failed (a vehicle missing, refused a
-mission or command, crashed or was lost without re-assignment, a timeout, a resumed run whose
-vehicles hold other missions: the run is left as it was, to be resumed again); 2 bad input
+every goal was reached by some vehicle), none crashed or stayed lost; 3 every goal was
+served, but some vehicle crashed or was lost (report.json's outcome "served_with_losses");
+1 the flight failed (goals not served, a vehicle missing, refused a mission or command, a
+timeout, a resumed run whose vehicles hold other missions: the run is left as it was, to be
+resumed again); 2 bad input
 (mission file, mission-file to fly, unreachable goal without --allow-partial, a missing, empty
 or malformed signing key file, a run folder whose state.json cannot be resumed, options given
 with --resume that contradict the run's recorded settings).
@@ -203,4 +205,4 @@ def _fly(args: argparse.Namespace, make: Any) -> int:
                   file=sys.stderr)  # fmt: skip
         bad_input = (MissionError, PlanningError, AssignmentError)
         return 2 if isinstance(outcome.error, bad_input) else 1
-    return 0 if outcome.success else 1
+    return int(outcome.exit_code)  # 0 success, 3 goals served with losses, 1 failed

@@ -12,6 +12,7 @@ import time
 from typing import Any, TextIO
 
 from gcs.core import events as ev
+from gcs.core.outcome import Outcome
 
 _PLAIN_PROGRESS_PERIOD_S = 2.0
 _REPEAT_WINDOW_S = 10.0
@@ -77,9 +78,35 @@ def describe(event: ev.Event) -> str | None:
         )
     if isinstance(event, ev.VehicleReturned):
         return f"{event.agent} (system id {event.sysid}) is heard again"
+    if isinstance(event, ev.SeparationWarning | ev.SeparationHold | ev.SeparationRelease):
+        return separation_line(event)
     if isinstance(event, ev.FlightEnded):
-        return f"flight {'succeeded' if event.success else 'failed'}: {event.reason}"
+        return f"flight {_ENDED[event.outcome]}: {event.reason}"
     return None
+
+
+_ENDED = {
+    Outcome.SUCCESS: "succeeded",
+    Outcome.SERVED_WITH_LOSSES: "NOT a success",
+    Outcome.FAILED: "failed",
+}
+
+
+def separation_line(event: ev.SeparationWarning | ev.SeparationHold | ev.SeparationRelease) -> str:
+    """The line of a separation-watch event (``gcs fly`` and the TUI's event log)."""
+    if isinstance(event, ev.SeparationWarning):
+        a, b = event.agents
+        return (
+            f"SEPARATION {a}-{b}: {event.distance_m:.2f} m between centres "
+            f"({event.body_gap_m:.2f} m between bodies) < {event.separation_m:g} m"
+        )
+    failed = "" if event.ok else f" FAILED: {event.message}"
+    if isinstance(event, ev.SeparationHold):
+        return (
+            f"{event.agent}: held to let {event.yields_to} pass (predicted "
+            f"{event.predicted_min_m:.2f} m in {event.in_s:.1f} s){failed}"
+        )
+    return f"{event.agent}: released after {event.held_s:.1f} s, mission goes on{failed}"
 
 
 class PlainView:

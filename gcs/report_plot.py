@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -23,11 +24,16 @@ def plot_report(
     earlier_m: Mapping[str, Sequence[Sequence[tuple[float, float, float]]]] | None = None,
     dropped: set[str] | None = None,
     reassigned: set[str] | None = None,
+    crashed: set[str] | None = None,
+    closest: Mapping[str, Any] | None = None,
 ) -> Path:
     """Draw and save the figure; returns its path.
 
     Re-assignment: a lost or crashed vehicle's track ends with an X (``dropped``); a
-    re-assigned vehicle's earlier planned routes are dotted, its new one dashed and bold."""
+    re-assigned vehicle's earlier planned routes are dotted, its new one dashed and bold.
+    A crashed vehicle's contact (the end of its track) is circled in red and labelled;
+    ``closest`` (report.json's ``separation``) marks where the two closest vehicles were at
+    their minimum separation, with the distance between centres and between bodies."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -65,6 +71,8 @@ def plot_report(
         sx, sy, sz = agent.start_m
         ax3.scatter([sx], [sy], [sz], color="black", s=25)
         ax2.scatter([sx], [sy], color="black", s=25, zorder=5)
+    _mark_contacts(ax3, ax2, tracks, crashed or set())
+    _mark_closest(ax3, ax2, closest)
     gx, gy, gz = (np.array([g.position_m[k] for g in mission.goals]) for k in range(3))
     ax3.scatter(gx, gy, gz, color="red", marker="*", s=140)
     ax2.scatter(gx, gy, color="red", marker="*", s=140, zorder=6)
@@ -81,6 +89,33 @@ def plot_report(
     fig.savefig(path)
     plt.close(fig)
     return path
+
+
+def _mark_contacts(ax3: Any, ax2: Any, tracks: Mapping[str, FlownTrack], crashed: set[str]) -> None:
+    for agent in sorted(crashed):
+        track = tracks.get(agent)
+        if track is None or not len(track.p_world_m):
+            continue
+        x, y, z = track.p_world_m[-1]
+        ax3.scatter([x], [y], [z], s=420, facecolors="none", edgecolors="red", linewidths=2.0)
+        ax2.scatter([x], [y], s=420, facecolors="none", edgecolors="red", linewidths=2.0,
+                    zorder=8, label=f"{agent} crashed")  # fmt: skip
+        ax2.annotate(f"{agent} crash", (x, y), textcoords="offset points", xytext=(8, -12),
+                     color="red", fontsize=8)  # fmt: skip
+
+
+def _mark_closest(ax3: Any, ax2: Any, closest: Mapping[str, Any] | None) -> None:
+    if not closest or not closest.get("min_pair"):
+        return
+    x, y, z = closest["p_world_m"]
+    a, b = closest["min_pair"]
+    d, gap = closest["min_centre_distance_m"], closest["min_body_distance_m"]
+    limit = closest.get("separation_m")
+    colour = "magenta" if limit is None or d >= limit else "red"
+    text = f"min separation {a}-{b}: {d:.2f} m centres, {gap:.2f} m bodies"
+    ax3.scatter([x], [y], [z], marker="D", s=70, color=colour)
+    ax2.scatter([x], [y], marker="D", s=70, color=colour, zorder=9, edgecolors="black",
+                label=text)  # fmt: skip
 
 
 def _top_view_obstacles(ax: object, world: VoxelWorld) -> None:

@@ -66,14 +66,20 @@ def test_goal_counts_only_at_the_goal_item_and_before_landing() -> None:
     assert [e.kind for e in lost] == ["vehicle_lost"] and run.lost
 
 
-def test_clearance_is_the_distance_to_the_nearest_occupied_voxel_centre() -> None:
+def test_clearance_is_from_the_body_surface_to_the_nearest_voxel_surface() -> None:
+    """The simulator's crash geometry (closed cube, closest point), not voxel centres."""
     spec = WorldSpec(
         (0.0, 0.0, 0.0), (4.0, 4.0, 2.0), 0.4, obstacles=(Box((1.7, 1.7, 0.0), (2.1, 2.1, 2.0)),)
     )
     world = VoxelWorld.from_spec(spec)
-    # the box holds the voxel centres x, y in {1.8} (and 2.2 > 2.1 is outside): one column
+    # the box holds the voxel centres x, y in {1.8} (and 2.2 > 2.1 is outside): one column,
+    # the closed cubes x, y in [1.6, 2.0]; 0.8 m from (1.8, 0.8) to the face y = 1.6
     d = min_clearance_m(world, np.array([[1.8, 0.8, 1.0], [3.8, 3.8, 1.0]]))
-    assert d == pytest.approx(1.0)
+    assert d == pytest.approx(0.8)
+    assert min_clearance_m(world, np.array([[1.8, 0.8, 1.0]]), 0.15) == pytest.approx(0.65)
+    # to the cube's edge (closest point), not to its centre: (2.3, 2.3) is 0.3 m per axis off
+    corner = min_clearance_m(world, np.array([[2.3, 2.3, 1.0]]))
+    assert corner == pytest.approx(0.3 * math.sqrt(2.0))
 
 
 def test_separation_of_two_crossing_tracks() -> None:

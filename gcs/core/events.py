@@ -14,6 +14,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+from gcs.core.outcome import Outcome
+
 Vec3 = tuple[float, float, float]
 
 
@@ -188,12 +190,61 @@ class Reassigned(Event):
 
 
 @dataclass(frozen=True)
+class SeparationWarning(Event):
+    """Two vehicles' centres came closer than ``[flight] separation_m`` (live telemetry)."""
+
+    kind: ClassVar[str] = "separation_warning"
+    agents: tuple[str, str]
+    distance_m: float
+    """Centre-to-centre distance, metres."""
+    body_gap_m: float
+    """Distance between the two bodies' surfaces (centre distance - 2 body radii), metres."""
+    separation_m: float
+    p_world_m: Vec3
+    """Midpoint of the two centres, world metres."""
+
+
+@dataclass(frozen=True)
+class SeparationHold(Event):
+    """The separation watch held a vehicle (AUTO.LOITER) to let another pass."""
+
+    kind: ClassVar[str] = "separation_hold"
+    agent: str
+    sysid: int
+    yields_to: str
+    distance_m: float
+    """Centre distance when held, metres."""
+    predicted_min_m: float
+    """Closest approach predicted without the hold (constant velocity), metres."""
+    in_s: float
+    """Time to that closest approach, s."""
+    ok: bool = True
+    """False: the hold was refused or not answered (message says why)."""
+    message: str = ""
+
+
+@dataclass(frozen=True)
+class SeparationRelease(Event):
+    """A vehicle held by the separation watch goes on with its mission (AUTO.MISSION)."""
+
+    kind: ClassVar[str] = "separation_release"
+    agent: str
+    sysid: int
+    held_s: float
+    ok: bool = True
+    message: str = ""
+
+
+@dataclass(frozen=True)
 class FlightEnded(Event):
     """The flight is over."""
 
     kind: ClassVar[str] = "flight_ended"
     success: bool
+    """True only for the outcome "success" (every vehicle accounted for)."""
     reason: str
+    outcome: Outcome = Outcome.FAILED
+    """Success, goals served with losses, or failed (journaled as its value)."""
 
 
 Listener = Callable[[Event], None]

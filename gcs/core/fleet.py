@@ -10,20 +10,23 @@ from __future__ import annotations
 import contextlib
 import time
 from collections.abc import Callable, Collection, Sequence
-from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
 
 from gcs.core import events as ev
+from gcs.core import outcome as oc
 from gcs.core import reassign as ra
+from gcs.core.fleet_commands import VEHICLE_COMMANDS
+from gcs.core.fleet_reassign import FleetReassign
 from gcs.core.items import MissionItem
 from gcs.core.mission_build import VehicleMission, build_vehicle_mission
 from gcs.core.monitor import VehicleRun
-from gcs.errors import AssignmentError, CommandDenied, GcsError, LinkError
+from gcs.core.separation_guard import SeparationGuard
+from gcs.errors import AssignmentError, LinkError
 from gcs.link import commands
 from gcs.link.connection import Link, TlogFactory
 from gcs.link.mission_upload import upload_mission
-from gcs.mission import Mission, Objective
+from gcs.mission import Mission
 from gcs.plan_types import PlanResult
 from gcs.signing_key import SigningKey
 from gcs.world import VoxelWorld
@@ -34,13 +37,7 @@ HELD_LANDING_PATIENCE_S = 30.0
 land at the end of a flight, s."""
 _PROGRESS_PERIOD_S = 0.5
 _GCS_HEARTBEAT_PERIOD_S = 1.0
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
-VEHICLE_COMMANDS: dict[str, Callable[[Link, int], None]] = {
-    "hold": commands.hold,
-    "rtl": commands.return_to_launch,
-    "land": commands.land,
-}
-"""The operator commands one vehicle can be sent (:meth:`FleetCore.command_vehicle`)."""
+__all__ = ["VEHICLE_COMMANDS", "FleetCore", "expected_sysids", "unreachable_goals"]
 
 
 def expected_sysids(mission: Mission) -> dict[str, int]:
@@ -54,8 +51,10 @@ def unreachable_goals(plan: PlanResult) -> tuple[str, ...]:
     return tuple(g for j, g in enumerate(plan.goals) if not bool(finite[:, j].any()))
 
 
-class FleetCore:
-    """One mission flown by one fleet over one link."""
+class FleetCore(FleetReassign):
+    """One mission flown by one fleet over one link (operator commands in
+    :mod:`gcs.core.fleet_commands`, the re-assignment flow in :mod:`gcs.core.fleet_reassign`,
+    the live separation watch in :mod:`gcs.core.separation_guard`)."""
 
     def __init__(
         self,
@@ -63,7 +62,9 @@ class FleetCore:
         bus: ev.EventBus | None = None,
         *,
         lost_after_s: float = HEARTBEAT_TIMEOUT_S,
+        separation_watch: bool = True,
     ) -> None:
+        """``separation_watch``: False records live separation but never warns or holds."""
         self.mission = mission
         self.bus = bus or ev.EventBus()
         self.lost_after_s = lost_after_s
@@ -82,6 +83,7 @@ class FleetCore:
         }
         self._last_progress: dict[str, float] = {}
         self._last_gcs_heartbeat = 0.0
+        self.separation = SeparationGuard(self, enabled=separation_watch)
 
     # --- connection -----------------------------------------------------------------------
     def connect(
@@ -107,11 +109,6 @@ class FleetCore:
         self.link.wait_for_vehicles(required, timeout_s, poll=poll)
         self.bus.emit(ev.VehiclesConnected(sysid_of=sysid_of))
         return sysid_of
-
-    def _link(self) -> Link:
-        if self.link is None:
-            raise LinkError("not connected")
-        return self.link
 
     # --- planning -------------------------------------------------------------------------
     def plan(self, *, allow_partial: bool = False) -> PlanResult:
@@ -211,110 +208,6 @@ class FleetCore:
         )
         self.changed()  # the start times go to the checkpoint (a resume knows who flies)
 
-    def _hold_landed_in_mission(self, agents: Sequence[str]) -> None:
-        """AUTO.LOITER for the vehicles on the ground still in AUTO.MISSION (they landed at the
-        end of an earlier mission). As PX4 does, such a vehicle starts a mission when it is
-        armed, or at once when a new one is uploaded while it is still armed: before the
-        others, and at a high --speed it may even finish before MISSION_START, which then
-        flies the mission again or finds it finished. Vehicles in the air are left alone."""
-        link = self._link()
-
-        def landed_in_mission(aid: str) -> bool:
-            snap = link.snapshot(self.runs[aid].sysid)
-            return snap.mode == "AUTO.MISSION" and snap.on_ground
-
-        chosen = [a for a in agents if landed_in_mission(a)]
-        self._for_each(chosen, lambda a: commands.hold(link, self.runs[a].sysid), "hold", True)
-
-    def _arm(self, link: Link, agent: str, patience_s: float = 180.0) -> None:
-        """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:
-        the first start of sitl-sim builds its NMPC solver), and saying so once."""
-        sysid = self.runs[agent].sysid
-        deadline = time.monotonic() + patience_s
-        told = False
-        while True:
-            try:
-                commands.arm(link, sysid)
-                return
-            except CommandDenied as exc:
-                if "TEMPORARILY_REJECTED" not in str(exc) or time.monotonic() > deadline:
-                    raise
-                if not told:
-                    told = True
-                    text = link.vehicle(sysid).last_statustext()
-                    why = f" ({text})" if text else ""
-                    self.bus.emit(ev.Info(message=f"{agent}: not ready to arm yet{why}, waiting"))
-                time.sleep(0.2)
-
-    def _for_each(
-        self, agents: Sequence[str], fn: Callable[[str], None], action: str, strict: bool = False
-    ) -> None:
-        if not agents:
-            return
-        with ThreadPoolExecutor(max_workers=min(16, len(agents))) as pool:
-            futures = {a: pool.submit(fn, a) for a in agents}
-        first: BaseException | None = None
-        for aid, fut in futures.items():
-            exc = fut.exception()
-            self.bus.emit(
-                ev.CommandResult(
-                    action=action,
-                    agent=aid,
-                    sysid=self.runs[aid].sysid,
-                    ok=exc is None,
-                    message=str(exc) if exc else "",
-                )
-            )
-            if exc is not None and first is None:
-                first = exc
-        if first is not None and strict:
-            raise first
-
-    # --- operator actions -----------------------------------------------------------------
-    def _flying(self) -> list[str]:
-        """Agents whose vehicle is armed or off the ground, and still answering."""
-        link = self._link()
-        out = []
-        for aid, r in self.runs.items():
-            if (r.lost and not r.returned) or r.crashed or r.sysid not in link.sysids():
-                continue
-            snap = link.snapshot(r.sysid)
-            if snap.armed or not snap.on_ground:
-                out.append(aid)
-        return out
-
-    def hold_all(self) -> None:
-        """Every vehicle in the air holds its position."""
-        link = self._link()
-        self._for_each(self._flying(), lambda a: commands.hold(link, self.runs[a].sysid), "hold")
-
-    def land_all(self, agents: Sequence[str] | None = None) -> None:
-        """Every vehicle (or the given ones) lands where it is."""
-        link = self._link()
-        chosen = self._flying() if agents is None else list(agents)
-        self._for_each(chosen, lambda a: commands.land(link, self.runs[a].sysid), "land")
-
-    def rtl_all(self) -> None:
-        """Every vehicle returns to its launch position."""
-        link = self._link()
-        self._for_each(
-            self._flying(), lambda a: commands.return_to_launch(link, self.runs[a].sysid), "rtl"
-        )
-
-    def abort(self) -> None:
-        """Hold, then land: what Ctrl-C does."""
-        self.hold_all()
-        self.land_all()
-
-    def command_vehicle(self, agent: str, action: str) -> None:
-        """Send one operator command (hold, rtl or land) to one agent's vehicle, flying or
-        not: a CommandResult event, and CommandDenied (naming the MAV_RESULT) or LinkError
-        (no answer) raised."""
-        if agent not in self.runs or action not in VEHICLE_COMMANDS:
-            raise GcsError(f"no command {action!r} for agent {agent!r}")
-        link, send = self._link(), VEHICLE_COMMANDS[action]
-        self._for_each([agent], lambda a: send(link, self.runs[a].sysid), action, strict=True)
-
     # --- monitoring -----------------------------------------------------------------------
     def poll(self) -> None:
         """Read every vehicle's new state once and emit what it implies."""
@@ -331,6 +224,7 @@ class FleetCore:
                 continue
             state = link.vehicle(run.sysid)
             for _t, severity, text in state.drain_statustexts():
+                run.note_statustext(text)
                 self.bus.emit(ev.StatusText(sysid=run.sysid, severity=severity, text=text))
             snap = state.snapshot()
             samples, run.track_len = state.track_from(run.track_len)
@@ -346,6 +240,7 @@ class FleetCore:
             if run.assigned and (due or happened):
                 self._last_progress[aid] = now
                 self.bus.emit(run.progress(snap))
+        self.separation.tick(time.time())
 
     def assigned_runs(self) -> list[VehicleRun]:
         """Runs of the vehicles that fly to a goal."""
@@ -355,117 +250,7 @@ class FleetCore:
         """Every assigned vehicle reached its goal and landed, dropped out or is held."""
         return all(r.finished or r.held for r in self.assigned_runs())
 
-    def succeeded(self) -> bool:
-        """Every assigned vehicle reached its goal and landed, none crashed or was lost;
-        after a re-assignment: every goal ever assigned was reached (by some vehicle) and
-        every vehicle still in contact landed."""
-        runs = self.assigned_runs()
-        if not self.reassignments:
-            return all(r.goal_reached and r.landed and not r.crashed for r in runs)
-        served = {
-            g for r in runs for g in [r.goal.id if r.goal else ""] + [h[0] for h in r.history]
-        }
-        served.discard("")
-        active_landed = all(r.landed for r in runs if not (r.lost or r.crashed))
-        return served <= self.reached_goals and active_landed
-
     # --- re-assignment --------------------------------------------------------------------
-    def reassign(
-        self, reason: str, *, include_flying: bool = True, objective: Objective | None = None
-    ) -> ra.Reassignment | None:
-        """Assign the goals not reached yet again, from where the vehicles are, upload the new
-        missions in flight and go on (see :mod:`gcs.core.reassign`); None if nothing to do
-        or planning failed (said in an Alert: the flight goes on as it was)."""
-        try:
-            re = ra.replan(self, reason, include_flying=include_flying, objective=objective)
-        except GcsError as exc:
-            self.bus.emit(ra.planning_failed(reason, exc))
-            return None
-        if re is None:
-            self.bus.emit(ev.Alert(message=f"{reason}: no vehicle can take an open goal"))
-            return None
-        missions = ra.continuation_missions(self, re)
-        failed = self._fly_new_missions(re, missions)
-        re = re.flown({a: a not in failed for a in missions}, failed)
-        self.reassignments.append(re)
-        self.bus.emit(re.event())
-        for aid, why in failed.items():
-            self._hold(aid, f"new mission ({why}) failed: holding it, re-planning without it")
-        dropped = [
-            a
-            for a in re.old_assignment
-            if a not in re.new_assignment and ra.is_flying_to_goal(self.runs[a])
-        ]
-        if dropped:
-            self.bus.emit(ev.Alert(message=f"no goal left for {', '.join(dropped)}: landing"))
-            self.land_all(dropped)
-        self.changed()
-        if failed:  # the held vehicles are no candidates: bounded by the fleet's size
-            why = f"{reason}; upload to {', '.join(failed)} failed"
-            self.reassign(why, include_flying=include_flying, objective=objective)
-        return re
-
-    def _fly_new_missions(
-        self, re: ra.Reassignment, missions: dict[str, tuple[VehicleMission, bool]]
-    ) -> dict[str, str]:
-        """Upload and start every new mission, all at once; agent -> "goal: error" of each
-        that failed (that vehicle keeps its old mission in the records)."""
-        goals = {g.id: g for g in self.mission.goals}
-        assert re.plan is not None
-        paths, link = re.plan.paths, self._link()
-        failed: dict[str, str] = {}
-
-        def fly(aid: str) -> None:
-            mission, airborne = missions[aid]
-            run = self.runs[aid]
-            try:
-                retries = upload_mission(link, run.sysid, mission.items)
-                n = len(mission.items)
-                self.bus.emit(
-                    ev.MissionUploaded(agent=aid, sysid=run.sysid, items=n, retries=retries)
-                )
-                if airborne:  # go on from item 0 of the new mission without landing
-                    commands.send_command(link, run.sysid, MAV_CMD_DO_SET_MISSION_CURRENT, (0.0,))
-                    if link.snapshot(run.sysid).mode != "AUTO.MISSION":
-                        commands.start_mission(link, run.sysid)
-                else:
-                    self._arm(link, aid)
-                    commands.start_mission(link, run.sysid)
-            except Exception as exc:
-                failed[aid] = f"{mission.goal}: {exc}"
-                raise
-            run.take_mission(goals[mission.goal], paths[aid], mission, time.monotonic())
-
-        self._for_each(list(missions), fly, "reassign")
-        return failed
-
-    def _hold(self, aid: str, why: str) -> None:
-        """Hold one vehicle (in the air: AUTO.LOITER) and never re-use it; a refused or
-        unanswered hold is an Alert naming the vehicle and the result, nothing more."""
-        run, link = self.runs[aid], self._link()
-        run.held = True
-        self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) {why}"))
-        try:
-            if not link.snapshot(run.sysid).on_ground:
-                commands.hold(link, run.sysid)
-        except GcsError as exc:
-            self.bus.emit(ev.CommandResult(
-                action="hold", agent=aid, sysid=run.sysid, ok=False, message=str(exc)))  # fmt: skip
-            self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) not held: {exc}"))
-        self.changed()
-
-    def operator_replan(self, objective: Objective | None = None) -> ra.Reassignment:
-        """The operator's re-plan in flight: :meth:`reassign` with the reason
-        ``ra.OPERATOR_REPLAN`` (and the operator's objective, if given); GcsError when no
-        vehicle flies to a goal (before take-off ``plan`` is the way) or nothing was
-        re-assigned (the Alert says why)."""
-        if not any(ra.is_flying_to_goal(r) for r in self.runs.values()):
-            raise GcsError("no vehicle is flying to a goal: nothing to re-plan in flight")
-        re = self.reassign(ra.OPERATOR_REPLAN, objective=objective)
-        if re is None:
-            raise GcsError("nothing re-assigned (see the alert)")
-        return re
-
     def start_over(self) -> None:
         """Fresh flight watches for another flight of the same fleet (the TUI uploads a new
         plan after landing): goals reached are forgotten; track read positions, crashes and
@@ -476,21 +261,6 @@ class FleetCore:
             self.runs[aid] = fresh
         self.reached_goals.clear()
         self._failed_replans.clear()
-
-    def _tick_reassign(self) -> None:
-        """Hold vehicles heard again after being lost; give unserved goals to freed ones."""
-        for aid, run in self.runs.items():
-            if run.returned and not run.held:
-                self._hold(aid, "is back: holding it, not re-using it")
-        open_ = ra.unserved_goals(self)
-        if not open_:
-            return
-        free = ra.candidates(self, include_flying=False)
-        key = (frozenset(open_), frozenset(free))
-        if not free or key in self._failed_replans:
-            return
-        if self.reassign("vehicle(s) free for unserved goal(s)", include_flying=False) is None:
-            self._failed_replans.add(key)
 
     def wait(
         self,
@@ -526,7 +296,7 @@ class FleetCore:
         land_others_on_fault: bool = True,
         reassign: bool = False,
         land_patience_s: float | None = None,
-    ) -> tuple[bool, str]:
+    ) -> oc.FlightResult:
         """Monitor the flight until every assigned vehicle is done or the timeout.
 
         A vehicle that crashes or is lost is reported. With ``reassign`` the goals not yet
@@ -534,8 +304,8 @@ class FleetCore:
         freed vehicles take unserved goals); otherwise, unless told to go on, every other
         vehicle is landed. At the end, held vehicles still in the air are landed and waited
         for (``land_patience_s``; default: what is left of the timeout, at least
-        HELD_LANDING_PATIENCE_S); one that does not land fails the flight. Returns (success,
-        reason).
+        HELD_LANDING_PATIENCE_S); one that does not land fails the flight. Returns the typed
+        outcome (:mod:`gcs.core.outcome`), which still unpacks as (goals served, reason).
         """
 
         def on_fault(run: VehicleRun) -> None:
@@ -551,57 +321,28 @@ class FleetCore:
         deadline = time.monotonic() + timeout_s
         if not self.wait(self.done, timeout_s, on_fault=on_fault, on_tick=tick):
             self.bus.emit(ev.Alert(message=f"flight timed out after {timeout_s:g} s: landing"))
-            return False, f"timed out after {timeout_s:g} s"
+            return self.outcome(timed_out_s=timeout_s)
         patience_s = land_patience_s
         if patience_s is None:
             patience_s = max(HELD_LANDING_PATIENCE_S, deadline - time.monotonic())
         still_up = self.land_held(patience_s)
-        success, reason = self._outcome()
-        if still_up:
-            names, wait_s = ", ".join(still_up), round(patience_s)
-            return False, f"{reason}; held vehicle(s) {names} did not land within {wait_s} s"
-        return success, reason
+        return self.outcome(not_landed=still_up, landing_patience_s=patience_s)
 
-    def _outcome(self) -> tuple[bool, str]:
-        if self.succeeded():
-            if self.reassignments:
-                why = "; ".join(r.reason for r in self.reassignments)
-                return True, f"every goal reached after re-assignment ({why})"
-            return True, "every assigned vehicle reached its goal and landed"
-        faulted = [r.agent.id for r in self.assigned_runs() if r.crashed or r.lost]
-        if not faulted:
-            return False, "not every goal was reached"
-        return False, f"vehicle(s) {', '.join(faulted)} crashed or were lost"
-
-    def land_held(self, patience_s: float) -> list[str]:
-        """Land the held vehicles still in the air (said in an Alert) and wait for them;
-        returns the ones not on the ground within ``patience_s``."""
-        link = self._link()
-        heard = set(link.sysids())
-        up = [
-            a
-            for a, r in self.runs.items()
-            if r.held and not r.crashed and r.sysid in heard
-            and not link.snapshot(r.sysid).on_ground
-        ]  # fmt: skip
-        if not up:
-            return []
-        self.bus.emit(ev.Alert(message=f"the flight is over: landing held {', '.join(up)}"))
-        self.land_all(up)
-
-        def airborne() -> list[str]:
-            return [a for a in up if not link.snapshot(self.runs[a].sysid).on_ground]
-
-        self.wait(lambda: not airborne(), patience_s)
-        return airborne()
-
-    def all_landed(self) -> bool:
-        """Every vehicle that was armed is on the ground again (or out of contact)."""
-        link = self._link()
-        heard = set(link.sysids())
-        return all(
-            r.lost or r.crashed or r.sysid not in heard or link.snapshot(r.sysid).on_ground
-            for r in self.runs.values()
+    def outcome(
+        self,
+        *,
+        timed_out_s: float | None = None,
+        not_landed: Sequence[str] = (),
+        landing_patience_s: float = 0.0,
+    ) -> oc.FlightResult:
+        """The flight's outcome from the records (rules in :mod:`gcs.core.outcome`)."""
+        return oc.judge(
+            list(self.runs.values()),
+            self.reached_goals,
+            [r.reason for r in self.reassignments],
+            timed_out_s=timed_out_s,
+            not_landed=not_landed,
+            landing_patience_s=landing_patience_s,
         )
 
     def close(self) -> None:

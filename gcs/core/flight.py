@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING, Any
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
+from gcs.core.outcome import FlightResult, Outcome, losses_of
 from gcs.errors import GcsError
 from gcs.mission import Goal, Mission
 from gcs.run_folder import RunFolder
@@ -55,7 +56,7 @@ class FlyOptions:
 class FlightOutcome:
     """What a flight ended with."""
 
-    success: bool
+    outcome: Outcome
     reason: str
     run_dir: Path
     report: dict[str, Any] | None = None
@@ -65,6 +66,18 @@ class FlightOutcome:
     retry: str | None = None
     """A resumed flight that failed before monitoring: the run is left as it was (stage,
     no report, simulator running) and this command tries again."""
+    result: FlightResult | None = None
+    """The fleet core's verdict when the flight got as far as monitoring."""
+
+    @property
+    def success(self) -> bool:
+        """Every vehicle accounted for, every goal served."""
+        return self.outcome is Outcome.SUCCESS
+
+    @property
+    def exit_code(self) -> int:
+        """``gcs fly``'s exit code of this outcome (bad input, 2, is decided by the CLI)."""
+        return self.outcome.exit_code
 
 
 class Flight:
@@ -139,7 +152,7 @@ class Flight:
         """Fly; every output is written whatever happens (errors are in the outcome)."""
         self.folder.open_journal()
         self.bus.subscribe(self.folder.journal)
-        outcome = FlightOutcome(False, "not started", self.folder.path)
+        outcome = FlightOutcome(Outcome.FAILED, "not started", self.folder.path)
         stage, monitoring = "plan", False
         try:
             for stage, step in self.stages():
@@ -149,7 +162,8 @@ class Flight:
             stage = self.stage = "fly"
             self.checkpoint()
             monitoring = True
-            outcome.success, outcome.reason = self._monitor()
+            outcome.result = self._monitor()
+            outcome.outcome, outcome.reason = outcome.result.outcome, outcome.result.reason
             stage = ""
         except KeyboardInterrupt:
             outcome.reason = "interrupted by the operator"
@@ -169,7 +183,9 @@ class Flight:
 
     def _end(self, outcome: FlightOutcome) -> None:
         """The flight is over: report, stage "ended", link closed, simulator stopped."""
-        self.bus.emit(ev.FlightEnded(success=outcome.success, reason=outcome.reason))
+        self.bus.emit(
+            ev.FlightEnded(success=outcome.success, reason=outcome.reason, outcome=outcome.outcome)
+        )
         outcome.report = self._write_outputs(outcome)
         self.stage = "ended"
         self.checkpoint()
@@ -277,17 +293,17 @@ class Flight:
                 self.mission.flight.cruise_speed_mps,
             )  # fmt: skip
 
-    def _monitor(self) -> tuple[bool, str]:
+    def _monitor(self) -> FlightResult:
         opts = self.options
         limit_s = opts.timeout_s or self.mission.flight.timeout_s / max(opts.speed, 1e-6)
-        success, reason = self.core.fly_until_done(
+        result = self.core.fly_until_done(
             limit_s,
             land_others_on_fault=not opts.go_on_after_fault,
             reassign=opts.reassign and opts.mission_file is None,
         )
-        if reason.startswith("timed out"):
+        if result.timed_out:
             self._safe_abort()
-        return success, reason
+        return result
 
     def _interrupted(self) -> None:
         self.bus.emit(ev.Alert(message="interrupted: every vehicle holds, then lands"))
@@ -316,7 +332,11 @@ class Flight:
             return None
         from gcs.core.reporting import write_report
 
-        return write_report(self.core, self.folder, outcome.success, outcome.reason)
+        result = outcome.result  # None: an error or an interrupt ended the flight
+        if result is None:
+            losses = losses_of(list(self.core.runs.values()))
+            result = FlightResult(Outcome.FAILED, outcome.reason, losses)
+        return write_report(self.core, self.folder, result)
 
 
 def _sim_line(line: str) -> str:

@@ -64,6 +64,10 @@ class VehicleRun:
     last_boot_s: float | None = None
     distance_to_go: float = math.inf
     events: list[ev.Event] = field(default_factory=list)
+    crash_text: str | None = None
+    """The vehicle's own word on its crash (its STATUSTEXT "Crash: ...", prefix dropped)."""
+    crash_phase: str = ""
+    """What it was doing when it crashed: "landing at T1", "flying to T1" or ""."""
 
     @property
     def assigned(self) -> bool:
@@ -97,6 +101,7 @@ class VehicleRun:
             )
         if snap.crashed and not self.crashed:
             self.crashed = True
+            self.crash_phase = self._phase(snap.mission_seq)
             out.append(ev.VehicleCrashed(agent=self.agent.id, sysid=self.sysid))
         silent_s = silence_s(snap, now_s)
         if silent_s > heartbeat_timeout_s and not self.lost:
@@ -106,6 +111,18 @@ class VehicleRun:
             self.returned = True
             out.append(ev.VehicleReturned(agent=self.agent.id, sysid=self.sysid))
         return out
+
+    def note_statustext(self, text: str) -> None:
+        """Keep the first crash STATUSTEXT ("Crash: ...") as the crash's reason."""
+        if self.crash_text is None and text.lower().startswith("crash"):
+            self.crash_text = text.split(":", 1)[1].strip() if ":" in text else text
+
+    def _phase(self, seq: int) -> str:
+        if self.mission is None or self.started_wall_s is None:
+            return ""
+        if seq >= self.mission.land_seq or self.goal_reached:
+            return f"landing at {self.mission.goal}"
+        return f"flying to {self.mission.goal}"
 
     def take_mission(
         self, goal: Goal, path: PathPlan, mission: VehicleMission, now_s: float

@@ -6,6 +6,7 @@ from __future__ import annotations
 from typing import Any
 
 from gcs.core.fleet import FleetCore
+from gcs.core.outcome import FlightResult, Outcome
 from gcs.report import FlownTrack, build_report
 from gcs.run_folder import RunFolder
 
@@ -24,21 +25,39 @@ def flown_tracks(core: FleetCore, folder: RunFolder) -> dict[str, FlownTrack]:
     return tracks
 
 
-def write_report(core: FleetCore, folder: RunFolder, success: bool, reason: str) -> dict[str, Any]:
-    """Build the report, write report.json and report.png; returns the report object."""
+def write_report(
+    core: FleetCore, folder: RunFolder, result: FlightResult | bool, reason: str = ""
+) -> dict[str, Any]:
+    """Build the report, write report.json and report.png; returns the report object.
+
+    ``result``: the core's typed outcome; a bool (with ``reason``) is the older form
+    (goals served, reason) of :meth:`FleetCore.fly_until_done`: the outcome is then judged
+    again from the core's records."""
     from gcs.report_plot import plot_report
 
+    if not isinstance(result, FlightResult):
+        result = core.outcome()
+        result = FlightResult(result.outcome, reason or result.reason, result.losses)
     world = core.world()
     tracks = flown_tracks(core, folder)
     runs = list(core.runs.values())
+    flight = core.mission.flight
     report = build_report(
         runs,
         tracks,
         world,
-        success=success,
-        reason=reason,
-        acceptance_radius_m=core.mission.flight.acceptance_radius_m,
+        success=result.outcome is Outcome.SUCCESS,
+        reason=result.reason,
+        acceptance_radius_m=flight.acceptance_radius_m,
+        outcome=result.outcome.value,
+        body_radius_m=flight.body_radius_m,
+        separation_m=flight.separation_m,
     )
+    report["losses"] = [
+        {"agent": x.agent, "sysid": x.sysid, "what": x.what, "detail": x.detail}
+        for x in result.losses
+    ]
+    report["separation"]["watch"] = core.separation.summary()
     report["run_dir"] = str(folder.path)
     report["reassignments"] = [r.to_json() for r in core.reassignments]
     report["reached_goals"] = sorted(core.reached_goals)
@@ -55,5 +74,7 @@ def write_report(core: FleetCore, folder: RunFolder, success: bool, reason: str)
         if r.old_assignment.get(a) != g
     }  # fmt: skip
     plot_report(folder.path / "report.png", core.mission, world, tracks, planned,
-                earlier_m=earlier, dropped=dropped, reassigned=moved)  # fmt: skip
+                earlier_m=earlier, dropped=dropped, reassigned=moved,
+                crashed={a for a, r in core.runs.items() if r.crashed},
+                closest=report["separation"])  # fmt: skip
     return report

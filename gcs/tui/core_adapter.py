@@ -20,7 +20,7 @@ from gcs.mission import Mission, Objective
 from gcs.plan_types import PlanResult
 from gcs.signing_key import SigningKey
 from gcs.tui.backend import LogSink, VehicleAction
-from gcs.tui.core_events import entry_of
+from gcs.tui.core_events import entry_of, outcome_entry
 from gcs.tui.view_models import LogEntry, VehicleView
 
 if TYPE_CHECKING:
@@ -59,6 +59,8 @@ class CoreBackend:
         self._events: deque[LogEntry] = deque(maxlen=1000)
         self._lock = threading.Lock()
         self._closed = False
+        self._outcome_told = True
+        """The outcome of the flight started last was logged (or none was started)."""
 
     @property
     def embedded(self) -> bool:
@@ -149,6 +151,7 @@ class CoreBackend:
         if self._lock.acquire(blocking=False):  # a re-plan holds it: show the link's state
             try:
                 self.core.poll()
+                self._tell_outcome()
             finally:
                 self._lock.release()
         out = []
@@ -174,6 +177,13 @@ class CoreBackend:
                 )
             )
         return out
+
+    def _tell_outcome(self) -> None:
+        """Once every vehicle of the flight started last is done: its typed outcome, once."""
+        if self._outcome_told or not self.core.done():
+            return
+        self._outcome_told = True
+        self._events.append(outcome_entry(self.core.outcome()))
 
     def drain_events(self) -> list[LogEntry]:
         """Log lines of the core events since the last call."""
@@ -223,6 +233,7 @@ class CoreBackend:
             raise LinkError("nothing uploaded yet: upload first (u)")
         log(LogEntry("info", f"arming {len(missions)} vehicles and starting their missions ..."))
         self.core.go()
+        self._outcome_told = False
         return f"{len(missions)} vehicles started"
 
     def hold(self, log: LogSink) -> str:

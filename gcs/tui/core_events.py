@@ -3,9 +3,22 @@
 from __future__ import annotations
 
 from gcs.core import events as ev
+from gcs.core.outcome import FlightResult, Outcome
+from gcs.fly_view import separation_line
 from gcs.tui.view_models import LogEntry, LogLevel
 
 _SEVERITY_LEVEL: dict[int, LogLevel] = {0: "error", 1: "error", 2: "error", 3: "error", 4: "warn"}
+_ENDED_LEVEL: dict[Outcome, LogLevel] = {
+    Outcome.SUCCESS: "ok",
+    Outcome.SERVED_WITH_LOSSES: "warn",
+    Outcome.FAILED: "error",
+}
+
+
+def outcome_entry(result: FlightResult) -> LogEntry:
+    """The log line of a flight's outcome (the TUI says it once every vehicle is done)."""
+    text = f"flight over ({result.outcome}): {result.reason}"
+    return LogEntry(_ENDED_LEVEL[result.outcome], text)
 
 
 def entry_of(event: ev.Event) -> LogEntry | None:
@@ -43,6 +56,12 @@ def entry_of(event: ev.Event) -> LogEntry | None:
         text = f"re-assigned ({event.reason}): {new}, total {event.total_cost:.4f} (was {old})"
         text += "".join(f"; {a} failed ({why}), held" for a, why in sorted(event.failed.items()))
         return LogEntry("warn", text)
+    if isinstance(event, ev.SeparationWarning | ev.SeparationHold | ev.SeparationRelease):
+        level = "ok" if isinstance(event, ev.SeparationRelease) and event.ok else "warn"
+        sysid = None if isinstance(event, ev.SeparationWarning) else event.sysid
+        return LogEntry(level, separation_line(event), sysid)
     if isinstance(event, ev.FlightEnded):
-        return LogEntry("ok" if event.success else "warn", f"flight ended: {event.reason}")
+        return LogEntry(
+            _ENDED_LEVEL[event.outcome], f"flight ended ({event.outcome}): {event.reason}"
+        )
     return None

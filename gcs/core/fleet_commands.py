@@ -1,0 +1,206 @@
+"""The fleet core's commands to its vehicles: the operator's actions to the fleet or to one
+vehicle, holding a vehicle for good, landing the held ones at the end, and the helpers that
+send one command to many vehicles at once (a mixin of :class:`gcs.core.fleet.FleetCore`)."""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import TYPE_CHECKING
+
+from gcs.core import events as ev
+from gcs.core.monitor import VehicleRun
+from gcs.errors import CommandDenied, GcsError, LinkError
+from gcs.link import commands
+from gcs.link.connection import Link
+from gcs.mission import Mission
+
+if TYPE_CHECKING:
+    from gcs.core.separation_guard import SeparationGuard
+
+VEHICLE_COMMANDS: dict[str, Callable[[Link, int], None]] = {
+    "hold": commands.hold,
+    "rtl": commands.return_to_launch,
+    "land": commands.land,
+}
+"""The operator commands one vehicle can be sent (:meth:`FleetCommands.command_vehicle`)."""
+
+
+class FleetCommands:
+    """Commands of the fleet core (its state lives in FleetCore)."""
+
+    mission: Mission
+    bus: ev.EventBus
+    runs: dict[str, VehicleRun]
+    link: Link | None
+    separation: SeparationGuard
+
+    if TYPE_CHECKING:
+
+        def changed(self) -> None: ...
+
+        def wait(self, until: Callable[[], bool], timeout_s: float) -> bool: ...
+
+    def _link(self) -> Link:
+        if self.link is None:
+            raise LinkError("not connected")
+        return self.link
+
+    def _hold_landed_in_mission(self, agents: Sequence[str]) -> None:
+        """AUTO.LOITER for the vehicles on the ground still in AUTO.MISSION (they landed at the
+        end of an earlier mission). As PX4 does, such a vehicle starts a mission when it is
+        armed, or at once when a new one is uploaded while it is still armed: before the
+        others, and at a high --speed it may even finish before MISSION_START, which then
+        flies the mission again or finds it finished. Vehicles in the air are left alone."""
+        link = self._link()
+
+        def landed_in_mission(aid: str) -> bool:
+            snap = link.snapshot(self.runs[aid].sysid)
+            return snap.mode == "AUTO.MISSION" and snap.on_ground
+
+        chosen = [a for a in agents if landed_in_mission(a)]
+        self._for_each(chosen, lambda a: commands.hold(link, self.runs[a].sysid), "hold", True)
+
+    def _arm(self, link: Link, agent: str, patience_s: float = 180.0) -> None:
+        """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:
+        the first start of sitl-sim builds its NMPC solver), and saying so once."""
+        sysid = self.runs[agent].sysid
+        deadline = time.monotonic() + patience_s
+        told = False
+        while True:
+            try:
+                commands.arm(link, sysid)
+                return
+            except CommandDenied as exc:
+                if "TEMPORARILY_REJECTED" not in str(exc) or time.monotonic() > deadline:
+                    raise
+                if not told:
+                    told = True
+                    text = link.vehicle(sysid).last_statustext()
+                    why = f" ({text})" if text else ""
+                    self.bus.emit(ev.Info(message=f"{agent}: not ready to arm yet{why}, waiting"))
+                time.sleep(0.2)
+
+    def _for_each(
+        self, agents: Sequence[str], fn: Callable[[str], None], action: str, strict: bool = False
+    ) -> None:
+        if not agents:
+            return
+        with ThreadPoolExecutor(max_workers=min(16, len(agents))) as pool:
+            futures = {a: pool.submit(fn, a) for a in agents}
+        first: BaseException | None = None
+        for aid, fut in futures.items():
+            exc = fut.exception()
+            self.bus.emit(
+                ev.CommandResult(
+                    action=action,
+                    agent=aid,
+                    sysid=self.runs[aid].sysid,
+                    ok=exc is None,
+                    message=str(exc) if exc else "",
+                )
+            )
+            if exc is not None and first is None:
+                first = exc
+        if first is not None and strict:
+            raise first
+
+    # --- operator actions -----------------------------------------------------------------
+    def _flying(self) -> list[str]:
+        """Agents whose vehicle is armed or off the ground, and still answering."""
+        link = self._link()
+        out = []
+        for aid, r in self.runs.items():
+            if (r.lost and not r.returned) or r.crashed or r.sysid not in link.sysids():
+                continue
+            snap = link.snapshot(r.sysid)
+            if snap.armed or not snap.on_ground:
+                out.append(aid)
+        return out
+
+    def _taken_over(self, agents: Sequence[str]) -> list[str]:
+        """The operator (or the core's fault policy) commands these vehicles now: the
+        separation watch no longer releases them."""
+        for aid in agents:
+            self.separation.watch.forget(aid)
+        return list(agents)
+
+    def hold_all(self) -> None:
+        """Every vehicle in the air holds its position."""
+        link, chosen = self._link(), self._taken_over(self._flying())
+        self._for_each(chosen, lambda a: commands.hold(link, self.runs[a].sysid), "hold")
+
+    def land_all(self, agents: Sequence[str] | None = None) -> None:
+        """Every vehicle (or the given ones) lands where it is."""
+        link = self._link()
+        chosen = self._taken_over(self._flying() if agents is None else list(agents))
+        self._for_each(chosen, lambda a: commands.land(link, self.runs[a].sysid), "land")
+
+    def rtl_all(self) -> None:
+        """Every vehicle returns to its launch position."""
+        link, chosen = self._link(), self._taken_over(self._flying())
+        self._for_each(chosen, lambda a: commands.return_to_launch(link, self.runs[a].sysid), "rtl")
+
+    def abort(self) -> None:
+        """Hold, then land: what Ctrl-C does."""
+        self.hold_all()
+        self.land_all()
+
+    def command_vehicle(self, agent: str, action: str) -> None:
+        """Send one operator command (hold, rtl or land) to one agent's vehicle, flying or
+        not: a CommandResult event, and CommandDenied (naming the MAV_RESULT) or LinkError
+        (no answer) raised."""
+        if agent not in self.runs or action not in VEHICLE_COMMANDS:
+            raise GcsError(f"no command {action!r} for agent {agent!r}")
+        link, send = self._link(), VEHICLE_COMMANDS[action]
+        self._for_each(
+            self._taken_over([agent]), lambda a: send(link, self.runs[a].sysid), action, True
+        )
+
+    def _hold(self, aid: str, why: str) -> None:
+        """Hold one vehicle (in the air: AUTO.LOITER) and never re-use it; a refused or
+        unanswered hold is an Alert naming the vehicle and the result, nothing more."""
+        run, link = self.runs[aid], self._link()
+        self._taken_over([aid])
+        run.held = True
+        self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) {why}"))
+        try:
+            if not link.snapshot(run.sysid).on_ground:
+                commands.hold(link, run.sysid)
+        except GcsError as exc:
+            self.bus.emit(ev.CommandResult(
+                action="hold", agent=aid, sysid=run.sysid, ok=False, message=str(exc)))  # fmt: skip
+            self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) not held: {exc}"))
+        self.changed()
+
+    def land_held(self, patience_s: float) -> list[str]:
+        """Land the held vehicles still in the air (said in an Alert) and wait for them;
+        returns the ones not on the ground within ``patience_s``."""
+        link = self._link()
+        heard = set(link.sysids())
+        up = [
+            a
+            for a, r in self.runs.items()
+            if r.held and not r.crashed and r.sysid in heard
+            and not link.snapshot(r.sysid).on_ground
+        ]  # fmt: skip
+        if not up:
+            return []
+        self.bus.emit(ev.Alert(message=f"the flight is over: landing held {', '.join(up)}"))
+        self.land_all(up)
+
+        def airborne() -> list[str]:
+            return [a for a in up if not link.snapshot(self.runs[a].sysid).on_ground]
+
+        self.wait(lambda: not airborne(), patience_s)
+        return airborne()
+
+    def all_landed(self) -> bool:
+        """Every vehicle that was armed is on the ground again (or out of contact)."""
+        link = self._link()
+        heard = set(link.sysids())
+        return all(
+            r.lost or r.crashed or r.sysid not in heard or link.snapshot(r.sysid).on_ground
+            for r in self.runs.values()
+        )

@@ -1,0 +1,158 @@
+"""The fleet core's side of the separation watch: link snapshots in, the watch's decisions
+out as commands (hold: AUTO.LOITER; release: AUTO.MISSION, which goes on from the current
+mission item, as PX4 does) and as typed events. The rules are in :mod:`gcs.core.separation`.
+
+No schedule is known yet to the watch (``lag_s`` is None): the yield rule is the
+deterministic one (farther from its goal, then the later agent).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING, Any
+
+from gcs.core import events as ev
+from gcs.core import separation as sep
+from gcs.errors import GcsError
+from gcs.link import commands
+
+if TYPE_CHECKING:
+    from gcs.core.fleet import FleetCore
+    from gcs.core.monitor import VehicleRun
+    from gcs.link.vehicle_state import VehicleSnapshot
+
+
+_MODE_SETTLE_S = 0.5
+"""Time for a vehicle's HEARTBEAT to show the mode the watch set, wall seconds."""
+
+
+class SeparationGuard:
+    """Feeds a :class:`~gcs.core.separation.SeparationWatch` and acts on it for one core."""
+
+    def __init__(self, core: FleetCore, *, enabled: bool = True) -> None:
+        flight = core.mission.flight
+        self.core = core
+        self.body_radius_m = flight.body_radius_m
+        contact_m = 2.0 * flight.body_radius_m + 0.1
+        self.watch = sep.SeparationWatch(flight.separation_m, contact_m=contact_m, enabled=enabled)
+
+    def tick(self, now_unix_s: float) -> None:
+        """One look at every vehicle heard and in contact: warn, hold, release."""
+        core, link = self.core, self.core.link
+        if link is None:
+            return
+        heard = set(link.sysids())
+        bodies = []
+        for order, (aid, run) in enumerate(core.runs.items()):
+            if run.sysid not in heard or (run.lost and not run.returned):
+                continue
+            body = self._body(order, aid, run, link.snapshot(run.sysid))
+            if body is not None:
+                bodies.append(body)
+        self._drop_overridden(now_unix_s)
+        for decision in self.watch.step(bodies, now_unix_s):
+            self._act(decision)
+
+    def _drop_overridden(self, now_unix_s: float) -> None:
+        """A vehicle the watch held that is no longer in AUTO.LOITER was commanded by someone
+        else (the operator, a landing, a new mission): the watch never releases it."""
+        link = self.core._link()
+        for aid, (_other, since) in list(self.watch.held.items()):
+            if now_unix_s - since < _MODE_SETTLE_S:
+                continue
+            if link.snapshot(self.core.runs[aid].sysid).mode != "AUTO.LOITER":
+                self.watch.forget(aid)
+
+    def _body(
+        self, order: int, aid: str, run: VehicleRun, snap: VehicleSnapshot
+    ) -> sep.Body | None:
+        if snap.p_world_m is None:
+            return None
+        flying_to_goal = (
+            run.assigned and not run.held and not run.crashed and not run.goal_reached
+            and snap.mode in ("AUTO.MISSION", "AUTO.LOITER")
+        )  # fmt: skip
+        resume = self._resume_velocity(run, snap) if aid in self.watch.held else None
+        return sep.Body(
+            agent=aid,
+            order=order,
+            p_m=snap.p_world_m,
+            v_mps=snap.v_world_mps or (0.0, 0.0, 0.0),
+            on_ground=snap.on_ground,
+            can_yield=flying_to_goal and snap.mode == "AUTO.MISSION",
+            to_go_m=run.distance_to_go,
+            lag_s=None,
+            resume_v_mps=resume,
+        )
+
+    def _resume_velocity(self, run: VehicleRun, snap: VehicleSnapshot) -> sep.Vec3 | None:
+        """Cruise speed towards the current mission item (what the vehicle flies when released)."""
+        m, p = run.mission, snap.p_world_m
+        if m is None or p is None or not 0 <= snap.mission_seq < len(m.route_m):
+            return None
+        target = m.route_m[snap.mission_seq]
+        d = math.dist(p, target)
+        if d < 1e-3:
+            return None
+        k = self.core.mission.flight.cruise_speed_mps / d
+        return (k * (target[0] - p[0]), k * (target[1] - p[1]), k * (target[2] - p[2]))
+
+    def _act(self, decision: sep.Decision) -> None:
+        bus, runs = self.core.bus, self.core.runs
+        if isinstance(decision, sep.Warning):
+            gap = decision.distance_m - 2.0 * self.body_radius_m
+            bus.emit(ev.SeparationWarning(
+                agents=decision.agents, distance_m=decision.distance_m, body_gap_m=gap,
+                separation_m=self.watch.separation_m, p_world_m=decision.p_m))  # fmt: skip
+            return
+        run = runs[decision.agent]
+        link = self.core._link()
+        try:
+            if isinstance(decision, sep.Hold):
+                commands.hold(link, run.sysid)
+            else:
+                commands.set_px4_mode(
+                    link, run.sysid, commands.PX4_MAIN_AUTO, commands.PX4_AUTO_MISSION
+                )
+            ok, message = True, ""
+        except GcsError as exc:
+            ok, message = False, str(exc)
+            if isinstance(decision, sep.Hold):
+                self.watch.held.pop(decision.agent, None)  # not held: nothing to release
+        if isinstance(decision, sep.Hold):
+            bus.emit(ev.SeparationHold(
+                agent=decision.agent, sysid=run.sysid, yields_to=decision.yields_to,
+                distance_m=decision.distance_m, predicted_min_m=decision.predicted_min_m,
+                in_s=decision.in_s, ok=ok, message=message))  # fmt: skip
+        else:
+            bus.emit(ev.SeparationRelease(
+                agent=decision.agent, sysid=run.sysid, held_s=decision.held_s, ok=ok,
+                message=message))  # fmt: skip
+
+    def summary(self) -> dict[str, Any]:
+        """What report.json's ``separation_watch`` says: live minimum per pair (centres and
+        bodies), the overall one, the counts of warnings, holds and releases."""
+        w, r2 = self.watch, 2.0 * self.body_radius_m
+        pairs = {
+            f"{a}-{b}": {
+                "min_centre_distance_m": m.distance_m,
+                "min_body_gap_m": m.distance_m - r2,
+                "t_unix_s": m.t_unix_s,
+            }
+            for (a, b), m in sorted(w.pair_min.items())
+        }
+        best = w.overall_min()
+        return {
+            "enabled": w.enabled,
+            "separation_m": w.separation_m,
+            "lookahead_s": w.lookahead_s,
+            "warnings": w.warnings,
+            "holds": w.holds,
+            "releases": w.releases,
+            "still_held": sorted(w.held),
+            "min_centre_distance_m": best[1].distance_m if best else None,
+            "min_body_gap_m": best[1].distance_m - r2 if best else None,
+            "min_pair": list(best[0]) if best else None,
+            "min_t_unix_s": best[1].t_unix_s if best else None,
+            "pairs": pairs,
+        }
