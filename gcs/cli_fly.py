@@ -110,8 +110,19 @@ def _bad_numbers(args: argparse.Namespace) -> str | None:
     return None
 
 
+def _honour_ctrl_c() -> None:
+    """Ctrl-C (SIGINT) always means hold, then land: also when gcs fly was started with
+    SIGINT ignored, as a shell without job control starts ``gcs fly ... &`` (a script, a
+    service); the interrupt was then lost and every wait ran to its timeout."""
+    import signal
+
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def run(args: argparse.Namespace) -> int:
     """Fly; returns the exit code."""
+    _honour_ctrl_c()
     from gcs.core.flight import Flight, FlyOptions
     from gcs.interchange import read_mission_file
     from gcs.link.connection import EndpointUrl
