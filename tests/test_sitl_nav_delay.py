@@ -1,0 +1,70 @@
+"""NAV_DELAY in sitl-sim's AUTO.MISSION (PX4 semantics): on the ground the vehicle waits on its
+pad, motors idle, before its take-off; the autopilot, NMPC and plant run in lockstep."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gcs.deconflict.predict import FlightLegs, predict
+from gcs.deconflict.profile import VehicleProfile
+from gcs.frames import GeoOrigin, degE7
+from gcs.mission import DEFAULT_ORIGIN_LLA, FlightSpec
+from sitl_sim.autopilot import Autopilot
+from sitl_sim.clock import Rates
+from sitl_sim.ground import GroundModel
+from sitl_sim.mission_items import (
+    FRAME_MISSION,
+    MAV_CMD_NAV_DELAY,
+    MAV_MISSION_ACCEPTED,
+    MissionItem,
+    validate,
+)
+from sitl_sim.params import ParamStore, default_definitions
+
+ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
+
+
+def _item(command: int, point: tuple[float, float, float], seq: int) -> MissionItem:
+    lat, lon, _ = ORIGIN.world_to_global(np.array(point))
+    return MissionItem(seq, 6, command, 0, 1, 0, 0, 0, 0, degE7(lat), degE7(lon), point[2])
+
+
+def _delay(seconds: float) -> MissionItem:
+    return MissionItem(0, FRAME_MISSION, MAV_CMD_NAV_DELAY, 0, 1, seconds, -1, -1, -1, 0, 0, 0.0)
+
+
+def test_nav_delay_waits_on_the_pad_then_flies() -> None:
+    from sitl_sim.nmpc import make_solver
+    from sitl_sim.plant import Plant
+
+    assert validate(_delay(2.0)) == MAV_MISSION_ACCEPTED
+    items = [_delay(2.0), _item(22, (0.0, 0.0, 1.0), 1), _item(16, (2.0, 0.0, 1.0), 2)]
+    store = ParamStore(default_definitions(1, FlightSpec()))
+    ap = Autopilot(store, ORIGIN, np.zeros(3), GroundModel(0.0, [(0.0, 0.0, 0.0)]))
+    ap.solver_ready = True
+    ap.set_mission(0.0, items)
+    assert ap.start_mission(0.0, 0) == 0 and ap.arm(0.0) == 0
+    solver, plant, rates = make_solver(), Plant(rate_hz=100.0), Rates()
+    x, u = np.zeros(8), np.zeros(3)
+    reached: dict[int, float] = {}
+    heights: list[tuple[float, float]] = []
+    for k in range(int(8.0 / rates.tick_s)):
+        t = k * rates.tick_s
+        ref = ap.control(t, 0.0, x, 20, rates.tick_s)
+        u = solver.solve(x, u, ref) if ref is not None else np.zeros(3)
+        for _ in range(rates.substeps):
+            x = plant.step(x[None, :], u[None, :], 0.0)[0]
+        ap.after_step(t + rates.tick_s, x, 0.0)
+        reached.update((e.value, t) for e in ap.events if e.kind == "reached")
+        ap.events.clear()
+        heights.append((t, float(x[2])))
+    assert ap.armed
+    assert abs(reached[0] - 2.0) <= 2 * rates.tick_s  # the delay item ends after 2 s
+    assert max(z for t, z in heights if t < 2.0) < 0.01  # on the pad meanwhile
+    lift_s = next(t for t, z in heights if z > 0.15)
+    legs = FlightLegs("A1", (0.0, 0.0, 0.0), ((2.0, 0.0, 1.0),), 1.0, 0.0, start_delay_s=2.0)
+    predicted = predict(legs, VehicleProfile())
+    times = np.arange(0.0, 8.0, 0.01)
+    pred_lift_s = times[np.argmax(predicted.at(times)[:, 2] > 0.15)]
+    assert abs(lift_s - pred_lift_s) < 0.3
+    assert reached[2] - reached[0] < 6.0
