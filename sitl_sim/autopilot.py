@@ -121,12 +121,11 @@ class Autopilot:
             return False
         if self.landed_state != LANDED_ON_GROUND:
             return True
-        ground = self.ground.height_m(float(self._p[0]), float(self._p[1]))
-        return bool(task.target_m[2] > ground + LAND_DETECT_HEIGHT_M)
+        return bool(task.target_m[2] > self.ground_here_m() + LAND_DETECT_HEIGHT_M)
 
     def ground_here_m(self) -> float:
-        """Ground height under the vehicle."""
-        return self.ground.height_m(float(self._p[0]), float(self._p[1]))
+        """Ground height under the vehicle (a roof below it, never a ceiling above it)."""
+        return self.ground.height_m(float(self._p[0]), float(self._p[1]), float(self._p[2]))
 
     @property
     def in_air(self) -> bool:

@@ -20,7 +20,7 @@ from pathlib import Path
 from gcs.cli_parser import OneLineArgumentParser
 from gcs.errors import GcsError
 from gcs.mission import DEFAULT_ORIGIN_LLA, FlightSpec, load_mission
-from sitl_sim import fault_config
+from sitl_sim import disturbance_args, fault_config
 from sitl_sim.clock import Rates
 from sitl_sim.errors import ConfigError, SimError
 from sitl_sim.runner import SimConfig, Supervisor, default_workers
@@ -55,8 +55,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument(
         "--seed",
         type=int,
-        default=0,
-        help="random seed (for link impairment; the flight physics is deterministic)",
+        default=None,
+        help="random seed of link impairment, gusts and position noise (default: the "
+        "mission's [sim] seed, else 0)",
     )
     p.add_argument("--port-offset", type=int, default=0, help="shift every UDP port by K")
     p.add_argument("--gcs-port", type=int, default=None, help="ground-station port (14550 + K)")
@@ -66,6 +67,7 @@ def build_parser() -> argparse.ArgumentParser:
         "--nmpc-backend", choices=("open", "ipopt"), default="open", help="NMPC solver backend"
     )
     fault_config.add_arguments(p)
+    disturbance_args.add_arguments(p)
     return p
 
 
@@ -97,6 +99,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
     flight = FlightSpec()
     floor = None
     mission_path = None
+    sim = None
     sysids: list[int]
     if args.mission is not None:
         mission = load_mission(args.mission)
@@ -110,6 +113,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
             mission.world.bounds_min_m[2],
         )
         mission_path = str(args.mission)
+        sim = mission.sim
     else:
         n = args.vehicles
         if not 1 <= n <= MAX_VEHICLES:
@@ -136,6 +140,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
     )
     if floor is None:
         floor = min(s[2] for s in starts)
+    args.seed = disturbance_args.resolve_seed(args, sim)  # the fault flags read it too
     return SimConfig(
         vehicles=specs,
         origin_lla=origin,
@@ -148,6 +153,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
         backend=args.nmpc_backend,
         log_dir=str(args.log_dir) if args.log_dir else None,
         faults=fault_config.config_from_args(args, sysids),
+        disturbances=disturbance_args.config_from_args(args, sim, args.seed),
     )
 
 

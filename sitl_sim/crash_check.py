@@ -3,8 +3,10 @@
 A voxel is the closed cube ``origin + index * res .. + res``; the sphere (centre p, radius
 ``FlightSpec.body_radius_m``) touches it when the cube's closest point lies within the
 radius. Voxels outside the grid are free (ground contact is the plant's job). Voxels whose
-top is at or below the vehicle's ground height are ignored, so a vehicle standing on a
-launch pad on a roof does not crash into the roof it stands on.
+top is at or below the vehicle's ground height (:mod:`sitl_sim.ground`: the height map under
+its centre, at or below the centre) are ignored, so a vehicle resting on a roof does not
+crash into the roof it stands on, while one whose centre is over the street and whose body
+overlaps a roof edge, or that touches a wall from the side, does.
 """
 
 from __future__ import annotations
@@ -14,9 +16,8 @@ import math
 import numpy as np
 
 from gcs.world import OCCUPIED, VoxelWorld
+from sitl_sim.ground import GROUND_SLACK_M
 from sitl_sim.plant import FloatArray
-
-GROUND_SLACK_M = 1e-6
 
 
 class CrashChecker:

@@ -72,7 +72,7 @@ class Fleet:
         vehicles: int | None = None,
         start_m: Sequence[Sequence[float]] | None = None,
         speed: float = 1.0,
-        seed: int = 0,
+        seed: int | None = None,
         extra_args: Sequence[str] = (),
         log_dir: str | Path | None = None,
         port_offset: int | None = None,
@@ -87,7 +87,8 @@ class Fleet:
         ``mission``: a mission TOML (one vehicle per agent, its world for crash checks), or
         ``vehicles``: a number of vehicles, with ``start_m`` their world start positions
         (default 2 m apart along x). ``speed``: simulated seconds per wall second. ``seed``:
-        for link impairment. ``extra_args``: more ``sitl-sim`` options (``--link-loss 0.2``,
+        of link impairment, gusts and position noise (None: the mission's ``[sim] seed``,
+        else 0). ``extra_args``: more ``sitl-sim`` options (``--link-loss 0.2``,
         ``--workers 1``, ...). ``log_dir``: per-vehicle logs and tlogs (default: a new
         temporary folder, kept). ``port_offset``: use this offset K instead of a free one
         (its API ports are not probed: your clients may listen there already).
@@ -125,7 +126,8 @@ class Fleet:
         args = ["--mission", str(self.mission)] if self.mission else ["--vehicles", str(n)]
         for p in start_m or ():
             args += ["--start-m", ",".join(f"{float(v):g}" for v in p)]
-        return [*args, "--speed", f"{self.speed:g}", "--seed", str(self.seed), *extra]
+        seed = [] if self.seed is None else ["--seed", str(self.seed)]
+        return [*args, "--speed", f"{self.speed:g}", *seed, *extra]
 
     # -- start / stop ----------------------------------------------------------------------
     def start(self) -> Fleet:

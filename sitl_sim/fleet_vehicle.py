@@ -123,8 +123,19 @@ class FleetVehicle:
 
     @property
     def crashed(self) -> bool:
-        """True once the vehicle touched an obstacle (it stays down)."""
+        """True once the vehicle touched an obstacle or another vehicle (it stays down)."""
         return self.truth().crashed
+
+    @property
+    def crash_reason(self) -> str | None:
+        """What the vehicle crashed on ("body touched occupied voxel [i, j, k]", "collision
+        with vehicle 1 (sysid 2)", ...), None while it has not crashed."""
+        return self.truth().crash_reason
+
+    @property
+    def collided_with_sysid(self) -> int | None:
+        """The system id of the vehicle this one collided with (None: no collision)."""
+        return self.truth().collided_with_sysid
 
     @property
     def in_air(self) -> bool:

@@ -7,10 +7,14 @@ y north, z up), metres, m/s and radians; yaw is held at 0. Input
 Eq. (4) with ``R = R(psi=0, theta, phi) = Rz(0) Ry(theta) Rx(phi)``::
 
     p' = v
-    v' = R (0, 0, T)^T + (0, 0, -g)^T - diag(Ax, Ay, Az) v
-       = T (cos(phi) sin(theta), -sin(phi), cos(phi) cos(theta))^T - (0, 0, g)^T - A v
+    v' = R (0, 0, T)^T + (0, 0, -g)^T - diag(Ax, Ay, Az) (v - w)
+       = T (cos(phi) sin(theta), -sin(phi), cos(phi) cos(theta))^T - (0, 0, g)^T - A (v - w)
     phi'   = (K_phi   phi_ref   - phi)   / tau_phi
     theta' = (K_theta theta_ref - theta) / tau_theta
+
+``w`` is the wind (world frame, m/s; zero unless given): the linear drag acts on the
+velocity relative to the air, so a vehicle holding still in a wind w feels the force A w
+(:mod:`sitl_sim.disturbance` makes w, mean wind plus gusts).
 
 Sign convention (ENU, yaw 0): a POSITIVE PITCH accelerates towards +x (east); a POSITIVE
 ROLL accelerates towards -y (south).
@@ -94,8 +98,10 @@ def substeps(plant_rate_hz: float, control_rate_hz: float) -> int:
     return int(count)
 
 
-def dynamics(x: FloatArray, u: FloatArray, params: PlantParams) -> FloatArray:
-    """Time derivative of eq. (4) for states (n, 8) and inputs (n, 3)."""
+def dynamics(
+    x: FloatArray, u: FloatArray, params: PlantParams, wind_mps: FloatArray | None = None
+) -> FloatArray:
+    """Time derivative of eq. (4) for states (n, 8), inputs (n, 3), winds (n, 3) or None."""
     roll = x[:, IX_ROLL]
     pitch = x[:, IX_PITCH]
     thrust = u[:, IU_THRUST]
@@ -106,18 +112,25 @@ def dynamics(x: FloatArray, u: FloatArray, params: PlantParams) -> FloatArray:
     dx[:, 3] = thrust * cos_roll * np.sin(pitch)
     dx[:, 4] = -thrust * np.sin(roll)
     dx[:, 5] = thrust * cos_roll * np.cos(pitch) - params.gravity_mps2
-    dx[:, IX_V] -= drag * x[:, IX_V]
+    air_velocity = x[:, IX_V] if wind_mps is None else x[:, IX_V] - wind_mps
+    dx[:, IX_V] -= drag * air_velocity
     dx[:, IX_ROLL] = (params.roll_gain * u[:, IU_ROLL] - roll) / params.roll_tau_s
     dx[:, IX_PITCH] = (params.pitch_gain * u[:, IU_PITCH] - pitch) / params.pitch_tau_s
     return dx
 
 
-def rk4_step(x: FloatArray, u: FloatArray, params: PlantParams, dt_s: float) -> FloatArray:
-    """One classic RK4 step of eq. (4) over dt_s with the input held (zero-order hold)."""
-    k1 = dynamics(x, u, params)
-    k2 = dynamics(x + 0.5 * dt_s * k1, u, params)
-    k3 = dynamics(x + 0.5 * dt_s * k2, u, params)
-    k4 = dynamics(x + dt_s * k3, u, params)
+def rk4_step(
+    x: FloatArray,
+    u: FloatArray,
+    params: PlantParams,
+    dt_s: float,
+    wind_mps: FloatArray | None = None,
+) -> FloatArray:
+    """One classic RK4 step of eq. (4) over dt_s with input and wind held (zero-order hold)."""
+    k1 = dynamics(x, u, params, wind_mps)
+    k2 = dynamics(x + 0.5 * dt_s * k1, u, params, wind_mps)
+    k3 = dynamics(x + 0.5 * dt_s * k2, u, params, wind_mps)
+    k4 = dynamics(x + dt_s * k3, u, params, wind_mps)
     result: FloatArray = x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
     return result
 
@@ -137,14 +150,19 @@ class Plant:
         return substeps(self.rate_hz, control_rate_hz)
 
     def step(
-        self, x: FloatArray, u: FloatArray, ground_z_m: FloatArray | float = 0.0
+        self,
+        x: FloatArray,
+        u: FloatArray,
+        ground_z_m: FloatArray | float = 0.0,
+        wind_mps: FloatArray | None = None,
     ) -> FloatArray:
-        """State after one plant period for states (n, 8), inputs (n, 3), ground heights (n,)."""
+        """State after one plant period for states (n, 8), inputs (n, 3), ground heights (n,)
+        and winds (n, 3) (None: still air). A vehicle resting on the ground stays put."""
         x = np.asarray(x, dtype=np.float64)
         u = np.asarray(u, dtype=np.float64)
         ground = np.broadcast_to(np.asarray(ground_z_m, dtype=np.float64), x.shape[:1])
         landed = self._landed(x, u, ground)
-        x_next = rk4_step(x, u, self.params, self.dt_s)
+        x_next = rk4_step(x, u, self.params, self.dt_s, wind_mps)
         x_next[landed, 0:6] = x[landed, 0:6]
         x_next[landed, 3:6] = 0.0
         return _clip_to_ground(x_next, ground)

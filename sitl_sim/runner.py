@@ -23,29 +23,24 @@ a worker that dies is reported and the whole simulator stops.
 
 from __future__ import annotations
 
-import json
 import multiprocessing as mp
 import os
-import select
 import signal
 import sys
 import threading
 import time
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any
 
-import numpy as np
-
-from gcs.frames import GeoOrigin
 from gcs.mission import FlightSpec
-from sitl_sim.clock import Rates, SimClock
-from sitl_sim.errors import SimError, SolverBuildError
-from sitl_sim.fault_config import FaultConfig, install
-from sitl_sim.ground import GroundModel
-from sitl_sim.tick_stats import TickTimes
+from sitl_sim import contact_board
+from sitl_sim.clock import Rates
+from sitl_sim.disturbance import DisturbanceConfig
+from sitl_sim.errors import SimError
+from sitl_sim.fault_config import FaultConfig
 from sitl_sim.truth import TruthPublisher
-from sitl_sim.vehicle import Vehicle, VehicleSpec
+from sitl_sim.vehicle import VehicleSpec
+from sitl_sim.worker import Worker
 
 STOP_POLL_S = 0.1
 """How often the supervisor checks its workers, s."""
@@ -69,6 +64,8 @@ class SimConfig:
     log_dir: str | None = None
     faults: FaultConfig = field(default_factory=FaultConfig)
     """Link impairment, scheduled failures, signing (sitl_sim.fault_config)."""
+    disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
+    """Wind, gusts and position noise (sitl_sim.disturbance)."""
 
 
 class WorkerFailed(Exception):
@@ -76,185 +73,20 @@ class WorkerFailed(Exception):
 
 
 # -- worker ---------------------------------------------------------------------------------
-class Worker:
-    """Steps a share of the vehicles in lockstep."""
-
-    def __init__(self, config: SimConfig, specs: list[VehicleSpec], worker_id: int) -> None:
-        from sitl_sim.plant import Plant, hover_input
-
-        self.config = config
-        self.worker_id = worker_id
-        self.rates = config.rates
-        self.clock = SimClock(config.rates, config.speed)
-        origin = GeoOrigin(*config.origin_lla)
-        # each vehicle stands on its own launch pad; other vehicles' pads are not in its way
-        # (the planner does not know them, so they must not be invisible obstacles)
-        self.grounds = [GroundModel(config.floor_z_m, [s.start_m]) for s in specs]
-        self.vehicles = [
-            Vehicle(s, config.rates, origin, g, config.flight)
-            for s, g in zip(specs, self.grounds, strict=True)
-        ]
-        for v in self.vehicles:
-            install(v, config.faults)
-        self.plant = Plant(rate_hz=config.rates.plant_hz)
-        self.n = len(self.vehicles)
-        self.u = np.zeros((self.n, 3))
-        self.u_prev = hover_input(self.n)
-        self.solvers: list[Any] = []
-        self.solver_error: str | None = None
-        self.crash: Any = None
-        """Built with the solvers, after the vehicles heartbeat (nobody flies before)."""
-        self.tick_ms = TickTimes()
-        self._weights: list[tuple[int, Any]] = [(-1, None)] * self.n
-        self._socks = [v.endpoint.sock for v in self.vehicles]
-        self._by_fd = {v.endpoint.fileno(): v for v in self.vehicles}
-
-    def load_solvers(self) -> None:
-        """Build the crash checker and one NMPC solver per vehicle (runs in a thread)."""
-        try:
-            self.crash = _crash_checker(self.config)
-        except Exception as exc:
-            self.solver_error = f"world unavailable: {exc}"
-            print(f"sitl-sim: error: {self.solver_error}", file=sys.stderr)
-            return
-        from sitl_sim.nmpc import Backend, NmpcConfig, make_solver
-
-        cfg = NmpcConfig()
-        backend: Backend = "ipopt" if self.config.backend == "ipopt" else "open"
-        try:
-            try:
-                solvers = [make_solver(cfg, backend) for _ in self.vehicles]
-            except SolverBuildError as exc:
-                if backend != "open":
-                    raise
-                print(
-                    f"sitl-sim: worker {self.worker_id}: OpEn solver unavailable ({exc}); "
-                    "falling back to the IPOPT backend (slower)",
-                    file=sys.stderr,
-                )
-                solvers = [make_solver(cfg, "ipopt") for _ in self.vehicles]
-        except Exception as exc:
-            self.solver_error = f"NMPC solver unavailable: {exc}"
-            print(f"sitl-sim: error: {self.solver_error}", file=sys.stderr)
-            return
-        self.solvers = solvers
-        for v in self.vehicles:
-            v.autopilot.solver_ready = True
-
-    def _weights_for(self, i: int) -> Any:
-        from sitl_sim.nmpc import NmpcWeights
-
-        v = self.vehicles[i]
-        version, w = self._weights[i]
-        if version != v.params.version or w is None:
-            p = v.params
-            w = NmpcWeights(
-                tuple(p.get(f"NMPC_QX{k}") for k in range(8)),
-                tuple(p.get(f"NMPC_QU{k}") for k in range(3)),
-                tuple(p.get(f"NMPC_QDU{k}") for k in range(3)),
-            )
-            self._weights[i] = (v.params.version, w)
-        return w
-
-    def wait_for_tick(self) -> None:
-        """Answer packets until the next tick is due."""
-        deadline = self.clock.next_deadline_wall()
-        t = self.clock.sim_time_s
-        while True:
-            timeout = deadline - time.monotonic()
-            if timeout <= 0.0:
-                return
-            readable, _, _ = select.select(self._socks, [], [], timeout)
-            wall = time.monotonic()
-            for sock in readable:
-                self._by_fd[sock.fileno()].receive(t, wall)
-
-    def step(self) -> None:
-        """One control tick for every vehicle."""
-        started = time.perf_counter()
-        t = self.clock.sim_time_s
-        wall = time.monotonic()
-        ms = self.clock.time_boot_ms
-        horizon, ts = 20, self.rates.tick_s
-        for i, v in enumerate(self.vehicles):
-            v.set_time(t, ms)
-            v.receive(t, wall)
-            ref = v.reference(t, wall, horizon, ts) if self.solvers else None
-            if ref is None:
-                self.u[i] = 0.0
-                if self.solvers:
-                    self.solvers[i].reset()
-            else:
-                self.u[i] = self.solvers[i].solve(v.x, self.u_prev[i], ref, self._weights_for(i))
-        self.u_prev[:] = self.u
-        self._integrate()
-        self.tick_ms.add((time.perf_counter() - started) * 1e3)
-
-    def _integrate(self) -> None:
-        x = np.stack([v.x for v in self.vehicles])
-        ground = np.array(
-            [g.height_m(float(p[0]), float(p[1])) for g, p in zip(self.grounds, x, strict=True)]
-        )
-        for _ in range(self.rates.substeps):
-            x = self.plant.step(x, self.u, ground)
-        self.clock.advance()
-        t = self.clock.sim_time_s
-        ms = self.clock.time_boot_ms
-        for i, v in enumerate(self.vehicles):
-            v.set_time(t, ms)
-            if v.autopilot.crashed:
-                continue
-            v.after_step(t, x[i], self.rates.tick_s)
-            if self.crash is not None and v.autopilot.in_air:
-                voxel = self.crash.touched_voxel(v.x[0:3], float(ground[i]))
-                if voxel is not None:
-                    v.crash(t, f"body touched occupied voxel {list(voxel)}")
-        for v in self.vehicles:
-            v.send_telemetry(self.clock.tick)
-
-    def close(self) -> None:
-        """Close every vehicle and write the worker's stats."""
-        for v in self.vehicles:
-            v.close()
-        if self.config.log_dir:
-            stats = self.stats()
-            path = Path(self.config.log_dir) / f"worker-{self.worker_id}.json"
-            path.write_text(json.dumps(stats) + "\n", encoding="utf-8")
-
-    def stats(self) -> dict[str, Any]:
-        """Timing summary of this worker."""
-        median_ms, p99_ms = self.tick_ms.summary()
-        return {
-            "worker": self.worker_id,
-            "vehicles": [v.sysid for v in self.vehicles],
-            "sim_time_s": self.clock.sim_time_s,
-            "wall_time_s": time.monotonic() - self.clock.started_wall,
-            "real_time_factor": self.clock.real_time_factor(),
-            "lag_events": self.clock.lag_events,
-            "tick_ms_median": median_ms,
-            "tick_ms_p99": p99_ms,
-        }
-
-
-def _crash_checker(config: SimConfig) -> Any:
-    if config.mission_path is None:
-        return None
-    from gcs.mission import load_mission
-    from gcs.world import VoxelWorld
-    from sitl_sim.crash_check import CrashChecker
-
-    mission = load_mission(config.mission_path)
-    return CrashChecker(VoxelWorld.from_spec(mission.world), config.flight.body_radius_m)
-
-
 def worker_main(
-    config: SimConfig, specs: list[VehicleSpec], worker_id: int, stop: Any, status: Any
+    config: SimConfig,
+    specs: list[VehicleSpec],
+    worker_id: int,
+    stop: Any,
+    status: Any,
+    board: Any = None,
 ) -> None:
-    """Entry point of a worker process."""
+    """Entry point of a worker process (``board``: the shared contact board of
+    :mod:`sitl_sim.contact_board`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
-        worker = Worker(config, specs, worker_id)
+        worker = Worker(config, specs, worker_id, board)
     except SimError as exc:
         status.put(("error", worker_id, str(exc)))
         sys.exit(2)
@@ -302,10 +134,13 @@ class Supervisor:
         ctx = mp.get_context("spawn")
         self.stop = ctx.Event()
         self.status: Any = ctx.Queue()
+        self.board = contact_board.create(ctx, len(config.vehicles))
+        """Positions and contact marks of every vehicle, shared by the workers."""
         self.procs = [
             ctx.Process(
                 target=worker_main,
                 args=(config, share, k, self.stop, self.status),
+                kwargs={"board": self.board},
                 name=f"sitl-sim-worker-{k}",
                 daemon=False,
             )

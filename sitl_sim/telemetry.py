@@ -6,6 +6,11 @@ whole number of 20 Hz control ticks: HEARTBEAT 1 Hz, SYS_STATUS 1 Hz, EXTENDED_S
 HOME_POSITION 0.5 Hz, BATTERY_STATUS 0.5 Hz, MISSION_CURRENT 1 Hz (and on change),
 GPS_RAW_INT 1 Hz (a perfect 3D fix), VFR_HUD 4 Hz.
 
+Position: what the vehicle REPORTS (LOCAL_POSITION_NED, GLOBAL_POSITION_INT with its
+relative altitude, GPS_RAW_INT, VFR_HUD's altitude) is the true position plus the vehicle's
+``position_error_m`` (:mod:`sitl_sim.disturbance`: zero unless ``--gps-noise-m``); velocities,
+attitude and HOME_POSITION are exact.
+
 Attitude: the plant's world-frame (ENU, yaw 0 = facing east) roll/pitch become NED body
 Euler angles through ``gcs.frames.world_attitude_to_ned``.
 """
@@ -20,6 +25,7 @@ import numpy as np
 from gcs.frames import degE7, world_attitude_to_ned, world_rates_to_ned, world_to_ned
 from sitl_sim.clock import Rates
 from sitl_sim.modes import base_mode
+from sitl_sim.plant import FloatArray
 
 if TYPE_CHECKING:
     from sitl_sim.vehicle import Vehicle
@@ -160,8 +166,14 @@ def attitude(v: Vehicle) -> Any:
     return v.mav.attitude_encode(v.time_boot_ms, roll, pitch, yaw, p, q, r)
 
 
+def reported_position_m(v: Vehicle) -> FloatArray:
+    """The position the vehicle reports: true position plus the position noise, world m."""
+    p: FloatArray = v.x[0:3] + v.position_error_m
+    return p
+
+
 def local_position_ned(v: Vehicle) -> Any:
-    p = world_to_ned(v.x[0:3])
+    p = world_to_ned(reported_position_m(v))
     vel = world_to_ned(v.x[3:6])
     return v.mav.local_position_ned_encode(
         v.time_boot_ms,
@@ -175,9 +187,10 @@ def local_position_ned(v: Vehicle) -> Any:
 
 
 def global_position_int(v: Vehicle) -> Any:
-    lat, lon, alt = v.origin.world_to_global(v.x[0:3])
+    p = reported_position_m(v)
+    lat, lon, alt = v.origin.world_to_global(p)
     vel = world_to_ned(v.x[3:6])
-    rel_mm = round((float(v.x[2]) - float(v.autopilot.home_m[2])) * 1000)
+    rel_mm = round((float(p[2]) - float(v.autopilot.home_m[2])) * 1000)
     return v.mav.global_position_int_encode(
         v.time_boot_ms,
         degE7(lat),
@@ -202,7 +215,7 @@ GPS_EPH_CM = 80
 
 
 def gps_raw_int(v: Vehicle) -> Any:
-    lat, lon, alt = v.origin.world_to_global(v.x[0:3])
+    lat, lon, alt = v.origin.world_to_global(reported_position_m(v))
     speed_cms = round(float(np.hypot(v.x[3], v.x[4])) * 100)
     return v.mav.gps_raw_int_encode(
         v.time_boot_ms * 1000, GPS_FIX_3D, degE7(lat), degE7(lon), round(alt * 1000),
@@ -212,7 +225,7 @@ def gps_raw_int(v: Vehicle) -> Any:
 
 def vfr_hud(v: Vehicle) -> Any:
     ground_speed = float(np.hypot(v.x[3], v.x[4]))
-    _, _, alt = v.origin.world_to_global(v.x[0:3])
+    _, _, alt = v.origin.world_to_global(reported_position_m(v))
     throttle = 50 if v.autopilot.flying else 0
     return v.mav.vfr_hud_encode(ground_speed, ground_speed, 90, throttle, alt, float(v.x[5]))
 

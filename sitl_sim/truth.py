@@ -8,11 +8,14 @@ datagram to 127.0.0.1:<port> about ``PUBLISH_HZ`` times per wall second::
     {"v": 1, "worker": 0, "t_s": 12.3,
      "vehicles": [{"sysid": 1, "position_world_m": [x, y, z],
                    "velocity_world_mps": [vx, vy, vz], "armed": true,
-                   "mode": "AUTO.MISSION", "crashed": false, "in_air": true}]}
+                   "mode": "AUTO.MISSION", "crashed": false, "in_air": true,
+                   "crash_reason": null, "collided_with_sysid": null}]}
 
 World frame: x east, y north, z up, metres; ``t_s`` is simulated time. Without the variable
-nothing is sent. :class:`TruthListener` is the receiving end (a thread keeping the latest
-state of every vehicle).
+nothing is sent. ``crash_reason`` says what a crashed vehicle hit ("body touched occupied
+voxel [3, 1, 2]", "collision with vehicle 1 (sysid 2)"); ``collided_with_sysid`` names the
+other vehicle of a collision. :class:`TruthListener` is the receiving end (a thread keeping
+the latest state of every vehicle).
 """
 
 from __future__ import annotations
@@ -83,6 +86,8 @@ def _vehicle_state(v: Any) -> dict[str, Any]:
         "mode": str(ap.mode.label),
         "crashed": bool(ap.crashed),
         "in_air": bool(ap.in_air),
+        "crash_reason": v.crash_reason,
+        "collided_with_sysid": v.collided_with_sysid,
     }
 
 
@@ -104,6 +109,10 @@ class VehicleTruth:
     in_air: bool
     received_wall_s: float
     """time.monotonic() when this state arrived."""
+    crash_reason: str | None = None
+    """What the vehicle crashed on, e.g. "collision with vehicle 1 (sysid 2)" (None: no crash)."""
+    collided_with_sysid: int | None = None
+    """System id of the vehicle it collided with (None: no collision)."""
 
     @property
     def position_ned_m(self) -> tuple[float, float, float]:
@@ -143,11 +152,21 @@ def parse_datagram(data: bytes, received_wall_s: float) -> list[VehicleTruth]:
                 crashed=bool(s["crashed"]),
                 in_air=bool(s["in_air"]),
                 received_wall_s=received_wall_s,
+                crash_reason=_optional_str(s.get("crash_reason")),
+                collided_with_sysid=_optional_int(s.get("collided_with_sysid")),
             )
             for s in body["vehicles"]
         ]
     except (ValueError, KeyError, TypeError, IndexError, AttributeError):
         return []
+
+
+def _optional_str(value: Any) -> str | None:
+    return None if value is None else str(value)
+
+
+def _optional_int(value: Any) -> int | None:
+    return None if value is None else int(value)
 
 
 def _triple(values: Any) -> tuple[float, float, float]:

@@ -85,6 +85,9 @@ class Vehicle:
         self.scheduler = StreamScheduler(rates)
         self.x = np.zeros(NX)
         self.x[0:3] = spec.start_m
+        self.position_error_m: FloatArray = np.zeros(3)  # reported-position noise, world m
+        self.crash_reason: str | None = None  # what it crashed on (ground truth, run log)
+        self.collided_with_sysid: int | None = None  # the other vehicle of a collision
         self.rates_rps = np.zeros(2)
         self.time_boot_ms = 0
         self.sim_time_s = 0.0
@@ -190,11 +193,13 @@ class Vehicle:
         self.faults.after_step(t)
         self.flush_events()
 
-    def crash(self, t: float, what: str) -> None:
-        """Stop the vehicle for good and say so."""
+    def crash(self, t: float, what: str, other_sysid: int | None = None) -> None:
+        """Stop the vehicle for good and say so (``other_sysid``: the vehicle it hit)."""
         self.autopilot.crash(t, what)
+        self.crash_reason, self.collided_with_sysid = what, other_sysid
         self.x[3:6] = 0.0
-        self.record("crash", position_m=[round(float(v), 3) for v in self.x[0:3]], what=what)
+        position = [round(float(v), 3) for v in self.x[0:3]]
+        self.record("crash", position_m=position, what=what, other_sysid=other_sysid)
         self.flush_events()
 
     # -- input -----------------------------------------------------------------------------
