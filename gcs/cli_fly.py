@@ -62,6 +62,12 @@ def add_parser(subparsers: Any) -> None:
         help="do not re-assign open goals when a vehicle is lost or crashes (land the others)",
     )
     p.add_argument(
+        "--no-deconflict",
+        action="store_true",
+        help="fly the bare D*+ plan without its schedule (no start delays, no re-planned "
+        "paths; for tests of the onboard layer and comparisons)",
+    )
+    p.add_argument(
         "--lost-after", type=float, default=None, metavar="S",
         help="declare a vehicle lost after S wall-clock seconds in which nothing was heard "
         "from it (any message counts, not only heartbeats; default 3)",
@@ -167,6 +173,7 @@ def run(args: argparse.Namespace) -> int:
         reassign=not args.no_reassign,
         lost_after_s=args.lost_after if args.lost_after is not None else DEFAULT_LOST_AFTER_S,
         signing_key=key,
+        deconflict=not args.no_deconflict,
     )
     return _fly(args, lambda bus: Flight(mission, options, bus, ports=ports))
 

@@ -1,4 +1,6 @@
-"""``gcs plan MISSION``: cost matrix (Table I), assignment (Table II), paths and timings."""
+"""``gcs plan MISSION``: cost matrix (Table I), assignment (Table II), paths, the schedule
+that keeps the vehicles apart (start delays, predicted times, separation, conflicts) and
+timings."""
 
 from __future__ import annotations
 
@@ -51,6 +53,11 @@ def add_parser(subparsers: Any) -> None:
         help="exact costs only for pairs the assignment can pick, lower bounds elsewhere",
     )
     p.add_argument("--allow-partial", action="store_true", help="assign what can be served")
+    p.add_argument(
+        "--no-deconflict",
+        action="store_true",
+        help="predict and check the plan's separation only: no start delays, no re-planning",
+    )
     p.add_argument("--export-grid", metavar="FILE.npz", type=Path, help="write the voxel grid")
     p.add_argument("--export-octomap", metavar="FILE.bt", type=Path, help="write the map as .bt")
 
@@ -78,7 +85,13 @@ def run(args: argparse.Namespace) -> int:
     pairs = len(mission.agents) * len(mission.goals)
     full = args.full if args.full is not None else pairs <= FULL_MATRIX_MAX_PAIRS
     world = VoxelWorld.from_spec(mission.world)
-    result = plan_mission(mission, full_matrix=full, world=world, allow_partial=args.allow_partial)
+    result = plan_mission(
+        mission,
+        full_matrix=full,
+        world=world,
+        allow_partial=args.allow_partial,
+        deconflict=not args.no_deconflict,
+    )
     result.timings_s["load"] = load_s
     mode = "full" if full else "lazy"
     if args.export_grid is not None:
@@ -153,6 +166,39 @@ def _print_tables(result: PlanResult, objective: str, mode: str, pairs: int, con
             for j in asg.unserved_goals
         ]
         con.print("unserved goals: " + ", ".join(names))
+    _print_schedule(result, con)
     con.print(
         "timings: " + "  ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings_s.items())
     )
+
+
+def _print_schedule(result: PlanResult, con: Console) -> None:
+    """The schedule table, the predicted separation and what resolved each conflict."""
+    dec = result.deconfliction
+    if dec is None:
+        return
+    title = "Schedule (s from the common start)" + ("" if dec.enabled else ": NOT deconflicted")
+    t3 = Table(title=title)
+    for col in ("Agent", "Start delay s", "Waypoint times s", "At rest s", "Re-planned"):
+        t3.add_column(col, justify="left" if col in ("Agent", "Waypoint times s") else "right")
+    for aid, s in dec.schedule.items():
+        times = " ".join(f"{t:.1f}" for t in s.waypoint_times_s)
+        t3.add_row(
+            aid, f"{s.start_delay_s:.1f}", times, f"{s.end_s:.1f}", "yes" if s.replanned else ""
+        )
+    con.print(t3)
+    sep = dec.predicted_min_separation_m
+    shown = f"{sep:.2f} m" if math.isfinite(sep) else "n/a (one vehicle)"
+    con.print(
+        f"predicted minimum separation: [bold]{shown}[/bold] (separation_m {dec.separation_m:g} m)"
+        f"   makespan {dec.makespan_s:.1f} s (unscheduled {dec.makespan_unconstrained_s:.1f} s)"
+    )
+    for c in dec.conflicts_json():
+        a, b = c["agents"]
+        fix = c["resolved_by"] or "not resolved"
+        con.print(f"conflict {a}-{b} at {c['time_s']:.1f} s ({c['distance_m']:.2f} m): {fix}")
+    for u in dec.unresolved:
+        con.print(
+            f"[bold red]unresolved conflict[/bold red] {u.a}-{u.b} at {u.time_s:.1f} s "
+            f"({u.distance_m:.2f} m between centres)"
+        )

@@ -111,8 +111,9 @@ class FleetCore(FleetReassign):
         return sysid_of
 
     # --- planning -------------------------------------------------------------------------
-    def plan(self, *, allow_partial: bool = False) -> PlanResult:
-        """Costs, assignment and paths; unreachable goals fail unless allow_partial."""
+    def plan(self, *, allow_partial: bool = False, deconflict: bool = True) -> PlanResult:
+        """Costs, assignment, paths and their schedule (``deconflict=False``: predicted and
+        checked only); unreachable goals fail unless allow_partial."""
         from gcs.plan import plan_mission
 
         pairs = len(self.mission.agents) * len(self.mission.goals)
@@ -122,6 +123,7 @@ class FleetCore(FleetReassign):
                 full_matrix=pairs <= ra.FULL_MATRIX_MAX_PAIRS,
                 world=self.world(),
                 allow_partial=allow_partial,
+                deconflict=deconflict,
             )
         except AssignmentError as exc:
             raise AssignmentError(f"{exc} (--allow-partial flies the rest)") from None

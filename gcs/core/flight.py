@@ -50,6 +50,8 @@ class FlyOptions:
     """Wall-clock seconds without any message from a vehicle after which it is lost."""
     signing_key: SigningKey | None = None
     """Sign everything sent with this MAVLink 2 key (and start the embedded sim with it)."""
+    deconflict: bool = True
+    """Fly the plan's schedule (start delays, re-planned paths); False: the bare D*+ plan."""
 
 
 @dataclass
@@ -261,7 +263,18 @@ class Flight:
         if self.options.mission_file is not None:
             self._adopt_file()
             return
-        plan = self.core.plan(allow_partial=self.options.allow_partial)
+        plan = self.core.plan(
+            allow_partial=self.options.allow_partial, deconflict=self.options.deconflict
+        )
+        dec = plan.deconfliction
+        if dec is not None and not self.options.deconflict:
+            self.bus.emit(
+                ev.Info(
+                    message="--no-deconflict: flying the plan without its schedule "
+                    f"({len(dec.unresolved)} predicted conflicts, predicted minimum separation "
+                    f"{dec.predicted_min_separation_m:.2f} m)"
+                )
+            )
         self.folder.write_json("plan.json", plan.to_json())
         self._export_missions()
 
