@@ -7,6 +7,12 @@ mission's ``flight.reuse_vehicles`` is true, vehicles that reached their goal an
 (they take off again). Never a lost vehicle, even one heard again (it is held), nor a
 crashed one. The planner is the same as ``gcs plan``: D*+ costs from the current positions
 to every open goal, then the Hungarian method; goals left over stay unserved (reported).
+
+The new missions are deconflicted like a first plan (:mod:`gcs.deconflict`): every other
+vehicle is an obstacle, where it is (held, lost but still flying, waiting, landed, a wreck)
+or along the rest of its mission (one flying on to its goal), and the re-assigned vehicles
+get start delays (in the air: a NAV_DELAY hold where they are) or re-planned paths. A
+vehicle flying on to the same goal gets a new mission only when its schedule changed.
 """
 
 from __future__ import annotations
@@ -18,6 +24,7 @@ from typing import TYPE_CHECKING, Any
 from gcs.core import events as ev
 from gcs.core.mission_build import VehicleMission, build_continuation_mission
 from gcs.core.monitor import VehicleRun
+from gcs.deconflict.predict import FlightLegs
 from gcs.errors import GcsError
 from gcs.mission import Objective, Vec3
 from gcs.plan_types import PlanResult
@@ -171,6 +178,8 @@ def replan(
         world=core.world(),
         allow_partial=True,
     )
+    if plan.paths:
+        plan = deconflict_replan(core, plan, starts)
     plan_s = time.monotonic() - t0
     if not plan.paths:
         return None
@@ -191,6 +200,57 @@ def replan(
     )
 
 
+def _rest_of_mission(core: FleetCore, run: VehicleRun, p_m: Vec3, seq: int) -> FlightLegs | None:
+    """The legs a vehicle still flies of its current mission, from where it is."""
+    from gcs.deconflict.schedule import land_z_m
+
+    m = run.mission
+    if m is None:
+        return None
+    rest = m.route_m[max(seq, 0) : m.goal_seq + 1] or (m.goal_m,)
+    land_z = land_z_m(core.world(), core.mission, m.goal_m, run.agent.start_m)
+    lands = len(m.items) - 1 > m.goal_seq  # a landing item after the goal
+    return FlightLegs(run.agent.id, p_m, tuple(rest), None, land_z, lands=lands)
+
+
+def deconflict_replan(core: FleetCore, plan: PlanResult, starts: dict[str, Vec3]) -> PlanResult:
+    """The re-assignment's paths with a schedule that keeps clear of every other vehicle."""
+    from gcs.costmodel import cell_costs
+    from gcs.deconflict.schedule import deconflict_paths
+
+    link = core._link()
+    airborne: set[str] = set()
+    parked: dict[str, Vec3] = {}
+    fixed: dict[str, FlightLegs] = {}
+    for aid, run in core.runs.items():
+        snap = link.snapshot(run.sysid)
+        if snap.p_world_m is None:
+            continue
+        if aid in starts:
+            if not snap.on_ground:
+                airborne.add(aid)
+            continue
+        flying_on = is_flying_to_goal(run) and not snap.on_ground and not run.lost
+        rest = _rest_of_mission(core, run, snap.p_world_m, snap.mission_seq) if flying_on else None
+        if rest is not None:
+            fixed[aid] = rest
+        else:
+            parked[aid] = snap.p_world_m
+    world = core.world()
+    dec = deconflict_paths(
+        core.mission, world, cell_costs(world.occupancy, core.mission.planner), plan.paths,
+        starts, airborne=frozenset(airborne), parked_m=parked, fixed=fixed,
+    )  # fmt: skip
+    return replace(plan, paths=dec.paths, deconfliction=dec)
+
+
+def _rescheduled(re: Reassignment, aid: str) -> bool:
+    dec = re.plan.deconfliction if re.plan is not None else None
+    if dec is None:
+        return False
+    return any(c.agent == aid for c in dec.changes)
+
+
 def continuation_missions(
     core: FleetCore, re: Reassignment
 ) -> dict[str, tuple[VehicleMission, bool]]:
@@ -201,8 +261,9 @@ def continuation_missions(
     out: dict[str, tuple[VehicleMission, bool]] = {}
     for aid, path in re.plan.paths.items():
         run = core.runs[aid]
-        if re.old_assignment.get(aid) == path.goal and is_flying_to_goal(run):
-            continue  # already flying there: leave its mission alone
+        same = re.old_assignment.get(aid) == path.goal and is_flying_to_goal(run)
+        if same and not _rescheduled(re, aid):
+            continue  # already flying there, on schedule: leave its mission alone
         snap = link.snapshot(run.sysid)
         assert snap.p_world_m is not None
         airborne = not snap.on_ground

@@ -140,6 +140,14 @@ class _Timing:
         return None
 
 
+@dataclass(frozen=True)
+class _Obstacles:
+    """What every planned vehicle must keep clear of: parked points and fixed flights."""
+
+    parked_m: Mapping[str, Vec3]
+    fixed: Mapping[str, Trajectory]
+
+
 def _longest_first(legs: Mapping[str, FlightLegs], profile: VehicleProfile) -> list[str]:
     return sorted(legs, key=lambda a: -predict(legs[a], profile).end_s)
 
@@ -150,6 +158,7 @@ def resolve(
     separation_m: float,
     *,
     parked_m: Mapping[str, Vec3] | None = None,
+    fixed: Mapping[str, FlightLegs] | None = None,
     replan: Replanner | None = None,
     max_orders: int = 6,
     time_budget_s: float = 0.8,
@@ -157,7 +166,9 @@ def resolve(
     """Start delays (and re-planned paths) that keep every pair ``separation_m`` apart.
 
     ``parked_m``: vehicles that stay where they are the whole time (unassigned on their pads,
-    or holding in the air): obstacles for everyone. ``legs`` carry no start delays yet.
+    or holding in the air): obstacles for everyone; ``fixed``: vehicles whose flights are not
+    changed (flying on with their missions during a re-assignment). ``legs`` carry no start
+    delays yet.
     """
     t_start = time.perf_counter()
     base_traj = {a: predict(lg, profile) for a, lg in legs.items()}
@@ -165,13 +176,15 @@ def resolve(
     max_delay_s = max(30.0, 1.5 * longest * max(1, len(legs)) ** 0.5 + 10.0)
     steps = int(np.ceil((longest * 2 + max_delay_s + 10.0) / SAMPLE_DT_S)) + 1
     order = _longest_first(legs, profile)
+    obstacles = _Obstacles(
+        parked_m or {}, {a: predict(lg, profile) for a, lg in (fixed or {}).items()}
+    )
     best: tuple[int, dict[str, FlightLegs], list[Change], list[str], list[str]] | None = None
     tried = 0
     while tried < max_orders:
         tried += 1
         outcome = _one_order(
-            order, legs, base_traj, profile, separation_m, parked_m or {}, replan, steps,
-            max_delay_s,
+            order, legs, base_traj, profile, separation_m, obstacles, replan, steps, max_delay_s
         )  # fmt: skip
         final, changes, failed = outcome
         if best is None or len(failed) < best[0]:
@@ -191,14 +204,16 @@ def _one_order(
     base_traj: Mapping[str, Trajectory],
     profile: VehicleProfile,
     separation_m: float,
-    parked_m: Mapping[str, Vec3],
+    obstacles: _Obstacles,
     replan: Replanner | None,
     steps: int,
     max_delay_s: float,
 ) -> tuple[dict[str, FlightLegs], list[Change], list[str]]:
     grid = _Grid(steps, SAMPLE_DT_S)
-    for name, p in parked_m.items():
+    for name, p in obstacles.parked_m.items():
         grid.add(name, np.tile(np.asarray(p, dtype=np.float64), (steps, 1)))
+    for name, tr in obstacles.fixed.items():
+        grid.add(name, _track(tr, steps, SAMPLE_DT_S))
     timing = _Timing(grid, separation_m, profile.timing_margin_s)
     final: dict[str, FlightLegs] = {}
     changes: list[Change] = []

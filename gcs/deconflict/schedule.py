@@ -126,13 +126,15 @@ def deconflict_paths(
     *,
     airborne: frozenset[str] = frozenset(),
     parked_m: Mapping[str, Vec3] | None = None,
+    fixed: Mapping[str, FlightLegs] | None = None,
     enabled: bool = True,
 ) -> Deconfliction:
     """Predict, check and (when enabled) resolve the plan's conflicts.
 
     ``starts_m``: where each vehicle is when its mission starts (its pad, or where it flies
     now for ``airborne`` ones); ``parked_m``: vehicles that stay where they are (unassigned
-    ones on their pads, vehicles holding in the air)."""
+    ones on their pads, vehicles holding in the air); ``fixed``: vehicles that fly on with
+    missions this does not change (obstacles in time)."""
     t0 = time.perf_counter()
     flight = mission.flight
     profile = VehicleProfile.from_flight(flight)
@@ -153,7 +155,9 @@ def deconflict_paths(
     margin = profile.timing_margin_s
     before_traj = {a: predict(lg, profile) for a, lg in legs.items()}
     horizon = max((t.end_s for t in before_traj.values()), default=0.0) + 1.0
-    before = find_conflicts(_samples(before_traj, parked, horizon), sep, margin)
+    fixed_traj = {a: predict(lg, profile) for a, lg in (fixed or {}).items()}
+    horizon = max([horizon, *(t.end_s + 1.0 for t in fixed_traj.values())])
+    before = find_conflicts(_samples(before_traj, parked, horizon, fixed_traj), sep, margin)
     new_paths = dict(paths)
     changes: tuple[Change, ...] = ()
     if not enabled or not before:
@@ -173,14 +177,14 @@ def deconflict_paths(
         def a_air(agent: str) -> bool:
             return agent in airborne
 
-        res = resolve(legs, profile, sep, parked_m=parked, replan=replan)
+        res = resolve(legs, profile, sep, parked_m=parked, fixed=fixed, replan=replan)
         final_legs, trajs, changes = res.legs, res.trajectories, res.changes
         replanned = {c.agent for c in changes if c.replanned}
         for a in paths:
             if a not in replanned:
                 new_paths[a] = paths[a]
-    horizon = max((t.end_s for t in trajs.values()), default=0.0) + 1.0
-    after_samples = _samples(trajs, parked, horizon)
+    horizon = max([*(t.end_s for t in trajs.values()), *(t.end_s for t in fixed_traj.values())])
+    after_samples = _samples(trajs, parked, horizon + 1.0, fixed_traj)
     unresolved = find_conflicts(after_samples, sep, margin) if enabled else before
     replanned_agents = {c.agent for c in changes if c.replanned}
     for a, lg in final_legs.items():
@@ -210,9 +214,14 @@ def deconflict_paths(
     )
 
 
-def _samples(trajs: Mapping[str, Trajectory], parked: Mapping[str, Vec3], horizon_s: float) -> Any:
-    fixed = [
+def _samples(
+    trajs: Mapping[str, Trajectory],
+    parked: Mapping[str, Vec3],
+    horizon_s: float,
+    fixed: Mapping[str, Trajectory] | None = None,
+) -> Any:
+    still = [
         Trajectory(a, np.array([0.0, 1.0]), np.array([p, p], dtype=np.float64), (), 0.0)
         for a, p in parked.items()
     ]
-    return sample([*trajs.values(), *fixed], horizon_s, SAMPLE_DT_S)
+    return sample([*trajs.values(), *(fixed or {}).values(), *still], horizon_s, SAMPLE_DT_S)
