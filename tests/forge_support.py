@@ -79,3 +79,9 @@ class InjectingRelay(LossyRelay):
     def inject(self, data: bytes) -> None:
         """Send bytes to the ground station from the vehicle's (relayed) address."""
         self._gcs_side.sendto(data, self._gcs_addr)
+
+    @property
+    def source_address(self) -> tuple[str, int]:
+        """The address the ground station gets the relayed vehicle's packets from."""
+        host, port = self._gcs_side.getsockname()
+        return str(host), int(port)

@@ -129,6 +129,35 @@ def test_unsigned_link_keeps_each_vehicle_on_its_own_address(tmp_path: Path) -> 
     _assert_tlog_clean(tmp_path / "sys1.tlog", 1)
 
 
+def test_a_configured_vehicle_address_cannot_be_taken_by_speaking_first(tmp_path: Path) -> None:
+    """Unsigned, whoever speaks first for a system id would own it; not a vehicle whose
+    address is configured (as the embedded simulator's layout allows)."""
+    with ExitStack() as stack:
+        fleet = stack.enter_context(Fleet(MISSION, speed=1, log_dir=tmp_path, wait_armable=False))
+        v = fleet.vehicles[0]
+        port = v.api_port + RELAY_PORT_SHIFT
+        relay = InjectingRelay(v.api_port, v.listen_port, port, loss=0.0)  # not yet relaying
+        link = stack.enter_context(
+            Link([f"udpin:127.0.0.1:{port}"], GEO, vehicle_addresses={1: relay.source_address})
+        )
+        forger = stack.enter_context(socket.socket(socket.AF_INET, socket.SOCK_DGRAM))
+        forger.bind(("127.0.0.1", 0))
+        for _ in range(ROUNDS):
+            for packet in forgeries(encoder(1), GEO):
+                forger.sendto(packet, ("127.0.0.1", port))
+        want = {OTHER_ADDRESS: 3 * ROUNDS}
+        wait_for(
+            lambda: link.rejected_counts(1) == want or link.sysids() != [],
+            10.0,
+            "the forgeries to be handled",
+        )
+        assert link.sysids() == [] and link.rejected_counts(1) == want
+        stack.enter_context(relay)  # now the vehicle speaks
+        link.wait_for_vehicles([1], 30.0)
+        _assert_untouched(link, 1)
+        assert download_mission(link, 1) == []
+
+
 @pytest.fixture(scope="module")
 def signed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Fleet, SigningKey]]:
     """Two signed sitl-sim vehicles and their key."""

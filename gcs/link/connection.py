@@ -13,12 +13,15 @@ that vehicle's .tlog. URLs: ``udpin:HOST:PORT`` (listen; several vehicles may sh
 ``udpin://HOST:PORT`` is accepted too.
 
 Trust: a vehicle is discovered by its first accepted HEARTBEAT, and its route is then fixed:
-to the address that heartbeat came from (udpin) or to the udpout address. A later packet
-claiming its system id from any other address is dropped. With a signing key, a packet that
-is not correctly signed MAVLink 2 with a fresh timestamp (:mod:`gcs.signing_check`) is
-dropped too, so only a signed packet can discover a vehicle. Dropped packets change no
-state, reach no subscriber and no .tlog; they are counted (:meth:`Link.rejected_counts`) and
-reported through ``on_warning`` at a limited rate (:mod:`gcs.link.rejects`).
+to the address that heartbeat came from (udpin) or to the udpout address; a later packet
+claiming its system id from any other address is dropped. Where a vehicle sends from may be
+given in advance (``vehicle_addresses``): then not even its first heartbeat is taken from
+elsewhere (without that, on an unsigned link, whoever speaks first for a system id owns it).
+With a signing key, a packet that is not correctly signed MAVLink 2 with a fresh timestamp
+(:mod:`gcs.signing_check`) is dropped too, so only a signed packet can discover a vehicle.
+Dropped packets change no state, reach no subscriber and no .tlog; they are counted
+(:meth:`Link.rejected_counts`) and reported through ``on_warning`` at a limited rate
+(:mod:`gcs.link.rejects`).
 """
 
 from __future__ import annotations
@@ -27,9 +30,8 @@ import queue
 import socket
 import threading
 import time
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager, suppress
-from dataclasses import dataclass
 from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
@@ -38,6 +40,8 @@ from gcs.errors import LinkError
 from gcs.frames import GeoOrigin
 from gcs.link.rejects import OTHER_ADDRESS, RejectLog, Warn
 from gcs.link.tlog import TlogWriter
+from gcs.link.urls import EndpointUrl as EndpointUrl
+from gcs.link.urls import resolve_ipv4
 from gcs.link.vehicle_state import MAV_TYPE_GCS, VehicleSnapshot, VehicleState
 from gcs.signing_check import SignatureChecker, signing_timestamp
 from gcs.signing_key import SigningKey
@@ -48,31 +52,6 @@ _RX_POLL_S = 0.2
 _WAIT_STEP_S = 0.05
 
 TlogFactory = Callable[[int], TlogWriter | None]
-
-
-@dataclass(frozen=True)
-class EndpointUrl:
-    """A parsed connection URL."""
-
-    kind: str
-    host: str
-    port: int
-
-    @staticmethod
-    def parse(url: str) -> EndpointUrl:
-        """Parse ``udpin:HOST:PORT`` / ``udpout:HOST:PORT`` (``udp:`` = ``udpin:``)."""
-        text = url.strip().replace("://", ":")
-        parts = text.split(":")
-        if len(parts) != 3 or parts[0] not in ("udp", "udpin", "udpout"):
-            raise LinkError(f"bad connection URL {url!r}: expected udpin:HOST:PORT or udpout:...")
-        try:
-            port = int(parts[2])
-        except ValueError:
-            raise LinkError(f"bad connection URL {url!r}: port is not a number") from None
-        if not 0 < port < 65536:
-            raise LinkError(f"bad connection URL {url!r}: port out of range")
-        kind = "udpout" if parts[0] == "udpout" else "udpin"
-        return EndpointUrl(kind, parts[1] or "0.0.0.0", port)
 
 
 def link_id_of(sysid: int) -> int:
@@ -102,7 +81,7 @@ class _Endpoint:
             if url.kind == "udpin":
                 self.sock.bind((url.host, url.port))
             else:
-                self.fixed_addr = _resolve(url.host, url.port)
+                self.fixed_addr = resolve_ipv4(url.host, url.port)
                 self.sock.bind(("0.0.0.0", 0))
         except OSError as exc:
             self.sock.close()
@@ -110,13 +89,6 @@ class _Endpoint:
             raise LinkError(f"cannot open {url.kind}:{url.host}:{url.port}: {why}") from None
         self.parser = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
         self.parser.robust_parsing = True
-
-
-def _resolve(host: str, port: int) -> tuple[str, int]:
-    """The IPv4 address packets from a udpout peer come from (0.0.0.0 answers as loopback)."""
-    info = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
-    addr = str(info[0][4][0])
-    return ("127.0.0.1" if addr == "0.0.0.0" else addr, port)
 
 
 class Subscription:
@@ -150,9 +122,13 @@ class Link:
         tlog_factory: TlogFactory | None = None,
         signing_key: SigningKey | None = None,
         on_warning: Warn | None = None,
+        vehicle_addresses: Mapping[int, tuple[str, int]] | None = None,
     ) -> None:
         """``on_warning`` gets one line per (vehicle, reason) of dropped packets per
-        :data:`gcs.link.rejects.REPORT_PERIOD_S`, from a receive thread (keep it quick)."""
+        :data:`gcs.link.rejects.REPORT_PERIOD_S`, from a receive thread (keep it quick).
+        ``vehicle_addresses``: system id -> the (host, port) its packets come from, when
+        known in advance (an embedded simulator's vehicle i sends from 127.0.0.1:14580 +
+        K + i): then not even its first heartbeat is taken from anywhere else."""
         self._geo = geo
         self._key = signing_key
         self._checker = None if signing_key is None else SignatureChecker(signing_key.secret)
@@ -165,8 +141,11 @@ class Link:
         self._vehicles: dict[int, VehicleState] = {}
         self._tlogs: dict[int, TlogWriter | None] = {}
         self._routes: dict[int, tuple[_Endpoint, tuple[str, int]]] = {}
-        self._sources: dict[int, tuple[str, int]] = {}
-        """Where each vehicle's packets must come from (fixed when it was discovered)."""
+        self._sources: dict[int, tuple[str, int]] = {
+            sysid: resolve_ipv4(*addr) for sysid, addr in (vehicle_addresses or {}).items()
+        }
+        """Where each vehicle's packets must come from (configured, else fixed when it was
+        discovered)."""
         self._subs: list[Subscription] = []
         self.mav = mavlink2.MAVLink(None, GCS_SYSTEM_ID, GCS_COMPONENT_ID)
         """Encoder of messages (``link.mav.X_encode``); packing is per vehicle."""
