@@ -11,7 +11,7 @@ from typing import Any
 from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.link.rejects import OTHER_ADDRESS, RejectLog
+from gcs.link.rejects import MAX_LINES, OTHER_ADDRESS, RejectLog
 from gcs.signing_check import (
     BAD_SIGNATURE,
     FUTURE,
@@ -113,3 +113,19 @@ def test_drops_are_counted_and_reported_at_a_limited_rate() -> None:
     assert log.counts(3) == {OTHER_ADDRESS: 5, UNSIGNED: 1}
     assert log.counts() == {OTHER_ADDRESS: 6, UNSIGNED: 1}
     assert log.by_vehicle() == {3: {OTHER_ADDRESS: 5, UNSIGNED: 1}, 4: {OTHER_ADDRESS: 1}}
+
+
+def test_a_spray_over_many_system_ids_gives_a_bounded_number_of_lines() -> None:
+    now = [0.0]
+    lines: list[str] = []
+    log = RejectLog(lines.append, period_s=10.0, clock=lambda: now[0])
+    for sysid in range(200):
+        log.drop(sysid, UNSIGNED, ("127.0.0.1", 5555))
+    assert len(lines) == MAX_LINES  # one each for the first ones, the rest deferred
+    now[0] += 10.0
+    log.flush()
+    assert len(lines) == 2 * MAX_LINES
+    assert "also dropped 191 packet(s) claiming 191 other" in lines[-1], lines[-1]
+    now[0] += 10.0
+    log.flush()
+    assert len(lines) == 2 * MAX_LINES and sum(log.counts().values()) == 200

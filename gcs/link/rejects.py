@@ -4,7 +4,8 @@ The ground station drops a packet that is not correctly signed (with a key; the 
 :mod:`gcs.signing_check`) or that claims a known vehicle's system id from another address
 than the one the vehicle was discovered at (``OTHER_ADDRESS``). A flood of them must neither
 flood the operator nor hide: the first drop of a (vehicle, reason) is reported at once, the
-ones after it as one line with their count per ``REPORT_PERIOD_S``.
+ones after it as one line with their count per ``REPORT_PERIOD_S``; a spray over many system
+ids gives at most ``MAX_LINES`` lines per period (the rest summed up in the last one).
 """
 
 from __future__ import annotations
@@ -18,6 +19,8 @@ OTHER_ADDRESS = "other address"
 """The packet claims a known vehicle's system id but comes from another address."""
 REPORT_PERIOD_S = 10.0
 """At most one warning per vehicle and reason per this many seconds."""
+MAX_LINES = 5
+"""At most this many warning lines per REPORT_PERIOD_S, whatever the number of vehicles."""
 
 Warn = Callable[[str], None]
 
@@ -42,6 +45,8 @@ class RejectLog:
         self._unreported: Counter[tuple[int, str]] = Counter()
         self._sources: dict[tuple[int, str], str] = {}
         self._last_report: dict[tuple[int, str], float] = {}
+        self._window_start = -float("inf")
+        self._window_lines = 0
 
     def drop(self, sysid: int, reason: str, source: tuple[str, int]) -> None:
         """Count one dropped packet (and report it if its (vehicle, reason) is due)."""
@@ -53,20 +58,40 @@ class RejectLog:
         self.flush()
 
     def flush(self) -> None:
-        """Report every (vehicle, reason) with unreported drops whose period has passed."""
+        """Report every (vehicle, reason) with unreported drops whose period has passed,
+        within the budget of ``MAX_LINES`` lines per period (the rest summed up)."""
         now = self._clock()
         lines: list[str] = []
         with self._lock:
-            for key, new in list(self._unreported.items()):
-                if now - self._last_report.get(key, -float("inf")) < self._period_s:
-                    continue
-                sysid, reason = key
+            if now - self._window_start >= self._period_s:
+                self._window_start, self._window_lines = now, 0
+            due = [
+                key
+                for key in self._unreported
+                if now - self._last_report.get(key, -float("inf")) >= self._period_s
+            ]
+            free = MAX_LINES - self._window_lines
+            if not due or free <= 0:
+                return
+            shown = due if len(due) <= free else due[: free - 1]
+            for sysid, reason in shown:
+                key = (sysid, reason)
                 lines.append(
-                    f"link: dropped {new} packet(s) claiming system id {sysid}: {reason} "
-                    f"(last from {self._sources[key]}; {self._counts[key]} in total)"
+                    f"link: dropped {self._unreported[key]} packet(s) claiming system id "
+                    f"{sysid}: {reason} (last from {self._sources[key]}; "
+                    f"{self._counts[key]} in total)"
                 )
+            rest = due[len(shown) :]
+            if rest:
+                packets = sum(self._unreported[key] for key in rest)
+                lines.append(
+                    f"link: also dropped {packets} packet(s) claiming {len(rest)} other "
+                    "(system id, reason) pairs"
+                )
+            for key in due:
                 self._last_report[key] = now
                 del self._unreported[key]
+            self._window_lines += len(lines)
         if self._warn is not None:
             for line in lines:
                 self._warn(line)

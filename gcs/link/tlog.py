@@ -1,5 +1,10 @@
 """Telemetry logs: every MAVLink packet to and from a vehicle, as MAVProxy and QGC write them.
 
+"From": every packet the link accepted from the vehicle. A packet the link dropped (not
+correctly signed with a key, or from another address than the vehicle's: see
+:mod:`gcs.link.connection`) is never written, so what reads a .tlog back (the report's
+tracks, :func:`read_track`) sees only the vehicle's own packets.
+
 Format: for each packet, an 8-byte big-endian timestamp (microseconds since the Unix epoch)
 followed by the packet's raw bytes. Written and flushed packet by packet, so a crash of the
 ground station leaves a readable log (pymavlink's ``mavutil.mavlogfile`` reads it).
