@@ -80,6 +80,8 @@ def describe(event: ev.Event) -> str | None:
         return f"{event.agent} (system id {event.sysid}) is heard again"
     if isinstance(event, ev.SeparationWarning | ev.SeparationHold | ev.SeparationRelease):
         return separation_line(event)
+    if isinstance(event, ev.SeparationStalemate):
+        return f"{event.agent}: still blocked by {event.blocked_by} after {event.held_s:.0f} s"
     if isinstance(event, ev.FlightEnded):
         return f"flight {_ENDED[event.outcome]}: {event.reason}"
     return None

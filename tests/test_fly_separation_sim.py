@@ -1,7 +1,7 @@
 """The live separation watch on real sitl-sim vehicles: two vehicles whose straight missions
 cross at one point at the same time. With the watch one of them is held before the
-crossing and released after it, and the bodies never touch; without it (the feature off)
-the same flight brings the bodies into contact."""
+crossing and released after it, and the separation is kept; without it (the feature off)
+the same flight violates the separation (and the bodies often touch: both crash)."""
 
 from __future__ import annotations
 
@@ -84,7 +84,7 @@ def _fly_crossing(tmp_path: Path, *, watch: bool) -> tuple[dict[str, Any], list[
     return write_report(core, folder, result), events
 
 
-def test_the_watch_holds_one_of_two_crossing_vehicles_and_no_body_touches(
+def test_the_watch_holds_one_of_two_crossing_vehicles_and_keeps_the_separation(
     tmp_path: Path,
 ) -> None:
     report, events = _fly_crossing(tmp_path, watch=True)
@@ -101,19 +101,20 @@ def test_the_watch_holds_one_of_two_crossing_vehicles_and_no_body_touches(
     assert not any(v["crashed"] for v in report["vehicles"])
     sep = report["separation"]
     assert sep["min_pair"] == ["A1", "A2"]
-    assert sep["min_centre_distance_m"] > 2 * 0.15, sep  # no contact
+    assert sep["min_centre_distance_m"] >= 1.0 - 0.05, sep  # the separation kept
+    assert sep["violations"] == []
     assert sep["min_body_distance_m"] == sep["min_centre_distance_m"] - 0.3
     watch = sep["watch"]
     assert watch["holds"] == 1 and watch["releases"] == 1 and not watch["still_held"]
     assert (tmp_path / "run" / "report.png").stat().st_size > 0
 
 
-def test_without_the_watch_the_crossing_vehicles_touch(tmp_path: Path) -> None:
-    """The feature off: the same flight is a contact (what the test above proves absent)."""
+def test_without_the_watch_the_crossing_vehicles_violate_the_separation(tmp_path: Path) -> None:
+    """The feature off: the same flight violates the separation (the test above keeps it)."""
     report, events = _fly_crossing(tmp_path, watch=False)
     assert not [e for e in events if isinstance(e, ev.SeparationHold | ev.SeparationWarning)]
     sep = report["separation"]
-    touched = sep["min_centre_distance_m"] <= 2 * 0.15 or any(
-        v["crashed"] for v in report["vehicles"]
-    )
-    assert touched, sep
+    # the two reach the crossing within a poll or two of each other: always well inside the
+    # separation (a contact, both crashed, when the take-offs happen to line up exactly)
+    assert sep["min_centre_distance_m"] < 1.0 - 0.05, sep
+    assert sep["violations"] == ["A1-A2"]

@@ -161,3 +161,23 @@ def test_the_pure_modules_load_neither_pymavlink_nor_textual() -> None:
         "sys.exit(1 if bad else 0)"
     )
     assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
+
+
+def test_a_vehicle_blocked_by_one_standing_in_its_way_is_given_up() -> None:
+    """A2 hovers where A1's path goes: A1 is held (no contact), never released, and after
+    the stalemate time given up (the core then holds it for good)."""
+    from gcs.core.separation import Stalemate
+
+    watch = SeparationWatch(SEPARATION_M, stalemate_s=5.0)
+    hover = Body("A2", 1, (0.0, 0.0, 1.0), (0.0, 0.0, 0.0), False, False)
+    moving = Body("A1", 0, (-1.5, 0.0, 1.0), (1.0, 0.0, 0.0), False, True, 4.0)
+    (hold,) = [d for d in watch.step([moving, hover], 0.0) if isinstance(d, Hold)]
+    assert hold.agent == "A1"
+    held = Body("A1", 0, (-1.2, 0.0, 1.0), (0.0, 0.0, 0.0), False, True, 3.7,
+                resume_v_mps=(1.0, 0.0, 0.0))  # fmt: skip
+    for n in range(1, 50):
+        out = watch.step([held, hover], n * 0.1)
+        assert not [d for d in out if isinstance(d, Release)]
+    out = watch.step([held, hover], 5.5)
+    assert [(d.agent, d.blocked_by) for d in out if isinstance(d, Stalemate)] == [("A1", "A2")]
+    assert not watch.held and watch.stalemates == 1

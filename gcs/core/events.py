@@ -236,6 +236,18 @@ class SeparationRelease(Event):
 
 
 @dataclass(frozen=True)
+class SeparationStalemate(Event):
+    """A vehicle held by the separation watch is still blocked by one standing still in its
+    way: the watch gives it up and the core holds it for good (landed at the end)."""
+
+    kind: ClassVar[str] = "separation_stalemate"
+    agent: str
+    sysid: int
+    blocked_by: str
+    held_s: float
+
+
+@dataclass(frozen=True)
 class FlightEnded(Event):
     """The flight is over."""
 

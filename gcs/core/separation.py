@@ -21,8 +21,10 @@ re-assignment goes on from there).
 Release: a held vehicle goes on with its mission once, flying on at its resume velocity (its
 cruise speed towards its current mission item), no vehicle is predicted to come within
 ``separation_m + release_margin_m`` of it (``contact_m + release_margin_m`` of one standing
-still), and it was held at least ``min_hold_s``. Two vehicles that would still meet (head-on)
-stay held: a standstill, said in the events, is safe; resolving it is the planner's job.
+still), and it was held at least ``min_hold_s``. A vehicle still blocked after
+``stalemate_s`` by one that stands still (hovering where its path goes) is given up: the
+fleet core holds it for good and lands it at the end of the flight, as it does held ones;
+resolving such a plan is the planner's job.
 """
 
 from __future__ import annotations
@@ -49,7 +51,8 @@ class Body:
     on_ground: bool
     """On a pad or landed: not a conflict."""
     can_yield: bool
-    """Flies a mission that a hold can pause (AUTO.MISSION towards a goal)."""
+    """Flies a mission that a hold can pause (AUTO.MISSION towards a goal, more than the
+    separation from it: one about to reach its goal is not stopped short of it)."""
     to_go_m: float = math.inf
     """Distance left to its goal along its route, metres."""
     lag_s: float | None = None
@@ -90,7 +93,17 @@ class Release:
     held_s: float
 
 
-Decision = Warning | Hold | Release
+@dataclass(frozen=True)
+class Stalemate:
+    """``agent`` has been held for ``held_s`` and ``blocked_by`` stands still in its way:
+    the watch gives it up (the fleet core holds it for good, the flight goes on)."""
+
+    agent: str
+    blocked_by: str
+    held_s: float
+
+
+Decision = Warning | Hold | Release | Stalemate
 
 
 def closest_approach(
@@ -142,6 +155,8 @@ class SeparationWatch:
     the other pass; it only keeps the bodies apart)."""
     still_mps: float = 0.1
     """A vehicle slower than this stands still."""
+    stalemate_s: float = 10.0
+    """A vehicle held this long, with one standing still in its way, is given up."""
     enabled: bool = True
     """False: distances are still recorded, but nothing is warned, held or released."""
     held: dict[str, tuple[str, float]] = field(default_factory=dict)
@@ -150,6 +165,7 @@ class SeparationWatch:
     warnings: int = 0
     holds: int = 0
     releases: int = 0
+    stalemates: int = 0
     _warned: set[tuple[str, str]] = field(default_factory=set)
 
     def step(self, bodies: list[Body], now_s: float) -> list[Decision]:
@@ -240,7 +256,7 @@ class SeparationWatch:
                 continue
             me = flying[agent]
             v_me = me.resume_v_mps or _ZERO
-            blocked = False
+            blocker: Body | None = None
             for x in flying.values():
                 if x.agent == agent:
                     continue
@@ -248,12 +264,16 @@ class SeparationWatch:
                 clear = self._limit_m(v_me, x.v_mps, self.release_margin_m)
                 d_min, _t = closest_approach(me.p_m, v_me, x.p_m, x.v_mps, self.lookahead_s)
                 if d_min < clear and closing_mps(replace_v(me, v_me), x) > -self.min_closing_mps:
-                    blocked = True
+                    blocker = x
                     break
-            if not blocked:
+            if blocker is None:
                 del self.held[agent]
                 self.releases += 1
                 out.append(Release(agent, now_s - since))
+            elif now_s - since > self.stalemate_s and math.hypot(*blocker.v_mps) < self.still_mps:
+                del self.held[agent]
+                self.stalemates += 1
+                out.append(Stalemate(agent, blocker.agent, now_s - since))
         return out
 
     def forget(self, agent: str) -> None:

@@ -22,10 +22,6 @@ if TYPE_CHECKING:
     from gcs.link.vehicle_state import VehicleSnapshot
 
 
-_MODE_SETTLE_S = 0.5
-"""Time for a vehicle's HEARTBEAT to show the mode the watch set, wall seconds."""
-
-
 class SeparationGuard:
     """Feeds a :class:`~gcs.core.separation.SeparationWatch` and acts on it for one core."""
 
@@ -35,6 +31,8 @@ class SeparationGuard:
         self.body_radius_m = flight.body_radius_m
         contact_m = 2.0 * flight.body_radius_m + 0.1
         self.watch = sep.SeparationWatch(flight.separation_m, contact_m=contact_m, enabled=enabled)
+        self._seen_holding: set[str] = set()
+        """Held vehicles whose HEARTBEAT showed the hold (AUTO.LOITER) since."""
 
     def tick(self, now_unix_s: float) -> None:
         """One look at every vehicle heard and in contact: warn, hold, release."""
@@ -49,19 +47,22 @@ class SeparationGuard:
             body = self._body(order, aid, run, link.snapshot(run.sysid))
             if body is not None:
                 bodies.append(body)
-        self._drop_overridden(now_unix_s)
+        self._drop_overridden()
         for decision in self.watch.step(bodies, now_unix_s):
             self._act(decision)
 
-    def _drop_overridden(self, now_unix_s: float) -> None:
-        """A vehicle the watch held that is no longer in AUTO.LOITER was commanded by someone
-        else (the operator, a landing, a new mission): the watch never releases it."""
+    def _drop_overridden(self) -> None:
+        """A vehicle the watch held that was seen in AUTO.LOITER and is in another mode now
+        was commanded by someone else (the operator, a landing, a new mission): the watch
+        never releases it."""
         link = self.core._link()
-        for aid, (_other, since) in list(self.watch.held.items()):
-            if now_unix_s - since < _MODE_SETTLE_S:
-                continue
-            if link.snapshot(self.core.runs[aid].sysid).mode != "AUTO.LOITER":
+        for aid in list(self.watch.held):
+            mode = link.snapshot(self.core.runs[aid].sysid).mode
+            if mode == "AUTO.LOITER":
+                self._seen_holding.add(aid)
+            elif aid in self._seen_holding:
                 self.watch.forget(aid)
+        self._seen_holding &= set(self.watch.held)
 
     def _body(
         self, order: int, aid: str, run: VehicleRun, snap: VehicleSnapshot
@@ -79,7 +80,9 @@ class SeparationGuard:
             p_m=snap.p_world_m,
             v_mps=snap.v_world_mps or (0.0, 0.0, 0.0),
             on_ground=snap.on_ground,
-            can_yield=flying_to_goal and snap.mode == "AUTO.MISSION",
+            can_yield=flying_to_goal
+            and snap.mode == "AUTO.MISSION"
+            and run.distance_to_go > self.watch.separation_m,
             to_go_m=run.distance_to_go,
             lag_s=None,
             resume_v_mps=resume,
@@ -104,6 +107,14 @@ class SeparationGuard:
             bus.emit(ev.SeparationWarning(
                 agents=decision.agents, distance_m=decision.distance_m, body_gap_m=gap,
                 separation_m=self.watch.separation_m, p_world_m=decision.p_m))  # fmt: skip
+            return
+        if isinstance(decision, sep.Stalemate):
+            bus.emit(ev.SeparationStalemate(agent=decision.agent, sysid=runs[decision.agent].sysid,
+                     blocked_by=decision.blocked_by, held_s=decision.held_s))  # fmt: skip
+            why = (
+                f"blocked by {decision.blocked_by} standing in its way for {decision.held_s:.0f} s"
+            )
+            self.core._hold(decision.agent, f"{why}: holding it, not re-using it")
             return
         run = runs[decision.agent]
         link = self.core._link()
@@ -149,6 +160,7 @@ class SeparationGuard:
             "warnings": w.warnings,
             "holds": w.holds,
             "releases": w.releases,
+            "stalemates": w.stalemates,
             "still_held": sorted(w.held),
             "min_centre_distance_m": best[1].distance_m if best else None,
             "min_body_gap_m": best[1].distance_m - r2 if best else None,
