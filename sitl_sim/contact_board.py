@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from sitl_sim.contact import IntArray, contacts
+from sitl_sim.contact import ABSENT, IntArray, contacts
 from sitl_sim.plant import FloatArray
 
 COLUMNS = 5
@@ -50,6 +50,11 @@ class ContactBoard:
         row[0:3] = position_m[0:3]
         row[IX_STATE] = state
 
+    def write_many(self, indices: IntArray, positions_m: FloatArray, states: FloatArray) -> None:
+        """Publish the positions (n, 3) and states (n,) of vehicles ``indices``."""
+        self.table[indices, 0:3] = positions_m[:, 0:3]
+        self.table[indices, IX_STATE] = states
+
     def positions_m(self) -> FloatArray:
         """A snapshot of every vehicle's position (n, 3)."""
         snapshot: FloatArray = self.table[:, 0:3].copy()
@@ -74,13 +79,14 @@ class ContactBoard:
         because it touches ``other``: contacts seen now (the other vehicle, if it is not
         ours, is marked so that its worker crashes it too) and marks left by other workers.
         Call after writing every own vehicle."""
-        mine = {int(i) for i in own}
         found = contacts(own, self.positions_m(), self.states(), body_radius_m)
-        for a, b in found:
-            if b not in mine:
-                self.mark_hit(b, a)
-        for i in sorted(mine):
-            by = self.hit_by(i)
-            if by is not None and self.table[i, IX_STATE] != 0.0:
-                found.append((i, by))
+        if found:
+            mine = {int(i) for i in own}
+            for a, b in found:
+                if b not in mine:
+                    self.mark_hit(b, a)
+        marks = self.table[own, IX_HIT_BY]
+        hit = (marks > 0.0) & (self.table[own, IX_STATE] != ABSENT)
+        for i, mark in zip(own[hit], marks[hit], strict=True):
+            found.append((int(i), int(mark) - 1))
         return found

@@ -43,6 +43,8 @@ MAX_GUST_MPS = 10.0
 """Largest accepted gust standard deviation, m/s."""
 MAX_GPS_NOISE_M = 50.0
 """Largest accepted position-noise standard deviation, m."""
+BLOCK_TICKS = 256
+"""Normal draws taken at once per random stream (periods)."""
 _GUST_STREAM = 1
 _GPS_STREAM = 2
 
@@ -79,7 +81,11 @@ class DisturbanceConfig:
 
 
 class GaussMarkov:
-    """First-order Gauss-Markov processes, 3 axes per vehicle, one random stream each."""
+    """First-order Gauss-Markov processes, 3 axes per vehicle, one random stream each.
+
+    The normal draws of each stream are taken ``BLOCK_TICKS`` periods at a time (the same
+    numbers, in the same order, as one draw per period) so a step is one vectorised update.
+    """
 
     def __init__(
         self, sigma: float, tau_s: float, dt_s: float, seed: int, sysids: Sequence[int], stream: int
@@ -89,6 +95,8 @@ class GaussMarkov:
         self._drive = self.sigma * math.sqrt(1.0 - self.decay * self.decay)
         self.value = np.zeros((len(sysids), 3))
         self._rngs = [np.random.default_rng([seed, sid, stream]) for sid in sysids]
+        self._block = np.zeros((len(sysids), 0, 3))
+        self._next = 0
         if self.sigma > 0.0:  # start stationary: the first sample already has the right spread
             for i, rng in enumerate(self._rngs):
                 self.value[i] = self.sigma * rng.standard_normal(3)
@@ -96,8 +104,12 @@ class GaussMarkov:
     def step(self) -> FloatArray:
         """Advance one period; the new values (n, 3)."""
         if self.sigma > 0.0:
-            for i, rng in enumerate(self._rngs):
-                self.value[i] = self.decay * self.value[i] + self._drive * rng.standard_normal(3)
+            if self._next >= self._block.shape[1]:
+                self._block = np.stack([r.standard_normal((BLOCK_TICKS, 3)) for r in self._rngs])
+                self._next = 0
+            self.value *= self.decay
+            self.value += self._drive * self._block[:, self._next]
+            self._next += 1
         return self.value
 
 

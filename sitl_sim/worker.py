@@ -203,10 +203,13 @@ class Worker:
 
     def _check_contacts(self, t: float) -> None:
         """Publish this worker's vehicles on the board, crash every pair that touches."""
-        for index, v in self._local.items():
-            ap = v.autopilot
-            state = ABSENT if ap.crashed else (IN_AIR if ap.in_air else ON_GROUND)
-            self.board.write(index, v.x, state)
+        states = np.array(
+            [
+                ABSENT if v.autopilot.crashed else (IN_AIR if v.autopilot.in_air else ON_GROUND)
+                for v in self.vehicles
+            ]
+        )
+        self.board.write_many(self.indices, np.stack([v.x for v in self.vehicles]), states)
         for mine, other in self.board.resolve(self.indices, self.config.flight.body_radius_m):
             self._collide(t, mine, other)
 
