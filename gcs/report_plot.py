@@ -50,7 +50,8 @@ def plot_report(
         lost = agent.id in (dropped or set())
         if track is not None and len(track.p_world_m):
             p = track.p_world_m
-            label = agent.id + (" (lost)" if lost else "")
+            what = " (crashed)" if agent.id in (crashed or set()) else " (lost)"
+            label = agent.id + (what if lost else "")
             ax3.plot(p[:, 0], p[:, 1], p[:, 2], color=c, lw=1.6, label=label)
             ax2.plot(p[:, 0], p[:, 1], color=c, lw=1.6, label=label)
             if lost:

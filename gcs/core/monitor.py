@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
+from gcs.core.items import MAV_CMD_NAV_TAKEOFF
 from gcs.core.mission_build import VehicleMission, distance_to_go_m
 from gcs.mission import Agent, Goal
 from gcs.plan_types import PathPlan
@@ -122,6 +123,9 @@ class VehicleRun:
             return ""
         if seq >= self.mission.land_seq or self.goal_reached:
             return f"landing at {self.mission.goal}"
+        items = self.mission.items
+        if seq <= 0 and items and items[0].command == MAV_CMD_NAV_TAKEOFF:
+            return f"taking off for {self.mission.goal}"
         return f"flying to {self.mission.goal}"
 
     def take_mission(
