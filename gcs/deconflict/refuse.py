@@ -1,6 +1,7 @@
-"""Refusals before anything flies: starts or goals closer than the separation, and goals whose
-descent to the ground is blocked or lands the body on an edge (where the simulator's crash
-check, the body sphere touching an occupied voxel, would fire on touch-down).
+"""Refusals before anything flies: starts or goals closer than the separation (with landings:
+also the points where they land, e.g. two goals above one another), and goals whose descent
+to the ground is blocked or lands the body on an edge (where the simulator's crash check,
+the body sphere touching an occupied voxel, would fire on touch-down).
 
 The ground under a point is the top of the highest occupied voxel of its column at or below
 it, or the world floor (``bounds_min_m`` z): the simulator's ground model without the launch
@@ -91,6 +92,11 @@ def check_endpoints(
         return
     floor = mission.world.bounds_min_m[2]
     body = mission.flight.body_radius_m
+    landings = [
+        (g.position_m[0], g.position_m[1], ground_below_m(world, floor, *g.position_m))
+        for g in goals
+    ]
+    _too_close(mission, [g.id for g in goals], landings, fields, "landing points of goals")
     for g, fld in zip(goals, fields, strict=True):
         grounds = footprint_grounds_m(world, floor, g.position_m, body)
         if max(grounds) - min(grounds) > FLAT_TOL_M:

@@ -35,9 +35,16 @@ def blocked_near(world: VoxelWorld, points_m: FloatArray, distance_m: float) -> 
     idx = np.floor((points_m - np.asarray(world.origin_m)) / world.resolution_m).astype(np.int64)
     inside = ((idx >= 0) & (idx < np.asarray(world.shape))).all(axis=1)
     idx = idx[inside]
-    mask[idx[:, 0], idx[:, 1], idx[:, 2]] = True
+    if idx.size == 0:
+        return mask
     r = max(1, math.ceil(distance_m / world.resolution_m))
-    return np.asarray(binary_dilation(mask, structure=_ball(r)))
+    lo = np.maximum(idx.min(axis=0) - r, 0)
+    hi = np.minimum(idx.max(axis=0) + r + 1, np.asarray(world.shape))
+    sub = np.zeros(tuple(int(v) for v in hi - lo), dtype=bool)
+    local = idx - lo
+    sub[local[:, 0], local[:, 1], local[:, 2]] = True
+    mask[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = binary_dilation(sub, structure=_ball(r))
+    return mask
 
 
 def replan_path(
@@ -52,15 +59,8 @@ def replan_path(
     the voxels near its own start, goal and ``keep_m`` are never blocked. None: no path."""
     blocked = blocked_near(world, avoid_m, distance_m)
     ends = np.array([path.voxels[0], path.voxels[-1]], dtype=np.int64)
-    free = np.zeros(world.shape, dtype=bool)
-    free[ends[:, 0], ends[:, 1], ends[:, 2]] = True
-    for p in keep_m:
-        i = world.voxel_of(p)
-        if world.index_in_bounds(i):
-            free[i] = True
-    free = np.asarray(
-        binary_dilation(free, structure=_ball(max(1, math.ceil(distance_m / world.resolution_m))))
-    )
+    own = [world.centres_m(ends), np.asarray(keep_m, dtype=np.float64).reshape(-1, 3)]
+    free = blocked_near(world, np.vstack(own), distance_m)
     c2 = cost.copy()
     c2[blocked & ~free] = np.inf
     src = voxel_ids(world.shape, ends[:1])

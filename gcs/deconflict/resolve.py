@@ -24,7 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.deconflict.conflicts import SAMPLE_DT_S, reach_m, too_close, window_samples
+from gcs.deconflict.conflicts import SAMPLE_DT_S, window_samples
+from gcs.deconflict.delays import DelaySearch, Phases
 from gcs.deconflict.predict import FlightLegs, Trajectory, predict
 from gcs.deconflict.profile import VehicleProfile
 from gcs.mission import Vec3
@@ -34,8 +35,8 @@ FloatArray = NDArray[np.float64]
 Replanner = Callable[[str, FloatArray, float], FlightLegs | None]
 """(agent, points to keep away from (k, 3), distance m) -> new legs without delay, or None."""
 
-DELAY_STEP_S = 0.5
-"""Start delays tried are multiples of this, s."""
+DELAY_STEP_S = 0.2
+"""Start delays are multiples of this, s."""
 
 
 @dataclass(frozen=True)
@@ -73,71 +74,10 @@ class Resolution:
     orders_tried: int
 
 
-class _Grid:
-    """Reserved tracks on the common time grid."""
-
-    def __init__(self, steps: int, dt_s: float) -> None:
-        self.steps, self.dt = steps, dt_s
-        self.names: list[str] = []
-        self.points = np.zeros((0, steps, 3))
-        self.box_lo = np.zeros((0, 3))
-        self.box_hi = np.zeros((0, 3))
-
-    def add(self, name: str, points: FloatArray) -> None:
-        self.names.append(name)
-        self.points = np.concatenate([self.points, points[None]])
-        self.box_lo = np.vstack([self.box_lo, points.min(axis=0)])
-        self.box_hi = np.vstack([self.box_hi, points.max(axis=0)])
-
-
-def _track(traj: Trajectory, steps: int, dt_s: float) -> FloatArray:
-    times = dt_s * np.arange(steps, dtype=np.float64)
-    return traj.at(times)
-
-
-def _shifted(base: FloatArray, k: int) -> FloatArray:
-    """The track delayed by k samples (waiting at its first point meanwhile)."""
-    if k <= 0:
-        return base
-    out = np.empty_like(base)
-    out[:k] = base[0]
-    out[k:] = base[: base.shape[0] - k]
-    return out
-
-
-class _Timing:
-    """Start-delay search of one vehicle against the reserved tracks."""
-
-    def __init__(self, grid: _Grid, sep_m: float, margin_s: float) -> None:
-        self.grid, self.sep = grid, sep_m
-        self.w = window_samples(margin_s, grid.dt)
-
-    def blockers(self, track: FloatArray, reach: FloatArray | None = None) -> list[int]:
-        """Reserved tracks this one comes too close to."""
-        g = self.grid
-        if not g.names:
-            return []
-        reach = reach_m(track, self.w) if reach is None else reach
-        pad = self.sep + float(reach.max())
-        lo, hi = track.min(axis=0) - pad, track.max(axis=0) + pad
-        near = np.flatnonzero(((g.box_lo <= hi) & (g.box_hi >= lo)).all(axis=1))
-        if near.size == 0:
-            return []
-        bad = too_close(track, reach, g.points[near], self.sep, self.w)
-        return [int(near[i]) for i in np.flatnonzero(bad)]
-
-    def earliest(self, base: FloatArray, max_delay_s: float) -> tuple[int, list[int]] | None:
-        """Smallest delay (samples) with no blocker, and the blockers at delay 0."""
-        step = max(1, round(DELAY_STEP_S / self.grid.dt))
-        reach = reach_m(base, self.w)
-        first = self.blockers(base, reach)
-        if not first:
-            return 0, []
-        last = int(max_delay_s / self.grid.dt)
-        for k in range(step, last + 1, step):
-            if not self.blockers(_shifted(base, k), _shifted(reach, k)):
-                return k, first
-        return None
+def _phases(name: str, traj: Trajectory) -> Phases:
+    """The trajectory sampled from its start (delay 0) until it is at rest."""
+    n = int(np.ceil(traj.end_s / SAMPLE_DT_S)) + 1
+    return Phases(name, traj.at(SAMPLE_DT_S * np.arange(n, dtype=np.float64)))
 
 
 @dataclass(frozen=True)
@@ -172,26 +112,36 @@ def resolve(
     """
     t_start = time.perf_counter()
     base_traj = {a: predict(lg, profile) for a, lg in legs.items()}
-    longest = max((t.end_s for t in base_traj.values()), default=0.0)
-    max_delay_s = max(30.0, 1.5 * longest * max(1, len(legs)) ** 0.5 + 10.0)
-    steps = int(np.ceil((longest * 2 + max_delay_s + 10.0) / SAMPLE_DT_S)) + 1
-    order = _longest_first(legs, profile)
+    max_delay_s = 60.0 + sum(t.end_s for t in base_traj.values())
+    longest = _longest_first(legs, profile)
+    queue = [longest, longest[::-1]]  # longest first, then shortest first
+    order = queue.pop(0)
     obstacles = _Obstacles(
         parked_m or {}, {a: predict(lg, profile) for a, lg in (fixed or {}).items()}
     )
-    best: tuple[int, dict[str, FlightLegs], list[Change], list[str], list[str]] | None = None
+    best: (
+        tuple[tuple[int, float], dict[str, FlightLegs], list[Change], list[str], list[str]] | None
+    ) = None
     tried = 0
     while tried < max_orders:
         tried += 1
         outcome = _one_order(
-            order, legs, base_traj, profile, separation_m, obstacles, replan, steps, max_delay_s
+            order, legs, base_traj, profile, separation_m, obstacles, replan, max_delay_s,
+            t_start + time_budget_s,
         )  # fmt: skip
         final, changes, failed = outcome
-        if best is None or len(failed) < best[0]:
-            best = (len(failed), final, changes, failed, list(order))
+        score = (len(failed), _makespan(final, base_traj))
+        if best is None or score < best[0]:
+            best = (score, final, changes, failed, list(order))
         if not failed or time.perf_counter() - t_start > time_budget_s:
             break
-        order = [*failed, *(a for a in order if a not in failed)]
+        if queue:
+            order = queue.pop(0)
+        else:  # the vehicles that failed in the best order so far go first
+            worst, used = best[3], best[4]
+            order = [*worst, *(a for a in used if a not in worst)]
+            if order == used:
+                break
     assert best is not None
     _, final, changes, failed, used = best
     trajs = {a: predict(lg, profile) for a, lg in final.items()}
@@ -206,40 +156,55 @@ def _one_order(
     separation_m: float,
     obstacles: _Obstacles,
     replan: Replanner | None,
-    steps: int,
     max_delay_s: float,
+    deadline_s: float,
 ) -> tuple[dict[str, FlightLegs], list[Change], list[str]]:
-    grid = _Grid(steps, SAMPLE_DT_S)
+    search = DelaySearch(separation_m, window_samples(profile.timing_margin_s, SAMPLE_DT_S))
     for name, p in obstacles.parked_m.items():
-        grid.add(name, np.tile(np.asarray(p, dtype=np.float64), (steps, 1)))
+        search.park(name, np.asarray(p, dtype=np.float64))
     for name, tr in obstacles.fixed.items():
-        grid.add(name, _track(tr, steps, SAMPLE_DT_S))
-    timing = _Timing(grid, separation_m, profile.timing_margin_s)
+        search.reserve(_phases(name, tr))
+    max_k = int(max_delay_s / SAMPLE_DT_S)
+    step = max(1, round(DELAY_STEP_S / SAMPLE_DT_S))
     final: dict[str, FlightLegs] = {}
     changes: list[Change] = []
     failed: list[str] = []
     for agent in order:
-        base = _track(base_traj[agent], steps, SAMPLE_DT_S)
-        found = timing.earliest(base, max_delay_s)
         lg, replanned = legs[agent], False
-        blockers = timing.blockers(base)
-        if found is None and replan is not None:
-            avoid = grid.points[blockers][:, :: max(1, round(0.2 / SAMPLE_DT_S))].reshape(-1, 3)
-            new = replan(agent, avoid, separation_m + profile.timing_margin_s)
-            if new is not None:
-                track = _track(predict(new, profile), steps, SAMPLE_DT_S)
-                found = timing.earliest(track, max_delay_s)
-                if found is not None:
-                    lg, base, replanned = new, track, True
-        names = tuple(grid.names[i] for i in blockers)
-        if found is None:
+        track = _phases(agent, base_traj[agent])
+        bad, blockers, involved = search.forbidden(track, max_k)
+        k = _first_free(bad, step)
+        if k is None and replan is not None and time.perf_counter() < deadline_s:
+            # around the places where the others stand (pads, goals), else their whole tracks
+            still = np.vstack([np.vstack([o.pad, o.final]) for o in involved])
+            tracks = np.vstack([o.moving[:: max(1, round(0.2 / SAMPLE_DT_S))] for o in involved])
+            for avoid in (still, tracks):
+                new = replan(agent, avoid, separation_m + profile.timing_margin_s)
+                if new is None:
+                    continue
+                alt = _phases(agent, predict(new, profile))
+                k = _first_free(search.forbidden(alt, max_k)[0], step)
+                if k is not None:
+                    lg, track, replanned = new, alt, True
+                    break
+        if k is None:
             failed.append(agent)
             final[agent] = lg
-            grid.add(agent, base)
+            search.reserve(track)
             continue
-        k = found[0]
         final[agent] = dataclasses.replace(lg, start_delay_s=k * SAMPLE_DT_S)
         if k > 0 or replanned:
+            names = tuple(blockers) or tuple(o.name for o in involved)
             changes.append(Change(agent, k * SAMPLE_DT_S, replanned, names))
-        grid.add(agent, _shifted(base, k))
+        search.reserve(Phases(agent, track.moving, t0=k))
     return final, changes, failed
+
+
+def _makespan(final: Mapping[str, FlightLegs], base: Mapping[str, Trajectory]) -> float:
+    return max((lg.start_delay_s + base[a].end_s for a, lg in final.items()), default=0.0)
+
+
+def _first_free(bad: NDArray[np.bool_], step: int) -> int | None:
+    """The smallest multiple of step whose delay is not forbidden."""
+    free = np.flatnonzero(~bad[::step])
+    return int(free[0]) * step if free.size else None

@@ -1,0 +1,204 @@
+"""Benchmark of strategic deconfliction (issue 11): seeded random scenarios, prediction only.
+
+Scenario classes (4 to 32 vehicles each, several seeds):
+
+- ``rooms``: an open 24 m x 24 m room with a few random pillars; pads on one side, goals
+  anywhere (pads 1 m apart, goals at least 1.2 m apart);
+- ``doors``: the room split by a wall with one 2 m door; everybody crosses it;
+- ``corridors``: two rooms joined by a 2 m corridor, half the fleet going each way;
+- ``city``: the seeded city-block map of :mod:`gcs.citymap` (60 x 60 x 15 m), goals in the
+  air (``at_goal = "hover"``).
+
+For each scenario it plans the mission (D*+, assignment, paths) and deconflicts it; it
+reports per class the conflicts before (the bare D*+ plan) and after, the predicted minimum
+separation, the makespan overhead against the unconstrained plan, and the time
+deconfliction took. Prints a table and, LAST, one JSON line.
+Run: ``.venv/bin/python bench/deconflict.py [--seeds K] [--sizes 4,8,16,32]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from gcs.citymap import generate_city, mission_toml  # noqa: E402
+from gcs.errors import GcsError  # noqa: E402
+from gcs.mission import load_mission  # noqa: E402
+from gcs.plan import plan_mission  # noqa: E402
+
+Box = tuple[tuple[float, float, float], tuple[float, float, float]]
+HALF_M = 12.0
+"""Half the side of the indoor rooms, m."""
+
+
+def _toml(name: str, boxes: list[Box], starts: list[Any], goals: list[Any], half_x: float) -> str:
+    lines = [
+        f'name = "{name}"',
+        "[world]",
+        f"bounds_min_m = [{-half_x}, {-HALF_M}, -1.0]",
+        f"bounds_max_m = [{half_x}, {HALF_M}, 2.2]",
+        "resolution_m = 0.4",
+    ]
+    for lo, hi in boxes:
+        lines += [
+            "[[world.obstacles]]",
+            'kind = "box"',
+            f"min_m = {list(lo)}",
+            f"max_m = {list(hi)}",
+        ]
+    lines += ["[planner]", "risk_radius_vox = 1", "[flight]", "cruise_speed_mps = 1.0"]
+    for i, s in enumerate(starts, 1):
+        lines += ["[[agents]]", f'id = "A{i}"', f"start_m = [{s[0]:.2f}, {s[1]:.2f}, 0.0]"]
+    for i, g in enumerate(goals, 1):
+        lines += ["[[goals]]", f'id = "T{i}"', f"position_m = [{g[0]:.2f}, {g[1]:.2f}, {g[2]:.2f}]"]
+    return "\n".join(lines) + "\n"
+
+
+def _spread(rng: np.random.Generator, n: int, lo: Any, hi: Any, gap_m: float) -> list[Any]:
+    """n points drawn in the box [lo, hi] at least gap_m apart horizontally (their landing
+    points too), by rejection sampling."""
+    pts: list[Any] = []
+    for _ in range(20000):
+        if len(pts) == n:
+            break
+        p = rng.uniform(lo, hi)
+        if all(np.linalg.norm(p[:2] - q[:2]) >= gap_m for q in pts):
+            pts.append(p)
+    if len(pts) < n:
+        raise GcsError("could not place the endpoints")
+    return pts
+
+
+def _pads(n: int, x_m: float, rows: int = 2) -> list[Any]:
+    """Launch pads 1 m apart in rows facing +x (or -x for x_m > 0)."""
+    per_row = int(np.ceil(n / rows))
+    step = -1.0 if x_m > 0 else 1.0
+    return [
+        (x_m + step * (k // per_row), -per_row / 2.0 + 0.5 + (k % per_row), 0.0) for k in range(n)
+    ]
+
+
+def scenario(kind: str, n: int, seed: int) -> str:
+    """A mission file's text for one scenario."""
+    rng = np.random.default_rng(1000 * seed + n)
+    name = f"{kind}_{n}_{seed}"
+    if kind == "city":
+        city = generate_city((60, 60, 15), 1.0, seed=seed, n_agents=n, n_goals=n)
+        return mission_toml(city, name, at_goal="hover")
+    if kind == "rooms":
+        boxes: list[Box] = []
+        for _ in range(4):
+            cx, cy = (round(float(v) / 0.4) * 0.4 for v in rng.uniform(-6.0, 8.0, size=2))
+            boxes.append(((cx, cy, -1.0), (cx + 1.2, cy + 1.2, 2.2)))
+        goals = _spread(rng, n, (-2.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2)
+        return _toml(name, boxes, _pads(n, -10.0), goals, HALF_M)
+    if kind == "doors":
+        y = round(float(rng.uniform(-6.0, 6.0)) / 0.4) * 0.4
+        wall = [
+            ((-0.2, -HALF_M, -1.0), (0.2, y - 1.0, 2.2)),
+            ((-0.2, y + 1.0, -1.0), (0.2, HALF_M, 2.2)),
+        ]
+        goals = _spread(rng, n, (3.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2)
+        return _toml(name, wall, _pads(n, -10.0), goals, HALF_M)
+    # corridors: two rooms (x < -4 and x > 4) joined by a corridor y in [-1, 1]
+    walls = [((-4.0, -HALF_M, -1.0), (4.0, -1.0, 2.2)), ((-4.0, 1.0, -1.0), (4.0, HALF_M, 2.2))]
+    west, east = n // 2, n - n // 2
+    starts = _pads(west, -10.0) + _pads(east, 10.0)
+    goals = _spread(rng, east, (-10.0, -10.0, 0.4), (-6.0, 10.0, 1.6), 1.2) + _spread(
+        rng, west, (6.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2
+    )
+    return _toml(name, walls, starts, goals, 14.0)
+
+
+def run_one(kind: str, n: int, seed: int, folder: Path) -> dict[str, Any] | None:
+    path = folder / f"{kind}_{n}_{seed}.toml"
+    try:
+        path.write_text(scenario(kind, n, seed))
+        mission = load_mission(path)
+        plan = plan_mission(mission, full_matrix=n * n <= 400)
+    except GcsError as exc:
+        print(f"  skipped {path.stem}: {exc}", file=sys.stderr)
+        return None
+    dec = plan.deconfliction
+    assert dec is not None
+    overhead = dec.makespan_s / dec.makespan_unconstrained_s - 1.0 if dec.makespan_s else 0.0
+    return {
+        "class": kind,
+        "vehicles": n,
+        "seed": seed,
+        "conflicts_before": len(dec.conflicts_before),
+        "conflicts_after": len(dec.unresolved),
+        "predicted_min_separation_m": dec.predicted_min_separation_m,
+        "makespan_overhead": overhead,
+        "deconfliction_s": dec.elapsed_s,
+        "replanned": sum(1 for c in dec.changes if c.replanned),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--sizes", default="4,8,16,32")
+    ap.add_argument("--classes", default="rooms,doors,corridors,city")
+    args = ap.parse_args()
+    sizes = [int(s) for s in args.sizes.split(",")]
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in args.classes.split(","):
+            for n in sizes:
+                for seed in range(args.seeds):
+                    r = run_one(kind, n, seed, Path(tmp))
+                    if r is not None:
+                        rows.append(r)
+    head = ("class", "runs", "before", "after", "min sep m", "overhead med", "overhead max")
+    print(" ".join(f"{h:>12}" for h in (*head, "time med s", "time max s")))
+    summary: dict[str, Any] = {}
+    for kind in args.classes.split(","):
+        rs = [r for r in rows if r["class"] == kind]
+        if not rs:
+            continue
+        s = {
+            "runs": len(rs),
+            "conflicts_before": sum(r["conflicts_before"] for r in rs),
+            "conflicts_after": sum(r["conflicts_after"] for r in rs),
+            "min_predicted_separation_m": min(r["predicted_min_separation_m"] for r in rs),
+            "median_overhead": statistics.median(r["makespan_overhead"] for r in rs),
+            "max_overhead": max(r["makespan_overhead"] for r in rs),
+            "median_time_s": statistics.median(r["deconfliction_s"] for r in rs),
+            "max_time_s": max(r["deconfliction_s"] for r in rs),
+        }
+        summary[kind] = s
+        cells = (
+            kind, s["runs"], s["conflicts_before"], s["conflicts_after"],
+            f"{s['min_predicted_separation_m']:.2f}", f"{100 * s['median_overhead']:.1f} %",
+            f"{100 * s['max_overhead']:.1f} %", f"{s['median_time_s']:.3f}",
+            f"{s['max_time_s']:.3f}",
+        )  # fmt: skip
+        print(" ".join(f"{c:>12}" for c in cells))
+    big = [r["deconfliction_s"] for r in rows if r["vehicles"] == 32]
+    out = {
+        "bench": "deconflict",
+        "scenarios": len(rows),
+        "conflicts_before": sum(r["conflicts_before"] for r in rows),
+        "conflicts_after": sum(r["conflicts_after"] for r in rows),
+        "min_predicted_separation_m": min(r["predicted_min_separation_m"] for r in rows),
+        "median_makespan_overhead": statistics.median(r["makespan_overhead"] for r in rows),
+        "max_deconfliction_s_32": max(big) if big else None,
+        "median_deconfliction_s_32": statistics.median(big) if big else None,
+        "classes": summary,
+    }
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
