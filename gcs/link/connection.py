@@ -189,13 +189,17 @@ class Link:
     def wait_for_vehicles(
         self, sysids: Sequence[int], timeout_s: float, *, poll: Callable[[], None] | None = None
     ) -> None:
-        """Block until a heartbeat from each system id; LinkError naming the missing ones."""
+        """Block until a heartbeat from each system id; LinkError naming the missing ones,
+        or at once when the link is closed meanwhile (another thread gives up: the TUI
+        quits). Ctrl-C interrupts it within one short sleep."""
         deadline = time.monotonic() + timeout_s
         while True:
             heard = set(self.sysids())
             missing = [s for s in sysids if s not in heard]
             if not missing:
                 return
+            if self._stop.is_set():
+                raise LinkError("the link was closed while waiting for vehicles")
             if time.monotonic() >= deadline:
                 names = ", ".join(str(s) for s in missing)
                 others = sorted(heard - set(sysids))
