@@ -20,7 +20,7 @@ from pathlib import Path
 from gcs.cli_parser import OneLineArgumentParser
 from gcs.errors import GcsError
 from gcs.mission import DEFAULT_ORIGIN_LLA, FlightSpec, load_mission
-from sitl_sim import disturbance_args, fault_config
+from sitl_sim import disturbance_args, fault_config, lifetime
 from sitl_sim.clock import Rates
 from sitl_sim.errors import ConfigError, SimError
 from sitl_sim.runner import SimConfig, Supervisor, default_workers
@@ -68,6 +68,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     fault_config.add_arguments(p)
     disturbance_args.add_arguments(p)
+    lifetime.add_arguments(p)
     return p
 
 
@@ -154,6 +155,9 @@ def make_config(args: argparse.Namespace) -> SimConfig:
         log_dir=str(args.log_dir) if args.log_dir else None,
         faults=fault_config.config_from_args(args, sysids),
         disturbances=disturbance_args.config_from_args(args, sim, args.seed),
+        params=lifetime.parse_params(args.param, flight),
+        resume_window_s=lifetime.resume_window_s(args.resume_window_s),
+        exit_with_parent=args.exit_with_parent,
     )
 
 

@@ -69,6 +69,10 @@ def default_definitions(sysid: int, flight: FlightSpec) -> list[ParamDef]:
         ParamDef("SIM_BODY_RAD", flight.body_radius_m, 0.01, 5.0),
         ParamDef("BAT_ENDURANCE_S", 3600.0, 10.0, 1e6),
         ParamDef("SYS_FAILURE_EN", 0, 0, 1, is_int=True),  # MAV_CMD_INJECT_FAILURE allowed
+        # data-link-loss failsafe (sitl_sim.datalink_loss): PX4's defaults, 0 = disabled;
+        # 1 hold, 2 return, 3 land (PX4's 5 terminate and 6 lockdown are not simulated)
+        ParamDef("NAV_DLL_ACT", 0, 0, 3, is_int=True),
+        ParamDef("COM_DL_LOSS_T", 10.0, 5.0, 300.0),
     ]
     for prefix, values in (("NMPC_QX", PAPER_QX), ("NMPC_QU", PAPER_QU), ("NMPC_QDU", PAPER_QDU)):
         defs.extend(ParamDef(f"{prefix}{i}", v, 0.0, 1e6) for i, v in enumerate(values))

@@ -113,8 +113,49 @@ class PortBlock:
                 os.close(fd)
 
 
+def lock_path(step_offset: int) -> Path:
+    """The lock file of the BLOCK_STEP-aligned offset ``step_offset``."""
+    return lock_dir() / f"{step_offset}.lock"
+
+
+def lock_steps(offset: int, n_vehicles: int) -> list[int]:
+    """The BLOCK_STEP-aligned offsets whose locks keep the block at ``offset``."""
+    first = offset - offset % BLOCK_STEP
+    return [first + k * BLOCK_STEP for k in range(steps_needed(n_vehicles) + (offset != first))]
+
+
+def holds_lock(pid: int, path: Path) -> bool:
+    """True if process ``pid`` holds the flock of ``path`` itself: one of its file
+    descriptors is that file and carries the lock (``/proc/PID/fdinfo``: "lock:"). A process
+    that merely opened the file does not pass, nor one whose descriptors cannot be read."""
+    want = str(path)
+    try:
+        fds = os.listdir(f"/proc/{pid}/fd")
+    except OSError:
+        return False
+    for fd in fds:
+        try:
+            if os.readlink(f"/proc/{pid}/fd/{fd}") != want:
+                continue
+            info = Path(f"/proc/{pid}/fdinfo/{fd}").read_text()
+        except OSError:
+            continue
+        if any(line.startswith("lock:") and "FLOCK" in line for line in info.splitlines()):
+            return True
+    return False
+
+
+def unheld_lock(pid: int, offset: int, n_vehicles: int) -> Path | None:
+    """The first lock file of the block at ``offset`` that process ``pid`` does not hold
+    (None: it holds the whole block, as a simulator given the block's locks does)."""
+    for step in lock_steps(offset, n_vehicles):
+        if not holds_lock(pid, lock_path(step)):
+            return lock_path(step)
+    return None
+
+
 def _lock(offset: int) -> int | None:
-    path = lock_dir() / f"{offset}.lock"
+    path = lock_path(offset)
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
     except OSError:  # another user's lock file: that block is theirs
@@ -142,9 +183,8 @@ def try_block(offset: int, n_vehicles: int, probe_api: bool = True) -> PortBlock
     if max(block_ports(offset, n_vehicles)) > MAX_PORT:
         return None
     block = PortBlock(offset, n_vehicles)
-    first = offset - offset % BLOCK_STEP
-    for k in range(steps_needed(n_vehicles) + (offset != first)):
-        fd = _lock(first + k * BLOCK_STEP)
+    for step in lock_steps(offset, n_vehicles):
+        fd = _lock(step)
         if fd is None:
             block.release()
             return None

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gcs.mission import FlightSpec
-from sitl_sim import contact_board
+from sitl_sim import contact_board, lifetime
 from sitl_sim.clock import Rates
 from sitl_sim.disturbance import DisturbanceConfig
 from sitl_sim.errors import SimError
@@ -66,6 +66,12 @@ class SimConfig:
     """Link impairment, scheduled failures, signing (sitl_sim.fault_config)."""
     disturbances: DisturbanceConfig = field(default_factory=DisturbanceConfig)
     """Wind, gusts and position noise (sitl_sim.disturbance)."""
+    params: tuple[tuple[str, float], ...] = ()
+    """Parameter values every vehicle starts with instead of the defaults (``--param``)."""
+    resume_window_s: float = 0.0
+    """Stop after this many wall seconds without any ground-station HEARTBEAT (0: never)."""
+    exit_with_parent: bool = False
+    """Stop when the process that started the simulator is gone."""
 
 
 class WorkerFailed(Exception):
@@ -79,10 +85,12 @@ def worker_main(
     worker_id: int,
     stop: Any,
     status: Any,
+    gcs_heard: Any = None,
     board: Any = None,
 ) -> None:
-    """Entry point of a worker process (``board``: the shared contact board of
-    :mod:`sitl_sim.contact_board`)."""
+    """Entry point of a worker process (``gcs_heard[worker_id]``: the monotonic time of the
+    last ground-station HEARTBEAT any of its vehicles received, for the resume window;
+    ``board``: the shared contact board of :mod:`sitl_sim.contact_board`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
@@ -93,6 +101,7 @@ def worker_main(
     except Exception as exc:
         status.put(("error", worker_id, f"{type(exc).__name__}: {exc}"))
         sys.exit(2)
+    lifetime.apply_params(worker.vehicles, config.params)
     for v in worker.vehicles:
         dests = ", ".join(f"{h}:{p}" for h, p in v.spec.destinations)
         print(
@@ -114,6 +123,7 @@ def worker_main(
                 truth.publish(worker.clock.sim_time_s, worker.vehicles)
             if worker.clock.tick % 20 == 0 and parent is not None and not parent.is_alive():
                 break
+            lifetime.report_heard(worker.vehicles, worker.clock.tick, gcs_heard, worker_id)
     finally:
         worker.close()
         if truth is not None:
@@ -134,17 +144,28 @@ class Supervisor:
         ctx = mp.get_context("spawn")
         self.stop = ctx.Event()
         self.status: Any = ctx.Queue()
+        shares = split(config.vehicles, workers)
+        self.lifetime = lifetime.Lifetime(
+            ctx, len(shares), config.resume_window_s, config.exit_with_parent
+        )
         self.board = contact_board.create(ctx, len(config.vehicles))
         """Positions and contact marks of every vehicle, shared by the workers."""
         self.procs = [
             ctx.Process(
                 target=worker_main,
-                args=(config, share, k, self.stop, self.status),
+                args=(
+                    config,
+                    share,
+                    k,
+                    self.stop,
+                    self.status,
+                    self.lifetime.gcs_heard,
+                ),
                 kwargs={"board": self.board},
                 name=f"sitl-sim-worker-{k}",
                 daemon=False,
             )
-            for k, share in enumerate(split(config.vehicles, workers))
+            for k, share in enumerate(shares)
         ]
         self._signalled = False
 
@@ -200,6 +221,10 @@ class Supervisor:
             time.sleep(STOP_POLL_S)
             if not self._signalled and self._dead_worker() is not None:
                 return self._report_dead()
+            why = self.lifetime.reason_to_stop()
+            if why is not None:
+                print(f"sitl-sim: {why}: stopping", file=sys.stderr, flush=True)
+                return 0
         return 0
 
     def _shutdown(self) -> None:

@@ -24,6 +24,7 @@ from gcs.mission import FlightSpec
 from sitl_sim import commands
 from sitl_sim.autopilot import SEV_WARNING, Autopilot
 from sitl_sim.clock import Rates
+from sitl_sim.datalink_loss import DatalinkLoss
 from sitl_sim.failures import VehicleFaults
 from sitl_sim.ground import GroundModel
 from sitl_sim.mav_endpoint import Address, MavEndpoint, PacketFilter
@@ -106,6 +107,8 @@ class Vehicle:
         self._after_ack: list[Any] = []
         self.faults = VehicleFaults(self)
         """Injected failures, link mute and signing (sitl_sim.failures)."""
+        self.datalink = DatalinkLoss(self.autopilot, self.params)
+        """The data-link-loss failsafe: NAV_DLL_ACT after COM_DL_LOSS_T without a GCS."""
         self.record("start", start_m=list(spec.start_m), listen=list(spec.listen))
 
     # -- output ----------------------------------------------------------------------------
@@ -191,6 +194,7 @@ class Vehicle:
         if was_armed != self.autopilot.armed:
             self.record("disarmed")
         self.faults.after_step(t)
+        self.datalink.check(t, time.monotonic())
         self.flush_events()
 
     def crash(self, t: float, what: str, other_sysid: int | None = None) -> None:
@@ -216,6 +220,7 @@ class Vehicle:
             "PING": self._on_ping,
             "MISSION_CLEAR_ALL": self._on_clear,
             "MISSION_SET_CURRENT": self._on_set_current,
+            "HEARTBEAT": lambda m, t, w: self.datalink.heard(int(m.type), w),
         }
         for name, fn in self.protocol.handlers.items():
             table[name] = lambda m, t, w, fn=fn: fn(m, (m.get_srcSystem(), m.get_srcComponent()))
