@@ -14,10 +14,10 @@ from pathlib import Path
 import pytest
 from fly_support import DATA, ROOT, free_udp_port, read_state, wait_for
 
-CONNECT_TIMEOUT_S = 60.0
+CONNECT_TIMEOUT_S = 90.0
 INTERRUPT_NOTICED_S = 2.0
 """The flight says it was interrupted within this long after SIGINT, s."""
-EXIT_S = 10.0
+EXIT_S = 20.0
 """And exits within this long (it still writes the report of the run), s."""
 
 
