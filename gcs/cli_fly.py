@@ -201,13 +201,18 @@ def _resume(args: argparse.Namespace, key: Any) -> int:
 def _fly(args: argparse.Namespace, make: Any) -> int:
     from gcs.core.events import EventBus
     from gcs.fly_view import make_view
+    from gcs.gcs_heartbeat import gcs_heartbeats
     from gcs.run_folder import json_safe
+    from gcs.signals import terminate_as_interrupt
 
     bus = EventBus()
     view = make_view(sys.stderr if args.json else sys.stdout)
     bus.subscribe(view)
     try:
-        outcome = make(bus).run()
+        with terminate_as_interrupt():  # SIGTERM, SIGHUP: what Ctrl-C does
+            flight = make(bus)
+            with gcs_heartbeats(lambda: flight.core.link):
+                outcome = flight.run()
     finally:
         view.close()
     if args.json and outcome.report is not None:

@@ -1,7 +1,10 @@
 """``gcs tui MISSION.toml [--connect URL] [--speed K]``: the operator console.
 
 Like ``gcs fly`` it starts the simulator for the mission's agents itself when no ``--connect``
-is given, and stops it on exit. Textual is imported only here and in :mod:`gcs.tui`.
+is given, and stops it on exit: on quit, on SIGTERM or SIGHUP (a closed terminal: the console
+quits, exit code 128 + the signal), and after a crash of the console; a console killed
+outright leaves a simulator that notices its parent is gone (``--exit-with-parent``).
+Textual is imported only here and in :mod:`gcs.tui`.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ def add_parser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Load the mission (bad input fails before the screen opens), then run the console."""
     from gcs.errors import GcsError
+    from gcs.signals import call_on_terminate
     from gcs.tui.app import GcsApp
 
     mission = load_mission(args.mission)
@@ -69,5 +73,11 @@ def run(args: argparse.Namespace) -> int:
 
         backend = CoreBackend(mission, connect=args.connect, speed=args.speed, signing_key=key)
     app = GcsApp(mission.path, backend)
-    app.run()
-    return 0
+    received: list[int] = []
+    try:
+        with call_on_terminate(app.exit_on_signal) as received:  # SIGTERM, SIGHUP: quit
+            app.run()
+    finally:  # the simulator ends with the console, whatever ended it (also a crash)
+        if backend is not None:
+            backend.close()
+    return 128 + received[0] if received else 0

@@ -12,11 +12,23 @@ shifted by an offset K; K = 0, PX4 SITL's own, only when asked for). The block's
 descriptors are passed to the simulator, so the block stays locked for as long as the
 simulator lives (also after the ground station died); the ground station's own copies are
 closed once it has started.
+
+Nothing is left running for ever. A simulator that outlives its ground station (the default
+with a log folder: ``gcs fly``) is started with PX4's data-link-loss failsafe set to land
+(``--param NAV_DLL_ACT=3``: PX4's default 0 would keep the vehicles flying their missions
+with nobody watching; COM_DL_LOSS_T keeps PX4's 10 s) and stops after a resume window
+without any ground-station heartbeat (``--resume-window-s``, 10 minutes), releasing its
+ports. One that must not outlive it (the TUI's) gets ``--exit-with-parent``. The environment
+variable ``GCS_SITL_SIM_ARGS`` appends arguments to every embedded simulator (tests shorten
+the windows with it). :class:`AdoptedSim` takes over only a process that holds the run's
+port-block lock itself (``/proc/PID/fdinfo``), which no other process can fake while the
+simulator lives; it never signals one that does not.
 """
 
 from __future__ import annotations
 
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -28,7 +40,7 @@ from types import TracebackType
 
 from gcs.errors import GcsError
 from gcs.mission import Mission, load_mission
-from sitl_sim.ports import PortBlock, PortsUnavailable, reserve_block
+from sitl_sim.ports import PortBlock, PortsUnavailable, reserve_block, unheld_lock
 from sitl_sim.procgroup import pid_alive, stop_process_group
 
 __all__ = [
@@ -37,6 +49,12 @@ __all__ = [
 ]  # fmt: skip
 
 LineCallback = Callable[[str], None]
+RESUME_WINDOW_S = 600.0
+"""How long a simulator kept for ``gcs fly --resume`` waits for a ground station, s."""
+KEEP_FOR_RESUME_ARGS = ["--param", "NAV_DLL_ACT=3", "--resume-window-s", f"{RESUME_WINDOW_S:g}"]
+"""A simulator that outlives its ground station lands on data-link loss, stops in time."""
+ENV_EXTRA_ARGS = "GCS_SITL_SIM_ARGS"
+"""Environment variable: more sitl-sim arguments for every embedded simulator (shell words)."""
 
 
 class SimLaunchError(GcsError):
@@ -86,9 +104,12 @@ class SimProcess:
         log_dir: Path | None = None,
         on_line: LineCallback | None = None,
         extra_args: list[str] | None = None,
+        outlive: bool | None = None,
     ) -> None:
         """``ports``: a reserved block (its locks go to the simulator); None reserves one at
-        ``port_offset`` (None: a free one) for the mission's agents."""
+        ``port_offset`` (None: a free one) for the mission's agents. ``outlive``: the
+        simulator goes on after this process (for ``--resume``; None: when there is a log
+        folder), else it exits with it."""
         if ports is None:
             ports = reserve_ports(len(load_mission(mission_path).agents), port_offset)
         self.ports = ports
@@ -105,6 +126,9 @@ class SimProcess:
         ]
         if log_dir is not None:
             self.args += ["--log-dir", str(log_dir)]
+        keep = log_dir is not None if outlive is None else outlive
+        self.args += KEEP_FOR_RESUME_ARGS if keep else ["--exit-with-parent"]
+        self.args += shlex.split(os.environ.get(ENV_EXTRA_ARGS, ""))
         self.args += extra_args or []
         self.urls = api_urls(ports.n_vehicles, ports.offset)
         """The API-port URLs of the vehicles (the ground station listens there: udpin)."""
@@ -218,7 +242,8 @@ def follow_file(path: Path, alive: Callable[[], bool], skip: int = 0) -> Iterato
 
 
 def is_sitl_sim(pid: int) -> bool:
-    """True if the process runs sitl-sim (checked before adopting or signalling it)."""
+    """True if the process's command line runs sitl-sim (a first check only: anyone can
+    name a process so)."""
     try:
         cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ")
     except OSError:
@@ -226,14 +251,38 @@ def is_sitl_sim(pid: int) -> bool:
     return b"sitl-sim" in cmdline or b"sitl_sim" in cmdline
 
 
-class AdoptedSim:
-    """A sitl-sim started by an earlier ground-station process (``gcs fly --resume``)."""
+def not_the_simulator(pid: int, port_offset: int | None, n_vehicles: int) -> str | None:
+    """Why process ``pid`` is not the simulator of the port block at ``port_offset`` (None:
+    it is): it must be alive, run sitl-sim and hold every lock of the block itself."""
+    if not pid_alive(pid):
+        return f"process {pid} is not running any more"
+    if not is_sitl_sim(pid):
+        return f"process {pid} does not run sitl-sim"
+    if port_offset is None:
+        return "no port offset recorded to check it against"
+    missing = unheld_lock(pid, port_offset, n_vehicles)
+    if missing is not None:
+        return f"process {pid} does not hold the port lock {missing} of offset {port_offset}"
+    return None
 
-    def __init__(self, pid: int, urls: list[str], log_path: Path | None = None,
-                 on_line: LineCallback | None = None) -> None:  # fmt: skip
-        if not pid_alive(pid) or not is_sitl_sim(pid):
-            raise SimLaunchError(f"sitl-sim of this run (pid {pid}) is not running any more")
+
+class AdoptedSim:
+    """A sitl-sim started by an earlier ground-station process (``gcs fly --resume``): only
+    a process that holds the run's port-block lock (:func:`not_the_simulator`)."""
+
+    def __init__(
+        self,
+        pid: int,
+        urls: list[str],
+        log_path: Path | None = None,
+        on_line: LineCallback | None = None,
+        port_offset: int | None = None,
+    ) -> None:
+        why = not_the_simulator(pid, port_offset, len(urls))
+        if why is not None:
+            raise SimLaunchError(f"sitl-sim of this run (pid {pid}) not adopted: {why}")
         self.pid = pid
+        self.port_offset = port_offset
         self.urls = urls
         self.lines: list[str] = []
         self._reader: threading.Thread | None = None
@@ -251,9 +300,10 @@ class AdoptedSim:
             raise SimLaunchError(f"sitl-sim (pid {self.pid}) exited")
 
     def stop(self, timeout_s: float = 10.0) -> int | None:
-        """SIGINT, then SIGTERM, then SIGKILL of its process group (not our child: no exit
-        code, None)."""
-        stop_process_group(self.pid, timeout_s)
+        """SIGINT, then SIGTERM, then SIGKILL of its process group, if the process is still
+        the simulator (checked again: its pid may have been reused); no exit code (None)."""
+        if not_the_simulator(self.pid, self.port_offset, len(self.urls)) is None:
+            stop_process_group(self.pid, timeout_s)
         return None
 
 
@@ -266,13 +316,15 @@ def start_simulator(
     log_dir: Path | None = None,
     on_line: LineCallback | None = None,
     extra_args: list[str] | None = None,
+    outlive: bool | None = None,
 ) -> SimProcess:
     """Start sitl-sim for every agent of a mission on ``ports`` (None: a block reserved at
-    ``port_offset``, None: a free one); ``.urls`` are the links to listen on."""
+    ``port_offset``, None: a free one); ``.urls`` are the links to listen on. ``outlive``:
+    see :class:`SimProcess`."""
     if ports is None:
         ports = reserve_ports(len(mission.agents), port_offset)
     sim = SimProcess(
         mission.path, speed=speed, ports=ports, log_dir=log_dir, on_line=on_line,
-        extra_args=extra_args,
+        extra_args=extra_args, outlive=outlive,
     )  # fmt: skip
     return sim.start()

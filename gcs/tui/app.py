@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import asyncio
 from collections.abc import Callable
 from contextlib import suppress
 from pathlib import Path
@@ -67,6 +68,7 @@ class GcsApp(App[int]):
         self.controller = Controller(self, backend)
         self.history: list[tuple[str, bool, str]] = []
         """Every finished action: (name, ok, detail), for tests and the exit code."""
+        self._signal_loop: asyncio.AbstractEventLoop | None = None
 
     def compose(self) -> ComposeResult:
         yield Header(show_clock=False)
@@ -79,6 +81,7 @@ class GcsApp(App[int]):
         yield Footer()
 
     def on_mount(self) -> None:
+        self._signal_loop = asyncio.get_running_loop()
         self.query_one(MapView).border_title = "Map"
         self.query_one(CostMatrix).border_title = "Cost matrix"
         self.query_one(EventLog).border_title = "Events"
@@ -90,6 +93,14 @@ class GcsApp(App[int]):
 
     def on_unmount(self) -> None:
         self.controller.close()
+
+    def exit_on_signal(self, signum: int) -> None:
+        """SIGTERM or SIGHUP (installed by :mod:`gcs.cli_tui`, called in the main thread):
+        quit as ``q`` does, from the app's event loop (before it runs: KeyboardInterrupt)."""
+        loop = self._signal_loop
+        if loop is None or loop.is_closed():
+            raise KeyboardInterrupt(signum)
+        loop.call_soon_threadsafe(self.exit, None, 128 + signum)
 
     # -- messages from the controller ---------------------------------------------------
     def on_mission_loaded(self, message: MissionLoaded) -> None:

@@ -1,0 +1,46 @@
+"""SIGTERM and SIGHUP to a real ``gcs fly`` in flight do what Ctrl-C does (hold, land, every
+output written, exit 1), and its embedded simulator is gone afterwards: no process of its
+group left, its port block unlocked (issue 16, section 2)."""
+
+from __future__ import annotations
+
+import signal
+from pathlib import Path
+
+import pytest
+from fly_support import DATA, load_run, read_state, wait_for
+from lifecycle_support import all_airborne, block_locked, sim_group, start_fly, stop
+
+from sitl_sim.procgroup import group_pids
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_signal_in_flight_lands_writes_every_output_and_leaves_nothing(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
+    out = tmp_path / "run"
+    proc = start_fly(DATA / "fly_2v3g.toml", out, "--speed", "2")
+    try:
+        wait_for(lambda: all_airborne(out), 150.0, "every vehicle in the air")
+        sim_pid, before = sim_group(out)
+        assert sim_pid in before and len(before) >= 2, before  # supervisor and its worker(s)
+        offset = read_state(out)["options"]["port_offset"]
+        assert block_locked(offset, 2)
+        proc.send_signal(sig)
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        stop(proc)
+    assert "Traceback" not in stderr, stderr
+    assert proc.returncode == 1, (proc.returncode, stderr[-2000:])  # as after Ctrl-C
+    run = load_run(out)
+    assert run["report"]["reason"] == "interrupted by the operator"
+    actions = [(e["action"], e["ok"]) for e in run["events"] if e["event"] == "command_result"]
+    assert actions.index(("hold", True)) < actions.index(("land", True)), actions
+    for v in run["report"]["vehicles"]:
+        assert v["landed"] and not v["goal_reached"], v
+    assert (out / "report.png").exists() and len(list(out.glob("*.tlog"))) == 2
+    assert read_state(out)["stage"] == "ended"
+    wait_for(lambda: not group_pids(sim_pid), 20.0, "no simulator process left")
+    assert not block_locked(offset, 2), "the simulator's port block is released"
+    if sig == signal.SIGTERM:
+        assert f"report: {out / 'report.json'}" in stdout
