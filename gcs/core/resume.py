@@ -25,6 +25,7 @@ from typing import Any
 from gcs.core import events as ev
 from gcs.core.checkpoint import ResumeError, items_of, restore, validate_state
 from gcs.core.flight import Flight, FlyOptions
+from gcs.core.resume_progress import recognise_unwatched_progress
 from gcs.link.mission_upload import download_mission
 from gcs.mission import load_mission
 from gcs.run_folder import STATE_FILE, RunFolder
@@ -130,12 +131,28 @@ class ResumedFlight(Flight):
         restore(self.core, state, folder.path / STATE_FILE)  # before the first checkpoint
         sim = state.get("sim")
         if sim is not None and sim.get("pid") is not None:
-            from gcs.sim_launcher import AdoptedSim
+            self._sim = self._adopt(sim, folder.path / STATE_FILE)
 
-            self._sim = AdoptedSim(
-                int(sim["pid"]), self.urls, folder.path / sim["log"],
-                on_line=lambda line: self.bus.emit(ev.Info(message=f"sitl-sim: {line}")),
-            )  # fmt: skip
+    def _adopt(self, sim: dict[str, Any], where: Path) -> Any:
+        """The run's simulator, adopted again: only the process that holds the run's port
+        lock (a decoy with "sitl_sim" in its command line is refused, and never signalled)."""
+        from gcs.sim_launcher import AdoptedSim, not_the_simulator
+
+        pid, offset = sim["pid"], self.options.port_offset
+        if not isinstance(pid, int) or isinstance(pid, bool) or pid <= 0:
+            raise ResumeError(f"{where}: not a checkpoint gcs fly --resume can use: key "
+                              f"'sim.pid' is {pid!r}, not a process id")  # fmt: skip
+        why = not_the_simulator(pid, offset, len(self.urls))
+        if why is not None:
+            raise ResumeError(
+                f"{where}: sim.pid {pid} is not this run's simulator ({why}): not adopted, "
+                "not signalled"
+            )
+        return AdoptedSim(
+            pid, self.urls, self.folder.path / sim["log"],
+            on_line=lambda line: self.bus.emit(ev.Info(message=f"sitl-sim: {line}")),
+            port_offset=offset,
+        )  # fmt: skip
 
     def stages(self) -> list[tuple[str, Callable[[], None]]]:
         recorded = self.state["stage"]
@@ -192,6 +209,7 @@ class ResumedFlight(Flight):
             self.bus.emit(
                 ev.Info(message=f"{aid}: mission on board matches the run ({len(got)} items)")
             )
+        recognise_unwatched_progress(self.core)  # e.g. finished while nobody watched
 
     def _go_rest(self) -> None:
         """After a kill in the "go" stage: arm and start the vehicles that had not started

@@ -1,0 +1,61 @@
+"""What the vehicles did while no ground station ran, recognised when ``gcs fly --resume``
+reconnects: their MISSION_ITEM_REACHED messages went to nobody, but MISSION_CURRENT says it.
+
+PX4 makes the next item current only once the vehicle reached the one before (within its
+acceptance radius): a vehicle whose current item is past its goal's waypoint has reached
+its goal, and one on the ground and disarmed with its last (landing) item current has
+landed there too. A vehicle that the data-link-loss failsafe landed short of its goal is at
+an earlier item, and is not counted.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+from gcs.core import events as ev
+from gcs.core.fleet import FleetCore
+
+SEQ_WAIT_S = 5.0
+"""How long to wait for every vehicle's MISSION_CURRENT after the heartbeat (1 Hz), s."""
+
+
+def recognise_unwatched_progress(core: FleetCore) -> list[str]:
+    """Count the goals reached and the landings made while nobody watched (events and the
+    fleet core's records, as if seen live); returns the agents whose goal was counted."""
+    link = core._link()
+    runs = {
+        aid: r for aid, r in core.runs.items()
+        if r.mission is not None and r.started_wall_s is not None
+        and not (r.goal_reached and r.landed) and not (r.lost or r.crashed)
+    }  # fmt: skip
+    deadline = time.monotonic() + SEQ_WAIT_S
+    while time.monotonic() < deadline and any(
+        link.snapshot(r.sysid).mission_seq < 0 for r in runs.values()
+    ):
+        time.sleep(0.05)
+    counted = []
+    for aid, run in runs.items():
+        snap, mission = link.snapshot(run.sysid), run.mission
+        assert mission is not None
+        if snap.mission_seq <= mission.goal_seq:
+            continue
+        landed = snap.mission_seq == mission.land_seq and snap.on_ground and not snap.armed
+        if not run.goal_reached:
+            where = snap.p_world_m  # past the goal: at it, or descending below it
+            d = math.dist(where[:2], mission.goal_m[:2]) if where is not None else math.nan
+            what = "landed and disarmed at" if landed else "flying"
+            core.bus.emit(ev.Info(message=f"{aid}: {what} the last item of its mission, past "
+                                  f"its goal {mission.goal}, while no ground station ran: the "
+                                  "goal counts reached"))  # fmt: skip
+            run.goal_reached = True
+            if math.isfinite(d):
+                run.goal_distance_m = min(run.goal_distance_m, d)
+            core.reached_goals.add(mission.goal)
+            core.bus.emit(ev.GoalReached(agent=aid, goal=mission.goal, distance_m=d))
+            counted.append(aid)
+        if landed and not run.landed:
+            run.landed, run.airborne = True, False
+            core.bus.emit(ev.Landed(agent=aid, sysid=run.sysid))
+    core.changed()
+    return counted
