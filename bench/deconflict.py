@@ -64,15 +64,24 @@ def _toml(name: str, boxes: list[Box], starts: list[Any], goals: list[Any], half
     return "\n".join(lines) + "\n"
 
 
-def _spread(rng: np.random.Generator, n: int, lo: Any, hi: Any, gap_m: float) -> list[Any]:
+def _spread(
+    rng: np.random.Generator, n: int, lo: Any, hi: Any, gap_m: float, keep_off: list[Box] = ()
+) -> list[Any]:
     """n points drawn in the box [lo, hi] at least gap_m apart horizontally (their landing
-    points too), by rejection sampling."""
+    points too) and 0.8 m off the given pillars, by rejection sampling."""
     pts: list[Any] = []
     for _ in range(20000):
         if len(pts) == n:
             break
         p = rng.uniform(lo, hi)
-        if all(np.linalg.norm(p[:2] - q[:2]) >= gap_m for q in pts):
+        off = all(
+            p[0] < b_lo[0] - 0.8
+            or p[0] > b_hi[0] + 0.8
+            or p[1] < b_lo[1] - 0.8
+            or p[1] > b_hi[1] + 0.8
+            for b_lo, b_hi in keep_off
+        )
+        if off and all(np.linalg.norm(p[:2] - q[:2]) >= gap_m for q in pts):
             pts.append(p)
     if len(pts) < n:
         raise GcsError("could not place the endpoints")
@@ -100,7 +109,7 @@ def scenario(kind: str, n: int, seed: int) -> str:
         for _ in range(4):
             cx, cy = (round(float(v) / 0.4) * 0.4 for v in rng.uniform(-6.0, 8.0, size=2))
             boxes.append(((cx, cy, -1.0), (cx + 1.2, cy + 1.2, 2.2)))
-        goals = _spread(rng, n, (-2.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2)
+        goals = _spread(rng, n, (-2.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2, boxes)
         return _toml(name, boxes, _pads(n, -10.0), goals, HALF_M)
     if kind == "doors":
         y = round(float(rng.uniform(-6.0, 6.0)) / 0.4) * 0.4

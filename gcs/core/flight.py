@@ -13,7 +13,7 @@ from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
 from gcs.core.outcome import FlightResult, Outcome, losses_of
-from gcs.errors import GcsError
+from gcs.errors import GcsError, PlanningError
 from gcs.mission import Goal, Mission
 from gcs.run_folder import RunFolder
 from gcs.signing_key import SigningKey
@@ -267,6 +267,12 @@ class Flight:
             allow_partial=self.options.allow_partial, deconflict=self.options.deconflict
         )
         dec = plan.deconfliction
+        if dec is not None and self.options.deconflict and dec.unresolved:
+            pairs = ", ".join(f"{c.a}-{c.b} {c.distance_m:.2f} m" for c in dec.unresolved[:4])
+            raise PlanningError(
+                f"the schedule cannot keep every pair {dec.separation_m:g} m apart ({pairs}); "
+                "gcs plan shows the conflicts, --no-deconflict flies the bare plan"
+            )
         if dec is not None and not self.options.deconflict:
             self.bus.emit(
                 ev.Info(

@@ -101,7 +101,7 @@ def resolve(
     fixed: Mapping[str, FlightLegs] | None = None,
     replan: Replanner | None = None,
     max_orders: int = 6,
-    time_budget_s: float = 0.8,
+    time_budget_s: float = 2.5,
 ) -> Resolution:
     """Start delays (and re-planned paths) that keep every pair ``separation_m`` apart.
 
