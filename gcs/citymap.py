@@ -2,6 +2,8 @@
 
 Used by ``bench/plan.py`` (200 x 200 x 50 voxels, built in memory) and to write the committed
 ``missions/city_16uav.toml`` (``python -m gcs.citymap --out missions/city_16uav.toml``).
+:func:`generate_tall_city` makes the hard map of issue 14 (tall buildings, poles, endpoints
+anywhere in 3D): ``python -m gcs.citymap --tall --agents 100 --goals 100 --out FILE``.
 Agents and goals are drawn from the largest connected free region, so every pair is
 reachable, and outside the risk cubes of the buildings (Chebyshev distance > r).
 About 16 to 24 % of the voxels are occupied at the default settings.
@@ -18,6 +20,9 @@ from scipy.ndimage import distance_transform_cdt, label
 
 from gcs.mission import Box, Vec3
 from gcs.world import FREE, VoxelWorld
+
+SPREAD_M = 1.2
+"""Least distance between two starts or two goals of the tall city (above separation_m)."""
 
 
 @dataclass(frozen=True)
@@ -98,6 +103,98 @@ def generate_city(
     return City(world, tuple(boxes), starts, goals)
 
 
+def generate_tall_city(
+    *,
+    seed: int = 0,
+    n_agents: int = 100,
+    n_goals: int = 100,
+    blocks: int = 8,
+    poles: int = 40,
+    risk_radius_vox: int = 2,
+    risky_endpoints: bool = True,
+    low_fraction: float = 0.5,
+) -> City:
+    """The hard map of issue 14: 80 x 80 x 20 m at 0.4 m (200 x 200 x 50 voxels).
+
+    ``blocks`` x ``blocks`` city blocks, each one building 4 to 19 m high (so paths must
+    go around or over them), ``poles`` thin poles (one voxel, 2 to 12 m) in the streets,
+    and agents and goals anywhere in the free space (inside risk cubes too, unless
+    ``risky_endpoints`` is False): ``low_fraction`` of them low in the streets (below 4 m,
+    under every roof), the others anywhere (above roofs, high in the streets). Starts use
+    distinct (x, y) columns.
+    """
+    resolution_m, shape = 0.4, (200, 200, 50)
+    rng = np.random.default_rng(seed)
+    occ = np.zeros(shape, dtype=np.int8)
+    boxes: list[Box] = []
+    pitch = shape[0] // blocks
+    street = max(3, pitch // 4)
+
+    def box(x0: int, x1: int, y0: int, y1: int, h: int) -> None:
+        occ[x0:x1, y0:y1, :h] = 1
+        r = resolution_m
+        boxes.append(Box((x0 * r, y0 * r, 0.0), ((x1 - 0.5) * r, (y1 - 0.5) * r, (h - 0.5) * r)))
+
+    for bx in range(blocks):
+        for by in range(blocks):
+            x0, y0 = bx * pitch + street // 2, by * pitch + street // 2
+            h = round(rng.uniform(4.0, 19.0) / resolution_m)
+            box(x0, x0 + pitch - street, y0, y0 + pitch - street, h)
+    streets = np.argwhere(occ[:, :, 0] == 0)
+    for i, j in streets[rng.choice(len(streets), size=poles, replace=False)]:
+        box(int(i), int(i) + 1, int(j), int(j) + 1, int(rng.integers(5, 31)))
+    world = VoxelWorld(occ, (0.0, 0.0, 0.0), resolution_m)
+    labels, _ = label(occ == FREE, structure=np.ones((3, 3, 3), dtype=bool))
+    sizes = np.bincount(labels.ravel())
+    sizes[0] = 0
+    region = labels == int(np.argmax(sizes))
+    if not risky_endpoints:
+        region &= distance_transform_cdt(occ != 1, metric="chessboard") > risk_radius_vox
+    low = region.copy()
+    low[:, :, int(4.0 / resolution_m) :] = False  # below every roof: in the streets
+    n_low = round(low_fraction * n_agents), round(low_fraction * n_goals)
+    starts = _pick_spread(world, low, n_low[0], rng, columns=True)
+    starts += _pick_spread(world, region, n_agents - n_low[0], rng, columns=True, avoid=starts)
+    for p in starts:  # a goal never shares a voxel with a start
+        region[world.voxel_of(p)] = low[world.voxel_of(p)] = False
+    goals = _pick_spread(world, low, n_low[1], rng, columns=False)
+    goals += _pick_spread(world, region, n_goals - n_low[1], rng, columns=False, avoid=goals)
+    return City(world, tuple(boxes), starts, goals)
+
+
+def _pick_spread(
+    world: VoxelWorld,
+    mask: NDArray[np.bool_],
+    n: int,
+    rng: np.random.Generator,
+    *,
+    columns: bool,
+    avoid: tuple[Vec3, ...] = (),
+    min_sep_m: float = SPREAD_M,
+) -> tuple[Vec3, ...]:
+    """n voxel centres of mask at least min_sep_m apart and from ``avoid`` (distinct columns
+    among them and ``avoid`` if asked)."""
+    cells = np.argwhere(mask)
+    old = [np.asarray(world.voxel_of(p), dtype=np.int64) for p in avoid]
+    chosen: list[NDArray[np.int64]] = []
+    used = {(int(c[0]), int(c[1])) for c in old}
+    sep_vox2 = (min_sep_m / world.resolution_m) ** 2
+    for q in rng.permutation(len(cells)):
+        c = cells[q]
+        if columns and (int(c[0]), int(c[1])) in used:
+            continue
+        taken = old + chosen
+        if taken and np.min(np.sum((np.asarray(taken) - c) ** 2, axis=1)) < sep_vox2:
+            continue
+        chosen.append(c)
+        used.add((int(c[0]), int(c[1])))
+        if len(chosen) == n:
+            break
+    if len(chosen) < n:
+        raise ValueError(f"only {len(chosen)} of {n} endpoints fit at {min_sep_m} m apart")
+    return tuple(world.voxel_center((int(i), int(j), int(k))) for i, j, k in chosen)
+
+
 def _pick(
     world: VoxelWorld, mask: NDArray[np.bool_], n: int, rng: np.random.Generator
 ) -> tuple[Vec3, ...]:
@@ -123,8 +220,12 @@ def _vec(v: Vec3) -> str:
     return "[" + ", ".join(repr(round(float(x), 6)) for x in v) + "]"
 
 
-def mission_toml(city: City, name: str) -> str:
-    """A mission file holding the city's buildings, agents and goals."""
+def mission_toml(city: City, name: str, at_goal: str = "land") -> str:
+    """A mission file holding the city's buildings, agents and goals.
+
+    ``at_goal = "hover"`` for goals in the air (above roofs or edges, where a landing would
+    be refused).
+    """
     nx, ny, nz = city.world.shape
     r = city.world.resolution_m
     lines = [
@@ -144,6 +245,7 @@ def mission_toml(city: City, name: str) -> str:
         "",
         "[flight]",
         "cruise_speed_mps = 1.0",
+        f'at_goal = "{at_goal}"',
     ]
     for b in city.buildings:
         lines += [
@@ -171,18 +273,25 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=16)
     ap.add_argument("--block", type=int, default=12)
     ap.add_argument("--street", type=int, default=4)
-    a = ap.parse_args()
-    city = generate_city(
-        (a.shape[0], a.shape[1], a.shape[2]),
-        a.resolution,
-        seed=a.seed,
-        n_agents=a.agents,
-        n_goals=a.goals,
-        block_vox=a.block,
-        street_vox=a.street,
+    ap.add_argument(
+        "--tall", action="store_true", help="the tall-building city of issue 14 (fixed size)"
     )
+    a = ap.parse_args()
+    if a.tall:
+        city = generate_tall_city(seed=a.seed, n_agents=a.agents, n_goals=a.goals)
+    else:
+        city = generate_city(
+            (a.shape[0], a.shape[1], a.shape[2]),
+            a.resolution,
+            seed=a.seed,
+            n_agents=a.agents,
+            n_goals=a.goals,
+            block_vox=a.block,
+            street_vox=a.street,
+        )
     with open(a.out, "w", encoding="utf-8") as fh:
-        fh.write(mission_toml(city, a.out.rsplit("/", 1)[-1].removesuffix(".toml")))
+        name = a.out.rsplit("/", 1)[-1].removesuffix(".toml")
+        fh.write(mission_toml(city, name, "hover" if a.tall else "land"))
 
 
 if __name__ == "__main__":

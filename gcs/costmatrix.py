@@ -21,8 +21,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gcs.errors import PlanningError
+from gcs.lazy_search import astar_rows, escape_excess
 from gcs.plan_types import Assignment
-from gcs.search import SQRT2, SQRT3, astar_pairs, escape_excess, multi_target_costs, voxel_ids
+from gcs.search import SQRT2, SQRT3, multi_target_costs, voxel_ids
 
 Solver = Callable[[NDArray[np.float64]], Assignment]
 
@@ -59,7 +60,7 @@ def lower_bounds(
     first_last = 0.5 * (cs - 1.0) + 0.5 * (cg - 1.0)
     sid = voxel_ids(cost.shape, starts)  # type: ignore[arg-type]
     gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
-    bound = 2.0 * octile + np.maximum(first_last, escape_excess(cost, sid, gid))
+    bound = 2.0 * octile + np.maximum(first_last, escape_excess(cost, sid, gid, octile))
     same = np.all(d == 0, axis=2)
     return np.asarray(np.where(same, 0.0, bound), dtype=np.float64)
 
@@ -115,27 +116,45 @@ def exact_pairs(
     pairs: list[tuple[int, int]],
     matrix: CostMatrix,
 ) -> None:
-    """A* for the given (row, column) pairs; writes costs, paths and counters into matrix."""
+    """Exact costs of the given (row, column) pairs; writes costs, paths and counters.
+
+    One A* per row towards all of its columns; every other goal that search settled on the
+    way becomes exact too, and the others get the search's frontier bound where it is the
+    larger (see :func:`gcs.lazy_search.astar_rows`).
+    """
     if not pairs:
         return
-    rows = np.array([p[0] for p in pairs], dtype=np.int64)
-    cols = np.array([p[1] for p in pairs], dtype=np.int64)
+    by_row: dict[int, list[int]] = {}
+    for i, j in pairs:
+        by_row.setdefault(i, []).append(j)
+    rows = np.array(sorted(by_row), dtype=np.int64)
     src = voxel_ids(cost.shape, starts[rows])  # type: ignore[arg-type]
-    dst = voxel_ids(cost.shape, goals[cols])  # type: ignore[arg-type]
-    costs, paths, expanded = astar_pairs(cost, src, dst)
-    below = costs < matrix.costs[rows, cols] - 1e-9 * np.maximum(1.0, np.abs(costs))
+    gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
+    wanted = [gid[by_row[int(i)]] for i in rows]
+    found, proved, paths, expanded = astar_rows(cost, src, wanted, gid)
+    sub = matrix.costs[rows]
+    matrix.costs[rows] = np.where(matrix.exact[rows], sub, np.maximum(sub, proved))
+    new = np.isfinite(found) & ~matrix.exact[rows]
+    for r, i in enumerate(rows):
+        new[r, by_row[int(i)]] = True
+    rr, cc = np.nonzero(new)
+    costs = found[rr, cc]
+    bound = matrix.costs[rows[rr], cc]
+    below = costs < bound - 1e-9 * np.maximum(1.0, np.abs(costs))
     if np.any(below):
         q = int(np.flatnonzero(below)[0])
         raise PlanningError(
-            f"exact cost {costs[q]:.6g} of pair {pairs[q]} is below its lower bound "
-            f"{matrix.costs[rows[q], cols[q]]:.6g}: the cost model broke the bound's assumption"
+            f"exact cost {costs[q]:.6g} of pair {(int(rows[rr[q]]), int(cc[q]))} is below its "
+            f"lower bound {bound[q]:.6g}: the cost model broke the bound's assumption"
         )
-    matrix.costs[rows, cols] = costs
-    matrix.exact[rows, cols] = True
-    for q, pair in enumerate(pairs):
-        if len(paths[q]):
-            matrix.paths[pair] = paths[q]
-    matrix.searches += len(pairs)
+    matrix.costs[rows[rr], cc] = costs
+    matrix.exact[rows[rr], cc] = True
+    for r, i in enumerate(rows):
+        for j in by_row[int(i)]:
+            path = paths.get((r, int(gid[j])))
+            if path is not None:
+                matrix.paths[(int(i), j)] = path
+    matrix.searches += len(rows)
     matrix.expanded += expanded
 
 

@@ -34,7 +34,6 @@ __all__ = [
     "SQRT3",
     "Workspace",
     "astar_pairs",
-    "escape_excess",
     "multi_target_costs",
     "voxel_ids",
 ]
@@ -77,6 +76,8 @@ class Workspace:
         )
         self.gen = 0
         self.expanded = 0
+        self.open_size = 0
+        """Voxels left open by the last search (heap entries 0 .. open_size - 1)."""
         self._last: tuple[NDArray[np.float64], NDArray[np.int64], int] | None = None
 
     def run(
@@ -100,7 +101,7 @@ class Workspace:
             self.heap = (heap[0], heap[1], heap[2])
             self.gen += len(targets)
         self.gen += 1
-        hf, hg, hn, expanded = _search(
+        hf, hg, hn, expanded, self.open_size = _search(
             cost,
             shape,
             src,
@@ -249,35 +250,6 @@ def astar_pairs(
         return expanded
 
     return costs, paths, _run(work, chunks)
-
-
-def escape_excess(
-    cost: NDArray[np.float64], sources: NDArray[np.int64], targets: NDArray[np.int64]
-) -> NDArray[np.float64]:
-    """Lower bound (S, T) of every path's cost above ``2 x octile distance``, from escape balls.
-
-    The excess of a path (its cost minus 2 x its length, never below 2 x octile) is at least
-    min(X_t(s), M_t) for the ball of t and min(X_s(t), M_s) for the ball of s; the larger.
-    """
-    flat, shape = _prep(cost)
-    src = np.asarray(sources, dtype=np.int64)
-    tgt = np.asarray(targets, dtype=np.int64)
-    ws = Workspace(len(flat))
-    ends = np.unique(np.concatenate([src, tgt]))
-    (start, ids, xs, m, _), *_ = _balls(
-        flat, shape, ends, ESCAPE_CAP, ws.g, ws.stamp, ws.pos, 1, *ws.heap
-    )
-
-    def excess(frm: NDArray[np.int64], to: NDArray[np.int64]) -> NDArray[np.float64]:
-        out = np.empty((len(frm), len(to)), np.float64)
-        for c, t in enumerate(np.searchsorted(ends, to)):
-            ball = ids[start[t] : start[t + 1]]
-            q = np.minimum(np.searchsorted(ball, frm), len(ball) - 1)
-            inside = ball[q] == frm
-            out[:, c] = np.where(inside, xs[start[t] + q], m[t])
-        return out
-
-    return np.maximum(excess(src, tgt), excess(tgt, src).T)
 
 
 def voxel_ids(shape: tuple[int, int, int], voxels: NDArray[np.int64]) -> NDArray[np.int64]:

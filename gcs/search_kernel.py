@@ -233,8 +233,8 @@ def _search(cost, shape, src, targets, use_h, balls, g, stamp, pos, gen, hf, hg,
 
     use_h: A* with the heuristic min over unsettled targets of 2 x octile plus the
     target's escape excess from ``balls`` (re-keyed each time a target is settled);
-    otherwise Dijkstra. Returns (hf, hg, hn, expanded): the
-    heap arrays (grown if needed) and the number of voxels expanded.
+    otherwise Dijkstra. Returns (hf, hg, hn, expanded, size): the heap arrays (grown
+    if needed), the number of voxels expanded and the number left open (heap 0 .. size-1).
     """
     nx, ny, nz = shape[0], shape[1], shape[2]
     nyz = ny * nz
@@ -289,7 +289,7 @@ def _search(cost, shape, src, targets, use_h, balls, g, stamp, pos, gen, hf, hg,
                 g[w] = gw
                 hf[slot], hg[slot], hn[slot] = gw + h, gw, w
                 _sift_up(hf, hg, hn, pos, slot)
-    return hf, hg, hn, expanded
+    return hf, hg, hn, expanded, size
 
 
 @numba.njit(cache=True, nogil=True)

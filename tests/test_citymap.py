@@ -26,3 +26,23 @@ def test_committed_city_mission_has_no_stacked_pads() -> None:
     m = load_mission(ROOT / "missions" / "city_16uav.toml")
     cols = {(a.start_m[0], a.start_m[1]) for a in m.agents}
     assert len(cols) == len(m.agents) == 16
+
+
+def test_tall_city_endpoints_are_spread_free_and_half_low() -> None:
+    import math
+
+    from gcs.citymap import SPREAD_M, generate_tall_city
+
+    city = generate_tall_city(seed=3, n_agents=20, n_goals=20)
+    assert city.world.shape == (200, 200, 50)
+    for points in (city.starts_m, city.goals_m):
+        for a in range(len(points)):
+            for b in range(a):
+                assert math.dist(points[a], points[b]) >= SPREAD_M - 1e-9
+        assert sum(p[2] < 4.0 for p in points) >= 10  # at least half low in the streets
+        for p in points:
+            assert city.world.occupancy[city.world.voxel_of(p)] != OCCUPIED
+    assert len({(p[0], p[1]) for p in city.starts_m}) == 20
+    assert not {city.world.voxel_of(p) for p in city.starts_m} & {
+        city.world.voxel_of(p) for p in city.goals_m
+    }

@@ -76,3 +76,18 @@ def test_full_mode_plans_paths_without_searching_again(monkeypatch) -> None:  # 
     mission = load_mission(Path(__file__).resolve().parents[1] / "missions" / "paper_4uav.toml")
     result = gcs.plan.plan_mission(mission, full_matrix=True)
     assert len(result.paths) == 4
+
+
+def test_lazy_equals_full_on_the_tall_city() -> None:
+    from gcs.citymap import generate_tall_city
+
+    city = generate_tall_city(seed=1, n_agents=8, n_goals=8)
+    w = city.world
+    cost = cell_costs(w.occupancy, PlannerSpec())
+    starts = np.array([w.voxel_of(p) for p in city.starts_m])
+    goals = np.array([w.voxel_of(p) for p in city.goals_m])
+    full = full_matrix(cost, starts, goals)
+    lazy, asg = lazy_matrix(cost, starts, goals, solve_assignment)
+    assert asg.total_cost == pytest.approx(solve_assignment(full.costs).total_cost, rel=1e-12)
+    assert np.all(lazy.costs[lazy.exact] == pytest.approx(full.costs[lazy.exact], rel=1e-12))
+    assert np.all(lazy.costs[~lazy.exact] <= full.costs[~lazy.exact] + 1e-9)
