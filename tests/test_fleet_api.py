@@ -206,8 +206,8 @@ def test_a_fleet_started_in_a_thread_outlives_the_thread() -> None:
     thread.start()
     thread.join()
     fleet = fleets[0]
-    try:
-        time.sleep(1.0)
+    try:  # it goes on simulating after the thread that started it ended
+        fleet.vehicles[0].wait_for(lambda s: s.t_s > 0.5, 30.0, "0.5 s simulated")
         assert fleet.alive()
         assert fleet.vehicles[0].fresh_truth().t_s > 0.5
     finally:
@@ -224,7 +224,8 @@ def test_inject_signs_its_command_when_the_fleet_uses_signing(tmp_path: Path) ->
         unsigned = mavutil.mavlink_connection(fleet.vehicles[0].udpout_url, source_system=250)
         unsigned.mav.command_long_send(1, 1, 420, 0, 101, 0, 0, 0, 0, 0, 0)  # motor "ok"
         unsigned.close()
-        time.sleep(0.5)
+        t_s = fleet.vehicles[0].fresh_truth().t_s  # 1 s simulated: the unsigned one was read
+        fleet.vehicles[0].wait_for(lambda s: s.t_s > t_s + 1.0, 30.0, "1 s simulated")
     log = (tmp_path / "vehicle-1.log").read_text()
     assert log.count('"event": "failure"') == 1  # the signed command only
     assert "a passphrase" not in log
@@ -251,7 +252,8 @@ def test_injected_link_loss_and_motor_failure() -> None:
             link.mav.command_long_send(1, 1, 22, 0, 0, 0, 0, nan, nan, nan, nan)  # take-off
             v.wait_for(lambda s: s.position_world_m[2] > 1.0, 20, "take-off")
             fleet.inject(1, "link_lost")
-            time.sleep(0.3)
+            t_s = v.fresh_truth().t_s  # 1 s simulated: what was sent before has arrived
+            v.wait_for(lambda s: s.t_s > t_s + 1.0, 30.0, "1 s simulated")
             while link.recv_msg() is not None:  # what was sent before the failure
                 pass
             assert link.recv_match(blocking=True, timeout=1.5) is None  # silent

@@ -7,13 +7,13 @@ import signal
 import socket
 import subprocess
 import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run
+from fly_support import DATA, ROOT, assert_no_traceback, gcs, load_run, wait_for
+from lifecycle_support import all_airborne
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
@@ -94,13 +94,11 @@ def test_ctrl_c_holds_then_lands_and_writes_every_output(tmp_path: Path) -> None
          "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
-    journal = out / "events.jsonl"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline:
-        if journal.exists() and '"action": "start"' in journal.read_text():
-            break
-        time.sleep(0.1)
-    time.sleep(1.0)  # in the air
+    try:  # in the air, short of the goals (state.json), whatever the machine's speed
+        wait_for(lambda: all_airborne(out), 150.0, "every vehicle in the air")
+    except AssertionError:
+        proc.kill()
+        raise
     proc.send_signal(signal.SIGINT)
     stdout, stderr = proc.communicate(timeout=120)
     assert "Traceback" not in stderr, stderr

@@ -5,6 +5,7 @@ group left, its port block unlocked (issue 16, section 2)."""
 from __future__ import annotations
 
 import signal
+import time
 from pathlib import Path
 
 import pytest
@@ -44,3 +45,31 @@ def test_signal_in_flight_lands_writes_every_output_and_leaves_nothing(
     assert not block_locked(offset, 2), "the simulator's port block is released"
     if sig == signal.SIGTERM:
         assert f"report: {out / 'report.json'}" in stdout
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_signal_while_the_simulator_comes_up_is_honoured_at_once(
+    tmp_path: Path, sig: signal.Signals
+) -> None:
+    """Interrupted while it waits for its embedded simulator's vehicles: it stops waiting at
+    once, stops the simulator it started and ends the run (stage ended, no vehicles: no
+    report)."""
+    out = tmp_path / "run"
+    proc = start_fly(DATA / "fly_2v3g.toml", out, "--speed", "2")
+    try:
+        wait_for(
+            lambda: read_state(out).get("stage") == "connect" and read_state(out).get("sim"),
+            120.0, "the simulator started",
+        )  # fmt: skip
+        sim_pid, _ = sim_group(out)
+        sent = time.monotonic()
+        proc.send_signal(sig)
+        _, stderr = proc.communicate(timeout=60)
+        took_s = time.monotonic() - sent
+    finally:
+        stop(proc)
+    assert "Traceback" not in stderr, stderr
+    assert proc.returncode == 1, (proc.returncode, stderr[-2000:])
+    assert read_state(out)["stage"] == "ended"
+    assert took_s < 20.0, took_s  # the simulator's stop included; not the 180 s connect wait
+    wait_for(lambda: not group_pids(sim_pid), 20.0, "no simulator process left")

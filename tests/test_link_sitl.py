@@ -10,7 +10,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import pytest
-from fly_support import DATA, tlog_messages
+from fly_support import DATA, tlog_messages, wait_for
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.core.items import MissionItem
@@ -58,7 +58,11 @@ def _items(n: int, lat_offset_e7: int) -> list[MissionItem]:
 
 def test_state_is_decoded_in_the_world_frame(link: Link) -> None:
     mission = load_mission(MISSION)
-    time.sleep(0.5)
+    wait_for(
+        lambda: all(link.snapshot(s).p_world_m is not None and link.snapshot(s).heartbeats
+                    and link.snapshot(s).mode.startswith("AUTO.") for s in (1, 2)),
+        10.0, "both vehicles' state",
+    )  # fmt: skip
     for sysid, agent in zip((1, 2), mission.agents, strict=True):
         snap = link.snapshot(sysid)
         assert snap.heartbeats >= 1 and snap.age_s() < 2.0
@@ -171,7 +175,11 @@ def test_a_vehicle_that_never_answers_is_a_link_error() -> None:
 def test_tlog_holds_both_directions_per_vehicle(link: Link, logs: Path) -> None:
     for sysid in (1, 2):  # something sent to each (not left to the tests that ran before)
         commands.set_message_interval(link, sysid, 33, 0.1)
-    time.sleep(0.3)
+
+    def both_ways(sysid: int) -> bool:
+        return {m.get_srcSystem() for m in tlog_messages(logs / f"sys{sysid}.tlog")} >= {sysid, 255}
+
+    wait_for(lambda: both_ways(1) and both_ways(2), 10.0, "both directions in the tlogs")
     for sysid in (1, 2):
         msgs = tlog_messages(logs / f"sys{sysid}.tlog")
         assert {m.get_srcSystem() for m in msgs} == {sysid, 255}

@@ -170,9 +170,9 @@ def test_random_messages_never_crash_a_vehicle(sitl_fleet: Fleet) -> None:
     sender = Sender(sim.vehicles[0].listen_port)
     # airborne first, so that random input also meets the in-flight logic
     sender.send(mavlink2.MAVLink_command_long_message(1, 1, 400, 0, 1, 0, 0, 0, 0, 0, 0))
-    time.sleep(0.3)
+    sim.vehicles[0].wait_for(lambda s: s.armed, 20.0, "armed")
     sender.send(mavlink2.MAVLink_command_long_message(1, 1, 22, 0, 0, 0, 0, 0, 0, 0, 12.0))
-    time.sleep(1.0)
+    sim.vehicles[0].wait_for(lambda s: s.in_air, 20.0, "in the air")
 
     @settings(max_examples=400, deadline=None, suppress_health_check=list(HealthCheck))
     @given(st.lists(messages(), min_size=1, max_size=4), st.binary(max_size=40))

@@ -17,6 +17,7 @@ import time
 from pathlib import Path
 from typing import Any
 
+from fly_support import wait_for
 from mav_raw_client import RawClient, from_system
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
@@ -172,6 +173,13 @@ def _ack_for(conn: Any, data: bytes, timeout_s: float) -> Any:
     return conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=timeout_s)
 
 
+def _signing_reports(client: RawClient) -> list[float]:
+    """When the vehicle reported rejected packets ("Signing: ..." STATUSTEXT)."""
+    return [
+        t for t, m in client.messages() if m.get_type() == "STATUSTEXT" and "Signing:" in m.text
+    ]
+
+
 def test_signed_vehicle_obeys_only_signed_clients(tmp_path: Path) -> None:
     key_file = tmp_path / "fleet.key"
     key_file.write_text(PASSPHRASE + "\n")
@@ -208,7 +216,7 @@ def test_signed_vehicle_obeys_only_signed_clients(tmp_path: Path) -> None:
                                             0, 0, 0, 0, 0, 0).pack(stale)  # fmt: skip
             assert _ack_for(conn, old, 1.0) is None
             conn.close()
-            time.sleep(5.5)  # the next rate-limited report
+            wait_for(lambda: len(_signing_reports(client)) >= 2, 30.0, "the next report")
     finally:
         if client is not None:
             client.close()
@@ -216,9 +224,7 @@ def test_signed_vehicle_obeys_only_signed_clients(tmp_path: Path) -> None:
             os.environ.pop("MAVLINK20", None)
         mavutil.set_dialect(os.environ.get("MAVLINK_DIALECT", "ardupilotmega"))  # as imported
     assert client is not None
-    reports = [
-        t for t, m in client.messages() if m.get_type() == "STATUSTEXT" and "Signing:" in m.text
-    ]
+    reports = _signing_reports(client)
     assert len(reports) >= 2, reports  # rejected messages are reported, more than once...
     assert all(b - a >= 4.5 for a, b in itertools.pairwise(reports)), reports  # ...rate-limited
     run_log = (logs / "vehicle-1.log").read_text()
