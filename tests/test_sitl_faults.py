@@ -115,7 +115,8 @@ def _run_impaired(tmp: Path) -> tuple[list[int], list[int], list[tuple[int, floa
                 < PACKETS + 50
             ):
                 time.sleep(0.1)
-            time.sleep(0.5)
+            t_s = fleet.vehicles[0].fresh_truth().t_s  # the delayed stragglers: 2 s simulated
+            fleet.vehicles[0].wait_for(lambda s: s.t_s > t_s + 2.0, 30.0, "2 s simulated")
         heard = [[i for i in _heard(c, s + 1) if i < PACKETS] for s, c in enumerate(listeners[:2])]
         pongs = {}
         for t, m in pinger.messages():
@@ -239,9 +240,12 @@ def test_failure_injection_link_loss_motor_failure_denied_and_scheduled(tmp_path
             assert client.command_ack(p1, 1, CMD_INJECT_FAILURE, 105, 6) == MAV_RESULT_UNSUPPORTED
             # link lost: the ACK goes out, then nothing; OK brings it back
             assert client.command_ack(p1, 1, CMD_INJECT_FAILURE, 105, 1) == MAV_RESULT_ACCEPTED
-            time.sleep(0.3)
+            v3 = fleet.vehicles[2]  # simulated time, not wall time: the same under load
+            t_s = v3.fresh_truth().t_s
+            v3.wait_for(lambda s: s.t_s > t_s + 0.6, 30.0, "0.6 s simulated")
             quiet_from = time.monotonic()
-            time.sleep(2.0)
+            t_s = v3.fresh_truth().t_s  # two 1 Hz heartbeat periods of simulated time
+            v3.wait_for(lambda s: s.t_s > t_s + 4.0, 30.0, "4 s simulated")
             assert client.wait_for(from_system(1, "HEARTBEAT"), 0.0, quiet_from) is None
             assert client.wait_for(from_system(3, "HEARTBEAT"), 0.0, quiet_from) is not None
             assert client.command_ack(p1, 1, CMD_INJECT_FAILURE, 105, 0) == MAV_RESULT_ACCEPTED
