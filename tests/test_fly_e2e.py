@@ -117,7 +117,8 @@ def _check_mission_files(out: Path, agents: list[str]) -> None:
         got = mavsdk_import(port, plans, wpls)
     for a in agents:
         from_plan, from_wpl = got[f"{a}.plan"], got[f"{a}.waypoints"][1:]
-        assert from_plan[0].command == 22 and from_plan[-1].command == 21
+        first = 1 if from_plan[0].command == 93 else 0  # NAV_DELAY: the schedule's start delay
+        assert from_plan[first].command == 22 and from_plan[-1].command == 21
         assert [(m.command, m.x, m.y) for m in from_plan] == [
             (m.command, m.x, m.y) for m in from_wpl
         ]
