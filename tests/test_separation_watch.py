@@ -181,3 +181,11 @@ def test_a_vehicle_blocked_by_one_standing_in_its_way_is_given_up() -> None:
     out = watch.step([held, hover], 5.5)
     assert [(d.agent, d.blocked_by) for d in out if isinstance(d, Stalemate)] == [("A1", "A2")]
     assert not watch.held and watch.stalemates == 1
+
+
+def test_schedule_lag_is_the_predicted_minus_the_scheduled_arrival() -> None:
+    from gcs.core.separation import schedule_lag_s
+
+    # 10 s flown, 4 m to go at 1 m/s: arrives at 14 s; scheduled at 12 s: 2 s behind
+    assert schedule_lag_s(10.0, 4.0, 1.0, 12.0) == pytest.approx(2.0)
+    assert schedule_lag_s(10.0, 1.0, 1.0, 12.0) == pytest.approx(-1.0)  # ahead

@@ -119,6 +119,14 @@ def closest_approach(
     return math.sqrt(sum((x + y * t) ** 2 for x, y in zip(dp, dv, strict=True))), t
 
 
+def schedule_lag_s(elapsed_s: float, to_go_m: float, cruise_mps: float, goal_at_s: float) -> float:
+    """How far behind its schedule a vehicle is, s: its arrival at the goal predicted now
+    (time flown since the common start plus the distance to go at cruise speed) minus the
+    scheduled arrival (negative: ahead). The same simple prediction for every vehicle, so
+    the comparison of two vehicles' lags is fair."""
+    return elapsed_s + to_go_m / max(cruise_mps, 1e-6) - goal_at_s
+
+
 def closing_mps(a: Body, b: Body, v_a: Vec3 | None = None) -> float:
     """Speed at which the two centres approach each other now (negative: apart)."""
     va = a.v_mps if v_a is None else v_a

@@ -2,8 +2,11 @@
 out as commands (hold: AUTO.LOITER; release: AUTO.MISSION, which goes on from the current
 mission item, as PX4 does) and as typed events. The rules are in :mod:`gcs.core.separation`.
 
-No schedule is known yet to the watch (``lag_s`` is None): the yield rule is the
-deterministic one (farther from its goal, then the later agent).
+A vehicle's schedule lag (who is behind its schedule yields) comes from the plan's
+deconfliction schedule (``PlanResult.deconfliction``: the predicted arrival at the goal from
+the common start) and the vehicle's own clock since it was started; without a schedule (not
+deconflicted, ``--no-deconflict``, a re-assigned vehicle) the rule is the deterministic one:
+farther from its goal yields, then the later agent.
 """
 
 from __future__ import annotations
@@ -31,6 +34,8 @@ class SeparationGuard:
         self.body_radius_m = flight.body_radius_m
         contact_m = 2.0 * flight.body_radius_m + 0.1
         self.watch = sep.SeparationWatch(flight.separation_m, contact_m=contact_m, enabled=enabled)
+        self._go_boot_s: dict[tuple[str, float], float] = {}
+        """(agent, wall time of its start) -> its vehicle time when first seen started."""
         self._seen_holding: set[str] = set()
         """Held vehicles whose HEARTBEAT showed the hold (AUTO.LOITER) since."""
 
@@ -84,9 +89,25 @@ class SeparationGuard:
             and snap.mode == "AUTO.MISSION"
             and run.distance_to_go > self.watch.separation_m,
             to_go_m=run.distance_to_go,
-            lag_s=None,
+            lag_s=self._lag_s(aid, run),
             resume_v_mps=resume,
         )
+
+    def _lag_s(self, aid: str, run: VehicleRun) -> float | None:
+        """How far behind the plan's schedule the vehicle is (None: no schedule for it)."""
+        plan = self.core.plan_result
+        dec = plan.deconfliction if plan is not None else None
+        if dec is None or not dec.enabled or run.mission_since_wall_s is not None:
+            return None
+        sched = dec.schedule.get(aid)
+        if sched is None or not sched.waypoint_times_s:
+            return None
+        if run.started_wall_s is None or run.last_boot_s is None:
+            return None
+        go_s = self._go_boot_s.setdefault((aid, run.started_wall_s), run.last_boot_s)
+        cruise = self.core.mission.flight.cruise_speed_mps
+        elapsed_s = run.last_boot_s - go_s
+        return sep.schedule_lag_s(elapsed_s, run.distance_to_go, cruise, sched.waypoint_times_s[-1])
 
     def _resume_velocity(self, run: VehicleRun, snap: VehicleSnapshot) -> sep.Vec3 | None:
         """Cruise speed towards the current mission item (what the vehicle flies when released)."""
