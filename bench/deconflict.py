@@ -3,7 +3,7 @@
 Scenario classes (4 to 32 vehicles each, several seeds):
 
 - ``rooms``: an open 24 m x 24 m room with a few random pillars; pads on one side, goals
-  anywhere (pads 1 m apart, goals at least 1.2 m apart);
+  anywhere (pads 1 m apart, goals at least 1.3 m apart: a landing ends up to 0.1 m off its point);
 - ``doors``: the room split by a wall with one 2 m door; everybody crosses it;
 - ``corridors``: two rooms joined by a 2 m corridor, half the fleet going each way;
 - ``city``: the seeded city-block map of :mod:`gcs.citymap` (60 x 60 x 15 m), goals in the
@@ -109,7 +109,7 @@ def scenario(kind: str, n: int, seed: int) -> str:
         for _ in range(4):
             cx, cy = (round(float(v) / 0.4) * 0.4 for v in rng.uniform(-6.0, 8.0, size=2))
             boxes.append(((cx, cy, -1.0), (cx + 1.2, cy + 1.2, 2.2)))
-        goals = _spread(rng, n, (-2.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2, boxes)
+        goals = _spread(rng, n, (-2.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.3, boxes)
         return _toml(name, boxes, _pads(n, -10.0), goals, HALF_M)
     if kind == "doors":
         y = round(float(rng.uniform(-6.0, 6.0)) / 0.4) * 0.4
@@ -117,13 +117,13 @@ def scenario(kind: str, n: int, seed: int) -> str:
             ((-0.2, -HALF_M, -1.0), (0.2, y - 1.0, 2.2)),
             ((-0.2, y + 1.0, -1.0), (0.2, HALF_M, 2.2)),
         ]
-        goals = _spread(rng, n, (3.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2)
+        goals = _spread(rng, n, (3.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.3)
         return _toml(name, wall, _pads(n, -10.0), goals, HALF_M)
     # corridors: two rooms (x < -4 and x > 4) joined by a corridor y in [-1, 1]
     walls = [((-4.0, -HALF_M, -1.0), (4.0, -1.0, 2.2)), ((-4.0, 1.0, -1.0), (4.0, HALF_M, 2.2))]
     west, east = n // 2, n - n // 2
     starts = _pads(west, -10.0) + _pads(east, 10.0)
-    goals = _spread(rng, east, (-10.0, -10.0, 0.4), (-6.0, 10.0, 1.6), 1.2) + _spread(
+    goals = _spread(rng, east, (-10.0, -10.0, 0.4), (-6.0, 10.0, 1.6), 1.3) + _spread(
         rng, west, (6.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2
     )
     return _toml(name, walls, starts, goals, 14.0)

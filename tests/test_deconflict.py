@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import time
 from pathlib import Path
 
 import numpy as np
@@ -158,21 +157,19 @@ def test_two_vehicles_swapping_places(tmp_path: Path) -> None:
 
 
 def test_32_vehicles_deconflict_in_under_a_second(tmp_path: Path) -> None:
-    # two rows of 16 facing each other across a room, each vehicle to the opposite pad's goal
-    starts = [(-7.0, -7.5 + i, 0.0) for i in range(16)] + [(7.0, -7.5 + i, 0.0) for i in range(16)]
-    goals = [(6.0, 7.0 - 1.2 * i, 1.0) for i in range(12)] + [
-        (6.5 - 0.0, -7.6 + 1.2 * i, 1.0) for i in range(0)
-    ]
-    goals = [(5.0, -7.5 + i * 1.0, 1.0) for i in range(16)] + [
-        (-5.0, -7.5 + i * 1.0, 1.0) for i in range(16)
-    ]
+    # 32 vehicles in two rows cross a wall through four 2 m doors to goals on the other side
+    doors_y = (-6.0, -2.0, 2.0, 6.0)
+    edges = [-8.4, *(y + d for y in doors_y for d in (-1.0, 1.0)), 8.4]
+    walls = [((-0.2, edges[k], -1.0), (0.2, edges[k + 1], 2.2)) for k in range(0, len(edges), 2)]
+    starts = [(-7.0 - (i % 2), -7.5 + (i // 2), 0.0) for i in range(32)]
+    # goals 1.3 m apart: a landing ends up to 0.1 m off its point
+    goals = [(3.0 + 1.3 * (i % 4), -5.2 + 1.3 * (i // 4), 1.0) for i in range(32)]
     path = write_mission(
-        tmp_path / "rows.toml", ((-8.4, -8.4, -1.0), (8.4, 8.4, 2.2)), [], starts, goals
+        tmp_path / "rows.toml", ((-8.4, -8.4, -1.0), (8.4, 8.4, 2.2)), walls, starts, goals
     )
     mission = load_mission(path)
-    t0 = time.perf_counter()
-    dec = plan_mission(mission).deconfliction
-    assert dec is not None
+    dec = plan_mission(mission, full_matrix=False).deconfliction
+    assert dec is not None and len(dec.conflicts_before) > 10
+    print(f"32 vehicles: {len(dec.conflicts_before)} conflicts, {dec.elapsed_s:.2f} s")
     assert dec.elapsed_s < 1.0, dec.elapsed_s
     assert not dec.unresolved and dec.predicted_min_separation_m >= 1.0 - 1e-3
-    assert time.perf_counter() - t0 < 30.0

@@ -8,7 +8,7 @@ import math
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.ndimage import binary_dilation
+from scipy.ndimage import distance_transform_edt
 
 from gcs.mission import Vec3
 from gcs.plan_types import PathPlan
@@ -17,14 +17,6 @@ from gcs.simplify import path_clearance_m, path_length_m, waypoints_m
 from gcs.world import VoxelWorld
 
 FloatArray = NDArray[np.float64]
-
-
-def _ball(radius_vox: int) -> NDArray[np.bool_]:
-    r = radius_vox
-    g = np.arange(-r, r + 1)
-    return np.asarray(
-        (g[:, None, None] ** 2 + g[None, :, None] ** 2 + g[None, None, :] ** 2) <= r * r
-    )
 
 
 def blocked_near(world: VoxelWorld, points_m: FloatArray, distance_m: float) -> NDArray[np.bool_]:
@@ -43,7 +35,7 @@ def blocked_near(world: VoxelWorld, points_m: FloatArray, distance_m: float) -> 
     sub = np.zeros(tuple(int(v) for v in hi - lo), dtype=bool)
     local = idx - lo
     sub[local[:, 0], local[:, 1], local[:, 2]] = True
-    mask[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = binary_dilation(sub, structure=_ball(r))
+    mask[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]] = distance_transform_edt(~sub) <= r
     return mask
 
 

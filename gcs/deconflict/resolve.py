@@ -100,8 +100,8 @@ def resolve(
     parked_m: Mapping[str, Vec3] | None = None,
     fixed: Mapping[str, FlightLegs] | None = None,
     replan: Replanner | None = None,
-    max_orders: int = 6,
-    time_budget_s: float = 2.5,
+    max_orders: int = 4,
+    time_budget_s: float | None = None,
 ) -> Resolution:
     """Start delays (and re-planned paths) that keep every pair ``separation_m`` apart.
 
@@ -111,6 +111,7 @@ def resolve(
     delays yet.
     """
     t_start = time.perf_counter()
+    budget_s = time_budget_s if time_budget_s is not None else float("inf")
     base_traj = {a: predict(lg, profile) for a, lg in legs.items()}
     max_delay_s = 60.0 + sum(t.end_s for t in base_traj.values())
     longest = _longest_first(legs, profile)
@@ -127,13 +128,13 @@ def resolve(
         tried += 1
         outcome = _one_order(
             order, legs, base_traj, profile, separation_m, obstacles, replan, max_delay_s,
-            t_start + time_budget_s,
+            t_start + budget_s,
         )  # fmt: skip
         final, changes, failed = outcome
         score = (len(failed), _makespan(final, base_traj))
         if best is None or score < best[0]:
             best = (score, final, changes, failed, list(order))
-        if not failed or time.perf_counter() - t_start > time_budget_s:
+        if not failed or time.perf_counter() - t_start > budget_s:
             break
         if queue:
             order = queue.pop(0)
@@ -192,10 +193,10 @@ def _one_order(
             final[agent] = lg
             search.reserve(track)
             continue
-        final[agent] = dataclasses.replace(lg, start_delay_s=k * SAMPLE_DT_S)
+        final[agent] = dataclasses.replace(lg, start_delay_s=round(k * SAMPLE_DT_S, 3))
         if k > 0 or replanned:
             names = tuple(blockers) or tuple(o.name for o in involved)
-            changes.append(Change(agent, k * SAMPLE_DT_S, replanned, names))
+            changes.append(Change(agent, round(k * SAMPLE_DT_S, 3), replanned, names))
         search.reserve(Phases(agent, track.moving, t0=k))
     return final, changes, failed
 
