@@ -88,6 +88,23 @@ class _Obstacles:
     fixed: Mapping[str, Trajectory]
 
 
+def _overflown_first(
+    order: list[str], base: Mapping[str, Trajectory], separation_m: float
+) -> list[str]:
+    """The order with the vehicles whose pads most other tracks pass near going first."""
+    tracks = {a: _phases(a, base[a]).moving for a in order}
+    pads = {a: tracks[a][0] for a in order}
+    count = {
+        a: sum(
+            1
+            for b in order
+            if b != a and float(np.linalg.norm(tracks[b] - pads[a], axis=1).min()) < separation_m
+        )
+        for a in order
+    }
+    return sorted(order, key=lambda a: -count[a])
+
+
 def _longest_first(legs: Mapping[str, FlightLegs], profile: VehicleProfile) -> list[str]:
     return sorted(legs, key=lambda a: -predict(legs[a], profile).end_s)
 
@@ -115,7 +132,8 @@ def resolve(
     base_traj = {a: predict(lg, profile) for a, lg in legs.items()}
     max_delay_s = 60.0 + sum(t.end_s for t in base_traj.values())
     longest = _longest_first(legs, profile)
-    queue = [longest, longest[::-1]]  # longest first, then shortest first
+    # overflown pads first (they must leave before the others pass), longest first, shortest
+    queue = [_overflown_first(longest, base_traj, separation_m), longest, longest[::-1]]
     order = queue.pop(0)
     obstacles = _Obstacles(
         parked_m or {}, {a: predict(lg, profile) for a, lg in (fixed or {}).items()}
