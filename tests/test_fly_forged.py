@@ -72,6 +72,12 @@ def test_gcs_fly_ignores_forgeries_from_another_socket(tmp_path: Path) -> None:
     assert FORGED_TEXT not in journal
     kinds = {json.loads(line)["event"] for line in journal.splitlines()}
     assert not kinds & {"vehicle_crashed", "vehicle_lost", "reassigned"}, kinds
+    alerts = [
+        json.loads(line).get("message", "")
+        for line in journal.splitlines()
+        if json.loads(line)["event"] == "warning"
+    ]
+    assert any(a.startswith("link: ") and "other address" in a for a in alerts), alerts
     for tlog in out.glob("*.tlog"):
         msgs = tlog_messages(tlog)
         assert not [m for m in msgs if m.get_type() == "STATUSTEXT" and m.text == FORGED_TEXT]

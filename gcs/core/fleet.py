@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import contextlib
 import time
-from collections.abc import Callable, Collection, Sequence
+from collections import deque
+from collections.abc import Callable, Collection, Mapping, Sequence
 
 import numpy as np
 
@@ -83,6 +84,8 @@ class FleetCore(FleetReassign):
         }
         self._last_progress: dict[str, float] = {}
         self._last_gcs_heartbeat = 0.0
+        self._link_warnings: deque[str] = deque(maxlen=100)
+        """Lines from the link's receive threads (dropped packets), emitted by poll()."""
         self.separation = SeparationGuard(self, enabled=separation_watch)
 
     # --- connection -----------------------------------------------------------------------
@@ -95,14 +98,23 @@ class FleetCore(FleetReassign):
         poll: Callable[[], None] | None = None,
         signing_key: SigningKey | None = None,
         optional_sysids: Collection[int] = (),
+        vehicle_addresses: Mapping[int, tuple[str, int]] | None = None,
     ) -> dict[str, int]:
         """Open the link and wait for every agent's vehicle but the optional ones (LinkError
         names missing ids); an optional vehicle that shows up later is heard as usual.
 
-        With a signing key, everything sent is signed (MAVLink 2)."""
+        With a signing key, everything sent and accepted is signed (MAVLink 2).
+        ``vehicle_addresses`` (system id -> address its packets come from, known when the
+        ground station started the simulator) pins each route before the first packet; the
+        link's warnings about dropped packets become Alerts at the next poll."""
         sysid_of = expected_sysids(self.mission)
         self.link = Link(
-            urls, self.mission.world.geo_origin, tlog_factory=tlog_factory, signing_key=signing_key
+            urls,
+            self.mission.world.geo_origin,
+            tlog_factory=tlog_factory,
+            signing_key=signing_key,
+            on_warning=self._link_warnings.append,
+            vehicle_addresses=vehicle_addresses,
         )
         optional = set(optional_sysids)
         required = [s for s in sysid_of.values() if s not in optional]
@@ -214,6 +226,8 @@ class FleetCore(FleetReassign):
     def poll(self) -> None:
         """Read every vehicle's new state once and emit what it implies."""
         link = self._link()
+        while self._link_warnings:
+            self.bus.emit(ev.Alert(message=f"link: {self._link_warnings.popleft()}"))
         now = time.monotonic()
         if now - self._last_gcs_heartbeat >= _GCS_HEARTBEAT_PERIOD_S:
             self._last_gcs_heartbeat = now

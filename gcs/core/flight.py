@@ -257,7 +257,16 @@ class Flight:
             poll=self._sim.check_alive if self._sim else None,
             signing_key=self.options.signing_key,
             optional_sysids=optional_sysids,
+            vehicle_addresses=self._sim_addresses(),
         )
+
+    def _sim_addresses(self) -> dict[int, tuple[str, int]] | None:
+        """Where the embedded simulator's vehicles send from (their listen ports): each
+        vehicle's route is pinned there before its first packet (None with --connect)."""
+        if self.options.connect is not None or self.ports is None:
+            return None
+        sysids = [run.sysid for run in self.core.runs.values()]
+        return {sysid: ("127.0.0.1", self.ports.listen_port(i)) for i, sysid in enumerate(sysids)}
 
     def _plan(self) -> None:
         if self.options.mission_file is not None:
