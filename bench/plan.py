@@ -10,6 +10,12 @@
 3. The paper's way on the same map, in the same run: N x N separate pair searches as in
    Algorithm 1 (our A* kernel, one thread), timed on a random sample of pairs and
    extrapolated to all N x N pairs (labelled so).
+4. The hard map of issue 14 (:func:`gcs.citymap.generate_tall_city`: tall buildings, poles,
+   endpoints anywhere in 3D, half low in the streets), 100 x 100 lazy: in process and as the
+   whole ``gcs plan --json`` command in fresh processes (median of ``--cli-repeats``).
+5. The paper mission as a fresh ``gcs plan --json`` process (what a command-line user sees).
+
+Each lazy case also reports exact searches, rounds and voxels expanded per exact search.
 
 Prints a table and, LAST, one JSON line. Run: ``/work/venv/bin/python bench/plan.py``.
 """
@@ -19,7 +25,11 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import resource
 import statistics
+import subprocess
+import sys
+import tempfile
 import threading
 import time
 import tracemalloc
@@ -28,7 +38,9 @@ from typing import Any
 
 import numpy as np
 
-from gcs.citymap import generate_city
+from gcs.assign import solve_assignment
+from gcs.citymap import City, generate_city, generate_tall_city, mission_toml
+from gcs.costmatrix import lazy_matrix
 from gcs.costmodel import cell_costs
 from gcs.mission import Agent, FlightSpec, Goal, Mission, PlannerSpec, WorldSpec, load_mission
 from gcs.plan import plan_mission
@@ -37,6 +49,8 @@ from gcs.search import astar_pairs, voxel_ids
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_PAPER_S = 0.050
 TARGET_CITY_S = 10.0
+TARGET_TALL_CLI_S = 3.0
+TARGET_COLD_CLI_S = 1.0
 TARGET_BYTES_PER_VOXEL = 64.0
 
 
@@ -95,9 +109,8 @@ def city_mission(n: int, seed: int) -> tuple[Mission, Any]:
     spec = WorldSpec((0.0, 0.0, 0.0), (200.0, 200.0, 50.0), 1.0)
     agents = tuple(Agent(f"A{i + 1}", p) for i, p in enumerate(city.starts_m))
     goals = tuple(Goal(f"T{i + 1}", p) for i, p in enumerate(city.goals_m))
-    mission = Mission(
-        ROOT / "bench" / "city.toml", spec, PlannerSpec(), FlightSpec(), agents, goals
-    )
+    flight = FlightSpec(at_goal="hover")  # goals anywhere in 3D, some stacked in a column
+    mission = Mission(ROOT / "bench" / "city.toml", spec, PlannerSpec(), flight, agents, goals)
     return mission, city
 
 
@@ -137,6 +150,7 @@ def bench_city(n: int, seed: int, sample: int, verify: bool) -> dict[str, Any]:
     per_pair = (time.perf_counter() - t0) / sample
     occupied = float(np.mean(world.occupancy == 1))
     extra = verify_full(mission, world, result.assignment.total_cost) if verify else {}
+    extra |= {f"city_{k}": v for k, v in search_stats(mission, world).items()}
     return extra | {
         "city_voxels": nvox,
         "city_occupied_fraction": occupied,
@@ -155,6 +169,93 @@ def bench_city(n: int, seed: int, sample: int, verify: bool) -> dict[str, Any]:
     }
 
 
+def search_stats(mission: Mission, world: Any) -> dict[str, Any]:
+    """Exact searches and voxels expanded by the lazy matrix of a mission (re-run for the count)."""
+    cost = cell_costs(world.occupancy, mission.planner)
+    starts = np.array([world.voxel_of(a.start_m) for a in mission.agents])
+    goals = np.array([world.voxel_of(g.position_m) for g in mission.goals])
+    matrix, _ = lazy_matrix(cost, starts, goals, solve_assignment)
+    return {
+        "searches": matrix.searches,
+        "rounds": matrix.rounds,
+        "expanded": matrix.expanded,
+        "expanded_per_search": matrix.expanded / max(1, matrix.searches),
+    }
+
+
+def cli_plan(path: Path, repeats: int) -> dict[str, Any]:
+    """``gcs plan PATH --json`` in fresh processes: median wall and median timings_s.total."""
+    walls, totals, cpus = [], [], []
+    for _ in range(repeats):
+        t0, c0 = time.perf_counter(), _children_cpu_s()
+        done = subprocess.run(
+            [sys.executable, "-m", "gcs.cli", "plan", str(path), "--json"],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
+        walls.append(time.perf_counter() - t0)
+        cpus.append(_children_cpu_s() - c0)
+        totals.append(json.loads(done.stdout)["timings_s"]["total"])
+    return {
+        "wall_s": statistics.median(walls),
+        "total_s": statistics.median(totals),
+        "cpu_s": statistics.median(cpus),
+    }
+
+
+def _children_cpu_s() -> float:
+    """CPU seconds (user + system) of finished child processes: robust on a busy machine."""
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def tall_mission(city: City, path: Path) -> Mission:
+    """The tall city as a mission (goals hover: many are above roofs and edges)."""
+    spec = WorldSpec((0.0, 0.0, 0.0), (80.0, 80.0, 20.0), city.world.resolution_m)
+    agents = tuple(Agent(f"A{i + 1}", p) for i, p in enumerate(city.starts_m))
+    goals = tuple(Goal(f"T{i + 1}", p) for i, p in enumerate(city.goals_m))
+    flight = FlightSpec(at_goal="hover")
+    return Mission(path, spec, PlannerSpec(), flight, agents, goals)
+
+
+def bench_tall(n: int, seed: int, repeats: int, verify: bool) -> dict[str, Any]:
+    """The hard map of issue 14: in-process lazy planning and the whole ``gcs plan`` command."""
+    city = generate_tall_city(seed=seed, n_agents=n, n_goals=n)
+    nvox = int(np.prod(city.world.shape))
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "tall.toml"
+        path.write_text(mission_toml(city, "tall", "hover"), encoding="utf-8")
+        mission = tall_mission(city, path)
+        times, result = [], None
+        with PeakRss() as rss:
+            for _ in range(repeats):
+                t0 = time.perf_counter()
+                result = plan_mission(mission, full_matrix=False, world=city.world)
+                times.append(time.perf_counter() - t0)
+        assert result is not None
+        cli = cli_plan(path, repeats)
+    out = {
+        "tall_voxels": nvox,
+        "tall_occupied_fraction": float(np.mean(city.world.occupancy == 1)),
+        "tall_lazy_s": statistics.median(times),
+        "tall_timings_s": result.timings_s,
+        "tall_total_cost": result.assignment.total_cost,
+        "tall_assigned_pairs_exact": all(
+            bool(result.cost_exact[i, j]) for i, j in result.assignment.pairs
+        ),
+        "tall_bytes_per_voxel_rss": (rss.peak - rss.base) / nvox,
+        "tall_cli_wall_s": cli["wall_s"],
+        "tall_cli_total_s": cli["total_s"],
+        "tall_cli_cpu_s": cli["cpu_s"],
+    }
+    out.update({f"tall_{k}": v for k, v in search_stats(mission, city.world).items()})
+    if verify:
+        full = verify_full(mission, city.world, result.assignment.total_cost)
+        out.update({k.replace("city_", "tall_"): v for k, v in full.items()})
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=30, help="paper scenario repeats")
@@ -164,18 +265,30 @@ def main() -> None:
     ap.add_argument(
         "--verify-full", action="store_true", help="also compute the full matrix (about a minute)"
     )
+    ap.add_argument("--cli-repeats", type=int, default=3, help="fresh gcs plan processes")
     args = ap.parse_args()
     out = bench_paper(args.repeats)
+    cold = cli_plan(ROOT / "missions" / "paper_4uav.toml", args.cli_repeats)
+    out["paper_cli_wall_s"], out["paper_cli_total_s"] = cold["wall_s"], cold["total_s"]
+    out["paper_cli_cpu_s"] = cold["cpu_s"]
     out.update(bench_city(args.agents, args.seed, args.sample, args.verify_full))
+    out.update(bench_tall(args.agents, args.seed, args.cli_repeats, args.verify_full))
     out["targets"] = {
         "paper_end_to_end_s": TARGET_PAPER_S,
+        "paper_cli_total_s": TARGET_PAPER_S,
+        "paper_cli_wall_s": TARGET_COLD_CLI_S,
         "city_lazy_s": TARGET_CITY_S,
+        "tall_cli_wall_s": TARGET_TALL_CLI_S,
         "bytes_per_voxel": TARGET_BYTES_PER_VOXEL,
     }
     out["met"] = {
         "paper": out["paper_end_to_end_s"] < TARGET_PAPER_S,
+        "paper_cold": out["paper_cli_total_s"] < TARGET_PAPER_S
+        and out["paper_cli_wall_s"] < TARGET_COLD_CLI_S,
         "city": out["city_lazy_s"] < TARGET_CITY_S and out["city_assigned_pairs_exact"],
-        "memory": out["city_bytes_per_voxel_rss"] < TARGET_BYTES_PER_VOXEL,
+        "tall": out["tall_cli_wall_s"] < TARGET_TALL_CLI_S and out["tall_assigned_pairs_exact"],
+        "memory": max(out["city_bytes_per_voxel_rss"], out["tall_bytes_per_voxel_rss"])
+        < TARGET_BYTES_PER_VOXEL,
     }
     _table(out)
     print(json.dumps(out))
@@ -190,6 +303,11 @@ def _table(o: dict[str, Any]) -> None:
             "< 50 ms",
         ),
         ("paper scenario, first call (cold caches)", f"{o['paper_first_call_s'] * 1e3:.1f} ms", ""),
+        (
+            "paper: gcs plan --json, fresh process (median)",
+            f"{o['paper_cli_wall_s']:.2f} s wall, total {o['paper_cli_total_s'] * 1e3:.0f} ms",
+            f"< 1 s, < 50 ms; {o['paper_cli_cpu_s']:.2f} s CPU",
+        ),
         (
             "paper assignment / total cost",
             f"{' '.join(o['paper_assignment'])} / {o['paper_total_cost']:.4f}",
@@ -208,6 +326,11 @@ def _table(o: dict[str, Any]) -> None:
         ),
         ("  stages", " ".join(f"{k} {v:.2f}" for k, v in o["city_timings_s"].items()), ""),
         (
+            "  exact searches / rounds / voxels expanded per search",
+            f"{o['city_searches']} / {o['city_rounds']} / {o['city_expanded_per_search']:.0f}",
+            "",
+        ),
+        (
             "  working memory, peak RSS above start",
             f"{o['city_bytes_per_voxel_rss']:.1f} B/voxel",
             "< 64",
@@ -224,6 +347,38 @@ def _table(o: dict[str, Any]) -> None:
             f"{o['paper_way_per_pair_s'] * 1e3:.1f} ms/pair, 1 thread",
         ),
     ]
+    rows += [
+        (
+            f"tall city {o['tall_voxels']:.2e} voxels "
+            f"({100 * o['tall_occupied_fraction']:.1f} % occ.), {n}x{n} lazy, in process",
+            f"{o['tall_lazy_s']:.2f} s",
+            "",
+        ),
+        (
+            "  gcs plan --json, whole command (median)",
+            f"{o['tall_cli_wall_s']:.2f} s wall",
+            f"< 3 s; total {o['tall_cli_total_s']:.2f} s; {o['tall_cli_cpu_s']:.2f} s CPU",
+        ),
+        ("  stages", " ".join(f"{k} {v:.2f}" for k, v in o["tall_timings_s"].items()), ""),
+        (
+            "  exact searches / rounds / voxels expanded per search",
+            f"{o['tall_searches']} / {o['tall_rounds']} / {o['tall_expanded_per_search']:.0f}",
+            "",
+        ),
+        (
+            "  working memory, peak RSS above start",
+            f"{o['tall_bytes_per_voxel_rss']:.1f} B/voxel",
+            "< 64",
+        ),
+    ]
+    if "tall_full_matrix_s" in o:
+        rows.append(
+            (
+                f"  check: full {n}x{n} matrix, same optimum",
+                f"{o['tall_full_matrix_s']:.1f} s / {o['tall_lazy_equals_full']}",
+                f"total {o['tall_full_total_cost']:.4f}",
+            )
+        )
     if "city_full_matrix_s" in o:
         rows.append(
             (

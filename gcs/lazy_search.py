@@ -23,6 +23,10 @@ from gcs.search import (
 )
 from gcs.search_kernel import _balls, _settled
 
+FRONTIER_MIN_EXPANDED = 1024
+"""Frontier bounds only from searches at least this big: a small search proves little more
+than the octile bound, and the bound costs (open voxels x goals)."""
+
 
 def astar_rows(
     cost: NDArray[np.float64],
@@ -34,7 +38,8 @@ def astar_rows(
     """One A* per source towards all of its wanted target ids at once.
 
     Every watched id the search settled on the way gets its exact cost for free (the
-    heuristic is consistent); every other one a frontier bound (:mod:`gcs.bound_kernel`).
+    heuristic is consistent); every other one a frontier bound (:mod:`gcs.bound_kernel`) when
+    the search was big enough to prove one (else 0: no information).
     Returns (exact costs (sources, watch), inf where not settled; lower bounds (sources,
     watch); paths by (source index, wanted id); voxels expanded).
     """
@@ -43,7 +48,7 @@ def astar_rows(
     seen = np.asarray(watch, dtype=np.int64)
     tail = 0.5 * (flat[seen] - 1.0)
     out = np.full((len(src), len(seen)), np.inf)
-    bounds = np.full((len(src), len(seen)), np.inf)
+    bounds = np.zeros((len(src), len(seen)))
     paths: dict[tuple[int, int], NDArray[np.int64]] = {}
     chunks = _chunks(len(src), threads or default_threads(len(flat), len(src)))
 
@@ -52,10 +57,12 @@ def astar_rows(
         for r in idx:
             targets = np.unique(wanted[int(r)])
             use_h = len(targets) <= MAX_HEURISTIC_TARGETS
+            before = ws.expanded
             got = ws.run(flat, shape, int(src[r]), targets, use_h)
             out[r] = _settled(ws.g, ws.stamp, ws.pos, ws.gen, seen)
-            _, hg, hn = ws.heap
-            bounds[r] = _frontier_bounds(hg, hn, ws.open_size, shape, seen, tail)
+            if ws.expanded - before >= FRONTIER_MIN_EXPANDED:
+                _, hg, hn = ws.heap
+                bounds[r] = _frontier_bounds(hg, hn, ws.open_size, shape, seen, tail)
             for t, c in zip(targets, got, strict=True):
                 if c < np.inf:
                     paths[(int(r), int(t))] = ws.path_to(int(t))
