@@ -150,7 +150,7 @@ def test_timeout_lands_every_vehicle_and_fails(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = gcs(
         "fly", str(DATA / "fly_2v2g.toml"), "--speed", "1", "--timeout", "1.5",
-        "--out", str(out), "--json",
+        "--out", str(out), "--json", "--no-deconflict",  # no start delay: both take off at once
     )  # fmt: skip
     assert_no_traceback(proc)
     assert proc.returncode == 1
