@@ -203,18 +203,18 @@ def _fly(args: argparse.Namespace, make: Any) -> int:
     from gcs.fly_view import make_view
     from gcs.gcs_heartbeat import gcs_heartbeats
     from gcs.run_folder import json_safe
-    from gcs.signals import terminate_as_interrupt
+    from gcs.signals import survive_hangup, terminate_as_interrupt
 
     bus = EventBus()
     view = make_view(sys.stderr if args.json else sys.stdout)
-    bus.subscribe(view)
+    bus.subscribe(survive_hangup(view))  # a closed terminal must not fail the landing
     try:
         with terminate_as_interrupt():  # SIGTERM, SIGHUP: what Ctrl-C does
             flight = make(bus)
             with gcs_heartbeats(lambda: flight.core.link):
                 outcome = flight.run()
     finally:
-        view.close()
+        survive_hangup(lambda _: view.close())(None)
     if args.json and outcome.report is not None:
         print(json.dumps(json_safe(outcome.report), indent=2))
     out = sys.stderr if args.json else sys.stdout

@@ -6,18 +6,21 @@ KeyboardInterrupt in the main thread, which the flight handles as Ctrl-C (hold, 
 report.json, the events and state.json); later ones are ignored, because a closed terminal
 sends SIGHUP twice (the kernel and the shell) and a second "Ctrl-C" would cut the landing
 short; a real Ctrl-C still does. :func:`call_on_terminate` (``gcs tui``): both signals call
-a function instead (the console quits). After SIGHUP, standard output and error that are a
-terminal that hung up are pointed at /dev/null, so writing progress does not fail the
-landing. Both restore the previous handlers on exit.
+a function instead (the console quits). Both restore the previous handlers on exit. A
+terminal that hung up fails every write (EIO), also before SIGHUP arrives: after SIGHUP, and
+on such a write by a listener wrapped in :func:`survive_hangup`, standard output and error
+are pointed at /dev/null, so writing progress never fails the landing.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import signal
 from collections.abc import Callable, Iterator
 from types import FrameType
+from typing import Any
 
 TERMINATING = (signal.SIGTERM, signal.SIGHUP)
 """The signals handled like Ctrl-C."""
@@ -36,14 +39,30 @@ def detach_hung_up_terminal() -> None:
     would fail with EIO)."""
     for fd in (1, 2):
         try:
-            if not os.isatty(fd):
-                continue
-            os.write(fd, b"")
+            os.write(fd, b"")  # a hung-up terminal: EIO; a pipe nobody reads: EPIPE
         except OSError:
             with contextlib.suppress(OSError):
                 null = os.open(os.devnull, os.O_WRONLY)
                 os.dup2(null, fd)
                 os.close(null)
+
+
+def survive_hangup(listener: Callable[[Any], None]) -> Callable[[Any], None]:
+    """``listener`` (one that writes to the terminal, as gcs fly's progress view), made
+    harmless once its terminal hung up: the write's EIO (or EPIPE) detaches stdout and
+    stderr to /dev/null and the event is dropped from the screen (the journal has it), so
+    a closed terminal never fails the landing, whether the write comes before SIGHUP or
+    after."""
+
+    def guarded(event: Any) -> None:
+        try:
+            listener(event)
+        except OSError as exc:
+            if exc.errno not in (errno.EIO, errno.EPIPE):
+                raise
+            detach_hung_up_terminal()
+
+    return guarded
 
 
 @contextlib.contextmanager

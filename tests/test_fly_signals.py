@@ -69,3 +69,49 @@ def test_signal_while_the_simulator_comes_up_is_honoured_at_once(
     assert proc.returncode == 1, (proc.returncode, stderr[-2000:])
     assert read_state(out)["stage"] == "ended"
     wait_for(lambda: not group_pids(sim_pid), 20.0, "no simulator process left")
+
+
+def test_closed_terminal_lands_and_writes_every_output(tmp_path: Path) -> None:
+    """gcs fly on a terminal that goes away (its window closed: the terminal hangs up, then
+    SIGHUP): writing progress to the dead terminal must not stop the landing."""
+    import os
+    import pty
+    import subprocess
+    import sys
+    import threading
+
+    from fly_support import ROOT
+
+    out = tmp_path / "run"
+    master, slave = pty.openpty()
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
+         "--out", str(out)],
+        stdin=slave, stdout=slave, stderr=slave, cwd=ROOT, start_new_session=True,
+    )  # fmt: skip
+    os.close(slave)
+
+    def drain() -> None:
+        while True:
+            try:
+                if not os.read(master, 65536):
+                    return
+            except OSError:
+                return
+
+    threading.Thread(target=drain, daemon=True).start()
+    try:
+        wait_for(lambda: all_airborne(out), 150.0, "every vehicle in the air")
+        sim_pid, _ = sim_group(out)
+        os.close(master)  # the terminal hangs up: every write to it fails from now on
+        proc.send_signal(signal.SIGHUP)
+        code = proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert code == 1, code
+    run = load_run(out)
+    assert run["report"]["reason"] == "interrupted by the operator"
+    assert all(v["landed"] for v in run["report"]["vehicles"]), run["report"]
+    wait_for(lambda: not group_pids(sim_pid), 20.0, "no simulator process left")
