@@ -44,8 +44,8 @@ from sitl_sim.ports import PortBlock, PortsUnavailable, reserve_block, unheld_lo
 from sitl_sim.procgroup import pid_alive, stop_process_group
 
 __all__ = [
-    "AdoptedSim", "SimLaunchError", "SimProcess", "api_urls", "reserve_ports",
-    "start_simulator",
+    "AdoptedSim", "SimLaunchError", "SimProcess", "api_urls", "not_the_simulator", "pid_alive",
+    "reserve_ports", "start_simulator",
 ]  # fmt: skip
 
 LineCallback = Callable[[str], None]

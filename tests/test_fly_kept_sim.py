@@ -133,6 +133,11 @@ def test_resume_refuses_a_decoy_pid_and_never_signals_it(tmp_path: Path) -> None
         assert f"sim.pid {decoy.pid} is not this run's simulator" in line, line
         assert "does not hold the port lock" in line and "not signalled" in line, line
         assert pid_alive(decoy.pid) and not marker.exists(), "the decoy was signalled"
+        decoy.kill()
+        decoy.wait()  # gone, as a simulator after its resume window
+        gone = gcs("fly", "--resume", str(out), "--connect-timeout", "5", timeout_s=60.0)
+        assert gone.returncode == 2, gone.stderr
+        assert f"(sim.pid {decoy.pid}) is not running any more" in gone.stderr, gone.stderr
     finally:
         decoy.kill()
         decoy.wait()

@@ -136,12 +136,17 @@ class ResumedFlight(Flight):
     def _adopt(self, sim: dict[str, Any], where: Path) -> Any:
         """The run's simulator, adopted again: only the process that holds the run's port
         lock (a decoy with "sitl_sim" in its command line is refused, and never signalled)."""
-        from gcs.sim_launcher import AdoptedSim, not_the_simulator
+        from gcs.sim_launcher import AdoptedSim, not_the_simulator, pid_alive
 
         pid, offset = sim["pid"], self.options.port_offset
         if not isinstance(pid, int) or isinstance(pid, bool) or pid <= 0:
             raise ResumeError(f"{where}: not a checkpoint gcs fly --resume can use: key "
                               f"'sim.pid' is {pid!r}, not a process id")  # fmt: skip
+        if not pid_alive(pid):
+            raise ResumeError(
+                f"{where}: the run's simulator (sim.pid {pid}) is not running any more (it "
+                "stops after its resume window without a ground station): fly from a new run"
+            )
         why = not_the_simulator(pid, offset, len(self.urls))
         if why is not None:
             raise ResumeError(
