@@ -91,3 +91,20 @@ def test_lazy_equals_full_on_the_tall_city() -> None:
     assert asg.total_cost == pytest.approx(solve_assignment(full.costs).total_cost, rel=1e-12)
     assert np.all(lazy.costs[lazy.exact] == pytest.approx(full.costs[lazy.exact], rel=1e-12))
     assert np.all(lazy.costs[~lazy.exact] <= full.costs[~lazy.exact] + 1e-9)
+
+
+def test_rows_prove_exact_costs_and_admissible_frontier_bounds(risky, monkeypatch) -> None:  # type: ignore[no-untyped-def]
+    import gcs.lazy_search
+    from gcs.lazy_search import astar_rows
+
+    cost, starts, goals, oracle = risky
+    monkeypatch.setattr(gcs.lazy_search, "FRONTIER_MIN_EXPANDED", 0)  # bound every search
+    sid, gid = voxel_ids(cost.shape, starts), voxel_ids(cost.shape, goals)
+    wanted = [gid[[i]] for i in range(4)]  # agent i searches only for goal i
+    exact, bounds, paths, _ = astar_rows(cost, sid, wanted, gid, threads=2)
+    np.testing.assert_allclose(np.diag(exact), np.diag(oracle), rtol=1e-12)
+    settled = np.isfinite(exact)
+    np.testing.assert_allclose(exact[settled], oracle[settled], rtol=1e-12)
+    assert np.all(bounds <= oracle + 1e-9)
+    assert np.any(bounds[~settled] > 0.0)  # the frontier proved something
+    assert set(paths) == {(i, int(gid[i])) for i in range(4)}
