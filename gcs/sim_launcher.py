@@ -91,6 +91,14 @@ def reserve_ports(n_vehicles: int, port_offset: int | None = None) -> PortBlock:
         ) from None
 
 
+def env_extra_args() -> list[str]:
+    """The sitl-sim arguments in GCS_SITL_SIM_ARGS (shell words; SimLaunchError if bad)."""
+    try:
+        return shlex.split(os.environ.get(ENV_EXTRA_ARGS, ""))
+    except ValueError as exc:
+        raise SimLaunchError(f"{ENV_EXTRA_ARGS}: {exc}") from None
+
+
 class SimProcess:
     """A running ``sitl-sim``; a context manager that always stops it."""
 
@@ -128,7 +136,7 @@ class SimProcess:
             self.args += ["--log-dir", str(log_dir)]
         keep = log_dir is not None if outlive is None else outlive
         self.args += KEEP_FOR_RESUME_ARGS if keep else ["--exit-with-parent"]
-        self.args += shlex.split(os.environ.get(ENV_EXTRA_ARGS, ""))
+        self.args += env_extra_args()
         self.args += extra_args or []
         self.urls = api_urls(ports.n_vehicles, ports.offset)
         """The API-port URLs of the vehicles (the ground station listens there: udpin)."""
