@@ -1,5 +1,6 @@
-"""The door mission flown on sitl-sim with its schedule: six vehicles through one 2 m door
-keep at least ``separation_m - 0.05`` between centres, measured from the run's tracks."""
+"""The door and crossing missions flown on sitl-sim with their schedules: six vehicles through
+one 2 m door, and two streams of three through one crossing, keep at least
+``separation_m - 0.05`` between centres, measured from the run's tracks."""
 
 from __future__ import annotations
 
@@ -8,12 +9,14 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fly_support import ROOT, assert_no_traceback, gcs
 
 from gcs.link.tlog import read_track
 from gcs.mission import load_mission
 
 DOOR = ROOT / "missions" / "door_6uav.toml"
+CROSSING = ROOT / "missions" / "crossing_6uav.toml"
 
 
 def flown_min_separation_m(run: Path, mission_path: Path) -> tuple[float, str]:
@@ -40,14 +43,15 @@ def flown_min_separation_m(run: Path, mission_path: Path) -> tuple[float, str]:
     return best, pair
 
 
-def test_door_mission_flies_apart(tmp_path: Path) -> None:
+@pytest.mark.parametrize("mission", [DOOR, CROSSING], ids=["door", "crossing"])
+def test_mission_flies_apart(tmp_path: Path, mission: Path) -> None:
     run = tmp_path / "run"
-    proc = gcs("fly", str(DOOR), "--speed", "5", "--out", str(run), timeout_s=240)
+    proc = gcs("fly", str(mission), "--speed", "5", "--out", str(run), timeout_s=240)
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-2000:]
     plan = json.loads((run / "plan.json").read_text())
     assert any(s["start_delay_s"] > 0 for s in plan["schedule"].values())
-    sep = load_mission(DOOR).flight.separation_m
-    flown, pair = flown_min_separation_m(run, DOOR)
+    sep = load_mission(mission).flight.separation_m
+    flown, pair = flown_min_separation_m(run, mission)
     print(f"flown minimum separation {flown:.3f} m ({pair})")
     assert flown >= sep - 0.05, (flown, pair)

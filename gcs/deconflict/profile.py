@@ -63,7 +63,7 @@ class VehicleProfile:
     """Touch-down must last this long before the vehicle counts as landed, s."""
     tracking_lag_s: float = 0.05
     """The vehicle follows its moving reference this far behind in time, s."""
-    timing_margin_s: float = 0.6
+    timing_margin_s: float = 0.8
     """Along-track timing error the schedule must tolerate for each vehicle, s (covers the
     prediction's error against the flown track and the spread of the vehicles' starts)."""
     body_radius_m: float = 0.15
