@@ -574,7 +574,7 @@ id = "A1"
 start_m = [-1.4, -1.4, 0.2]
 [[agents]]
 id = "A2"
-start_m = [-0.6, -1.4, 0.2]
+start_m = [-0.2, -1.4, 0.2]
 [[goals]]
 id = "T1"
 position_m = [-1.4, 1.4, 1.0]
