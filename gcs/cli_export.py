@@ -31,6 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.interchange import write_mission_files
     from gcs.mission import load_mission
     from gcs.plan import plan_mission
+    from gcs.safe_path import inside
 
     mission = load_mission(args.mission)
     plan = plan_mission(mission, full_matrix=False, allow_partial=args.allow_partial)
@@ -41,6 +42,7 @@ def run(args: argparse.Namespace) -> int:
         start = agents[aid].start_m
         vm = build_vehicle_mission(path, start, goals[path.goal].position_m, flight, geo)
         home = geo.world_to_global(start)  # type: ignore[arg-type]
+        inside(args.out, f"{aid}.{args.fmt}")  # OutsideFolderError: never written elsewhere
         (target,) = write_mission_files(
             args.out, aid, vm.items, home, flight.cruise_speed_mps, formats=(args.fmt,)
         )

@@ -31,6 +31,7 @@ from typing import Any, BinaryIO, Protocol
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sitl_sim.errors import ConfigError
+from sitl_sim.log_guard import write_log
 
 Address = tuple[str, int]
 MAX_DATAGRAM = 65535
@@ -96,7 +97,8 @@ class MavEndpoint:
         """Close the socket and the tlog."""
         self.sock.close()
         if self._tlog is not None:
-            self._tlog.close()
+            with contextlib.suppress(OSError):  # a full disk: its last packets are lost
+                self._tlog.close()
             self._tlog = None
 
     # -- sending ---------------------------------------------------------------------------
@@ -197,5 +199,8 @@ class MavEndpoint:
         return out
 
     def _log(self, data: bytes) -> None:
-        if self._tlog is not None:
-            self._tlog.write(struct.pack(">Q", int(time.time() * 1e6)) + data)
+        if self._tlog is None:
+            return
+        stamped = struct.pack(">Q", int(time.time() * 1e6)) + data
+        if not write_log(self._tlog, stamped, flush=False):
+            self._tlog = None  # a full disk: the vehicle flies on without its tlog

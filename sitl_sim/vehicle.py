@@ -27,6 +27,7 @@ from sitl_sim.clock import Rates
 from sitl_sim.datalink_loss import DatalinkLoss
 from sitl_sim.failures import VehicleFaults
 from sitl_sim.ground import GroundModel
+from sitl_sim.log_guard import write_log
 from sitl_sim.mav_endpoint import Address, MavEndpoint, PacketFilter
 from sitl_sim.mission_items import MISSION_TYPE_MISSION, MissionItem
 from sitl_sim.mission_protocol import MissionProtocol
@@ -125,8 +126,8 @@ class Vehicle:
         if self.log is None:
             return
         line = {"t_s": round(self.sim_time_s, 3), "sysid": self.sysid, "event": event, **fields}
-        self.log.write(json.dumps(line) + "\n")
-        self.log.flush()
+        if not write_log(self.log, json.dumps(line) + "\n"):
+            self.log = None  # a full disk: the vehicle flies on without its run log
 
     def statustext(self, severity: int, text: str) -> None:
         """STATUSTEXT (50 chars) and a run-log line."""

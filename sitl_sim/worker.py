@@ -30,6 +30,7 @@ from sitl_sim.disturbance import Disturbances
 from sitl_sim.errors import SolverBuildError
 from sitl_sim.fault_config import install
 from sitl_sim.ground import GroundModel, HeightMap
+from sitl_sim.log_guard import log_failed
 from sitl_sim.tick_stats import TickTimes
 from sitl_sim.vehicle import Vehicle, VehicleSpec
 
@@ -228,7 +229,10 @@ class Worker:
         if self.config.log_dir:
             stats = self.stats()
             path = Path(self.config.log_dir) / f"worker-{self.worker_id}.json"
-            path.write_text(json.dumps(stats) + "\n", encoding="utf-8")
+            try:
+                path.write_text(json.dumps(stats) + "\n", encoding="utf-8")
+            except OSError as exc:  # a full disk: the stats are lost, nothing else
+                log_failed(str(path), exc)
 
     def stats(self) -> dict[str, Any]:
         """Timing summary of this worker."""

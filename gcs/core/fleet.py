@@ -87,6 +87,8 @@ class FleetCore(FleetReassign):
         self._link_warnings: deque[str] = deque(maxlen=100)
         """Lines from the link's receive threads (dropped packets), emitted by poll()."""
         self.separation = SeparationGuard(self, enabled=separation_watch)
+        self.poll_checks: list[Callable[[], None]] = []
+        """Called first at every poll; one may raise to end the flight (a full disk)."""
 
     # --- connection -----------------------------------------------------------------------
     def connect(
@@ -225,6 +227,8 @@ class FleetCore(FleetReassign):
     # --- monitoring -----------------------------------------------------------------------
     def poll(self) -> None:
         """Read every vehicle's new state once and emit what it implies."""
+        for check in list(self.poll_checks):
+            check()
         link = self._link()
         while self._link_warnings:
             self.bus.emit(ev.Alert(message=f"link: {self._link_warnings.popleft()}"))

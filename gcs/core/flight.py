@@ -13,6 +13,7 @@ from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
 from gcs.core.outcome import FlightResult, Outcome, losses_of
+from gcs.disk_fault import DiskFullError
 from gcs.errors import GcsError, PlanningError
 from gcs.mission import Goal, Mission
 from gcs.run_folder import RunFolder
@@ -109,6 +110,7 @@ class Flight:
         """Set by a resumed flight: a failure before monitoring leaves the run for a retry
         with this command."""
         self.core.on_change.append(self.checkpoint)
+        self.core.poll_checks.append(self.folder.fault.raise_pending)  # a full disk ends it
 
     def stages(self) -> list[tuple[str, Callable[[], None]]]:
         """The stages of the flight, in order (a resumed flight has its own)."""
@@ -160,6 +162,7 @@ class Flight:
             for stage, step in self.stages():
                 self.stage = self.recorded_stage(stage)
                 self.checkpoint()
+                self.folder.fault.raise_pending()
                 step()
             stage = self.stage = "fly"
             self.checkpoint()
@@ -184,11 +187,19 @@ class Flight:
         return outcome
 
     def _end(self, outcome: FlightOutcome) -> None:
-        """The flight is over: report, stage "ended", link closed, simulator stopped."""
+        """The flight is over: report, stage "ended", link closed, simulator stopped. A full
+        disk is the reason of the outcome; what cannot be written is said (an Alert)."""
+        from gcs.core.reporting import end_on_disk_fault
+
+        end_on_disk_fault(outcome, self.folder.fault)
         self.bus.emit(
             ev.FlightEnded(success=outcome.success, reason=outcome.reason, outcome=outcome.outcome)
         )
-        outcome.report = self._write_outputs(outcome)
+        try:
+            outcome.report = self._write_outputs(outcome)
+        except DiskFullError as exc:
+            self.bus.emit(ev.Alert(message=f"report not written: {exc}"))
+        end_on_disk_fault(outcome, self.folder.fault)
         self.stage = "ended"
         self.checkpoint()
         self.core.close()
@@ -317,7 +328,7 @@ class Flight:
         for aid, m in self.core.missions().items():
             start = self.core.runs[aid].agent.start_m
             write_mission_files(
-                self.folder.path / "missions", aid, m.items, home.world_to_global(start),  # type: ignore[arg-type]
+                self.folder.mission_folder(aid), aid, m.items, home.world_to_global(start),  # type: ignore[arg-type]
                 self.mission.flight.cruise_speed_mps,
             )  # fmt: skip
 

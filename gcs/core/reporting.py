@@ -1,12 +1,14 @@
 """Writes report.json and report.png of a flight from the fleet core's records and the
-tracks read back from the run's .tlogs."""
+tracks read back from the run's .tlogs; and the verdict of a flight whose disk filled."""
 
 from __future__ import annotations
 
+import contextlib
 from typing import Any
 
 from gcs.core.fleet import FleetCore
 from gcs.core.outcome import FlightResult, Outcome
+from gcs.disk_fault import DiskFault, DiskFullError, describe
 from gcs.report import FlownTrack, build_report
 from gcs.run_folder import RunFolder
 
@@ -73,8 +75,24 @@ def write_report(
         a for r in core.reassignments for a, g in r.new_assignment.items()
         if r.old_assignment.get(a) != g
     }  # fmt: skip
-    plot_report(folder.path / "report.png", core.mission, world, tracks, planned,
-                earlier_m=earlier, dropped=dropped, reassigned=moved,
-                crashed={a for a, r in core.runs.items() if r.crashed},
-                closest=report["separation"])  # fmt: skip
+    png = folder.file("report.png")
+    try:
+        plot_report(png, core.mission, world, tracks, planned,
+                    earlier_m=earlier, dropped=dropped, reassigned=moved,
+                    crashed={a for a, r in core.runs.items() if r.crashed},
+                    closest=report["separation"])  # fmt: skip
+    except OSError as exc:  # a full disk: no half-written picture is left
+        folder.fault.record(png, exc)
+        with contextlib.suppress(OSError):
+            png.unlink()
+        raise DiskFullError(describe(png, exc)) from None
     return report
+
+
+def end_on_disk_fault(outcome: Any, fault: DiskFault) -> None:
+    """A flight during which a file of its run could not be written (``fault``) failed for
+    that reason, whatever else happened (a full disk also stops the simulator's logs): the
+    outcome (a :class:`gcs.core.flight.FlightOutcome`) becomes FAILED with the disk's error."""
+    error = fault.error
+    if error is not None and not isinstance(outcome.error, DiskFullError):
+        outcome.outcome, outcome.reason, outcome.error = Outcome.FAILED, str(error), error

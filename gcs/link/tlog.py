@@ -8,13 +8,19 @@ tracks, :func:`read_track`) sees only the vehicle's own packets.
 Format: for each packet, an 8-byte big-endian timestamp (microseconds since the Unix epoch)
 followed by the packet's raw bytes. Written and flushed packet by packet, so a crash of the
 ground station leaves a readable log (pymavlink's ``mavutil.mavlogfile`` reads it).
+
+A write error (a full disk) never reaches the caller, which may be a receive thread: the
+writer keeps the error (:attr:`TlogWriter.error`), tells ``on_error`` once, and writes no
+more to that file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import struct
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import BinaryIO
 
@@ -22,12 +28,20 @@ from gcs.errors import LinkError
 from gcs.frames import GeoOrigin, from_degE7
 from gcs.track import TrackSample
 
+WriteErrorHook = Callable[[Path, OSError], object]
+
 
 class TlogWriter:
     """Appends timestamped packets to one .tlog file; safe to call from several threads."""
 
-    def __init__(self, path: Path, *, append: bool = False) -> None:
+    def __init__(
+        self, path: Path, *, append: bool = False, on_error: WriteErrorHook | None = None
+    ) -> None:
+        """``on_error``: told once of the first write error (then the file is closed)."""
         self.path = path
+        self.error: OSError | None = None
+        """The write error that stopped this log (None: every write so far succeeded)."""
+        self._on_error = on_error
         try:
             self._fh: BinaryIO = path.open("ab" if append else "xb")
         except FileExistsError:
@@ -43,15 +57,24 @@ class TlogWriter:
         with self._lock:
             if self._fh.closed:
                 return
-            self._fh.write(struct.pack(">Q", t_us) + packet)
-            self._fh.flush()
+            try:
+                self._fh.write(struct.pack(">Q", t_us) + packet)
+                self._fh.flush()
+            except OSError as exc:
+                self.error = exc
+                with contextlib.suppress(OSError):  # closing flushes the buffer again
+                    self._fh.close()
+                if self._on_error is not None:
+                    self._on_error(self.path, exc)
+                return
             self.packets += 1
 
     def close(self) -> None:
         """Flush and close; later writes are ignored."""
         with self._lock:
             if not self._fh.closed:
-                self._fh.close()
+                with contextlib.suppress(OSError):  # a full disk was told at the write
+                    self._fh.close()
 
 
 def read_track(path: Path, geo: GeoOrigin) -> list[TrackSample]:
