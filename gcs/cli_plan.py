@@ -5,6 +5,7 @@ timings."""
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import math
 import time
@@ -19,6 +20,7 @@ from gcs.costmodel import cell_costs
 from gcs.errors import OutputError
 from gcs.mission import load_mission
 from gcs.plan import plan_mission
+from gcs.plan_text import MAX_COLS, MAX_LINES, MAX_ROWS, left_out, names_line
 from gcs.plan_types import PlanResult
 from gcs.world import VoxelWorld
 
@@ -108,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
     else:
         import sys
 
-        width = None if sys.stdout.isatty() else max(100, 18 + 13 * len(result.goals))
+        width = (
+            None if sys.stdout.isatty() else max(100, 18 + 13 * min(len(result.goals), MAX_COLS))
+        )
         _print_tables(result, mission.planner.objective, mode, pairs, Console(width=width))
     return 0
 
@@ -125,24 +129,22 @@ def _print_tables(result: PlanResult, objective: str, mode: str, pairs: int, con
     con.print(f"cost matrix: [bold]{mode}[/bold] ({why}; {searched} of {pairs} entries exact)")
     t1 = Table(title="Cost matrix of UAVs approaching tasks (D*+ cost, voxel units)")
     t1.add_column("Agent \\ Target")
-    for g in result.goals:
+    n_rows, n_cols = min(len(result.agents), MAX_ROWS), min(len(result.goals), MAX_COLS)
+    for g in result.goals[:n_cols]:
         t1.add_column(g, justify="right")
-    for i, a in enumerate(result.agents):
+    for i, a in enumerate(result.agents[:n_rows]):
         t1.add_row(
-            a,
-            *(
-                _cell(result.cost_matrix[i, j], result.cost_exact[i, j])
-                for j in range(len(result.goals))
-            ),
+            a, *(_cell(result.cost_matrix[i, j], result.cost_exact[i, j]) for j in range(n_cols))
         )
     con.print(t1)
+    _say_left_out(con, (len(result.agents), n_rows, "agents"), (len(result.goals), n_cols, "goals"))
     t2 = Table(
         title="Assignment result "
         + ("(Hungarian, minimum total)" if objective == "sum" else "(bottleneck, then total)")
     )
     for col in ("Agent", "Target", "Cost", "Length m", "Clearance m", "Waypoints"):
         t2.add_column(col, justify="left" if col in ("Agent", "Target") else "right")
-    for aid, p in result.paths.items():
+    for aid, p in itertools.islice(result.paths.items(), MAX_ROWS):
         t2.add_row(
             aid,
             p.goal,
@@ -152,20 +154,21 @@ def _print_tables(result: PlanResult, objective: str, mode: str, pairs: int, con
             str(len(p.waypoints_m)),
         )
     con.print(t2)
+    _say_left_out(con, (len(result.paths), MAX_ROWS, "assignments"))
     asg = result.assignment
     con.print(
         f"total cost: [bold]{asg.total_cost:.4f}[/bold]   largest single cost: {asg.max_cost:.4f}"
     )
     if asg.unassigned_agents:
         con.print(
-            "unassigned agents: " + ", ".join(result.agents[i] for i in asg.unassigned_agents)
+            "unassigned agents: " + names_line([result.agents[i] for i in asg.unassigned_agents])
         )
     if asg.unserved_goals:
         names = [
             result.goals[j] + (" (unreachable)" if np.isinf(result.cost_matrix[:, j]).all() else "")
             for j in asg.unserved_goals
         ]
-        con.print("unserved goals: " + ", ".join(names))
+        con.print("unserved goals: " + names_line(names))
     _print_schedule(result, con)
     con.print(
         "timings: " + "  ".join(f"{k} {v * 1000:.1f} ms" for k, v in result.timings_s.items())
@@ -181,24 +184,35 @@ def _print_schedule(result: PlanResult, con: Console) -> None:
     t3 = Table(title=title)
     for col in ("Agent", "Start delay s", "Waypoint times s", "At rest s", "Re-planned"):
         t3.add_column(col, justify="left" if col in ("Agent", "Waypoint times s") else "right")
-    for aid, s in dec.schedule.items():
+    for aid, s in itertools.islice(dec.schedule.items(), MAX_ROWS):
         times = " ".join(f"{t:.1f}" for t in s.waypoint_times_s)
         t3.add_row(
             aid, f"{s.start_delay_s:.1f}", times, f"{s.end_s:.1f}", "yes" if s.replanned else ""
         )
     con.print(t3)
+    _say_left_out(con, (len(dec.schedule), MAX_ROWS, "schedules"))
     sep = dec.predicted_min_separation_m
     shown = f"{sep:.2f} m" if math.isfinite(sep) else "n/a (one vehicle)"
     con.print(
         f"predicted minimum separation: [bold]{shown}[/bold] (separation_m {dec.separation_m:g} m)"
         f"   makespan {dec.makespan_s:.1f} s (unscheduled {dec.makespan_unconstrained_s:.1f} s)"
     )
-    for c in dec.conflicts_json():
+    conflicts = dec.conflicts_json()
+    for c in conflicts[:MAX_LINES]:
         a, b = c["agents"]
         fix = c["resolved_by"] or "not resolved"
         con.print(f"conflict {a}-{b} at {c['time_s']:.1f} s ({c['distance_m']:.2f} m): {fix}")
-    for u in dec.unresolved:
+    _say_left_out(con, (len(conflicts), MAX_LINES, "conflicts"))
+    for u in dec.unresolved[:MAX_LINES]:
         con.print(
             f"[bold red]unresolved conflict[/bold red] {u.a}-{u.b} at {u.time_s:.1f} s "
             f"({u.distance_m:.2f} m between centres)"
         )
+    _say_left_out(con, (len(dec.unresolved), MAX_LINES, "unresolved conflicts"))
+
+
+def _say_left_out(con: Console, *what: tuple[int, int, str]) -> None:
+    """One line naming the rows a table left out, if any (``(total, shown, noun)``)."""
+    line = left_out(what)
+    if line is not None:
+        con.print(line)
