@@ -112,6 +112,10 @@ def _check_resolved(dec_on: object, dec_off: object, sep: float = 1.0) -> None:
     assert on.predicted_min_separation_m >= sep - 1e-3  # type: ignore[attr-defined]
     for c in on.conflicts_json():  # type: ignore[attr-defined]
         assert c["resolved_by"], c
+    for a, sched in on.schedule.items():  # type: ignore[attr-defined]
+        # the path flown is the one timed: take-off, its inner waypoints, the goal
+        assert len(sched.waypoint_times_s) == len(on.paths[a].waypoints_m)  # type: ignore[attr-defined]
+        assert on.paths[a].start_delay_s == sched.start_delay_s  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize("name", ["door_6uav", "crossing_6uav"])

@@ -142,11 +142,12 @@ def resolve(
         tuple[tuple[int, float], dict[str, FlightLegs], list[Change], list[str], list[str]] | None
     ) = None
     tried = 0
+    cache: dict[tuple[str, str], FlightLegs | None] = {}
     while tried < max_orders:
         tried += 1
         outcome = _one_order(
             order, legs, base_traj, profile, separation_m, obstacles, replan, max_delay_s,
-            t_start + budget_s,
+            t_start + budget_s, cache,
         )  # fmt: skip
         final, changes, failed = outcome
         score = (len(failed), _makespan(final, base_traj))
@@ -177,6 +178,7 @@ def _one_order(
     replan: Replanner | None,
     max_delay_s: float,
     deadline_s: float,
+    replanned_cache: dict[tuple[str, str], FlightLegs | None],
 ) -> tuple[dict[str, FlightLegs], list[Change], list[str]]:
     search = DelaySearch(separation_m, window_samples(profile.timing_margin_s, SAMPLE_DT_S))
     for name, p in obstacles.parked_m.items():
@@ -197,8 +199,12 @@ def _one_order(
             # around the places where the others stand (pads, goals), else their whole tracks
             still = np.vstack([np.vstack([o.pad, o.final]) for o in involved])
             tracks = np.vstack([o.moving[:: max(1, round(0.2 / SAMPLE_DT_S))] for o in involved])
-            for avoid in (still, tracks):
-                new = replan(agent, avoid, separation_m + profile.timing_margin_s)
+            for which, avoid in (("still", still), ("tracks", tracks)):
+                key = (agent, which)  # one re-plan of each kind per vehicle, for every order
+                if key not in replanned_cache:
+                    dist = separation_m + profile.timing_margin_s
+                    replanned_cache[key] = replan(agent, avoid, dist)
+                new = replanned_cache[key]
                 if new is None:
                     continue
                 alt = _phases(agent, predict(new, profile))

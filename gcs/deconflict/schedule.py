@@ -163,26 +163,26 @@ def deconflict_paths(
     if not enabled or not before:
         final_legs, trajs = legs, before_traj
     else:
+        made: dict[tuple[str, tuple[Vec3, ...]], PathPlan] = {}
+        """Re-planned paths by (agent, waypoints of their legs): the one the result flies."""
 
         def replan(agent: str, avoid: FloatArray, distance_m: float) -> FlightLegs | None:
             p = replan_path(world, cost, paths[agent], avoid, distance_m)
             if p is None:
                 return None
-            new_paths[agent] = p
             lg = legs[agent]
-            return path_legs(
-                p, lg.start_m, goals[p.goal], flight, land_z_m=lg.land_z_m, airborne=a_air(agent)
-            )
-
-        def a_air(agent: str) -> bool:
-            return agent in airborne
+            new = path_legs(
+                p, lg.start_m, goals[p.goal], flight, land_z_m=lg.land_z_m,
+                airborne=agent in airborne,
+            )  # fmt: skip
+            made[(agent, new.waypoints_m)] = p
+            return new
 
         res = resolve(legs, profile, sep, parked_m=parked, fixed=fixed, replan=replan)
         final_legs, trajs, changes = res.legs, res.trajectories, res.changes
-        replanned = {c.agent for c in changes if c.replanned}
-        for a in paths:
-            if a not in replanned:
-                new_paths[a] = paths[a]
+        for c in changes:
+            if c.replanned:
+                new_paths[c.agent] = made[(c.agent, final_legs[c.agent].waypoints_m)]
     horizon = max([*(t.end_s for t in trajs.values()), *(t.end_s for t in fixed_traj.values())])
     after_samples = _samples(trajs, parked, horizon + 1.0, fixed_traj)
     unresolved = find_conflicts(after_samples, sep, margin) if enabled else before
