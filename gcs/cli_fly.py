@@ -130,6 +130,7 @@ def run(args: argparse.Namespace) -> int:
     """Fly; returns the exit code."""
     _honour_ctrl_c()
     from gcs.core.flight import Flight, FlyOptions
+    from gcs.fly_limits import check_fleet_size
     from gcs.interchange import read_mission_file
     from gcs.link.connection import EndpointUrl
     from gcs.mission import load_mission
@@ -146,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
     if args.resume is not None:
         return _resume(args, key)
     mission = load_mission(args.mission)
+    check_fleet_size(mission, embedded=args.connect is None)  # too large: exit 2, at once
     if args.mission_file is not None:
         read_mission_file(args.mission_file)  # bad input fails here, before anything starts
     try:

@@ -40,7 +40,14 @@ from types import TracebackType
 
 from gcs.errors import GcsError
 from gcs.mission import Mission, load_mission
-from sitl_sim.ports import PortBlock, PortsUnavailable, reserve_block, unheld_lock
+from sitl_sim.ports import (
+    BASE_API_PORT,
+    BASE_LISTEN_PORT,
+    PortBlock,
+    PortsUnavailable,
+    reserve_block,
+    unheld_lock,
+)
 from sitl_sim.procgroup import pid_alive, stop_process_group
 
 __all__ = [
@@ -49,6 +56,9 @@ __all__ = [
 ]  # fmt: skip
 
 LineCallback = Callable[[str], None]
+MAX_VEHICLES = BASE_LISTEN_PORT - BASE_API_PORT
+"""The most vehicles of one embedded simulator: the ground station listens on the API ports
+14540 + K + i, which must stay below the simulator's listening ports 14580 + K + i."""
 RESUME_WINDOW_S = 600.0
 """How long a simulator kept for ``gcs fly --resume`` waits for a ground station, s."""
 KEEP_FOR_RESUME_ARGS = ["--param", "NAV_DLL_ACT=3", "--resume-window-s", f"{RESUME_WINDOW_S:g}"]
