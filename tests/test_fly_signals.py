@@ -33,7 +33,7 @@ def test_signal_in_flight_lands_writes_every_output_and_leaves_nothing(
     assert "Traceback" not in stderr, stderr
     assert proc.returncode == 1, (proc.returncode, stderr[-2000:])  # as after Ctrl-C
     run = load_run(out)
-    assert run["report"]["reason"] == "interrupted by the operator"
+    assert run["report"]["reason"] == "interrupted by the operator", run["report"]["reason"]
     actions = [(e["action"], e["ok"]) for e in run["events"] if e["event"] == "command_result"]
     assert actions.index(("hold", True)) < actions.index(("land", True)), actions
     for v in run["report"]["vehicles"]:
