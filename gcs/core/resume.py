@@ -139,7 +139,7 @@ class ResumedFlight(Flight):
         from gcs.sim_launcher import AdoptedSim, not_the_simulator, pid_alive
 
         pid, offset = sim["pid"], self.options.port_offset
-        if not isinstance(pid, int) or isinstance(pid, bool) or pid <= 0:
+        if not isinstance(pid, int) or isinstance(pid, bool) or not 0 < pid < 2**31:  # pid_t
             raise ResumeError(f"{where}: not a checkpoint gcs fly --resume can use: key "
                               f"'sim.pid' is {pid!r}, not a process id")  # fmt: skip
         if not pid_alive(pid):
