@@ -123,7 +123,9 @@ class Workspace:
         """Path (voxel ids, source first) of the last search to a target it settled."""
         assert self._last is not None
         cost, shape, src = self._last
-        path: NDArray[np.int64] = _trace(cost, shape, self.g, self.stamp, self.gen, src, target)
+        path: NDArray[np.int64] = _trace(
+            cost, shape, self.g, self.stamp, self.pos, self.gen, src, target
+        )
         return path
 
 

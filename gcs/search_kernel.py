@@ -311,12 +311,15 @@ def _settled(g, stamp, pos, gen, voxels):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, nogil=True)
-def _trace(cost, shape, g, stamp, gen, src, target):  # type: ignore[no-untyped-def]
+def _trace(cost, shape, g, stamp, pos, gen, src, target):  # type: ignore[no-untyped-def]
     """Voxel ids from src to a settled target of the last search, by descent along g.
 
-    Each step goes to the stamped neighbour n minimising g[n] + edge(n, v), computed with
-    the same floating-point expression as the search, so the predecessor that set g[v]
-    is always a candidate and g strictly decreases down to the source (g = 0).
+    Each step goes to the settled neighbour n minimising g[n] + edge(n, v) (the first in
+    the fixed neighbour order on ties), computed with the same floating-point expression as
+    the search, so the predecessor that set g[v] (settled: only settled voxels relax) is
+    always a candidate and g strictly decreases down to the source (g = 0). Settled g are
+    exact distances whatever the search, so A* and multi-target searches mostly trace the
+    same path.
     """
     ny, nz = shape[1], shape[2]
     nyz = ny * nz
@@ -332,7 +335,7 @@ def _trace(cost, shape, g, stamp, gen, src, target):  # type: ignore[no-untyped-
             if a < 0 or a >= shape[0] or b < 0 or b >= ny or c < 0 or c >= nz:
                 continue
             w = a * nyz + b * nz + c
-            if stamp[w] != gen or not cost[w] < np.inf:
+            if stamp[w] != gen or pos[w] != _CLOSED or not cost[w] < np.inf:
                 continue
             val = g[w] + (1.0 + 0.5 * (cost[w] + cost[v])) * length[q]
             if val < best:
