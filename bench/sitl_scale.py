@@ -187,9 +187,15 @@ def measure(
         sock.close()
 
 
+GRID_SPACING_M = 10.0
+"""Start grid spacing: wider than the mission legs, so that no two vehicles' legs cross
+(the simulator crashes vehicles whose bodies touch)."""
+
+
 def grid_starts(n: int) -> list[tuple[float, float, float]]:
     side = max(1, int(n**0.5 + 0.999))
-    return [(3.0 * (i % side), 3.0 * (i // side), 0.0) for i in range(n)]
+    d = GRID_SPACING_M
+    return [(d * (i % side), d * (i // side), 0.0) for i in range(n)]
 
 
 def main() -> int:

@@ -80,7 +80,7 @@ class FlightTasks:
         """Descend at MPC_LAND_SPEED to the ground under the start point."""
 
         def make(start: FloatArray, t: float) -> Task:
-            ground = self.ground.height_m(float(start[0]), float(start[1]))
+            ground = self.ground.height_m(float(start[0]), float(start[1]), float(start[2]))
             return Descend(start, ground, self.params.get("MPC_LAND_SPEED"), self.accel_mps2(), t)
 
         return make
