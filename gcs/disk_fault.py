@@ -27,10 +27,15 @@ class DiskFullError(OutputError):
     exit_code = 1
 
 
+def is_full(exc: OSError) -> bool:
+    """True if the error means the disk (or quota, or file-size limit) is full."""
+    return exc.errno in _FULL
+
+
 def describe(path: Path, exc: OSError) -> str:
     """One line: ``disk full: PATH: No space left on device`` (or what else went wrong)."""
     why = exc.strerror or type(exc).__name__
-    what = "disk full" if exc.errno in _FULL else "cannot write"
+    what = "disk full" if is_full(exc) else "cannot write"
     return f"{what}: {path}: {why}"
 
 

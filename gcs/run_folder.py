@@ -21,17 +21,21 @@ import json
 import math
 import os
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any, TextIO
+from typing import TYPE_CHECKING, Any, TextIO
 
 from gcs.core.events import Event
-from gcs.disk_fault import DiskFault, DiskFullError, describe
+from gcs.disk_fault import DiskFault, DiskFullError, describe, is_full
 from gcs.errors import GcsError
 from gcs.link.connection import TlogFactory
 from gcs.link.tlog import TlogWriter
 from gcs.safe_path import inside
+
+if TYPE_CHECKING:
+    from gcs.core.items import MissionItem
+    from gcs.interchange import Lla
 
 STATE_FILE = "state.json"
 
@@ -76,6 +80,8 @@ class RunFolder:
         try:
             path.mkdir(parents=True, exist_ok=True)
         except OSError as exc:
+            if is_full(exc):  # not bad input: exit 1 with the disk's reason
+                raise DiskFullError(describe(path, exc)) from None
             raise RunFolderError(f"cannot create run folder {path}: {exc.strerror}") from None
         return cls(path)
 
@@ -96,6 +102,26 @@ class RunFolder:
         for suffix in (".plan", ".waypoints"):
             self.file("missions", name + suffix)
         return self.path / "missions"
+
+    def write_missions(
+        self, name: str, items: Sequence[MissionItem], home_lla: Lla, cruise_speed_mps: float
+    ) -> list[Path]:
+        """``missions/<name>.plan`` and ``.waypoints`` (:mod:`gcs.interchange`); a write
+        error is DiskFullError (recorded, taken), and both files are removed (a half-written
+        one is never left)."""
+        from gcs.interchange import write_mission_files
+
+        folder = self.mission_folder(name)
+        try:
+            return write_mission_files(folder, name, items, home_lla, cruise_speed_mps)
+        except OSError as exc:
+            for suffix in (".plan", ".waypoints"):
+                with contextlib.suppress(OSError):
+                    (folder / (name + suffix)).unlink()
+            where = Path(exc.filename) if exc.filename else folder
+            self.fault.record(where, exc)
+            self.fault.take()
+            raise DiskFullError(describe(where, exc)) from None
 
     def tlog_factory(self, name_of: Callable[[int], str], *, append: bool = False) -> TlogFactory:
         """A factory the link calls for each new vehicle: ``<name>.tlog`` in this folder

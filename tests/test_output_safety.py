@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 
 from gcs.core.events import Info
+from gcs.core.items import MissionItem
 from gcs.disk_fault import DiskFault, DiskFullError
 from gcs.link.tlog import TlogWriter
 from gcs.run_folder import RunFolder
@@ -105,3 +106,22 @@ def test_the_simulator_drops_a_log_it_cannot_write(capsys: pytest.CaptureFixture
     with DEV_FULL.open("ab") as fh:
         assert not write_log(fh, b"x" * 10)
     assert capsys.readouterr().err.count("No space left on device: no longer written") == 1
+
+
+def test_a_mission_export_that_fills_the_disk_leaves_no_half_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    folder = RunFolder.create(tmp_path / "run")
+    real = Path.write_text
+
+    def half_then_full(self: Path, data: str, *args: object, **kwargs: object) -> int:
+        if self.suffix == ".waypoints":
+            real(self, data[: len(data) // 2])
+            raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+        return real(self, data, *args, **kwargs)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Path, "write_text", half_then_full)
+    items = [MissionItem(0, 22, lat_e7=473977420, lon_e7=85455940, alt_m=2.0)]
+    with pytest.raises(DiskFullError, match=r"disk full: .*: No space left on device"):
+        folder.write_missions("A1", items, (47.397742, 8.545594, 488.0), 1.0)
+    assert list((folder.path / "missions").iterdir()) == []

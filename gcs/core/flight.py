@@ -322,14 +322,11 @@ class Flight:
         return {a: m.items for a, m in self.core.missions().items()}
 
     def _export_missions(self) -> None:
-        from gcs.interchange import write_mission_files
-
         home = self.mission.world.geo_origin
         for aid, m in self.core.missions().items():
             start = self.core.runs[aid].agent.start_m
-            write_mission_files(
-                self.folder.mission_folder(aid), aid, m.items, home.world_to_global(start),  # type: ignore[arg-type]
-                self.mission.flight.cruise_speed_mps,
+            self.folder.write_missions(
+                aid, m.items, home.world_to_global(start), self.mission.flight.cruise_speed_mps  # type: ignore[arg-type]
             )  # fmt: skip
 
     def _monitor(self) -> FlightResult:
@@ -356,7 +353,11 @@ class Flight:
             return
         self.core.abort()
         wait_s = max(20.0, 60.0 / max(self.options.speed, 1.0))
-        if not self.core.wait(self.core.all_landed, wait_s):
+        try:
+            landed = self.core.wait(self.core.all_landed, wait_s)
+        except DiskFullError:  # the disk filled while they land: wait all the same (once)
+            landed = self.core.wait(self.core.all_landed, wait_s)
+        if not landed:
             self.bus.emit(ev.Alert(message=f"not every vehicle landed within {wait_s:g} s"))
 
     def _stop_sim(self) -> None:
