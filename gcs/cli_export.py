@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 from pathlib import Path
 from typing import Any
@@ -28,6 +29,7 @@ def add_parser(subparsers: Any) -> None:
 def run(args: argparse.Namespace) -> int:
     """Export; returns the exit code."""
     from gcs.core.mission_build import build_vehicle_mission
+    from gcs.disk_fault import DiskFullError, describe
     from gcs.interchange import write_mission_files
     from gcs.mission import load_mission
     from gcs.plan import plan_mission
@@ -43,8 +45,14 @@ def run(args: argparse.Namespace) -> int:
         vm = build_vehicle_mission(path, start, goals[path.goal].position_m, flight, geo)
         home = geo.world_to_global(start)  # type: ignore[arg-type]
         inside(args.out, f"{aid}.{args.fmt}")  # OutsideFolderError: never written elsewhere
-        (target,) = write_mission_files(
-            args.out, aid, vm.items, home, flight.cruise_speed_mps, formats=(args.fmt,)
-        )
+        try:
+            (target,) = write_mission_files(
+                args.out, aid, vm.items, home, flight.cruise_speed_mps, formats=(args.fmt,)
+            )
+        except OSError as exc:  # a full disk: exit 1 naming the file, not bad input
+            half = args.out / f"{aid}.{args.fmt}"
+            with contextlib.suppress(OSError):
+                half.unlink()
+            raise DiskFullError(describe(half, exc)) from None
         print(f"{aid} -> {path.goal}: {target}", file=sys.stdout)
     return 0

@@ -125,3 +125,21 @@ def test_a_mission_export_that_fills_the_disk_leaves_no_half_file(
     with pytest.raises(DiskFullError, match=r"disk full: .*: No space left on device"):
         folder.write_missions("A1", items, (47.397742, 8.545594, 488.0), 1.0)
     assert list((folder.path / "missions").iterdir()) == []
+
+
+def test_gcs_export_on_a_full_disk_exits_1_and_leaves_no_half_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gcs.cli import main
+
+    real = Path.write_text
+
+    def half_then_full(self: Path, data: str, *args: object, **kwargs: object) -> int:
+        real(self, data[: len(data) // 2])
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    monkeypatch.setattr(Path, "write_text", half_then_full)
+    paper = Path(__file__).resolve().parents[1] / "missions" / "paper_4uav.toml"
+    assert main(["export", str(paper), "--out", str(tmp_path)]) == 1
+    assert "disk full: " in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
