@@ -185,3 +185,12 @@ def test_tlog_holds_both_directions_per_vehicle(link: Link, logs: Path) -> None:
         assert {m.get_srcSystem() for m in msgs} == {sysid, 255}
         sent = [m for m in msgs if m.get_srcSystem() == 255]
         assert sent and all(getattr(m, "target_system", sysid) == sysid for m in sent)
+
+
+def test_param_set_is_echoed_and_a_refused_value_is_denied(link: Link) -> None:
+    from gcs.link.params import set_param_real32
+
+    set_param_real32(link, 2, "COM_DISARM_PRFLT", 23.8)
+    with pytest.raises(CommandDenied, match="refused COM_DISARM_PRFLT"):
+        set_param_real32(link, 2, "COM_DISARM_PRFLT", 5000.0)  # above the vehicle's bound
+    set_param_real32(link, 2, "COM_DISARM_PRFLT", 10.0)  # PX4's default, for the next tests

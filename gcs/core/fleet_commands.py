@@ -10,11 +10,18 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
+from gcs.core.items import MAV_CMD_NAV_DELAY
 from gcs.core.monitor import VehicleRun
 from gcs.errors import CommandDenied, GcsError, LinkError
 from gcs.link import commands
 from gcs.link.connection import Link
+from gcs.link.params import set_param_real32
 from gcs.mission import Mission
+
+PREFLIGHT_DISARM_S = 10.0
+"""PX4's COM_DISARM_PRFLT default: an armed vehicle that has not taken off after this long
+disarms. A start delay waited on the pad (NAV_DELAY) counts against it, so a vehicle whose
+delay is longer gets COM_DISARM_PRFLT = delay + this before it is armed."""
 
 if TYPE_CHECKING:
     from gcs.core.separation_guard import SeparationGuard
@@ -66,6 +73,9 @@ class FleetCommands:
         """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:
         the first start of sitl-sim builds its NMPC solver), and saying so once."""
         sysid = self.runs[agent].sysid
+        delay_s = self._pad_delay_s(agent)
+        if delay_s > 0.5 * PREFLIGHT_DISARM_S:
+            set_param_real32(link, sysid, "COM_DISARM_PRFLT", delay_s + PREFLIGHT_DISARM_S)
         deadline = time.monotonic() + patience_s
         told = False
         while True:
@@ -81,6 +91,14 @@ class FleetCommands:
                     why = f" ({text})" if text else ""
                     self.bus.emit(ev.Info(message=f"{agent}: not ready to arm yet{why}, waiting"))
                 time.sleep(0.2)
+
+    def _pad_delay_s(self, agent: str) -> float:
+        """The start delay the vehicle's mission waits on its pad (its first NAV_DELAY)."""
+        mission = self.runs[agent].mission
+        if mission is None or not mission.items:
+            return 0.0
+        first = mission.items[0]
+        return float(first.params[0]) if first.command == MAV_CMD_NAV_DELAY else 0.0
 
     def _for_each(
         self, agents: Sequence[str], fn: Callable[[str], None], action: str, strict: bool = False
