@@ -12,7 +12,7 @@ from typing import Any
 
 from fly_support import ROOT, read_state
 
-from sitl_sim.ports import lock_path, lock_steps
+from sitl_sim.ports import holds_lock, lock_path, lock_steps
 from sitl_sim.procgroup import group_pids
 
 
@@ -38,19 +38,22 @@ def sim_group(out: Path) -> tuple[int, list[int]]:
     return pid, group_pids(pid)
 
 
-def block_locked(offset: int, n_vehicles: int) -> bool:
-    """True if some process holds a lock of the port block at ``offset``."""
-    import fcntl
-
-    for step in lock_steps(offset, n_vehicles):
-        fd = os.open(lock_path(step), os.O_RDWR | os.O_CREAT, 0o666)
+def lock_holders(offset: int, n_vehicles: int, run_dir: Path | None = None) -> set[int]:
+    """The processes that hold a lock of the port block at ``offset`` themselves; with
+    ``run_dir`` only those whose command line names that run folder (a freed block may be
+    taken again at once by a test running next to this one)."""
+    holders = set()
+    for proc in Path("/proc").glob("[0-9]*"):
+        pid = int(proc.name)
+        if not any(holds_lock(pid, lock_path(step)) for step in lock_steps(offset, n_vehicles)):
+            continue
         try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            return True
-        finally:
-            os.close(fd)
-    return False
+            cmdline = (proc / "cmdline").read_bytes().decode(errors="replace")
+        except OSError:
+            continue
+        if run_dir is None or str(run_dir) in cmdline:
+            holders.add(pid)
+    return holders
 
 
 def vehicle_log(out: Path, sysid: int) -> list[dict[str, Any]]:

@@ -13,7 +13,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from fly_support import DATA, assert_no_traceback, gcs, read_state, wait_for
-from lifecycle_support import all_airborne, block_locked, sim_group, start_fly, vehicle_log
+from lifecycle_support import all_airborne, lock_holders, start_fly, vehicle_log
 
 from gcs.core.events import EventBus
 from gcs.core.flight import Flight, FlyOptions
@@ -57,8 +57,7 @@ def test_killed_gcs_vehicles_land_on_datalink_loss_and_sim_exits_after_window(
     out = tmp_path / "run"
     sim_pid, offset = _kill_in_flight(out, "0.5", "--param COM_DL_LOSS_T=5 --resume-window-s 20")
     try:
-        _, members = sim_group(out)
-        assert members and block_locked(offset, 2), "kept for --resume: running, ports locked"
+        assert group_pids(sim_pid) and sim_pid in lock_holders(offset, 2, out), "kept, locked"
         for sysid in (1, 2):  # both vehicles: failsafe, landed, disarmed, while it runs
             wait_for(
                 lambda s=sysid: _events(out, s, "disarmed"),  # type: ignore[misc]
@@ -69,7 +68,7 @@ def test_killed_gcs_vehicles_land_on_datalink_loss_and_sim_exits_after_window(
             assert "Landing detected" in texts[texts.index(FAILSAFE_TEXT) :], texts
         assert group_pids(sim_pid), "the simulator waits out its resume window"
         wait_for(lambda: not group_pids(sim_pid), 40.0, "the simulator gone after its window")
-        assert not block_locked(offset, 2), "its port block is released"
+        assert not lock_holders(offset, 2, out), "its port block is released"
         log = (out / "sim" / "sitl-sim.log").read_text()
         assert "(resume window): stopping" in log, log[-2000:]
     finally:

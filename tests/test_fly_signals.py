@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 from fly_support import DATA, load_run, read_state, wait_for
-from lifecycle_support import all_airborne, block_locked, sim_group, start_fly, stop
+from lifecycle_support import all_airborne, lock_holders, sim_group, start_fly, stop
 
 from sitl_sim.procgroup import group_pids
 
@@ -25,7 +25,7 @@ def test_signal_in_flight_lands_writes_every_output_and_leaves_nothing(
         sim_pid, before = sim_group(out)
         assert sim_pid in before and len(before) >= 2, before  # supervisor and its worker(s)
         offset = read_state(out)["options"]["port_offset"]
-        assert block_locked(offset, 2)
+        assert sim_pid in lock_holders(offset, 2)
         proc.send_signal(sig)
         stdout, stderr = proc.communicate(timeout=120)
     finally:
@@ -41,7 +41,7 @@ def test_signal_in_flight_lands_writes_every_output_and_leaves_nothing(
     assert (out / "report.png").exists() and len(list(out.glob("*.tlog"))) == 2
     assert read_state(out)["stage"] == "ended"
     wait_for(lambda: not group_pids(sim_pid), 20.0, "no simulator process left")
-    assert not block_locked(offset, 2), "the simulator's port block is released"
+    assert not lock_holders(offset, 2, out), "the simulator's port block is released"
     if sig == signal.SIGTERM:
         assert f"report: {out / 'report.json'}" in stdout
 
