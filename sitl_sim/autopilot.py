@@ -30,6 +30,7 @@ from sitl_sim.autopilot_codes import (
     SEV_WARNING,
     Event,
 )
+from sitl_sim.fence_guard import FenceGuard
 from sitl_sim.flight_tasks import FlightTasks
 from sitl_sim.ground import GroundModel
 from sitl_sim.guidance import goto_or_hold
@@ -86,6 +87,8 @@ class Autopilot:
         """The OFFBOARD setpoint stream."""
         self.land_detector = LandDetector(params)
         """Take-off and touch-down detection, auto-disarm timers."""
+        self.fence = FenceGuard(self)
+        """The geofence (none until a world's is installed) and its GF_ACTION."""
         self._p = self.home_m.copy()
 
     # -- state -----------------------------------------------------------------------------
@@ -181,6 +184,10 @@ class Autopilot:
         self._disarm(t, "Disarmed by external command")
         return MAV_RESULT_ACCEPTED
 
+    def disarm_in_air(self, t: float, why: str) -> None:
+        """Flight termination: the motors stop wherever the vehicle is (it falls)."""
+        self._disarm(t, why)
+
     def _disarm(self, t: float, why: str) -> None:
         self.armed = False
         self.plan.replace(None)
@@ -192,6 +199,8 @@ class Autopilot:
             self.text(SEV_CRITICAL, "Takeoff denied: disarmed")
             return MAV_RESULT_DENIED
         z = alt_world_z if alt_world_z is not None else self.default_takeoff_z()
+        if not self.fence.allows(np.array([self._p[0], self._p[1], z]), "Takeoff denied"):
+            return MAV_RESULT_DENIED
         self.mode = FlightMode.TAKEOFF
         self.plan.run(t, self._p.copy(), [self.tasks.climb(z)], self._hold_at_target)
         return MAV_RESULT_ACCEPTED
@@ -257,6 +266,8 @@ class Autopilot:
         """MAV_CMD_DO_REPOSITION: fly to a point and hold there (in AUTO.LOITER)."""
         if not self.armed or self.landed_state == LANDED_ON_GROUND or self.crashed:
             return MAV_RESULT_DENIED
+        if not self.fence.allows(point_m, "Reposition denied"):
+            return MAV_RESULT_DENIED
         self.mode = FlightMode.HOLD
         start = self.plan.start_point(t, self._p)
         cruise, accel = self.tasks.cruise_mps(), self.tasks.accel_mps2()
@@ -288,7 +299,11 @@ class Autopilot:
     def offboard_setpoint(
         self, wall: float, pos_m: FloatArray | None, vel_mps: FloatArray | None
     ) -> None:
-        """A valid SET_POSITION_TARGET_* (already checked): keeps the stream alive."""
+        """A valid SET_POSITION_TARGET_* (already checked): keeps the stream alive; one
+        outside the geofence is not flown (the last accepted one still is)."""
+        if not self.fence.allows_setpoint(wall, pos_m):
+            self.offboard.keep_alive(wall)
+            return
         self.offboard.receive(wall, pos_m, vel_mps)
 
     def _stream_alive(self, wall: float) -> bool:
@@ -312,6 +327,7 @@ class Autopilot:
     ) -> FloatArray | None:
         """The NMPC reference (n, 8) for this tick, or None when the motors are idle."""
         self._p = x[0:3].copy()
+        self.fence.tick(t, x)
         if self.mode is FlightMode.OFFBOARD and not self.crashed:
             self._offboard_tick(t, wall)
         task = self.plan.task

@@ -5,7 +5,9 @@ The vehicle re-sends a request that got no answer after ``FIRST_TIMEOUT_S`` (fir
 or ``ITEM_TIMEOUT_S`` (later ones), at most ``MAX_RETRIES`` times, then gives up with
 MAV_MISSION_OPERATION_CANCELLED. Items are checked as they arrive (a bad one ends the upload
 with the matching MAV_MISSION_RESULT); the new list replaces the active one only when it is
-complete, so a half-uploaded mission is never executed. Duplicates (a re-sent item, a
+complete, so a half-uploaded mission is never executed; a complete mission that fails the
+feasibility check (an item outside the geofence, :mod:`sitl_sim.fence_guard`) is refused
+with MAV_MISSION_ERROR and replaces nothing. Duplicates (a re-sent item, a
 re-sent MISSION_COUNT, the last item again after the final ACK was lost) are answered
 without restarting anything; items ahead of the expected one (reordering) are ignored and
 the expected one requested again; a seq beyond the count ends the upload with
@@ -86,6 +88,8 @@ class MissionProtocol:
         self._current_seq = current_seq
         self.upload: Upload | None = None
         self._last_done: tuple[Partner, int, int, float] | None = None
+        self.feasibility: Callable[[int, list[MissionItem]], str | None] | None = None
+        """PX4's feasibility check of a complete upload (the geofence): why it is refused."""
         self.handlers: dict[str, Callable[[Any, Partner], None]] = {
             "MISSION_COUNT": self._on_count,
             "MISSION_ITEM_INT": self._on_item_int,
@@ -161,6 +165,9 @@ class MissionProtocol:
         up.retries = 0
         if up.expected < up.count:
             self._request(up)
+            return
+        if self.feasibility is not None and self.feasibility(up.mission_type, up.items):
+            self._fail(MAV_MISSION_ERROR)  # PX4: the mission is not feasible, nothing replaced
             return
         self.upload = None
         self._commit(up.mission_type, up.items)

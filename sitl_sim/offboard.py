@@ -29,14 +29,19 @@ class OffboardStream:
             self._pos_m, self._vel_mps = pos_m, vel_mps
             self._generation += 1
 
+    def keep_alive(self, wall: float) -> None:
+        """A setpoint came but is not flown (outside the geofence): the stream is alive."""
+        self._last_wall = wall
+
     def alive(self, wall: float, loss_timeout_s: float) -> bool:
         """True while the last setpoint is at most ``loss_timeout_s`` wall seconds old."""
         return wall - self._last_wall <= loss_timeout_s
 
     @property
     def pending(self) -> bool:
-        """True when the last setpoint has not been flown yet."""
-        return self._generation != self._used_generation
+        """True when the last setpoint has not been flown yet (False before any was taken)."""
+        has_setpoint = self._pos_m is not None or self._vel_mps is not None
+        return has_setpoint and self._generation != self._used_generation
 
     def fly_again(self) -> None:
         """Make the last setpoint pending again (on entering a mode that follows it)."""

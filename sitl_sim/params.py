@@ -73,6 +73,10 @@ def default_definitions(sysid: int, flight: FlightSpec) -> list[ParamDef]:
         # 1 hold, 2 return, 3 land (PX4's 5 terminate and 6 lockdown are not simulated)
         ParamDef("NAV_DLL_ACT", 0, 0, 3, is_int=True),
         ParamDef("COM_DL_LOSS_T", 10.0, 5.0, 300.0),
+        # geofence at the world bounds (sitl_sim.fence_guard): PX4's GF_ACTION values and
+        # default (0 none, 1 warning, 2 hold, 3 return, 4 terminate, 5 land), GF_PREDICT on
+        ParamDef("GF_ACTION", 2, 0, 5, is_int=True),
+        ParamDef("GF_PREDICT", 1, 0, 1, is_int=True),
     ]
     for prefix, values in (("NMPC_QX", PAPER_QX), ("NMPC_QU", PAPER_QU), ("NMPC_QDU", PAPER_QDU)):
         defs.extend(ParamDef(f"{prefix}{i}", v, 0.0, 1e6) for i, v in enumerate(values))

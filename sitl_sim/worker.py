@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from gcs.frames import GeoOrigin
+from sitl_sim import fence_guard
 from sitl_sim.clock import SimClock
 from sitl_sim.contact import ABSENT, IN_AIR, ON_GROUND, collision_text
 from sitl_sim.contact_board import ContactBoard
@@ -63,8 +64,10 @@ class Worker:
             Vehicle(s, config.rates, origin, g, config.flight)
             for s, g in zip(specs, self.grounds, strict=True)
         ]
+        fence = fence_guard.world_fence(config.mission_path, config.flight.body_radius_m)
         for v in self.vehicles:
             install(v, config.faults)
+            fence_guard.install(v, fence)  # the world's geofence (none without a mission)
         self.plant = Plant(rate_hz=config.rates.plant_hz)
         self.n = len(self.vehicles)
         self.u = np.zeros((self.n, 3))
