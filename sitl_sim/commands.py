@@ -6,7 +6,8 @@ Supported: 400 ARM_DISARM, 22 NAV_TAKEOFF, 21 NAV_LAND, 20 NAV_RETURN_TO_LAUNCH,
 520 REQUEST_AUTOPILOT_CAPABILITIES, 420 INJECT_FAILURE (``sitl_sim.failures``).
 Everything else is MAV_RESULT_UNSUPPORTED; DENIED / TEMPORARILY_REJECTED where PX4 would
 refuse (disarmed take-off, arming while a check fails, an RC-only mode, offboard without a
-setpoint stream).
+setpoint stream); a take-off or reposition target outside the geofence (or, without a world,
+more than 1000 m above home) is DENIED with a STATUSTEXT (:mod:`sitl_sim.fence_guard`).
 """
 
 from __future__ import annotations

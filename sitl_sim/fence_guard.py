@@ -32,7 +32,14 @@ from sitl_sim.geofence import (
     BoxFence,
     predicted_stop_m,
 )
-from sitl_sim.mission_items import MISSION_TYPE_MISSION, MissionItem, item_world_point
+from sitl_sim.mission_items import (
+    MAV_CMD_NAV_LAND,
+    MISSION_TYPE_MISSION,
+    POSITION_COMMANDS,
+    POSITION_FRAMES,
+    MissionItem,
+    item_world_point,
+)
 from sitl_sim.modes import FlightMode
 from sitl_sim.plant import FloatArray
 
@@ -92,9 +99,11 @@ class FenceGuard:
             return None
         home = self._ap.home_m
         for item in items:
-            if not item.has_latlon and not math.isfinite(item.z):
-                continue
+            if item.command not in POSITION_COMMANDS or item.frame not in POSITION_FRAMES:
+                continue  # a delay, a speed change, RTL: no position of its own
             point = item_world_point(item, self._ap.origin, home, home)
+            if item.command == MAV_CMD_NAV_LAND:
+                point[2] = home[2]  # a landing descends to the ground: only where counts
             if self.target_problem(point) is not None:
                 self._ap.text(SEV_CRITICAL, f"Geofence violation for waypoint {item.seq}")
                 return f"item {item.seq} outside the geofence"

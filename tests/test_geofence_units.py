@@ -144,3 +144,6 @@ def test_a_mission_with_an_item_outside_is_not_feasible() -> None:
     assert ap.fence.mission_problem(0, outside) == "item 2 outside the geofence"
     assert ap.events[-1].text == "Geofence violation for waypoint 2"
     assert ap.fence.mission_problem(1, outside) is None  # fence and rally lists: not checked
+    delay = MissionItem(0, 2, 93, 0, 1, 2.0, -1, -1, -1, 0, 0, 0.0)  # NAV_DELAY: no position
+    land = MissionItem(2, 6, 21, 0, 1, 0, 0, 0, math.nan, 0, 0, 0.0)  # land where it is
+    assert ap.fence.mission_problem(0, [delay, *inside[1:], land]) is None
