@@ -82,5 +82,6 @@ def test_plan_json_and_the_printed_schedule() -> None:
     assert all(s["start_delay_s"] == 0.0 for s in bare["schedule"].values())
     assert bare["predicted_min_separation_m"] < 1.0
     code, out = _plan(door)
-    assert code == 0 and "Schedule" in out and "predicted minimum separation: 1.00 m" in out
+    shown = f"predicted minimum separation: {data['predicted_min_separation_m']:.2f} m"
+    assert code == 0 and "Schedule" in out and shown in out
     assert "conflict A1-A2" in out

@@ -70,7 +70,9 @@ def test_round_trip_both_formats(exported: tuple[Path, dict]) -> None:
         for got in (read_qgc_plan(out / f"{aid}.plan"), read_waypoints(out / f"{aid}.waypoints")):
             assert len(got) == len(items)
             assert all(a.same_content(b) for a, b in zip(got, items, strict=True))
-        assert read_mission_file(out / f"{aid}.waypoints")[0].command == 22
+        commands = [it.command for it in read_mission_file(out / f"{aid}.waypoints")]
+        # the schedule's start delay (NAV_DELAY, 93) comes first, if any; then the take-off
+        assert commands[:2] == [93, 22] if commands[0] == 93 else commands[0] == 22
 
 
 def test_waypoints_text_layout(exported: tuple[Path, dict]) -> None:
