@@ -23,7 +23,7 @@ from gcs.search import (
 )
 from gcs.search_kernel import _balls, _settled
 
-FRONTIER_MIN_EXPANDED = 1024
+FRONTIER_MIN_EXPANDED = 4096
 """Frontier bounds only from searches at least this big: a small search proves little more
 than the octile bound, and the bound costs (open voxels x goals)."""
 
