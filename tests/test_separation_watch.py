@@ -189,3 +189,22 @@ def test_schedule_lag_is_the_predicted_minus_the_scheduled_arrival() -> None:
     # 10 s flown, 4 m to go at 1 m/s: arrives at 14 s; scheduled at 12 s: 2 s behind
     assert schedule_lag_s(10.0, 4.0, 1.0, 12.0) == pytest.approx(2.0)
     assert schedule_lag_s(10.0, 1.0, 1.0, 12.0) == pytest.approx(-1.0)  # ahead
+
+
+def test_a_vehicle_landing_at_its_goal_stops_above_one_hovering_under_it() -> None:
+    """One that finishes its mission (landing at its goal, no longer "can yield") is still
+    held before it would touch a vehicle hovering in its descent (a returned lost vehicle,
+    held there): a contact is never let through for the sake of reaching a goal."""
+    watch = SeparationWatch(SEPARATION_M)
+    hover = Body("A1", 0, (0.0, 0.0, 0.5), (0.0, 0.0, 0.0), False, False)
+    p_m = (0.05, 0.0, 1.5)
+    held = False
+    for n in range(40):
+        lander = Body("A2", 1, p_m, (0.0, 0.0, 0.0 if held else -0.7), False, False,
+                      0.0, finishing=True)  # fmt: skip
+        for d in watch.step([hover, lander], n * DT_S):
+            held = held or (isinstance(d, Hold) and d.agent == "A2")
+        if not held:
+            p_m = (p_m[0], p_m[1], p_m[2] - 0.7 * DT_S)
+    assert held
+    assert math.dist(p_m, hover.p_m) > 2 * BODY_RADIUS_M

@@ -29,6 +29,7 @@ resolving such a plan is the planner's job.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from dataclasses import dataclass, field
@@ -59,6 +60,9 @@ class Body:
     """How far behind its schedule it is, s (None: no schedule known)."""
     resume_v_mps: Vec3 | None = None
     """The velocity it would fly if released (a held vehicle); None: standing still."""
+    finishing: bool = False
+    """Flies its mission within the separation of its goal (or lands there): held only to
+    keep it from touching a vehicle, never merely to keep the separation."""
 
 
 @dataclass(frozen=True)
@@ -239,7 +243,10 @@ class SeparationWatch:
     def _yielders(self, a: Body, b: Body) -> list[str]:
         """Who to hold for the predicted conflict of a and b (see the module's rules)."""
         cands = [x for x in (a, b) if x.can_yield and x.agent not in self.held]
-        if not cands:
+        if not cands:  # about to reach their goals: stopped only short of a contact
+            finishing = [x for x in (a, b) if x.finishing and x.agent not in self.held]
+            if finishing and self._conflict(a, a.v_mps, b, b.v_mps, self.contact_m) is not None:
+                return [x.agent for x in finishing]
             return []
         clears = [
             x for x in cands
@@ -300,5 +307,4 @@ def replace_v(body: Body, v_mps: Vec3) -> Body:
     """The same body at another velocity."""
     if v_mps == body.v_mps:
         return body
-    return Body(body.agent, body.order, body.p_m, v_mps, body.on_ground, body.can_yield,
-                body.to_go_m, body.lag_s, body.resume_v_mps)  # fmt: skip
+    return dataclasses.replace(body, v_mps=v_mps)

@@ -91,6 +91,11 @@ class SeparationGuard:
             to_go_m=run.distance_to_go,
             lag_s=self._lag_s(aid, run),
             resume_v_mps=resume,
+            finishing=run.assigned
+            and not run.held
+            and not run.crashed
+            and snap.mode == "AUTO.MISSION"
+            and not snap.on_ground,
         )
 
     def _lag_s(self, aid: str, run: VehicleRun) -> float | None:
