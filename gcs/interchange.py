@@ -16,7 +16,9 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from gcs.core.items import (
+from gcs.errors import GcsError, OutputError
+from gcs.frames import degE7, from_degE7
+from gcs.mission_items import (
     MAV_CMD_NAV_WAYPOINT,
     MAV_FRAME_GLOBAL,
     MAV_FRAME_GLOBAL_INT,
@@ -24,8 +26,6 @@ from gcs.core.items import (
     MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
     MissionItem,
 )
-from gcs.errors import GcsError, OutputError
-from gcs.frames import degE7, from_degE7
 
 MAV_AUTOPILOT_PX4 = 12
 MAV_TYPE_QUADROTOR = 2

@@ -34,8 +34,8 @@ from gcs.link.tlog import TlogWriter
 from gcs.safe_path import inside
 
 if TYPE_CHECKING:
-    from gcs.core.items import MissionItem
     from gcs.interchange import Lla
+    from gcs.mission_items import MissionItem
 
 STATE_FILE = "state.json"
 

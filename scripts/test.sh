@@ -8,4 +8,5 @@ python3 -m venv .venv
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy
-.venv/bin/pytest -n 2 "$@"
+.venv/bin/lint-imports
+.venv/bin/pytest -n 2 --durations=15 "$@"

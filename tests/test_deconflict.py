@@ -11,12 +11,12 @@ import numpy as np
 import pytest
 from deconflict_support import deconflict_forced, write_mission
 
-from gcs.core.items import MAV_CMD_NAV_DELAY, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF
 from gcs.core.mission_build import build_vehicle_mission
 from gcs.deconflict.conflicts import find_conflicts, min_separation_m, sample
 from gcs.deconflict.predict import FlightLegs, predict
 from gcs.deconflict.profile import VehicleProfile
 from gcs.mission import FlightSpec, load_mission
+from gcs.mission_items import MAV_CMD_NAV_DELAY, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF
 from gcs.plan import plan_mission
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -17,11 +17,11 @@ from lifecycle_support import all_airborne
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
-from gcs.core.items import MissionItem
 from gcs.core.mission_build import build_vehicle_mission, mission_from_items
 from gcs.frames import degE7
 from gcs.interchange import write_qgc_plan
 from gcs.mission import Mission, load_mission
+from gcs.mission_items import MissionItem
 from gcs.plan import plan_mission
 from sitl_sim import Fleet
 from sitl_sim.ports import reserve_block

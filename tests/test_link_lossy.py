@@ -11,11 +11,11 @@ from pathlib import Path
 from fly_support import DATA, tlog_messages
 from lossy_relay import LossyRelay
 
-from gcs.core.items import MissionItem
 from gcs.frames import degE7
 from gcs.link import Link, commands
 from gcs.link.mission_upload import download_mission, upload_mission
 from gcs.mission import load_mission
+from gcs.mission_items import MissionItem
 from sitl_sim import Fleet
 
 MISSION = DATA / "fly_2v2g.toml"

@@ -13,12 +13,12 @@ import pytest
 from fly_support import DATA, tlog_messages, wait_for
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.core.items import MissionItem
 from gcs.errors import CommandDenied, LinkError, MissionRejected
 from gcs.frames import degE7
 from gcs.link import Link, TlogWriter, commands
 from gcs.link.mission_upload import download_mission, upload_all, upload_mission
 from gcs.mission import load_mission
+from gcs.mission_items import MissionItem
 from sitl_sim import Fleet
 from sitl_sim.ports import reserve_block
 
@@ -72,7 +72,7 @@ def test_state_is_decoded_in_the_world_frame(link: Link) -> None:
 
 
 def test_concurrent_uploads_reach_the_right_vehicle(link: Link) -> None:
-    one, two = _items(5, 0), _items(8, 1000)
+    one, two = _items(5, 0), _items(8, 100)  # both inside the world (its geofence)
     retries = upload_all(link, {1: one, 2: two})
     assert set(retries) == {1, 2}
     for sysid, sent in ((1, one), (2, two)):

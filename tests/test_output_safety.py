@@ -11,9 +11,9 @@ from pathlib import Path
 import pytest
 
 from gcs.core.events import Info
-from gcs.core.items import MissionItem
 from gcs.disk_fault import DiskFault, DiskFullError
 from gcs.link.tlog import TlogWriter
+from gcs.mission_items import MissionItem
 from gcs.run_folder import RunFolder
 from gcs.safe_path import OutsideFolderError, inside
 from sitl_sim.log_guard import write_log

@@ -5,8 +5,6 @@ contact, and releases it once the conflict has passed."""
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from dataclasses import dataclass
 
 import pytest
@@ -152,15 +150,6 @@ def test_yield_rules_schedule_lag_then_distance_then_order() -> None:
     assert pair(None, 1.0, 5.0, 9.0) == "A2"  # no schedule for both: farther from its goal
     assert pair(None, None, 9.0, 5.0) == "A1"
     assert pair(None, None, 5.0, 5.0) == "A2"  # a tie: the later agent of the mission
-
-
-def test_the_pure_modules_load_neither_pymavlink_nor_textual() -> None:
-    code = (
-        "import sys; import gcs.core.separation, gcs.core.outcome, gcs.body_clearance; "
-        "bad = [m for m in ('pymavlink', 'textual') if m in sys.modules]; "
-        "sys.exit(1 if bad else 0)"
-    )
-    assert subprocess.run([sys.executable, "-c", code], check=False).returncode == 0
 
 
 def test_a_vehicle_blocked_by_one_standing_in_its_way_is_given_up() -> None:

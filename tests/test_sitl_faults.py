@@ -19,11 +19,11 @@ from pathlib import Path
 
 from mav_raw_client import RawClient, from_system
 
-from gcs.core.items import MissionItem
 from gcs.frames import GeoOrigin, degE7
 from gcs.link import Link
 from gcs.link.mission_upload import download_mission, upload_mission
 from gcs.mission import DEFAULT_ORIGIN_LLA
+from gcs.mission_items import MissionItem
 from sitl_sim import Fleet
 from sitl_sim.ports import reserve_block
 

@@ -223,15 +223,3 @@ def test_a_bad_sim_table_value_names_the_key(tmp_path: Path) -> None:
     mission.write_text(SIM_MISSION.replace("gust_mps = 0.3", "gust_mps = 30.0"))
     with pytest.raises(ConfigError, match=r"^\[sim\] gust_mps: gust must be in 0..10 m/s"):
         make_config(build_parser().parse_args(["--mission", str(mission)]))
-
-
-@pytest.mark.parametrize(
-    "module", ["sitl_sim.disturbance", "sitl_sim.contact", "sitl_sim.contact_board"]
-)
-def test_the_new_pure_modules_import_neither_pymavlink_nor_textual(module: str) -> None:
-    code = (
-        f"import sys, {module}; "
-        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pymavlink', 'textual')))"
-    )
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
-    assert out.stdout.strip() == "[]", out

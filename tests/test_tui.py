@@ -605,40 +605,6 @@ def test_unreachable_goal_is_shown_unserved(tmp_path: Path) -> None:
     asyncio.run(body())
 
 
-LAYERING = """
-import importlib, sys
-for name in sys.argv[1].split(","):
-    importlib.import_module(name)
-prefixes = sys.argv[2].split(",")
-found = (m for m in sys.modules if any(m == p or m.startswith(p + ".") for p in prefixes))
-print(",".join(sorted(found)))
-"""
-
-
-@pytest.mark.parametrize(
-    ("modules", "forbidden"),
-    [
-        # widgets and the app never see sockets' owners, pymavlink or the planner internals
-        (
-            "gcs.tui.app,gcs.tui.widgets.map_view,gcs.tui.widgets.fleet_table,"
-            "gcs.tui.widgets.cost_matrix,gcs.tui.widgets.event_log",
-            "pymavlink,gcs.link,gcs.core,gcs.search,gcs.costmatrix,gcs.costmodel,gcs.plan",
-        ),
-        # the ground-station core never imports textual
-        ("gcs.core.fleet,gcs.link,gcs.sim_launcher,gcs.plan,gcs.cli_tui", "textual,gcs.tui"),
-    ],
-)
-def test_layering(modules: str, forbidden: str) -> None:
-    proc = subprocess.run(
-        [sys.executable, "-c", LAYERING, modules, forbidden],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=True,
-    )
-    assert proc.stdout.strip() == ""
-
-
 def test_core_refuses_an_operator_replan_before_take_off() -> None:
     """No vehicle flies to a goal yet: nothing for the in-flight re-assignment (no link)."""
     from gcs.core.fleet import FleetCore

@@ -14,11 +14,11 @@ from pathlib import Path
 from typing import Any
 
 from gcs.core.fleet import FleetCore
-from gcs.core.items import MissionItem
 from gcs.core.mission_build import mission_from_items
 from gcs.core.monitor import VehicleRun
 from gcs.core.reassign import Reassignment
 from gcs.errors import GcsError
+from gcs.mission_items import MissionItem
 from gcs.plan_types import PathPlan
 
 STATE_VERSION = 1

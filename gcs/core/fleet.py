@@ -19,7 +19,6 @@ from gcs.core import outcome as oc
 from gcs.core import reassign as ra
 from gcs.core.fleet_commands import VEHICLE_COMMANDS
 from gcs.core.fleet_reassign import FleetReassign
-from gcs.core.items import MissionItem
 from gcs.core.mission_build import VehicleMission, build_vehicle_mission
 from gcs.core.monitor import VehicleRun
 from gcs.core.separation_guard import SeparationGuard
@@ -28,6 +27,7 @@ from gcs.link import commands
 from gcs.link.connection import Link, TlogFactory
 from gcs.link.mission_upload import upload_mission
 from gcs.mission import Mission
+from gcs.mission_items import MissionItem
 from gcs.plan_types import PlanResult
 from gcs.signing_key import SigningKey
 from gcs.world import VoxelWorld

@@ -16,7 +16,11 @@ import itertools
 import math
 from dataclasses import dataclass
 
-from gcs.core.items import (
+from gcs.deconflict.legs import path_legs
+from gcs.deconflict.predict import FlightLegs
+from gcs.frames import GeoOrigin, degE7
+from gcs.mission import FlightSpec, Vec3
+from gcs.mission_items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
@@ -28,10 +32,6 @@ from gcs.core.items import (
     MAV_FRAME_MISSION,
     MissionItem,
 )
-from gcs.deconflict.legs import path_legs
-from gcs.deconflict.predict import FlightLegs
-from gcs.frames import GeoOrigin, degE7
-from gcs.mission import FlightSpec, Vec3
 from gcs.plan_types import PathPlan
 
 

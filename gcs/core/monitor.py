@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
-from gcs.core.items import MAV_CMD_NAV_TAKEOFF
 from gcs.core.mission_build import VehicleMission, distance_to_go_m
 from gcs.mission import Agent, Goal
+from gcs.mission_items import MAV_CMD_NAV_TAKEOFF
 from gcs.plan_types import PathPlan
 from gcs.track import TrackSample
 

@@ -26,10 +26,10 @@ from typing import Any
 
 from pymavlink.dialects.v20 import common as mavlink2
 
-from gcs.core.items import MissionItem
 from gcs.errors import LinkError, MissionRejected
 from gcs.frames import degE7
 from gcs.link.connection import GCS_SYSTEM_ID, Link
+from gcs.mission_items import MissionItem
 
 FIRST_TIMEOUT_S = 1.5
 ITEM_TIMEOUT_S = 0.25
