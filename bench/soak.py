@@ -20,6 +20,7 @@ Memory: the ground station keeps only a window of each vehicle's newest track sa
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import shutil
@@ -40,6 +41,7 @@ sys.path.insert(0, str(ROOT))
 from gcs.core import events as ev  # noqa: E402
 from gcs.core.fleet import FleetCore  # noqa: E402
 from gcs.errors import GcsError  # noqa: E402
+from gcs.gcs_heartbeat import gcs_heartbeats  # noqa: E402
 from gcs.mission import Goal, Mission, load_mission  # noqa: E402
 from gcs.plan import plan_mission  # noqa: E402
 from gcs.sim_launcher import SimProcess  # noqa: E402
@@ -232,9 +234,12 @@ def main() -> int:
                 stop.wait(args.sample_s)
 
         threading.Thread(target=sampler, daemon=True).start()
+        beats = contextlib.ExitStack()
         try:
             first.connect(sim.urls, 300.0,
                           poll=sim.check_alive)  # fmt: skip
+            # the kept simulator lands on data-link loss: heartbeat even through long uploads
+            beats.enter_context(gcs_heartbeats(lambda: first.link))
             link, core, sim_t = first.link, None, 0.0
             world = first.world()
             while sim_t < args.duration_s:
@@ -275,6 +280,7 @@ def main() -> int:
                 print(line, file=sys.stderr)
         finally:
             stop.set()
+            beats.close()
             first.close()
             sim.stop()
             shutil.rmtree(spread_dir, ignore_errors=True)
