@@ -601,6 +601,9 @@ def test_unreachable_goal_is_shown_unserved(tmp_path: Path) -> None:
             assert "unserved: T2" in str(content.renderables[-1])
             lines = app.query_one(EventLog).plain_lines
             assert any("plan: nobody serves T2" in line for line in lines)
+            # the schedule and the predicted separation are shown with the plan
+            assert any("plan: schedule:" in line and "predicted minimum separation" in line
+                       for line in lines), lines  # fmt: skip
 
     asyncio.run(body())
 

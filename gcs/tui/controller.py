@@ -18,6 +18,7 @@ from typing import Any
 from textual.app import App
 from textual.message import Message
 
+from gcs.deconflict.schedule import Deconfliction
 from gcs.errors import GcsError
 from gcs.mission import Mission, Objective, load_mission
 from gcs.plan_types import PlanResult
@@ -70,6 +71,19 @@ def plan_for(mission: Mission, objective: Objective) -> PlanResult:
 
     m = replace(mission, planner=replace(mission.planner, objective=objective))
     return plan_mission(m, full_matrix=True, allow_partial=True)
+
+
+def schedule_line(dec: Deconfliction) -> str:
+    """The schedule in one line: who waits how long on its pad, and the predicted separation."""
+    waits = [f"{a} +{s.start_delay_s:.1f} s" for a, s in dec.schedule.items() if s.start_delay_s]
+    when = "schedule: " + (", ".join(waits) + ", the others at once" if waits else "all at once")
+    if not dec.enabled:
+        when = "NOT deconflicted (--no-deconflict)"
+    left = f"; {len(dec.unresolved)} conflict(s) NOT resolved" if dec.unresolved else ""
+    return (
+        f"{when}; predicted minimum separation {dec.predicted_min_separation_m:.2f} m "
+        f"(separation_m {dec.separation_m:g} m){left}"
+    )
 
 
 class Controller:
@@ -185,6 +199,9 @@ class Controller:
         if a.unassigned_agents:
             idle = ", ".join(plan.agents[i] for i in a.unassigned_agents)
             self.log("info", f"{name}: no goal for {idle}")
+        dec = plan.deconfliction
+        if dec is not None:
+            self.log("info", f"{name}: {schedule_line(dec)}")
         pairs = ", ".join(f"{plan.agents[i]}-{plan.goals[j]}" for i, j in a.pairs)
         return f"{pairs}; total {a.total_cost:.4f}"
 
