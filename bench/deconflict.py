@@ -12,8 +12,11 @@ Scenario classes (4 to 32 vehicles each, several seeds):
 For each scenario it plans the mission (D*+, assignment, paths) and deconflicts it; it
 reports per class the conflicts before (the bare D*+ plan) and after, the predicted minimum
 separation, the makespan overhead against the unconstrained plan, and the time
-deconfliction took. Prints a table and, LAST, one JSON line.
-Run: ``.venv/bin/python bench/deconflict.py [--seeds K] [--sizes 4,8,16,32]``.
+deconfliction took. With ``--fly-max N`` every resolved scenario of at most N vehicles is
+also flown by ``gcs fly`` on sitl-sim, in wind, gusts and position noise (seeded per
+scenario), and the flown minimum separation (between reported centres) and any contact
+(a crashed vehicle) are counted. Prints a table and, LAST, one JSON line.
+Run: ``.venv/bin/python bench/deconflict.py [--seeds K] [--sizes 4,8,16,32] [--fly-max 8]``.
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from __future__ import annotations
 import argparse
 import json
 import statistics
+import subprocess
 import sys
 import tempfile
 from pathlib import Path
@@ -154,11 +158,71 @@ def run_one(kind: str, n: int, seed: int, folder: Path) -> dict[str, Any] | None
     }
 
 
+SIM_TABLE = """
+[sim]
+wind_mps = [{wx:.2f}, {wy:.2f}, 0.0]
+gust_mps = 0.3
+gps_noise_m = 0.05
+seed = {seed}
+"""
+
+
+def fly_one(row: dict[str, Any], folder: Path, speed: float) -> None:
+    """Fly a planned scenario in wind and noise; adds the flown separation and contacts."""
+    path = folder / f"{row['class']}_{row['vehicles']}_{row['seed']}.toml"
+    rng = np.random.default_rng(1000 + row["seed"])
+    wx, wy = rng.uniform(-1.0, 1.0, 2)
+    path.write_text(path.read_text() + SIM_TABLE.format(wx=wx, wy=wy, seed=row["seed"]))
+    out = folder / f"run_{path.stem}"
+    cmd = [sys.executable, "-m", "gcs.cli", "fly", str(path), "--speed", str(speed),
+           "--out", str(out)]  # fmt: skip
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    report_path = out / "report.json"
+    if not report_path.exists():
+        row["flown"] = {"exit": proc.returncode, "error": proc.stderr.strip()[-300:]}
+        return
+    report = json.loads(report_path.read_text())
+    sep = report["separation"]
+    row["flown"] = {
+        "exit": proc.returncode,
+        "outcome": report.get("outcome"),
+        "min_centre_distance_m": sep.get("min_centre_distance_m"),
+        "violations": len(sep.get("violations", [])),
+        "contacts": sum(1 for v in report["vehicles"] if v.get("crashed")),
+        "holds": sep.get("watch", {}).get("holds", 0),
+    }
+    f = row["flown"]
+    print(f"  flew {path.stem}: exit {f['exit']}, min {f['min_centre_distance_m']:.2f} m, "
+          f"{f['contacts']} contact(s), {f['holds']} hold(s)", file=sys.stderr)  # fmt: skip
+
+
+def flown_summary(rows: list[dict[str, Any]], separation_m: float = 1.0) -> dict[str, Any]:
+    """Flown scenarios: how many, the least separation, violations and contacts."""
+    flown = [r["flown"] for r in rows if "flown" in r and "outcome" in r["flown"]]
+    seps = [f["min_centre_distance_m"] for f in flown if f["min_centre_distance_m"] is not None]
+    return {
+        "flown": len(flown),
+        "not_flown": sum(1 for r in rows if "flown" in r and "outcome" not in r["flown"]),
+        "successes": sum(1 for f in flown if f["outcome"] == "success"),
+        "min_flown_separation_m": min(seps) if seps else None,
+        "separation_violations": sum(1 for s in seps if s < separation_m - 0.05),
+        "contacts": sum(f["contacts"] for f in flown),
+        "watch_holds": sum(f["holds"] for f in flown),
+    }
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", type=int, default=3)
     ap.add_argument("--sizes", default="4,8,16,32")
     ap.add_argument("--classes", default="rooms,doors,corridors,city")
+    ap.add_argument(
+        "--fly-max",
+        type=int,
+        default=0,
+        help="also fly resolved scenarios of at most N vehicles (0: none)",
+    )
+    ap.add_argument("--fly-speed", type=float, default=10.0, help="simulator speed of the flights")
     args = ap.parse_args()
     sizes = [int(s) for s in args.sizes.split(",")]
     rows: list[dict[str, Any]] = []
@@ -169,6 +233,8 @@ def main() -> None:
                     r = run_one(kind, n, seed, Path(tmp))
                     if r is not None:
                         rows.append(r)
+                        if n <= args.fly_max and r["conflicts_after"] == 0:
+                            fly_one(r, Path(tmp), args.fly_speed)
     head = ("class", "runs", "before", "after", "min sep m", "overhead med", "overhead max")
     print(" ".join(f"{h:>12}" for h in (*head, "time med s", "time max s")))
     summary: dict[str, Any] = {}
@@ -206,6 +272,12 @@ def main() -> None:
         "median_deconfliction_s_32": statistics.median(big) if big else None,
         "classes": summary,
     }
+    if args.fly_max:
+        out["flown"] = flown_summary(rows)
+        f = out["flown"]
+        print(f"flown: {f['flown']} scenarios ({f['successes']} success), least separation "
+              f"{f['min_flown_separation_m']} m, {f['separation_violations']} violation(s), "
+              f"{f['contacts']} contact(s), {f['watch_holds']} watch hold(s)")  # fmt: skip
     print(json.dumps(out))
 
 
