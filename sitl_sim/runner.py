@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from gcs.mission import FlightSpec
-from sitl_sim import contact_board, lifetime
+from sitl_sim import contact_board, lifetime, lockstep
 from sitl_sim.clock import Rates
 from sitl_sim.disturbance import DisturbanceConfig
 from sitl_sim.errors import SimError
@@ -87,14 +87,16 @@ def worker_main(
     status: Any,
     gcs_heard: Any = None,
     board: Any = None,
+    ticks: Any = None,
 ) -> None:
     """Entry point of a worker process (``gcs_heard[worker_id]``: the monotonic time of the
     last ground-station HEARTBEAT any of its vehicles received, for the resume window;
-    ``board``: the shared contact board of :mod:`sitl_sim.contact_board`)."""
+    ``board``: the shared contact board of :mod:`sitl_sim.contact_board`; ``ticks``: the
+    workers' shared ticks of :mod:`sitl_sim.lockstep`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     try:
-        worker = Worker(config, specs, worker_id, board)
+        worker = Worker(config, specs, worker_id, board, ticks)
     except SimError as exc:
         status.put(("error", worker_id, str(exc)))
         sys.exit(2)
@@ -150,6 +152,8 @@ class Supervisor:
         )
         self.board = contact_board.create(ctx, len(config.vehicles))
         """Positions and contact marks of every vehicle, shared by the workers."""
+        self.ticks = lockstep.create(ctx, len(shares))
+        """Every worker's tick: none runs ahead of the slowest (one fleet time)."""
         self.procs = [
             ctx.Process(
                 target=worker_main,
@@ -161,7 +165,7 @@ class Supervisor:
                     self.status,
                     self.lifetime.gcs_heard,
                 ),
-                kwargs={"board": self.board},
+                kwargs={"board": self.board, "ticks": self.ticks},
                 name=f"sitl-sim-worker-{k}",
                 daemon=False,
             )

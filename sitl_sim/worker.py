@@ -31,6 +31,7 @@ from sitl_sim.disturbance import Disturbances
 from sitl_sim.errors import SolverBuildError
 from sitl_sim.fault_config import install
 from sitl_sim.ground import GroundModel, HeightMap
+from sitl_sim.lockstep import MAX_WAIT_S, Lockstep
 from sitl_sim.log_guard import log_failed
 from sitl_sim.tick_stats import TickTimes
 from sitl_sim.vehicle import Vehicle, VehicleSpec
@@ -48,8 +49,10 @@ class Worker:
         specs: list[VehicleSpec],
         worker_id: int,
         board: Any = None,
+        ticks: Any = None,
     ) -> None:
-        """``board``: the Supervisor's shared contact board (None: a board of this process)."""
+        """``board``: the Supervisor's shared contact board (None: a board of this process);
+        ``ticks``: the shared ticks of :mod:`sitl_sim.lockstep` (None: not in step)."""
         from sitl_sim.plant import Plant, hover_input
 
         self.config = config
@@ -82,6 +85,7 @@ class Worker:
         self._by_fd = {v.endpoint.fileno(): v for v in self.vehicles}
         n_all = len(config.vehicles)
         self.board = ContactBoard(board, n_all) if board is not None else ContactBoard.local(n_all)
+        self.lockstep = Lockstep(ticks, worker_id) if ticks is not None else None
         self.indices = np.array([s.index for s in specs], dtype=np.int64)
         self._local = {s.index: v for s, v in zip(specs, self.vehicles, strict=True)}
         self._sysid_of = {s.index: s.sysid for s in config.vehicles}
@@ -147,11 +151,20 @@ class Worker:
         while True:
             timeout = deadline - time.monotonic()
             if timeout <= 0.0:
-                return
+                if not self._waits_for_peers(deadline):
+                    return
+                timeout = 0.002
             readable, _, _ = select.select(self._socks, [], [], timeout)
             wall = time.monotonic()
             for sock in readable:
                 self._by_fd[sock.fileno()].receive(t, wall)
+
+    def _waits_for_peers(self, deadline: float) -> bool:
+        """True while this worker is ahead of the slowest one (for at most MAX_WAIT_S)."""
+        ls = self.lockstep
+        if ls is None or time.monotonic() - deadline > MAX_WAIT_S:
+            return False
+        return ls.ahead(self.clock.tick)
 
     def step(self) -> None:
         """One control tick for every vehicle."""
@@ -172,6 +185,8 @@ class Worker:
                 self.u[i] = self.solvers[i].solve(v.x, self.u_prev[i], ref, self._weights_for(i))
         self.u_prev[:] = self.u
         self._integrate()
+        if self.lockstep is not None:
+            self.lockstep.publish(self.clock.tick)
         self.tick_ms.add((time.perf_counter() - started) * 1e3)
 
     def _integrate(self) -> None:
