@@ -6,7 +6,7 @@ Scenario classes (4 to 32 vehicles each, several seeds):
   anywhere (pads 1 m apart, goals at least 1.3 m apart: a landing ends up to 0.1 m off its point);
 - ``doors``: the room split by a wall with one 2 m door; everybody crosses it;
 - ``corridors``: two rooms joined by a 2 m corridor, half the fleet going each way;
-- ``city``: the seeded city-block map of :mod:`gcs.citymap` (60 x 60 x 15 m), goals in the
+- ``city``: the seeded city-block map of :mod:`gcs.planning.citymap` (60 x 60 x 15 m), goals in the
   air (``at_goal = "hover"``).
 
 For each scenario it plans the mission (D*+, assignment, paths) and deconflicts it; it
@@ -35,10 +35,10 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from gcs.citymap import generate_city, mission_toml  # noqa: E402
 from gcs.errors import GcsError  # noqa: E402
-from gcs.mission import load_mission  # noqa: E402
-from gcs.plan import plan_mission  # noqa: E402
+from gcs.mission.spec import load_mission  # noqa: E402
+from gcs.planning.citymap import generate_city, mission_toml  # noqa: E402
+from gcs.planning.plan import plan_mission  # noqa: E402
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 HALF_M = 12.0
@@ -174,7 +174,7 @@ def fly_one(row: dict[str, Any], folder: Path, speed: float) -> None:
     wx, wy = rng.uniform(-1.0, 1.0, 2)
     path.write_text(path.read_text() + SIM_TABLE.format(wx=wx, wy=wy, seed=row["seed"]))
     out = folder / f"run_{path.stem}"
-    cmd = [sys.executable, "-m", "gcs.cli", "fly", str(path), "--speed", str(speed),
+    cmd = [sys.executable, "-m", "gcs", "fly", str(path), "--speed", str(speed),
            "--out", str(out)]  # fmt: skip
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
     report_path = out / "report.json"

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from sitl_sim.autopilot.reference import HoldReference, PathReference, Reference
+from sitl_sim.dynamics.plant import NX, Plant
 from sitl_sim.nmpc import NmpcConfig, make_solver
 from sitl_sim.nmpc.closed_loop import ClosedLoopRun, fly
-from sitl_sim.plant import NX, Plant
-from sitl_sim.reference import HoldReference, PathReference, Reference
 
 PLANT_RATE_HZ = 200.0
 START_M = np.array([0.0, 0.0, 1.0])

@@ -10,7 +10,7 @@
 3. The paper's way on the same map, in the same run: N x N separate pair searches as in
    Algorithm 1 (our A* kernel, one thread), timed on a random sample of pairs and
    extrapolated to all N x N pairs (labelled so).
-4. The hard map of issue 14 (:func:`gcs.citymap.generate_tall_city`: tall buildings, poles,
+4. The hard map of issue 14 (:func:`gcs.planning.citymap.generate_tall_city`: tall buildings, poles,
    endpoints anywhere in 3D, half low in the streets), 100 x 100 lazy: in process and as the
    whole ``gcs plan --json`` command in fresh processes (median of ``--cli-repeats``).
 5. The paper mission as a fresh ``gcs plan --json`` process (what a command-line user sees).
@@ -38,13 +38,13 @@ from typing import Any
 
 import numpy as np
 
-from gcs.assign import solve_assignment
-from gcs.citymap import City, generate_city, generate_tall_city, mission_toml
-from gcs.costmatrix import lazy_matrix
-from gcs.costmodel import cell_costs
-from gcs.mission import Agent, FlightSpec, Goal, Mission, PlannerSpec, WorldSpec, load_mission
-from gcs.plan import plan_mission
-from gcs.search import astar_pairs, voxel_ids
+from gcs.mission.spec import Agent, FlightSpec, Goal, Mission, PlannerSpec, WorldSpec, load_mission
+from gcs.planning.assign import solve_assignment
+from gcs.planning.citymap import City, generate_city, generate_tall_city, mission_toml
+from gcs.planning.costmatrix import lazy_matrix
+from gcs.planning.costmodel import cell_costs
+from gcs.planning.plan import plan_mission
+from gcs.planning.search import astar_pairs, voxel_ids
 
 ROOT = Path(__file__).resolve().parent.parent
 TARGET_PAPER_S = 0.050
@@ -189,7 +189,7 @@ def cli_plan(path: Path, repeats: int) -> dict[str, Any]:
     for _ in range(repeats):
         t0, c0 = time.perf_counter(), _children_cpu_s()
         done = subprocess.run(
-            [sys.executable, "-m", "gcs.cli", "plan", str(path), "--json"],
+            [sys.executable, "-m", "gcs", "plan", str(path), "--json"],
             capture_output=True,
             text=True,
             check=True,

@@ -26,7 +26,7 @@ from typing import Any
 from pymavlink import mavutil
 
 from gcs.frames import GeoOrigin, degE7
-from gcs.mission import DEFAULT_ORIGIN_LLA, load_mission
+from gcs.mission.spec import DEFAULT_ORIGIN_LLA, load_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
@@ -37,7 +37,7 @@ MAV_STATE_EMERGENCY = 6
 
 
 def start(args: list[str], n: int) -> subprocess.Popen[bytes]:
-    cmd = [sys.executable, "-m", "sitl_sim.cli", *args, "--port-offset", str(OFFSET)]
+    cmd = [sys.executable, "-m", "sitl_sim", *args, "--port-offset", str(OFFSET)]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL)
     return proc
 

@@ -41,11 +41,11 @@ sys.path.insert(0, str(ROOT))
 from gcs.core import events as ev  # noqa: E402
 from gcs.core.fleet import FleetCore  # noqa: E402
 from gcs.errors import GcsError  # noqa: E402
-from gcs.gcs_heartbeat import gcs_heartbeats  # noqa: E402
-from gcs.mission import Goal, Mission, load_mission  # noqa: E402
-from gcs.plan import plan_mission  # noqa: E402
-from gcs.sim_launcher import SimProcess  # noqa: E402
-from gcs.world import OCCUPIED, VoxelWorld  # noqa: E402
+from gcs.link.heartbeat import gcs_heartbeats  # noqa: E402
+from gcs.mission.spec import Goal, Mission, load_mission  # noqa: E402
+from gcs.planning.plan import plan_mission  # noqa: E402
+from gcs.planning.world import OCCUPIED, VoxelWorld  # noqa: E402
+from gcs.run.sim_launcher import SimProcess  # noqa: E402
 
 
 def rss_mb(pid: int, *, descendants: bool = True) -> float:

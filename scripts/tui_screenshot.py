@@ -18,7 +18,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from gcs.mission import load_mission  # noqa: E402
+from gcs.mission.spec import load_mission  # noqa: E402
 from gcs.tui.app import GcsApp  # noqa: E402
 from gcs.tui.core_adapter import CoreBackend  # noqa: E402
 

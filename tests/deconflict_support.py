@@ -6,12 +6,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from gcs.costmodel import cell_costs
-from gcs.deconflict.schedule import Deconfliction, deconflict_paths
-from gcs.mission import Mission, load_mission
-from gcs.plan import plan_mission
-from gcs.plan_types import PathPlan
-from gcs.world import VoxelWorld
+from gcs.mission.spec import Mission, load_mission
+from gcs.planning.costmodel import cell_costs
+from gcs.planning.deconflict.schedule import Deconfliction, deconflict_paths
+from gcs.planning.plan import plan_mission
+from gcs.planning.plan_types import PathPlan
+from gcs.planning.world import VoxelWorld
 
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 Point = tuple[float, float, float]

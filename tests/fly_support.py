@@ -11,7 +11,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
-from sitl_sim.ports import reserve_block
+from sitl_sim.process.ports import reserve_block
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -38,7 +38,7 @@ def port_offset_of(output: str) -> int:
 def gcs(*args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess[str]:
     """Run the ``gcs`` command line in a child process."""
     return subprocess.run(
-        [sys.executable, "-m", "gcs.cli", *args],
+        [sys.executable, "-m", "gcs", *args],
         capture_output=True,
         text=True,
         timeout=timeout_s,

@@ -15,7 +15,7 @@ from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.frames import GeoOrigin, degE7
-from gcs.signing_check import signing_timestamp
+from gcs.signing.check import signing_timestamp
 
 MAV = mavutil.mavlink
 FORGED_TEXT = "FORGED: motor failure"

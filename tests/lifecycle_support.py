@@ -12,8 +12,8 @@ from typing import Any
 
 from fly_support import ROOT, read_state
 
-from sitl_sim.ports import holds_lock, lock_path, lock_steps
-from sitl_sim.procgroup import group_pids
+from sitl_sim.process.ports import holds_lock, lock_path, lock_steps
+from sitl_sim.process.procgroup import group_pids
 
 
 def start_fly(mission: Path, out: Path, *extra: str, sim_args: str = "") -> subprocess.Popen[str]:
@@ -21,7 +21,7 @@ def start_fly(mission: Path, out: Path, *extra: str, sim_args: str = "") -> subp
     arguments of its embedded simulator, through GCS_SITL_SIM_ARGS)."""
     env = {**os.environ, "GCS_SITL_SIM_ARGS": sim_args}
     return subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "fly", str(mission), "--out", str(out), *extra],
+        [sys.executable, "-m", "gcs", "fly", str(mission), "--out", str(out), *extra],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env,
     )  # fmt: skip
 

@@ -12,17 +12,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.assign import solve_assignment
 from gcs.errors import AssignmentError
-from gcs.mission import load_mission
-from gcs.plan import plan_mission
+from gcs.mission.spec import load_mission
+from gcs.planning.assign import solve_assignment
+from gcs.planning.plan import plan_mission
 
 ROOT = Path(__file__).resolve().parent.parent
 
 
 def gcs_cmd() -> list[str]:
     script = Path(sys.executable).parent / "gcs"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "gcs.cli"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "gcs"]
 
 
 def brute_force(c: np.ndarray, objective: str) -> tuple[int, float, float]:
@@ -142,7 +142,7 @@ def test_csv_errors_name_file_row_and_column(tmp_path: Path, text: str, where: s
 
 
 def test_csv_empty_and_inf_cells_are_unreachable(tmp_path: Path) -> None:
-    from gcs.cli_assign import read_costs
+    from gcs.cli.assign import read_costs
 
     path = tmp_path / "m.csv"
     path.write_text("Agent,T1,T2,T3\nA1,1.5,,inf\nA2,2.0,3.0,4.0\n")

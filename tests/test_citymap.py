@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gcs.citymap import generate_city
-from gcs.mission import load_mission
-from gcs.world import OCCUPIED
+from gcs.mission.spec import load_mission
+from gcs.planning.citymap import generate_city
+from gcs.planning.world import OCCUPIED
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -31,7 +31,7 @@ def test_committed_city_mission_has_no_stacked_pads() -> None:
 def test_tall_city_endpoints_are_spread_free_and_half_low() -> None:
     import math
 
-    from gcs.citymap import SPREAD_M, generate_tall_city
+    from gcs.planning.citymap import SPREAD_M, generate_tall_city
 
     city = generate_tall_city(seed=3, n_agents=20, n_goals=20)
     assert city.world.shape == (200, 200, 50)

@@ -7,9 +7,15 @@ import math
 import numpy as np
 import pytest
 
-from gcs.costmodel import REFERENCE_OCCUPIED_COST, cell_costs, edge_cost, path_cost, risk_layer
-from gcs.mission import PlannerSpec
-from gcs.search import astar_pairs, multi_target_costs, voxel_ids
+from gcs.mission.spec import PlannerSpec
+from gcs.planning.costmodel import (
+    REFERENCE_OCCUPIED_COST,
+    cell_costs,
+    edge_cost,
+    path_cost,
+    risk_layer,
+)
+from gcs.planning.search import astar_pairs, multi_target_costs, voxel_ids
 
 U = 10000.0
 

@@ -15,15 +15,15 @@ import numpy as np
 import pytest
 
 from gcs.frames import GeoOrigin
-from gcs.mission import DEFAULT_ORIGIN_LLA, FlightSpec
-from sitl_sim.autopilot import LANDED_IN_AIR, Autopilot
-from sitl_sim.datalink_loss import MAV_TYPE_GCS, DatalinkLoss
+from gcs.mission.spec import DEFAULT_ORIGIN_LLA, FlightSpec
+from sitl_sim.autopilot.commander import LANDED_IN_AIR, Autopilot
+from sitl_sim.autopilot.datalink_loss import MAV_TYPE_GCS, DatalinkLoss
+from sitl_sim.autopilot.modes import FlightMode
+from sitl_sim.autopilot.params import ParamStore, default_definitions
+from sitl_sim.dynamics.ground import GroundModel
 from sitl_sim.errors import ConfigError
-from sitl_sim.ground import GroundModel
-from sitl_sim.lifetime import parse_params
-from sitl_sim.modes import FlightMode
-from sitl_sim.params import ParamStore, default_definitions
-from sitl_sim.ports import holds_lock
+from sitl_sim.process.lifetime import parse_params
+from sitl_sim.process.ports import holds_lock
 
 MAV_TYPE_QUADROTOR = 2
 

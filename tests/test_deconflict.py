@@ -12,20 +12,20 @@ import pytest
 from deconflict_support import deconflict_forced, write_mission
 
 from gcs.core.mission_build import build_vehicle_mission
-from gcs.deconflict.conflicts import find_conflicts, min_separation_m, sample
-from gcs.deconflict.predict import FlightLegs, predict
-from gcs.deconflict.profile import VehicleProfile
-from gcs.mission import FlightSpec, load_mission
-from gcs.mission_items import MAV_CMD_NAV_DELAY, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF
-from gcs.plan import plan_mission
+from gcs.mission.items import MAV_CMD_NAV_DELAY, MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF
+from gcs.mission.spec import FlightSpec, load_mission
+from gcs.planning.deconflict.conflicts import find_conflicts, min_separation_m, sample
+from gcs.planning.deconflict.predict import FlightLegs, predict
+from gcs.planning.deconflict.profile import VehicleProfile
+from gcs.planning.plan import plan_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 PROFILE = VehicleProfile()
 
 
 def test_profile_is_the_simulators_defaults() -> None:
-    from sitl_sim import flight_tasks, guidance, land_detector
-    from sitl_sim.params import ParamStore, default_definitions
+    from sitl_sim.autopilot import flight_tasks, guidance, land_detector
+    from sitl_sim.autopilot.params import ParamStore, default_definitions
 
     flight = FlightSpec()
     params = ParamStore(default_definitions(1, flight))

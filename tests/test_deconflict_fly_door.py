@@ -13,7 +13,7 @@ import pytest
 from fly_support import ROOT, assert_no_traceback, gcs
 
 from gcs.link.tlog import read_track
-from gcs.mission import load_mission
+from gcs.mission.spec import load_mission
 
 DOOR = ROOT / "missions" / "door_6uav.toml"
 CROSSING = ROOT / "missions" / "crossing_6uav.toml"

@@ -10,8 +10,8 @@ from deconflict_support import write_mission
 from gcs.core.fleet import FleetCore
 from gcs.core.reassign import Reassignment, continuation_missions, deconflict_replan
 from gcs.link.vehicle_state import VehicleSnapshot
-from gcs.mission import Vec3, load_mission
-from gcs.plan import plan_mission
+from gcs.mission.spec import Vec3, load_mission
+from gcs.planning.plan import plan_mission
 
 
 class _Link:

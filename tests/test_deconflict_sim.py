@@ -16,13 +16,13 @@ from pathlib import Path
 import numpy as np
 from fly_support import DATA, assert_no_traceback, gcs
 
-from gcs.deconflict.legs import path_legs
-from gcs.deconflict.predict import predict
-from gcs.deconflict.profile import VehicleProfile
-from gcs.deconflict.schedule import land_z_m
-from gcs.mission import load_mission
-from gcs.plan_types import PathPlan
-from gcs.world import VoxelWorld
+from gcs.mission.spec import load_mission
+from gcs.planning.deconflict.legs import path_legs
+from gcs.planning.deconflict.predict import predict
+from gcs.planning.deconflict.profile import VehicleProfile
+from gcs.planning.deconflict.schedule import land_z_m
+from gcs.planning.plan_types import PathPlan
+from gcs.planning.world import VoxelWorld
 
 MISSION = DATA / "deconflict_track_1v.toml"
 MISSION_START = 300

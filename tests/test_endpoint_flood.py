@@ -11,11 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.assign import solve_assignment
-from gcs.costmatrix import full_matrix, lazy_matrix
-from gcs.costmodel import cell_costs, path_cost
-from gcs.mission import PlannerSpec
-from gcs.search import multi_target_kernel, voxel_ids, voxel_indices
+from gcs.mission.spec import PlannerSpec
+from gcs.planning.assign import solve_assignment
+from gcs.planning.costmatrix import full_matrix, lazy_matrix
+from gcs.planning.costmodel import cell_costs, path_cost
+from gcs.planning.search import multi_target_kernel, voxel_ids, voxel_indices
 
 EXPANDED_BOUND = 150_000
 """Voxels all the searches of one 4 x 4 matrix may expand (the grid has 400 000)."""
@@ -66,20 +66,20 @@ def test_lazy_matrix_in_risk_zones_is_exact_without_flood(risky) -> None:  # typ
 def test_full_mode_plans_paths_without_searching_again(monkeypatch) -> None:  # type: ignore[no-untyped-def]
     from pathlib import Path
 
-    import gcs.plan
-    from gcs.mission import load_mission
+    import gcs.planning.plan
+    from gcs.mission.spec import load_mission
 
     def no_search(*_: object) -> None:
         raise AssertionError("the paths stage searched again")
 
-    monkeypatch.setattr(gcs.plan, "astar_pairs", no_search)
+    monkeypatch.setattr(gcs.planning.plan, "astar_pairs", no_search)
     mission = load_mission(Path(__file__).resolve().parents[1] / "missions" / "paper_4uav.toml")
-    result = gcs.plan.plan_mission(mission, full_matrix=True)
+    result = gcs.planning.plan.plan_mission(mission, full_matrix=True)
     assert len(result.paths) == 4
 
 
 def test_lazy_equals_full_on_the_tall_city() -> None:
-    from gcs.citymap import generate_tall_city
+    from gcs.planning.citymap import generate_tall_city
 
     city = generate_tall_city(seed=1, n_agents=8, n_goals=8)
     w = city.world
@@ -94,11 +94,11 @@ def test_lazy_equals_full_on_the_tall_city() -> None:
 
 
 def test_rows_prove_exact_costs_and_admissible_frontier_bounds(risky, monkeypatch) -> None:  # type: ignore[no-untyped-def]
-    import gcs.lazy_search
-    from gcs.lazy_search import astar_rows
+    import gcs.planning.lazy_search
+    from gcs.planning.lazy_search import astar_rows
 
     cost, starts, goals, oracle = risky
-    monkeypatch.setattr(gcs.lazy_search, "FRONTIER_MIN_EXPANDED", 0)  # bound every search
+    monkeypatch.setattr(gcs.planning.lazy_search, "FRONTIER_MIN_EXPANDED", 0)  # bound every search
     sid, gid = voxel_ids(cost.shape, starts), voxel_ids(cost.shape, goals)
     wanted = [gid[[i]] for i in range(4)]  # agent i searches only for goal i
     exact, bounds, paths, _ = astar_rows(cost, sid, wanted, gid, threads=2)

@@ -1,4 +1,4 @@
-"""sitl_sim.Fleet and sitl_sim.ports on real sitl-sim processes over loopback UDP."""
+"""sitl_sim.Fleet and sitl_sim.process.ports on real sitl-sim processes over loopback UDP."""
 
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ from pymavlink import mavutil
 
 import sitl_sim
 from sitl_sim.errors import ConfigError, SimError
-from sitl_sim.ports import PortsUnavailable, lock_dir, reserve_block, try_block
-from sitl_sim.procgroup import group_pids
+from sitl_sim.process.ports import PortsUnavailable, lock_dir, reserve_block, try_block
+from sitl_sim.process.procgroup import group_pids
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "missions" / "paper_4uav.toml"
@@ -46,7 +46,7 @@ def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
     assert (lock_dir() / f"{first.offset}.lock").exists()
     # another process cannot take a locked block; this one gets the next free block
     code = (
-        "import sys; from sitl_sim.ports import try_block; "
+        "import sys; from sitl_sim.process.ports import try_block; "
         f"sys.exit(0 if try_block({first.offset}, 4) is None else 1)"
     )
     assert subprocess.run([sys.executable, "-c", code], timeout=30).returncode == 0

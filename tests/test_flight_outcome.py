@@ -6,13 +6,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from gcs.body_clearance import body_clearance_m, ground_z_m
 from gcs.core.mission_build import VehicleMission
 from gcs.core.monitor import VehicleRun
 from gcs.core.outcome import FlightResult, Outcome, judge
-from gcs.mission import Agent, Box, Goal, WorldSpec
-from gcs.world import VoxelWorld
-from sitl_sim.crash_check import CrashChecker
+from gcs.mission.spec import Agent, Box, Goal, WorldSpec
+from gcs.planning.body_clearance import body_clearance_m, ground_z_m
+from gcs.planning.world import VoxelWorld
+from sitl_sim.dynamics.crash_check import CrashChecker
 
 
 def _run(agent: str, goal: str, *, reached: bool = True, landed: bool = True) -> VehicleRun:

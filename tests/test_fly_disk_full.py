@@ -3,7 +3,7 @@ filled once every vehicle is in the air. The link keeps running, the flight hold
 the vehicles, and ``gcs fly`` exits 1 naming the disk (not 2, the bad-input code), without a
 traceback, without partial .tmp files, and without leaving its simulator running.
 
-Ground truth (``sitl_sim.truth``, over loopback UDP) says where the vehicles really are: the
+Ground truth (``sitl_sim.process.truth``, over loopback UDP) says where the vehicles really are: the
 run folder cannot be read for that, its disk is full.
 """
 
@@ -22,9 +22,9 @@ import pytest
 from fly_support import DATA, ROOT, read_state, wait_for
 from lifecycle_support import all_airborne
 
-from gcs.mission import load_mission
-from sitl_sim.procgroup import pid_alive
-from sitl_sim.truth import ENV_PORT, TruthListener
+from gcs.mission.spec import load_mission
+from sitl_sim.process.procgroup import pid_alive
+from sitl_sim.process.truth import ENV_PORT, TruthListener
 
 DISK_SIZE = "8m"
 
@@ -61,7 +61,7 @@ def test_full_disk_mid_flight_holds_lands_and_exits_1(tmp_path: Path) -> None:
     with small_disk(tmp_path / "disk") as disk, contextlib.closing(TruthListener()) as truth:
         out = disk / "run"
         proc = subprocess.Popen(
-            [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
+            [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
              "--out", str(out)],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             env={**os.environ, ENV_PORT: str(truth.port)},

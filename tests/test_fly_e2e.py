@@ -20,10 +20,10 @@ from fly_support import (
 )
 from mavsdk_support import heartbeat_sender, mavsdk_import
 
-from gcs.mission import load_mission
-from gcs.plan import plan_mission
+from gcs.mission.spec import load_mission
+from gcs.planning.plan import plan_mission
 from sitl_sim import Fleet
-from sitl_sim.ports import reserve_block
+from sitl_sim.process.ports import reserve_block
 
 SPEED = "20"
 

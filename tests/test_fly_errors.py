@@ -19,12 +19,12 @@ from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import build_vehicle_mission, mission_from_items
 from gcs.frames import degE7
-from gcs.interchange import write_qgc_plan
-from gcs.mission import Mission, load_mission
-from gcs.mission_items import MissionItem
-from gcs.plan import plan_mission
+from gcs.mission.interchange import write_qgc_plan
+from gcs.mission.items import MissionItem
+from gcs.mission.spec import Mission, load_mission
+from gcs.planning.plan import plan_mission
 from sitl_sim import Fleet
-from sitl_sim.ports import reserve_block
+from sitl_sim.process.ports import reserve_block
 
 
 def test_vehicle_that_never_appears_is_named(tmp_path: Path) -> None:
@@ -90,7 +90,7 @@ def test_bad_mission_files_exit_2_without_traceback(tmp_path: Path) -> None:
 def test_ctrl_c_holds_then_lands_and_writes_every_output(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
+        [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
          "--out", str(out)],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip
@@ -215,7 +215,14 @@ def test_bad_numeric_options_exit_2_before_anything_starts(
     tmp_path: Path, args: list[str], words: str
 ) -> None:
     r = subprocess.run(
-        [sys.executable, "-m", "gcs.cli", "fly", str(ROOT / "missions" / "paper_4uav.toml"), *args],
+        [
+            sys.executable,
+            "-m",
+            "gcs",
+            "fly",
+            str(ROOT / "missions" / "paper_4uav.toml"),
+            *args,
+        ],
         capture_output=True,
         text=True,
         cwd=tmp_path,
@@ -236,7 +243,7 @@ def test_a_taken_port_offset_exits_2_before_anything_starts(tmp_path: Path, how:
             held.release()  # unlocked: only the bound port is in the way
         try:
             r = subprocess.run(
-                [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v2g.toml"),
+                [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v2g.toml"),
                  "--port-offset", str(held.offset)],
                 capture_output=True, text=True, cwd=tmp_path, timeout=60,
             )  # fmt: skip

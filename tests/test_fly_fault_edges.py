@@ -25,8 +25,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.reporting import write_report
-from gcs.mission import load_mission
-from gcs.run_folder import RunFolder
+from gcs.mission.spec import load_mission
+from gcs.run.folder import RunFolder
 from sitl_sim import Fleet
 
 MAV_CMD_NAV_LAND, MAV_CMD_DO_SET_MODE = 21, 176

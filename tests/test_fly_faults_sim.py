@@ -13,7 +13,7 @@ from fly_support import DATA, assert_no_traceback, gcs, tlog_messages
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.link import commands
-from gcs.mission import load_mission
+from gcs.mission.spec import load_mission
 from sitl_sim import Fleet
 
 MAV_CMD_INJECT_FAILURE = 420

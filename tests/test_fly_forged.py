@@ -16,8 +16,8 @@ from pathlib import Path
 from fly_support import DATA, ROOT, read_state, tlog_messages, wait_for
 from forge_support import FORGED_TEXT, MAV, encoder, forgeries
 
-from gcs.mission import load_mission
-from sitl_sim.ports import BASE_API_PORT
+from gcs.mission.spec import load_mission
+from sitl_sim.process.ports import BASE_API_PORT
 
 MISSION = DATA / "fly_2v2g.toml"
 FLOOD_PERIOD_S = 0.05
@@ -40,7 +40,7 @@ def _flood(offset: int, stop: threading.Event, sent: list[int]) -> None:
 def test_gcs_fly_ignores_forgeries_from_another_socket(tmp_path: Path) -> None:
     out = tmp_path / "run"
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "fly", str(MISSION), "--speed", "20",
+        [sys.executable, "-m", "gcs", "fly", str(MISSION), "--speed", "20",
          "--timeout", "90", "--out", str(out), "--json"],
         cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
     )  # fmt: skip

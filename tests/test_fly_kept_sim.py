@@ -17,9 +17,9 @@ from lifecycle_support import all_airborne, lock_holders, start_fly, vehicle_log
 
 from gcs.core.events import EventBus
 from gcs.core.flight import Flight, FlyOptions
-from gcs.mission import load_mission
-from gcs.plan import plan_mission
-from sitl_sim.procgroup import group_pids, pid_alive, stop_process_group
+from gcs.mission.spec import load_mission
+from gcs.planning.plan import plan_mission
+from sitl_sim.process.procgroup import group_pids, pid_alive, stop_process_group
 
 FAILSAFE_TEXT = "Connection to ground station lost: failsafe AUTO.LAND"
 

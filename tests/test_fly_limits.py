@@ -10,9 +10,9 @@ from pathlib import Path
 
 from fly_support import ROOT, assert_no_traceback
 
-from gcs.fly_limits import MAX_FLEET, max_fleet
 from gcs.link.connection import GCS_SYSTEM_ID
-from sitl_sim.ports import BASE_API_PORT, BASE_LISTEN_PORT
+from gcs.run.fly_limits import MAX_FLEET, max_fleet
+from sitl_sim.process.ports import BASE_API_PORT, BASE_LISTEN_PORT
 
 
 def fleet_mission(path: Path, n_agents: int) -> Path:
@@ -32,7 +32,7 @@ def fleet_mission(path: Path, n_agents: int) -> Path:
 
 def fly(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
-        [sys.executable, "-m", "gcs.cli", "fly", *args],
+        [sys.executable, "-m", "gcs", "fly", *args],
         capture_output=True, text=True, timeout=120, cwd=ROOT,
     )  # fmt: skip
 

@@ -30,7 +30,7 @@ def _fly_with_motor_failure(
     with Fleet(mission, speed=5, log_dir=tmp_path / "sim") as fleet:
         a1 = fleet.vehicle(1)
         start_z = a1.position_world_m[2]
-        args = [sys.executable, "-m", "gcs.cli", "fly", str(mission), "--connect",
+        args = [sys.executable, "-m", "gcs", "fly", str(mission), "--connect",
                 fleet.vehicles[0].gcs_pymavlink_url, "--timeout", "150", "--out", str(out),
                 "--json", *extra]  # fmt: skip
         out_path, err_path = tmp_path / "stdout.txt", tmp_path / "stderr.txt"

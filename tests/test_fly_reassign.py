@@ -13,8 +13,8 @@ from fly_support import DATA, relay_fleet
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.reporting import write_report
-from gcs.mission import load_mission
-from gcs.run_folder import RunFolder
+from gcs.mission.spec import load_mission
+from gcs.run.folder import RunFolder
 from sitl_sim import Fleet
 
 MISSION = DATA / "fly_3v2g.toml"

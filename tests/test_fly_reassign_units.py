@@ -20,8 +20,8 @@ from gcs.core.reassign import (
 )
 from gcs.frames import GeoOrigin
 from gcs.link.vehicle_state import VehicleSnapshot
-from gcs.mission import Agent, FlightSpec, load_mission
-from gcs.plan_types import PathPlan
+from gcs.mission.spec import Agent, FlightSpec, load_mission
+from gcs.planning.plan_types import PathPlan
 
 GEO = GeoOrigin(65.6177, 22.1370, 10.0)
 PATH = PathPlan("A1", "T1", 10.0, (), ((0.2, 0.2, 1.0), (2.2, 0.2, 1.0), (4.2, 0.2, 1.0)), 4.0, 1.0)
@@ -72,7 +72,7 @@ def test_silence_counts_any_message_and_the_vehicle_comes_back() -> None:
 
 
 def test_checkpoint_round_trip_keeps_goals_missions_and_progress() -> None:
-    from gcs.plan import plan_mission
+    from gcs.planning.plan import plan_mission
 
     mission = load_mission(DATA / "fly_2v3g.toml")
     core = FleetCore(mission)
@@ -87,7 +87,7 @@ def test_checkpoint_round_trip_keeps_goals_missions_and_progress() -> None:
     a2.held = True  # e.g. its re-assigned mission failed to upload: never re-used
     import json
 
-    from gcs.run_folder import json_safe
+    from gcs.run.folder import json_safe
 
     state = json.loads(json.dumps(json_safe(state_json(core, "fly", {"urls": []}))))
     fresh = FleetCore(mission)
@@ -113,7 +113,7 @@ def test_held_vehicles_neither_fly_to_a_goal_nor_take_one() -> None:
 def test_a_failed_upload_leaves_the_record_and_survives_the_checkpoint() -> None:
     import json
 
-    from gcs.run_folder import json_safe
+    from gcs.run.folder import json_safe
 
     planned = Reassignment(
         t_unix_s=1.0, t_sim_s=2.0, reason="A1 was lost (no heartbeat)",

@@ -11,10 +11,10 @@ from gcs.core.mission_build import build_vehicle_mission, distance_to_go_m
 from gcs.core.monitor import VehicleRun
 from gcs.frames import GeoOrigin
 from gcs.link.vehicle_state import TrackSample, VehicleSnapshot
-from gcs.mission import Agent, Box, FlightSpec, WorldSpec
-from gcs.plan_types import PathPlan
-from gcs.report import FlownTrack, min_clearance_m, min_separation_m
-from gcs.world import VoxelWorld
+from gcs.mission.spec import Agent, Box, FlightSpec, WorldSpec
+from gcs.planning.plan_types import PathPlan
+from gcs.planning.world import VoxelWorld
+from gcs.report.flight import FlownTrack, min_clearance_m, min_separation_m
 
 GEO = GeoOrigin(65.6177, 22.1370, 10.0)
 PATH = PathPlan("A1", "T1", 10.0, (), ((0.2, 0.2, 0.2), (2.2, 0.2, 1.0), (4.2, 0.2, 1.0)), 4.0, 1.0)

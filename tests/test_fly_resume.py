@@ -16,8 +16,8 @@ from pathlib import Path
 
 from fly_support import DATA, assert_no_traceback, gcs, read_state, tlog_messages, wait_for
 
-from sitl_sim.ports import lock_dir
-from sitl_sim.procgroup import pid_alive
+from sitl_sim.process.ports import lock_dir
+from sitl_sim.process.procgroup import pid_alive
 
 
 def _locked(offset: int) -> bool:
@@ -35,8 +35,8 @@ def _locked(offset: int) -> bool:
 def _flown_m(data: bytes, started_unix_s: float | None, scratch: Path) -> float:
     """Length flown since the start in some .tlog bytes (whole records)."""
     from gcs.link.tlog import read_track
-    from gcs.mission import load_mission
-    from gcs.report import FlownTrack
+    from gcs.mission.spec import load_mission
+    from gcs.report.flight import FlownTrack
 
     if started_unix_s is None:
         return 0.0
@@ -62,13 +62,13 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
     """Signed with a key file typed relative to another directory; resumed from the repo
     with the key moved (given again: used); the report's tracks hold the flight before the
     kill too."""
-    from gcs.mission import load_mission
-    from sitl_sim.procgroup import stop_process_group
+    from gcs.mission.spec import load_mission
+    from sitl_sim.process.procgroup import stop_process_group
 
     mission = load_mission(DATA / "fly_2v2g.toml")
     (tmp_path / "fleet.key").write_text("the fleet's passphrase\n")
     out = tmp_path / "run"
-    args = [sys.executable, "-m", "gcs.cli", "fly", str(mission.path), "--speed", "0.5",
+    args = [sys.executable, "-m", "gcs", "fly", str(mission.path), "--speed", "0.5",
             "--out", str(out), "--signing-key-file", "fleet.key"]  # fmt: skip
     first = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL,
                              stderr=subprocess.DEVNULL)  # fmt: skip
@@ -126,8 +126,8 @@ def test_resume_refuses_vehicles_that_hold_another_mission(tmp_path: Path) -> No
     exit 1, nothing uploaded behind the operator's back."""
     from gcs.core.events import EventBus
     from gcs.core.flight import Flight, FlyOptions
-    from gcs.mission import load_mission
-    from gcs.plan import plan_mission
+    from gcs.mission.spec import load_mission
+    from gcs.planning.plan import plan_mission
     from sitl_sim import Fleet
 
     mission = load_mission(DATA / "fly_2v2g.toml")

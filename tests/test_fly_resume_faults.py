@@ -18,11 +18,11 @@ from fly_support import DATA, ROOT, assert_no_traceback, gcs, read_state, relay_
 from gcs.core.events import EventBus
 from gcs.core.fleet import FleetCore
 from gcs.core.flight import Flight, FlyOptions
-from gcs.mission import load_mission
-from gcs.plan import plan_mission
-from gcs.signing_key import load_signing_key
+from gcs.mission.spec import load_mission
+from gcs.planning.plan import plan_mission
+from gcs.signing.key import load_signing_key
 from sitl_sim import Fleet
-from sitl_sim.procgroup import pid_alive
+from sitl_sim.process.procgroup import pid_alive
 
 
 def _planned_checkpoint(out: Path, stage: str = "fly") -> Path:
@@ -148,7 +148,7 @@ def test_resume_after_a_vehicle_was_lost_waits_only_for_the_others(tmp_path: Pat
         fleet = stack.enter_context(Fleet(mission.path, speed=0.5, log_dir=tmp_path / "sim"))
         relays, udpin = relay_fleet(stack, fleet)  # vehicle <-> relay <-> gcs
         urls = ",".join(udpin)
-        args = [sys.executable, "-m", "gcs.cli", "fly", str(mission.path), "--connect", urls,
+        args = [sys.executable, "-m", "gcs", "fly", str(mission.path), "--connect", urls,
                 "--lost-after", "1", "--out", str(out)]  # fmt: skip
         first = subprocess.Popen(args, cwd=ROOT, stdout=subprocess.DEVNULL,
                                  stderr=subprocess.DEVNULL)  # fmt: skip
@@ -166,7 +166,7 @@ def test_resume_after_a_vehicle_was_lost_waits_only_for_the_others(tmp_path: Pat
         assert state["runs"][victim]["lost"]
         checked = (out / "events.jsonl").read_text().count("matches the run")
         with (tmp_path / "out.json").open("w") as fo, (tmp_path / "err.txt").open("w") as fe:
-            cmd = [sys.executable, "-m", "gcs.cli", "fly", "--resume", str(out), "--json"]
+            cmd = [sys.executable, "-m", "gcs", "fly", "--resume", str(out), "--json"]
             resume = subprocess.Popen(cmd, cwd=ROOT, stdout=fo, stderr=fe)
             try:  # once the others' missions are checked, the lost vehicle answers again
                 wait_for(lambda: (out / "events.jsonl").read_text().count("matches the run")

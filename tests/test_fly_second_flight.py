@@ -15,8 +15,8 @@ from fly_support import DATA
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
-from gcs.mission import Goal, load_mission
-from gcs.plan import plan_mission
+from gcs.mission.spec import Goal, load_mission
+from gcs.planning.plan import plan_mission
 from sitl_sim import Fleet
 
 

@@ -15,9 +15,9 @@ from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
 from gcs.core.reporting import write_report
 from gcs.frames import degE7
-from gcs.mission import Goal, Mission, load_mission
-from gcs.mission_items import MissionItem
-from gcs.run_folder import RunFolder
+from gcs.mission.items import MissionItem
+from gcs.mission.spec import Goal, Mission, load_mission
+from gcs.run.folder import RunFolder
 from sitl_sim import Fleet
 
 CROSSING = """

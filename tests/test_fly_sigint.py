@@ -45,7 +45,7 @@ def test_sigint_while_waiting_for_vehicles_ends_the_wait(
 
     with free_udp_port() as port:
         proc = subprocess.Popen(
-            [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v2g.toml"),
+            [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v2g.toml"),
              "--connect", f"udpin:127.0.0.1:{port}", "--connect-timeout",
              str(CONNECT_TIMEOUT_S), "--out", str(out)],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,

@@ -11,7 +11,7 @@ import pytest
 from fly_support import DATA, load_run, read_state, wait_for
 from lifecycle_support import all_airborne, lock_holders, sim_group, start_fly, stop
 
-from sitl_sim.procgroup import group_pids
+from sitl_sim.process.procgroup import group_pids
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
@@ -85,7 +85,7 @@ def test_closed_terminal_lands_and_writes_every_output(tmp_path: Path) -> None:
     out = tmp_path / "run"
     master, slave = pty.openpty()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
+        [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
          "--out", str(out)],
         stdin=slave, stdout=slave, stderr=slave, cwd=ROOT, start_new_session=True,
     )  # fmt: skip

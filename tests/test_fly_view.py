@@ -6,8 +6,8 @@ import io
 
 import pytest
 
+from gcs.cli.fly_view import PlainView, RepeatFilter
 from gcs.core import events as ev
-from gcs.fly_view import PlainView, RepeatFilter
 
 
 def test_identical_statustexts_are_folded_within_the_window() -> None:
@@ -39,7 +39,7 @@ def test_plain_view_prints_a_retry_storm_once() -> None:
 def test_plain_view_prints_a_progress_line_only_when_it_changed(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
-    import gcs.fly_view as fly_view
+    import gcs.cli.fly_view as fly_view
 
     clock = [100.0]
     monkeypatch.setattr(fly_view.time, "monotonic", lambda: clock[0])  # a test clock
@@ -62,7 +62,7 @@ def test_plain_view_prints_a_progress_line_only_when_it_changed(
 
 
 def test_a_reassignment_line_names_a_failed_upload() -> None:
-    from gcs.fly_view import describe
+    from gcs.cli.fly_view import describe
 
     event = ev.Reassigned(
         reason="A1 lost", t_sim_s=12.0, old_assignment={"A1": "T1", "A2": "T2"},

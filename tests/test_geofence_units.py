@@ -1,5 +1,5 @@
 """The geofence in process: box geometry, the braking predictor, and the autopilot's
-refusals and breach actions (sitl_sim.geofence, sitl_sim.fence_guard)."""
+refusals and breach actions (sitl_sim.autopilot.geofence, sitl_sim.autopilot.fence_guard)."""
 
 from __future__ import annotations
 
@@ -9,14 +9,14 @@ import numpy as np
 import pytest
 
 from gcs.frames import GeoOrigin, degE7
-from gcs.mission import DEFAULT_ORIGIN_LLA, FlightSpec
-from sitl_sim.autopilot import MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, Autopilot
-from sitl_sim.autopilot_codes import LANDED_IN_AIR
-from sitl_sim.geofence import FLOOR_TOLERANCE_M, BoxFence, predicted_stop_m
-from sitl_sim.ground import GroundModel
-from sitl_sim.mission_items import MissionItem
-from sitl_sim.modes import FlightMode
-from sitl_sim.params import ParamStore, default_definitions
+from gcs.mission.spec import DEFAULT_ORIGIN_LLA, FlightSpec
+from sitl_sim.autopilot.codes import LANDED_IN_AIR
+from sitl_sim.autopilot.commander import MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED, Autopilot
+from sitl_sim.autopilot.geofence import FLOOR_TOLERANCE_M, BoxFence, predicted_stop_m
+from sitl_sim.autopilot.mission_items import MissionItem
+from sitl_sim.autopilot.modes import FlightMode
+from sitl_sim.autopilot.params import ParamStore, default_definitions
+from sitl_sim.dynamics.ground import GroundModel
 
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 FENCE = BoxFence.from_world((-6.0, -6.0, 0.0), (6.0, 6.0, 4.0), 0.15)

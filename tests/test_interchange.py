@@ -9,17 +9,17 @@ import pytest
 from fly_support import free_udp_port
 from mavsdk_support import heartbeat_sender, mavsdk_import
 
-from gcs.cli import main
+from gcs.cli.main import main
 from gcs.core.mission_build import build_vehicle_mission
 from gcs.errors import GcsError
-from gcs.interchange import (
+from gcs.mission.interchange import (
     InterchangeError,
     read_mission_file,
     read_qgc_plan,
     read_waypoints,
 )
-from gcs.mission import load_mission
-from gcs.plan import plan_mission
+from gcs.mission.spec import load_mission
+from gcs.planning.plan import plan_mission
 
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "missions" / "paper_4uav.toml"

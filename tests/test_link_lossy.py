@@ -14,8 +14,8 @@ from lossy_relay import LossyRelay
 from gcs.frames import degE7
 from gcs.link import Link, commands
 from gcs.link.mission_upload import download_mission, upload_mission
-from gcs.mission import load_mission
-from gcs.mission_items import MissionItem
+from gcs.mission.items import MissionItem
+from gcs.mission.spec import load_mission
 from sitl_sim import Fleet
 
 MISSION = DATA / "fly_2v2g.toml"

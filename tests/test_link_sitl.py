@@ -17,10 +17,10 @@ from gcs.errors import CommandDenied, LinkError, MissionRejected
 from gcs.frames import degE7
 from gcs.link import Link, TlogWriter, commands
 from gcs.link.mission_upload import download_mission, upload_all, upload_mission
-from gcs.mission import load_mission
-from gcs.mission_items import MissionItem
+from gcs.mission.items import MissionItem
+from gcs.mission.spec import load_mission
 from sitl_sim import Fleet
-from sitl_sim.ports import reserve_block
+from sitl_sim.process.ports import reserve_block
 
 MISSION = DATA / "fly_2v2g.toml"
 

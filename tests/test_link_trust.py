@@ -33,9 +33,9 @@ from gcs.link.connection import TlogFactory
 from gcs.link.mission_upload import download_mission
 from gcs.link.rejects import OTHER_ADDRESS
 from gcs.link.tlog import read_track
-from gcs.mission import load_mission
-from gcs.signing_check import BAD_SIGNATURE, FUTURE, MAVLINK1, UNSIGNED
-from gcs.signing_key import SigningKey, load_signing_key
+from gcs.mission.spec import load_mission
+from gcs.signing.check import BAD_SIGNATURE, FUTURE, MAVLINK1, UNSIGNED
+from gcs.signing.key import SigningKey, load_signing_key
 from sitl_sim import Fleet
 
 MISSION = DATA / "fly_2v2g.toml"

@@ -11,7 +11,7 @@ from fly_support import DATA, free_udp_port
 
 from gcs.errors import LinkError
 from gcs.link import Link
-from gcs.mission import load_mission
+from gcs.mission.spec import load_mission
 
 WAIT_S = 5.0
 

@@ -1,11 +1,11 @@
-"""Workers in step (sitl_sim.lockstep): a worker ahead of the slowest waits for it, so the
+"""Workers in step (sitl_sim.process.lockstep): a worker ahead of the slowest waits for it, so the
 vehicles of different workers share one fleet time."""
 
 from __future__ import annotations
 
 import multiprocessing as mp
 
-from sitl_sim.lockstep import SLACK_TICKS, Lockstep, create
+from sitl_sim.process.lockstep import SLACK_TICKS, Lockstep, create
 
 
 def test_a_worker_ahead_of_the_slowest_waits_and_one_alone_never_does() -> None:

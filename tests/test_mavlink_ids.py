@@ -1,4 +1,4 @@
-"""The MAVLink ids the pure core writes by hand (gcs.mission_items, used by sitl_sim too) are
+"""The MAVLink ids the pure core writes by hand (gcs.mission.items, used by sitl_sim too) are
 pymavlink's: a typo here would upload the wrong command to every vehicle."""
 
 from __future__ import annotations
@@ -6,8 +6,8 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
-import gcs.mission_items as ids
-import sitl_sim.mission_items as sim_ids
+import gcs.mission.items as ids
+import sitl_sim.autopilot.mission_items as sim_ids
 
 NAMES = [n for n in dir(ids) if n.startswith(("MAV_CMD_", "MAV_FRAME_"))]
 

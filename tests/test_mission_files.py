@@ -11,10 +11,10 @@ import numpy as np
 import pytest
 
 from gcs.errors import MissionError
-from gcs.mission import load_mission
-from gcs.mission_parse import MAX_VOXELS, max_voxels
-from gcs.octomap_io import write_bt_grid
-from gcs.plan import plan_mission
+from gcs.mission.parse import MAX_VOXELS, max_voxels
+from gcs.mission.spec import load_mission
+from gcs.planning.octomap_io import write_bt_grid
+from gcs.planning.plan import plan_mission
 
 BASE = """\
 [world]
@@ -191,7 +191,7 @@ def write_case(tmp_path: Path, old: str, new: str) -> Path:
 
 def gcs_cmd() -> list[str]:
     script = Path(sys.executable).parent / "gcs"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "gcs.cli"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "gcs"]
 
 
 def test_base_mission_is_valid(tmp_path: Path) -> None:

@@ -9,14 +9,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from sitl_sim.autopilot.reference import HoldReference, PathReference
+from sitl_sim.dynamics.plant import GRAVITY_MPS2, NX, Plant
 from sitl_sim.errors import ConfigError, SolverBuildError
 from sitl_sim.nmpc import NmpcConfig, NmpcSolver, NmpcWeights, ParamLayout, make_solver
 from sitl_sim.nmpc.base import STATUS_FAILED, STATUS_INVALID_INPUT
 from sitl_sim.nmpc.build_cache import READY_MARKER, cache_root, ensure_built
 from sitl_sim.nmpc.closed_loop import fly
 from sitl_sim.nmpc.model import predict
-from sitl_sim.plant import GRAVITY_MPS2, NX, Plant
-from sitl_sim.reference import HoldReference, PathReference
 
 CONFIG = NmpcConfig()
 N = CONFIG.horizon

@@ -11,12 +11,12 @@ from pathlib import Path
 import pytest
 
 from gcs.core.events import Info
-from gcs.disk_fault import DiskFault, DiskFullError
 from gcs.link.tlog import TlogWriter
-from gcs.mission_items import MissionItem
-from gcs.run_folder import RunFolder
-from gcs.safe_path import OutsideFolderError, inside
-from sitl_sim.log_guard import write_log
+from gcs.mission.items import MissionItem
+from gcs.run.disk_fault import DiskFault, DiskFullError
+from gcs.run.folder import RunFolder
+from gcs.run.safe_path import OutsideFolderError, inside
+from sitl_sim.mavlink.log_guard import write_log
 
 DEV_FULL = Path("/dev/full")
 needs_dev_full = pytest.mark.skipif(not DEV_FULL.exists(), reason="no /dev/full here")
@@ -130,7 +130,7 @@ def test_a_mission_export_that_fills_the_disk_leaves_no_half_file(
 def test_gcs_export_on_a_full_disk_exits_1_and_leaves_no_half_file(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    from gcs.cli import main
+    from gcs.cli.main import main
 
     real = Path.write_text
 

@@ -12,12 +12,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.costmodel import cell_costs
 from gcs.errors import AssignmentError, PlanningError
-from gcs.mission import load_mission
-from gcs.octomap_io import read_bt_grid
-from gcs.plan import plan_mission
-from gcs.world import VoxelWorld
+from gcs.mission.spec import load_mission
+from gcs.planning.costmodel import cell_costs
+from gcs.planning.octomap_io import read_bt_grid
+from gcs.planning.plan import plan_mission
+from gcs.planning.world import VoxelWorld
 
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "missions" / "paper_4uav.toml"
@@ -25,7 +25,7 @@ PAPER = ROOT / "missions" / "paper_4uav.toml"
 
 def gcs_cmd() -> list[str]:
     script = Path(sys.executable).parent / "gcs"
-    return [str(script)] if script.exists() else [sys.executable, "-m", "gcs.cli"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "gcs"]
 
 
 @pytest.fixture(scope="module")

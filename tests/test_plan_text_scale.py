@@ -11,8 +11,8 @@ from typing import Any
 import numpy as np
 from rich.console import Console
 
-from gcs import cli_plan
-from gcs.plan_text import HOW_TO_GET_ALL
+from gcs.cli import plan as cli_plan
+from gcs.report.plan_text import HOW_TO_GET_ALL
 
 
 def fake_plan(n_agents: int, n_goals: int) -> Any:

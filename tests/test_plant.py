@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from sitl_sim.errors import ConfigError, RateMismatchError
-from sitl_sim.plant import (
+from sitl_sim.dynamics.plant import (
     GRAVITY_MPS2,
     NU,
     NX,
@@ -16,6 +15,7 @@ from sitl_sim.plant import (
     hover_input,
     substeps,
 )
+from sitl_sim.errors import ConfigError, RateMismatchError
 
 G = GRAVITY_MPS2
 PARAMS = PlantParams()

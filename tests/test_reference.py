@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from sitl_sim.autopilot.reference import HoldReference, PathReference, horizon_times
 from sitl_sim.errors import ConfigError
-from sitl_sim.reference import HoldReference, PathReference, horizon_times
 
 L_PATH_M = np.array([[0.0, 0.0, 1.0], [3.0, 4.0, 1.0], [3.0, 4.0, 3.0]])
 

@@ -12,8 +12,8 @@ from fly_support import DATA, assert_no_traceback, gcs
 
 from gcs.core.events import EventBus
 from gcs.core.flight import Flight, FlyOptions
-from gcs.mission import load_mission
-from gcs.plan import plan_mission
+from gcs.mission.spec import load_mission
+from gcs.planning.plan import plan_mission
 
 
 @pytest.mark.parametrize("pid", ["abc", -5, 0, True, 2**31, 2**63, 1.5])

@@ -9,11 +9,11 @@ import math
 import numpy as np
 import pytest
 
-from gcs.assign import solve_assignment
-from gcs.costmatrix import full_matrix, lazy_matrix, lower_bounds
-from gcs.costmodel import cell_costs, path_cost
-from gcs.mission import PlannerSpec
-from gcs.search import (
+from gcs.mission.spec import PlannerSpec
+from gcs.planning.assign import solve_assignment
+from gcs.planning.costmatrix import full_matrix, lazy_matrix, lower_bounds
+from gcs.planning.costmodel import cell_costs, path_cost
+from gcs.planning.search import (
     astar_pairs,
     multi_target_costs,
     multi_target_kernel,
@@ -143,7 +143,7 @@ def test_lazy_equals_full_assignment(seed: int, objective: str) -> None:
 
 
 def test_stamps_wrap_around_without_stale_entries() -> None:
-    from gcs.search import STAMP_MAX, Workspace
+    from gcs.planning.search import STAMP_MAX, Workspace
 
     cost = cell_costs(random_map(3), PlannerSpec())
     pts = voxel_ids(cost.shape, free_voxels(cost, 4, 3))

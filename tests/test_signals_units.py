@@ -1,4 +1,4 @@
-"""gcs.signals and gcs.gcs_heartbeat in-process: SIGTERM / SIGHUP become the KeyboardInterrupt
+"""gcs.run.signals and gcs.link.heartbeat in-process: SIGTERM / SIGHUP become the KeyboardInterrupt
 of Ctrl-C once, the previous handlers come back, and the heartbeat thread keeps beating
 while the main thread is busy (the real-process tests: test_fly_signals.py)."""
 
@@ -11,8 +11,8 @@ import time
 
 import pytest
 
-from gcs.gcs_heartbeat import gcs_heartbeats
-from gcs.signals import Terminated, call_on_terminate, terminate_as_interrupt
+from gcs.link.heartbeat import gcs_heartbeats
+from gcs.run.signals import Terminated, call_on_terminate, terminate_as_interrupt
 
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP])

@@ -1,4 +1,4 @@
-"""The signature check both ends use (gcs.signing_check) and the link's drop counter
+"""The signature check both ends use (gcs.signing.check) and the link's drop counter
 (gcs.link.rejects), in process: each refusal has its reason, only accepted packets advance a
 stream's timestamp, a timestamp far ahead is refused (the fleet cannot be locked out), and
 drops are reported at a limited rate."""
@@ -12,7 +12,7 @@ from pymavlink.dialects.v10 import common as mavlink1
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.link.rejects import MAX_LINES, OTHER_ADDRESS, RejectLog
-from gcs.signing_check import (
+from gcs.signing.check import (
     BAD_SIGNATURE,
     FUTURE,
     MAVLINK1,

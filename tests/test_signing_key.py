@@ -11,8 +11,8 @@ import pytest
 from fly_support import DATA, assert_no_traceback, gcs
 
 from gcs.link import Link
-from gcs.mission import load_mission
-from gcs.signing_key import SigningKeyError, load_signing_key
+from gcs.mission.spec import load_mission
+from gcs.signing.key import SigningKeyError, load_signing_key
 
 
 def test_raw_and_passphrase_keys(tmp_path: Path) -> None:

@@ -22,10 +22,10 @@ from mav_raw_client import RawClient, from_system
 from gcs.frames import GeoOrigin, degE7
 from gcs.link import Link
 from gcs.link.mission_upload import download_mission, upload_mission
-from gcs.mission import DEFAULT_ORIGIN_LLA
-from gcs.mission_items import MissionItem
+from gcs.mission.items import MissionItem
+from gcs.mission.spec import DEFAULT_ORIGIN_LLA
 from sitl_sim import Fleet
-from sitl_sim.ports import reserve_block
+from sitl_sim.process.ports import reserve_block
 
 PACKETS = 400
 LOSS, DUP = 0.3, 0.2
@@ -55,7 +55,7 @@ def _listening_on_api_ports(n_vehicles: int, which: Sequence[int]) -> tuple[int,
 
 
 def _sitl(*args: str) -> subprocess.Popen[str]:
-    cmd = [sys.executable, "-m", "sitl_sim.cli", *args]
+    cmd = [sys.executable, "-m", "sitl_sim", *args]
     return subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
 
 

@@ -15,8 +15,8 @@ from mav_raw_client import RawClient, from_system
 
 from gcs.frames import degE7, world_to_ned
 from sitl_sim import Fleet
-from sitl_sim.fleet_vehicle import FleetVehicle
-from sitl_sim.truth import VehicleTruth
+from sitl_sim.process.truth import VehicleTruth
+from sitl_sim.testing.fleet_vehicle import FleetVehicle
 
 CMD_ARM, CMD_TAKEOFF, CMD_LAND, CMD_REPOSITION = 400, 22, 21, 192
 MAV_STATE_EMERGENCY = 6

@@ -12,16 +12,16 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gcs.mission import Box, WorldSpec
-from gcs.world import VoxelWorld
-from sitl_sim.cli import build_parser, make_config
-from sitl_sim.contact import ABSENT, IN_AIR, ON_GROUND, contacts
-from sitl_sim.contact_board import ContactBoard
-from sitl_sim.crash_check import CrashChecker
-from sitl_sim.disturbance import GPS_NOISE_TAU_S, DisturbanceConfig, Disturbances
+from gcs.mission.spec import Box, WorldSpec
+from gcs.planning.world import VoxelWorld
+from sitl_sim.dynamics.contact import ABSENT, IN_AIR, ON_GROUND, contacts
+from sitl_sim.dynamics.contact_board import ContactBoard
+from sitl_sim.dynamics.crash_check import CrashChecker
+from sitl_sim.dynamics.disturbance import GPS_NOISE_TAU_S, DisturbanceConfig, Disturbances
+from sitl_sim.dynamics.ground import GroundModel, HeightMap
+from sitl_sim.dynamics.plant import Plant, PlantParams, hover_input
 from sitl_sim.errors import ConfigError
-from sitl_sim.ground import GroundModel, HeightMap
-from sitl_sim.plant import Plant, PlantParams, hover_input
+from sitl_sim.process.cli import build_parser, make_config
 
 RADIUS_M = 0.15
 SITL_SIM = Path(sys.executable).with_name("sitl-sim")

@@ -15,7 +15,7 @@ from mavsdk.asyncio.plugins.telemetry import FlightMode, TelemetryAsync
 from mavsdk.plugins.offboard import PositionNedYaw
 
 from gcs.frames import GeoOrigin, degE7
-from gcs.mission import DEFAULT_ORIGIN_LLA
+from gcs.mission.spec import DEFAULT_ORIGIN_LLA
 from sitl_sim import Fleet
 
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)

@@ -5,21 +5,21 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcs.deconflict.predict import FlightLegs, predict
-from gcs.deconflict.profile import VehicleProfile
 from gcs.frames import GeoOrigin, degE7
-from gcs.mission import DEFAULT_ORIGIN_LLA, FlightSpec
-from sitl_sim.autopilot import Autopilot
-from sitl_sim.clock import Rates
-from sitl_sim.ground import GroundModel
-from sitl_sim.mission_items import (
+from gcs.mission.spec import DEFAULT_ORIGIN_LLA, FlightSpec
+from gcs.planning.deconflict.predict import FlightLegs, predict
+from gcs.planning.deconflict.profile import VehicleProfile
+from sitl_sim.autopilot.commander import Autopilot
+from sitl_sim.autopilot.mission_items import (
     FRAME_MISSION,
     MAV_CMD_NAV_DELAY,
     MAV_MISSION_ACCEPTED,
     MissionItem,
     validate,
 )
-from sitl_sim.params import ParamStore, default_definitions
+from sitl_sim.autopilot.params import ParamStore, default_definitions
+from sitl_sim.dynamics.clock import Rates
+from sitl_sim.dynamics.ground import GroundModel
 
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 
@@ -34,8 +34,8 @@ def _delay(seconds: float) -> MissionItem:
 
 
 def test_nav_delay_waits_on_the_pad_then_flies() -> None:
+    from sitl_sim.dynamics.plant import Plant
     from sitl_sim.nmpc import make_solver
-    from sitl_sim.plant import Plant
 
     assert validate(_delay(2.0)) == MAV_MISSION_ACCEPTED
     items = [_delay(2.0), _item(22, (0.0, 0.0, 1.0), 1), _item(16, (2.0, 0.0, 1.0), 2)]

@@ -19,7 +19,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.frames import GeoOrigin, degE7
-from gcs.mission import DEFAULT_ORIGIN_LLA
+from gcs.mission.spec import DEFAULT_ORIGIN_LLA
 from sitl_sim import Fleet
 
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)

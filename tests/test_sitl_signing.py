@@ -45,7 +45,7 @@ def test_missing_empty_or_malformed_key_file_exits_2(tmp_path: Path) -> None:
             [
                 sys.executable,
                 "-m",
-                "sitl_sim.cli",
+                "sitl_sim",
                 "--vehicles",
                 "1",
                 "--signing-key-file",

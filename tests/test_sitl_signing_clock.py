@@ -17,8 +17,8 @@ from gcs.frames import GeoOrigin
 from gcs.link import Link
 from gcs.link.connection import GCS_COMPONENT_ID, GCS_SYSTEM_ID, link_id_of
 from gcs.link.mission_upload import download_mission
-from gcs.signing_check import MAX_FUTURE_S, packet_timestamp, signing_timestamp
-from gcs.signing_key import load_signing_key
+from gcs.signing.check import MAX_FUTURE_S, packet_timestamp, signing_timestamp
+from gcs.signing.key import load_signing_key
 from sitl_sim import Fleet
 
 CMD_REQUEST_MESSAGE, MSG_HOME_POSITION = 512, 242

@@ -11,14 +11,10 @@ import numpy as np
 import pytest
 
 from gcs.frames import GeoOrigin, degE7
-from gcs.mission import DEFAULT_ORIGIN_LLA, Box, FlightSpec, WorldSpec
-from gcs.world import VoxelWorld
-from sitl_sim.autopilot import LANDED_ON_GROUND, Autopilot
-from sitl_sim.clock import Rates
-from sitl_sim.crash_check import CrashChecker
-from sitl_sim.errors import RateMismatchError
-from sitl_sim.ground import GroundModel
-from sitl_sim.mission_items import (
+from gcs.mission.spec import DEFAULT_ORIGIN_LLA, Box, FlightSpec, WorldSpec
+from gcs.planning.world import VoxelWorld
+from sitl_sim.autopilot.commander import LANDED_ON_GROUND, Autopilot
+from sitl_sim.autopilot.mission_items import (
     MAV_MISSION_ACCEPTED,
     MAV_MISSION_INVALID_PARAM5_X,
     MAV_MISSION_UNSUPPORTED,
@@ -26,9 +22,13 @@ from sitl_sim.mission_items import (
     MissionItem,
     validate,
 )
-from sitl_sim.modes import FlightMode, decode_custom_mode
-from sitl_sim.params import ParamStore, decode_value, default_definitions, encode_value
-from sitl_sim.telemetry import StreamScheduler
+from sitl_sim.autopilot.modes import FlightMode, decode_custom_mode
+from sitl_sim.autopilot.params import ParamStore, decode_value, default_definitions, encode_value
+from sitl_sim.dynamics.clock import Rates
+from sitl_sim.dynamics.crash_check import CrashChecker
+from sitl_sim.dynamics.ground import GroundModel
+from sitl_sim.errors import RateMismatchError
+from sitl_sim.mavlink.telemetry import StreamScheduler
 
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 
@@ -100,8 +100,8 @@ def _fly(
     items: list[MissionItem], ticks: int = 1200
 ) -> tuple[Autopilot, np.ndarray, list[tuple[int, float]]]:
     """Run the autopilot, the NMPC and the plant in lockstep; (autopilot, state, reached)."""
+    from sitl_sim.dynamics.plant import Plant
     from sitl_sim.nmpc import make_solver
-    from sitl_sim.plant import Plant
 
     store = ParamStore(default_definitions(1, FlightSpec()))
     ap = Autopilot(store, ORIGIN, np.zeros(3), GroundModel(0.0, [(0.0, 0.0, 0.0)]))

@@ -6,7 +6,7 @@ import subprocess
 import sys
 from pathlib import Path
 
-from sitl_sim.ports import reserve_block
+from sitl_sim.process.ports import reserve_block
 
 MISSION = """\
 [world]
@@ -30,7 +30,7 @@ def test_unreadable_octomap_stops_the_simulator_with_exit_2(tmp_path: Path) -> N
     block = reserve_block(1)  # free ports, locked against other fleets while this runs
     try:
         r = subprocess.run(
-            [sys.executable, "-m", "sitl_sim.cli", "--mission", str(mission),
+            [sys.executable, "-m", "sitl_sim", "--mission", str(mission),
              "--port-offset", str(block.offset)],
             capture_output=True,
             text=True,

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from sitl_sim.errors import SimError
-from sitl_sim.tick_stats import TickTimes
+from sitl_sim.process.tick_stats import TickTimes
 
 
 def test_the_ring_keeps_the_newest_ticks_only() -> None:

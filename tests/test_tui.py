@@ -31,7 +31,7 @@ from rich.console import Group
 from rich.table import Table
 from rich.text import Text
 
-from gcs.mission import load_mission
+from gcs.mission.spec import load_mission
 from gcs.tui.app import GcsApp
 from gcs.tui.confirm import ConfirmAbort, ConfirmAbortVehicle, ConfirmQuit
 from gcs.tui.core_adapter import CoreBackend
@@ -343,7 +343,10 @@ async def _quiet_link(mission_path: Path, sim: Fleet) -> None:
 )
 def test_cli_bad_input_exits_2_without_traceback(args: list[str], message: str) -> None:
     proc = subprocess.run(
-        [sys.executable, "-m", "gcs.cli", "tui", *args], capture_output=True, text=True, timeout=60
+        [sys.executable, "-m", "gcs", "tui", *args],
+        capture_output=True,
+        text=True,
+        timeout=60,
     )
     assert proc.returncode == 2
     assert message in proc.stderr
@@ -359,7 +362,7 @@ def test_signed_console_uploads_to_a_signed_simulator(tmp_path: Path) -> None:
 
 
 async def _signed_upload(key_file: Path) -> None:
-    from gcs.signing_key import load_signing_key
+    from gcs.signing.key import load_signing_key
 
     mission = load_mission(ROOT / "tests" / "data" / "fly_2v2g.toml")
     backend = CoreBackend(mission, connect=None, speed=2.0, signing_key=load_signing_key(key_file))
@@ -378,7 +381,8 @@ def test_cli_starts_the_simulator_and_stops_it_on_quit() -> None:
     if pid == 0:  # the child: the real console script
         os.environ.update(COLUMNS="100", LINES="30", TERM="xterm-256color")
         os.execv(
-            sys.executable, [sys.executable, "-m", "gcs.cli", "tui", str(PAPER), "--speed", "4"]
+            sys.executable,
+            [sys.executable, "-m", "gcs", "tui", str(PAPER), "--speed", "4"],
         )
     fcntl.ioctl(fd, termios.TIOCSWINSZ, struct.pack("HHHH", 30, 100, 0, 0))
     try:

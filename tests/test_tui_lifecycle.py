@@ -19,7 +19,7 @@ from pathlib import Path
 import pytest
 from fly_support import DATA, ROOT, wait_for
 
-from sitl_sim.procgroup import group_pids
+from sitl_sim.process.procgroup import group_pids
 
 
 def _children(pid: int) -> list[int]:
@@ -64,7 +64,7 @@ def _start_tui(tmp_path: Path, screen: bytearray) -> tuple[subprocess.Popen[byte
     fcntl.ioctl(slave, termios.TIOCSWINSZ, struct.pack("HHHH", 40, 120, 0, 0))
     env = {**os.environ, "TERM": "xterm-256color", "HOME": str(tmp_path)}
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs.cli", "tui", str(DATA / "fly_2v2g.toml")],
+        [sys.executable, "-m", "gcs", "tui", str(DATA / "fly_2v2g.toml")],
         stdin=slave, stdout=slave, stderr=slave, cwd=ROOT, env=env, start_new_session=True,
     )  # fmt: skip
     os.close(slave)
@@ -111,7 +111,15 @@ def test_sitl_sim_exit_with_parent_ends_when_its_parent_is_killed(
     that would break) and is SIGKILLed; with --exit-with-parent the simulator notices and
     stops, without it it runs on (its resume window is 10 minutes)."""
     pid_file = tmp_path / "sim.pid"
-    args = [sys.executable, "-m", "sitl_sim.cli", "--vehicles", "1", "--port-offset", "3700"]
+    args = [
+        sys.executable,
+        "-m",
+        "sitl_sim",
+        "--vehicles",
+        "1",
+        "--port-offset",
+        "3700",
+    ]
     args += ["--exit-with-parent"] if flag else []
     parent = subprocess.Popen(
         [sys.executable, "-c",

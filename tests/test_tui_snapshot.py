@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gcs.mission import load_mission
-from gcs.plan_types import Assignment, PathPlan, PlanResult
+from gcs.mission.spec import load_mission
+from gcs.planning.plan_types import Assignment, PathPlan, PlanResult
 from gcs.tui.app import GcsApp
 from gcs.tui.controller import map_model_of
 from gcs.tui.messages import LogLines, MissionLoaded, PlanReady, Telemetry

@@ -10,11 +10,11 @@ import octomap
 import pytest
 from scipy.ndimage import distance_transform_edt
 
-from gcs.costmodel import cell_costs
 from gcs.errors import MapError
-from gcs.mission import Box, Cylinder, PlannerSpec, WorldSpec
-from gcs.octomap_io import read_bt_grid, write_bt_grid
-from gcs.world import VoxelWorld
+from gcs.mission.spec import Box, Cylinder, PlannerSpec, WorldSpec
+from gcs.planning.costmodel import cell_costs
+from gcs.planning.octomap_io import read_bt_grid, write_bt_grid
+from gcs.planning.world import VoxelWorld
 
 
 def spec(obstacles: tuple = (), map_path: Path | None = None) -> WorldSpec:  # type: ignore[type-arg]

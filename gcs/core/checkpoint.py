@@ -18,8 +18,8 @@ from gcs.core.mission_build import mission_from_items
 from gcs.core.monitor import VehicleRun
 from gcs.core.reassign import Reassignment
 from gcs.errors import GcsError
-from gcs.mission_items import MissionItem
-from gcs.plan_types import PathPlan
+from gcs.mission.items import MissionItem
+from gcs.planning.plan_types import PathPlan
 
 STATE_VERSION = 1
 STAGES = ("plan", "connect", "upload", "go", "fly", "ended")

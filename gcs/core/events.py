@@ -285,3 +285,20 @@ class EventBus:
             listeners = list(self._listeners)
             for listener in listeners:
                 listener(event)
+
+
+def separation_line(event: SeparationWarning | SeparationHold | SeparationRelease) -> str:
+    """The line of a separation-watch event (``gcs fly`` and the TUI's event log)."""
+    if isinstance(event, SeparationWarning):
+        a, b = event.agents
+        return (
+            f"SEPARATION {a}-{b}: {event.distance_m:.2f} m between centres "
+            f"({event.body_gap_m:.2f} m between bodies) < {event.separation_m:g} m"
+        )
+    failed = "" if event.ok else f" FAILED: {event.message}"
+    if isinstance(event, SeparationHold):
+        return (
+            f"{event.agent}: held to let {event.yields_to} pass (predicted "
+            f"{event.predicted_min_m:.2f} m in {event.in_s:.1f} s){failed}"
+        )
+    return f"{event.agent}: released after {event.held_s:.1f} s, mission goes on{failed}"

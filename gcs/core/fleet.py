@@ -26,11 +26,11 @@ from gcs.errors import AssignmentError, LinkError
 from gcs.link import commands
 from gcs.link.connection import Link, TlogFactory
 from gcs.link.mission_upload import upload_mission
-from gcs.mission import Mission
-from gcs.mission_items import MissionItem
-from gcs.plan_types import PlanResult
-from gcs.signing_key import SigningKey
-from gcs.world import VoxelWorld
+from gcs.mission.items import MissionItem
+from gcs.mission.spec import Mission
+from gcs.planning.plan_types import PlanResult
+from gcs.planning.world import VoxelWorld
+from gcs.signing.key import SigningKey
 
 HEARTBEAT_TIMEOUT_S = 3.0
 HELD_LANDING_PATIENCE_S = 30.0
@@ -128,7 +128,7 @@ class FleetCore(FleetReassign):
     def plan(self, *, allow_partial: bool = False, deconflict: bool = True) -> PlanResult:
         """Costs, assignment, paths and their schedule (``deconflict=False``: predicted and
         checked only); unreachable goals fail unless allow_partial."""
-        from gcs.plan import plan_mission
+        from gcs.planning.plan import plan_mission
 
         pairs = len(self.mission.agents) * len(self.mission.goals)
         try:

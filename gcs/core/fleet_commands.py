@@ -15,8 +15,8 @@ from gcs.errors import CommandDenied, GcsError, LinkError
 from gcs.link import commands
 from gcs.link.connection import Link
 from gcs.link.params import set_param_real32
-from gcs.mission import Mission
-from gcs.mission_items import MAV_CMD_NAV_DELAY
+from gcs.mission.items import MAV_CMD_NAV_DELAY
+from gcs.mission.spec import Mission
 
 PREFLIGHT_DISARM_S = 10.0
 """PX4's COM_DISARM_PRFLT default: an armed vehicle that has not taken off after this long

@@ -15,7 +15,7 @@ from gcs.core.mission_build import VehicleMission
 from gcs.errors import GcsError
 from gcs.link import commands
 from gcs.link.mission_upload import upload_mission
-from gcs.mission import Objective
+from gcs.mission.spec import Objective
 
 if TYPE_CHECKING:
     from gcs.core.fleet import FleetCore

@@ -13,14 +13,14 @@ from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
 from gcs.core.outcome import FlightResult, Outcome, losses_of
-from gcs.disk_fault import DiskFullError
 from gcs.errors import GcsError, PlanningError
-from gcs.mission import Goal, Mission
-from gcs.run_folder import RunFolder
-from gcs.signing_key import SigningKey
+from gcs.mission.spec import Goal, Mission
+from gcs.run.disk_fault import DiskFullError
+from gcs.run.folder import RunFolder
+from gcs.signing.key import SigningKey
 
 if TYPE_CHECKING:
-    from sitl_sim.ports import PortBlock
+    from sitl_sim.process.ports import PortBlock
 
 
 @dataclass(frozen=True)
@@ -224,7 +224,7 @@ class Flight:
     def _connect(self) -> None:
         opts, n = self.options, len(self.mission.agents)
         if opts.connect is None:
-            from gcs.sim_launcher import reserve_ports, start_simulator
+            from gcs.run.sim_launcher import reserve_ports, start_simulator
 
             if self.ports is None:
                 self.ports = reserve_ports(n, opts.port_offset)
@@ -305,7 +305,7 @@ class Flight:
         self._export_missions()
 
     def _adopt_file(self) -> None:
-        from gcs.interchange import read_mission_file
+        from gcs.mission.interchange import read_mission_file
 
         path = self.options.mission_file
         assert path is not None

@@ -1,6 +1,6 @@
 """Per-vehicle missions from planned paths: wait, take off, fly the waypoints, land or hover.
 
-The items are made from the path's legs (:func:`gcs.deconflict.legs.path_legs`, the same
+The items are made from the path's legs (:func:`gcs.planning.deconflict.legs.path_legs`, the same
 description the deconfliction predicts): NAV_DELAY with the schedule's start delay (only when
 there is one: the vehicle waits on its pad), NAV_TAKEOFF straight above the start (start z +
 takeoff_alt), DO_CHANGE_SPEED when the schedule sets a speed, then the planner's simplified
@@ -16,11 +16,8 @@ import itertools
 import math
 from dataclasses import dataclass
 
-from gcs.deconflict.legs import path_legs
-from gcs.deconflict.predict import FlightLegs
 from gcs.frames import GeoOrigin, degE7
-from gcs.mission import FlightSpec, Vec3
-from gcs.mission_items import (
+from gcs.mission.items import (
     MAV_CMD_DO_CHANGE_SPEED,
     MAV_CMD_NAV_DELAY,
     MAV_CMD_NAV_LAND,
@@ -32,7 +29,10 @@ from gcs.mission_items import (
     MAV_FRAME_MISSION,
     MissionItem,
 )
-from gcs.plan_types import PathPlan
+from gcs.mission.spec import FlightSpec, Vec3
+from gcs.planning.deconflict.legs import path_legs
+from gcs.planning.deconflict.predict import FlightLegs
+from gcs.planning.plan_types import PathPlan
 
 
 @dataclass(frozen=True)

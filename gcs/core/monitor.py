@@ -13,9 +13,9 @@ from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
 from gcs.core.mission_build import VehicleMission, distance_to_go_m
-from gcs.mission import Agent, Goal
-from gcs.mission_items import MAV_CMD_NAV_TAKEOFF
-from gcs.plan_types import PathPlan
+from gcs.mission.items import MAV_CMD_NAV_TAKEOFF
+from gcs.mission.spec import Agent, Goal
+from gcs.planning.plan_types import PathPlan
 from gcs.track import TrackSample
 
 if TYPE_CHECKING:  # a type only: the monitor does no I/O and needs no pymavlink

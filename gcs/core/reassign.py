@@ -8,7 +8,7 @@ mission's ``flight.reuse_vehicles`` is true, vehicles that reached their goal an
 crashed one. The planner is the same as ``gcs plan``: D*+ costs from the current positions
 to every open goal, then the Hungarian method; goals left over stay unserved (reported).
 
-The new missions are deconflicted like a first plan (:mod:`gcs.deconflict`): every other
+The new missions are deconflicted like a first plan (:mod:`gcs.planning.deconflict`): every other
 vehicle is an obstacle, where it is (held, lost but still flying, waiting, landed, a wreck)
 or along the rest of its mission (one flying on to its goal), and the re-assigned vehicles
 get start delays (in the air: a NAV_DELAY hold where they are) or re-planned paths. A
@@ -24,10 +24,10 @@ from typing import TYPE_CHECKING, Any
 from gcs.core import events as ev
 from gcs.core.mission_build import VehicleMission, build_continuation_mission
 from gcs.core.monitor import VehicleRun
-from gcs.deconflict.predict import FlightLegs
 from gcs.errors import GcsError
-from gcs.mission import Objective, Vec3
-from gcs.plan_types import PlanResult
+from gcs.mission.spec import Objective, Vec3
+from gcs.planning.deconflict.predict import FlightLegs
+from gcs.planning.plan_types import PlanResult
 
 if TYPE_CHECKING:
     from gcs.core.fleet import FleetCore
@@ -159,7 +159,7 @@ def replan(
 
     Raises GcsError when planning fails (a vehicle inside an obstacle's voxel, ...).
     """
-    from gcs.plan import plan_mission
+    from gcs.planning.plan import plan_mission
 
     goals = open_goals(core) if include_flying else unserved_goals(core)
     starts = candidates(core, include_flying=include_flying)
@@ -202,7 +202,7 @@ def replan(
 
 def _rest_of_mission(core: FleetCore, run: VehicleRun, p_m: Vec3, seq: int) -> FlightLegs | None:
     """The legs a vehicle still flies of its current mission, from where it is."""
-    from gcs.deconflict.schedule import land_z_m
+    from gcs.planning.deconflict.schedule import land_z_m
 
     m = run.mission
     if m is None:
@@ -215,8 +215,8 @@ def _rest_of_mission(core: FleetCore, run: VehicleRun, p_m: Vec3, seq: int) -> F
 
 def deconflict_replan(core: FleetCore, plan: PlanResult, starts: dict[str, Vec3]) -> PlanResult:
     """The re-assignment's paths with a schedule that keeps clear of every other vehicle."""
-    from gcs.costmodel import cell_costs
-    from gcs.deconflict.schedule import deconflict_paths
+    from gcs.planning.costmodel import cell_costs
+    from gcs.planning.deconflict.schedule import deconflict_paths
 
     link = core._link()
     airborne: set[str] = set()

@@ -8,9 +8,9 @@ from typing import Any
 
 from gcs.core.fleet import FleetCore
 from gcs.core.outcome import FlightResult, Outcome
-from gcs.disk_fault import DiskFault, DiskFullError, describe
-from gcs.report import FlownTrack, build_report
-from gcs.run_folder import RunFolder
+from gcs.report.flight import FlownTrack, build_report
+from gcs.run.disk_fault import DiskFault, DiskFullError, describe
+from gcs.run.folder import RunFolder
 
 
 def flown_tracks(core: FleetCore, folder: RunFolder) -> dict[str, FlownTrack]:
@@ -35,7 +35,7 @@ def write_report(
     ``result``: the core's typed outcome; a bool (with ``reason``) is the older form
     (goals served, reason) of :meth:`FleetCore.fly_until_done`: the outcome is then judged
     again from the core's records."""
-    from gcs.report_plot import plot_report
+    from gcs.report.plot import plot_report
 
     if not isinstance(result, FlightResult):
         result = core.outcome()

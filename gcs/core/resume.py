@@ -27,9 +27,9 @@ from gcs.core.checkpoint import ResumeError, items_of, restore, validate_state
 from gcs.core.flight import Flight, FlyOptions
 from gcs.core.resume_progress import recognise_unwatched_progress
 from gcs.link.mission_upload import download_mission
-from gcs.mission import load_mission
-from gcs.run_folder import STATE_FILE, RunFolder
-from gcs.signing_key import SigningKey, load_signing_key
+from gcs.mission.spec import load_mission
+from gcs.run.folder import STATE_FILE, RunFolder
+from gcs.signing.key import SigningKey, load_signing_key
 
 MISSION_MODE = "AUTO.MISSION"
 _SEQ_WAIT_S = 5.0
@@ -136,7 +136,7 @@ class ResumedFlight(Flight):
     def _adopt(self, sim: dict[str, Any], where: Path) -> Any:
         """The run's simulator, adopted again: only the process that holds the run's port
         lock (a decoy with "sitl_sim" in its command line is refused, and never signalled)."""
-        from gcs.sim_launcher import AdoptedSim, not_the_simulator, pid_alive
+        from gcs.run.sim_launcher import AdoptedSim, not_the_simulator, pid_alive
 
         pid, offset = sim["pid"], self.options.port_offset
         if not isinstance(pid, int) or isinstance(pid, bool) or not 0 < pid < 2**31:  # pid_t

@@ -18,7 +18,7 @@ claiming its system id from any other address is dropped. Where a vehicle sends 
 given in advance (``vehicle_addresses``): then not even its first heartbeat is taken from
 elsewhere (without that, on an unsigned link, whoever speaks first for a system id owns it).
 With a signing key, a packet that is not correctly signed MAVLink 2 with a fresh timestamp
-(:mod:`gcs.signing_check`) is dropped too, so only a signed packet can discover a vehicle.
+(:mod:`gcs.signing.check`) is dropped too, so only a signed packet can discover a vehicle.
 Dropped packets change no state, reach no subscriber and no .tlog; they are counted
 (:meth:`Link.rejected_counts`) and reported through ``on_warning`` at a limited rate
 (:mod:`gcs.link.rejects`).
@@ -43,8 +43,8 @@ from gcs.link.tlog import TlogWriter
 from gcs.link.urls import EndpointUrl as EndpointUrl
 from gcs.link.urls import resolve_ipv4
 from gcs.link.vehicle_state import MAV_TYPE_GCS, VehicleSnapshot, VehicleState
-from gcs.signing_check import SignatureChecker, signing_timestamp
-from gcs.signing_key import SigningKey
+from gcs.signing.check import SignatureChecker, signing_timestamp
+from gcs.signing.key import SigningKey
 
 GCS_SYSTEM_ID = 255
 GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl
@@ -212,7 +212,7 @@ class Link:
             time.sleep(min(_WAIT_STEP_S, max(0.0, deadline - time.monotonic())))
 
     def rejected_counts(self, sysid: int | None = None) -> dict[str, int]:
-        """Packets dropped so far, by reason (signing reasons of :mod:`gcs.signing_check`,
+        """Packets dropped so far, by reason (signing reasons of :mod:`gcs.signing.check`,
         or ``"other address"``): those claiming one system id, or all."""
         return self._rejects.counts(sysid)
 

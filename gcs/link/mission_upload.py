@@ -29,7 +29,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 from gcs.errors import LinkError, MissionRejected
 from gcs.frames import degE7
 from gcs.link.connection import GCS_SYSTEM_ID, Link
-from gcs.mission_items import MissionItem
+from gcs.mission.items import MissionItem
 
 FIRST_TIMEOUT_S = 1.5
 ITEM_TIMEOUT_S = 0.25

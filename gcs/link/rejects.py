@@ -1,7 +1,7 @@
 """Packets the link dropped: counted per vehicle and reason, reported at a limited rate.
 
 The ground station drops a packet that is not correctly signed (with a key; the reasons of
-:mod:`gcs.signing_check`) or that claims a known vehicle's system id from another address
+:mod:`gcs.signing.check`) or that claims a known vehicle's system id from another address
 than the one the vehicle was discovered at (``OTHER_ADDRESS``). A flood of them must neither
 flood the operator nor hide: the first drop of a (vehicle, reason) is reported at once, the
 ones after it as one line with their count per ``REPORT_PERIOD_S``; a spray over many system

@@ -1,1 +1,1 @@
-"""gcs tui: the Textual operator console (textual lives only here and in gcs.cli_tui)."""
+"""gcs tui: the Textual operator console (textual lives only here and in gcs.cli.tui)."""

@@ -14,7 +14,7 @@ from textual.containers import Horizontal, Vertical
 from textual.css.query import NoMatches
 from textual.widgets import Footer, Header
 
-from gcs.mission import Objective
+from gcs.mission.spec import Objective
 from gcs.tui.backend import FleetBackend
 from gcs.tui.commands import FleetCommands
 from gcs.tui.confirm import ConfirmAbort, ConfirmAbortVehicle, ConfirmQuit, OpenMission
@@ -95,7 +95,7 @@ class GcsApp(App[int]):
         self.controller.close()
 
     def exit_on_signal(self, signum: int) -> None:
-        """SIGTERM or SIGHUP (installed by :mod:`gcs.cli_tui`, called in the main thread):
+        """SIGTERM or SIGHUP (installed by :mod:`gcs.cli.tui`, called in the main thread):
         quit as ``q`` does, from the app's event loop (before it runs: KeyboardInterrupt)."""
         loop = self._signal_loop
         if loop is None or loop.is_closed():

@@ -10,8 +10,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Literal, Protocol
 
-from gcs.mission import Mission, Objective
-from gcs.plan_types import PlanResult
+from gcs.mission.spec import Mission, Objective
+from gcs.planning.plan_types import PlanResult
 from gcs.tui.view_models import LogEntry, VehicleView
 
 LogSink = Callable[[LogEntry], None]

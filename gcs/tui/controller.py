@@ -18,10 +18,10 @@ from typing import Any
 from textual.app import App
 from textual.message import Message
 
-from gcs.deconflict.schedule import Deconfliction
 from gcs.errors import GcsError
-from gcs.mission import Mission, Objective, load_mission
-from gcs.plan_types import PlanResult
+from gcs.mission.spec import Mission, Objective, load_mission
+from gcs.planning.deconflict.schedule import Deconfliction
+from gcs.planning.plan_types import PlanResult
 from gcs.tui.backend import FleetBackend, VehicleAction
 from gcs.tui.messages import ActionFinished, LogLines, MissionLoaded, PlanReady, Telemetry
 from gcs.tui.view_models import LogEntry, LogLevel, MapModel, VehicleView
@@ -50,7 +50,7 @@ VEHICLE_ACTIONS: dict[str, tuple[str, VehicleAction]] = {
 
 def map_model_of(mission: Mission) -> MapModel:
     """The map view's model of a mission's world (built by the planner's VoxelWorld)."""
-    from gcs.world import VoxelWorld
+    from gcs.planning.world import VoxelWorld
 
     world = VoxelWorld.from_spec(mission.world)
     return MapModel(
@@ -67,7 +67,7 @@ def plan_for(mission: Mission, objective: Objective) -> PlanResult:
 
     Goals nobody can reach are left unserved (and shown so) rather than failing the plan.
     """
-    from gcs.plan import plan_mission
+    from gcs.planning.plan import plan_mission
 
     m = replace(mission, planner=replace(mission.planner, objective=objective))
     return plan_mission(m, full_matrix=True, allow_partial=True)

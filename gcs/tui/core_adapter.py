@@ -1,7 +1,7 @@
 """The TUI's backend over the real ground-station core (:class:`gcs.core.fleet.FleetCore`).
 
 Turns core events into log lines, core state into :class:`VehicleView` rows, and starts the
-embedded simulator (:mod:`gcs.sim_launcher`) when no ``--connect`` URL is given.
+embedded simulator (:mod:`gcs.run.sim_launcher`) when no ``--connect`` URL is given.
 """
 
 from __future__ import annotations
@@ -16,9 +16,9 @@ from typing import TYPE_CHECKING, Any
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore, expected_sysids
 from gcs.errors import LinkError
-from gcs.mission import Mission, Objective
-from gcs.plan_types import PlanResult
-from gcs.signing_key import SigningKey
+from gcs.mission.spec import Mission, Objective
+from gcs.planning.plan_types import PlanResult
+from gcs.signing.key import SigningKey
 from gcs.tui.backend import LogSink, VehicleAction
 from gcs.tui.core_events import entry_of, outcome_entry
 from gcs.tui.view_models import LogEntry, VehicleView
@@ -72,7 +72,7 @@ class CoreBackend:
         """Start sitl-sim unless connecting to running vehicles, then wait for them."""
         sim_alive: Callable[[], None] | None = None
         if self.connect_url is None:
-            from gcs.sim_launcher import reserve_ports, start_simulator
+            from gcs.run.sim_launcher import reserve_ports, start_simulator
 
             n = len(self.mission.agents)
             ports = reserve_ports(n, self.port_offset)

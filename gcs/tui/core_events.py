@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from gcs.core import events as ev
 from gcs.core.outcome import FlightResult, Outcome
-from gcs.fly_view import separation_line
 from gcs.tui.view_models import LogEntry, LogLevel
 
 _SEVERITY_LEVEL: dict[int, LogLevel] = {0: "error", 1: "error", 2: "error", 3: "error", 4: "warn"}
@@ -59,7 +58,7 @@ def entry_of(event: ev.Event) -> LogEntry | None:
     if isinstance(event, ev.SeparationWarning | ev.SeparationHold | ev.SeparationRelease):
         level = "ok" if isinstance(event, ev.SeparationRelease) and event.ok else "warn"
         sysid = None if isinstance(event, ev.SeparationWarning) else event.sysid
-        return LogEntry(level, separation_line(event), sysid)
+        return LogEntry(level, ev.separation_line(event), sysid)
     if isinstance(event, ev.FlightEnded):
         return LogEntry(
             _ENDED_LEVEL[event.outcome], f"flight ended ({event.outcome}): {event.reason}"

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from textual.message import Message
 
-from gcs.mission import Mission
-from gcs.plan_types import PlanResult
+from gcs.mission.spec import Mission
+from gcs.planning.plan_types import PlanResult
 from gcs.tui.view_models import LogEntry, MapModel, VehicleView
 
 

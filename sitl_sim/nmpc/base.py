@@ -8,6 +8,7 @@ from typing import Any
 
 import numpy as np
 
+from sitl_sim.dynamics.plant import NU, NX
 from sitl_sim.nmpc.model import (
     FloatArray,
     NmpcConfig,
@@ -16,7 +17,6 @@ from sitl_sim.nmpc.model import (
     predict,
     step_function,
 )
-from sitl_sim.plant import NU, NX
 
 STATUS_NOT_SOLVED = "not_solved"
 """No solve since construction or reset()."""

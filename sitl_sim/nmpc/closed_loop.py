@@ -7,10 +7,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl_sim.autopilot.reference import Reference
+from sitl_sim.dynamics.plant import NU, NX, Plant
 from sitl_sim.nmpc.base import NmpcSolver
 from sitl_sim.nmpc.model import FloatArray, NmpcWeights
-from sitl_sim.plant import NU, NX, Plant
-from sitl_sim.reference import Reference
 
 
 @dataclass(frozen=True)

@@ -28,8 +28,8 @@ import casadi as cs
 import numpy as np
 import numpy.typing as npt
 
+from sitl_sim.dynamics.plant import NU, NX, PlantParams
 from sitl_sim.errors import ConfigError
-from sitl_sim.plant import NU, NX, PlantParams
 
 FloatArray = npt.NDArray[np.float64]
 
@@ -165,7 +165,7 @@ class ParamLayout:
 
 
 def continuous_dynamics(x: cs.SX, u: cs.SX, params: PlantParams) -> cs.SX:
-    """Eq. (4) symbolically: the same model as ``sitl_sim.plant.dynamics``."""
+    """Eq. (4) symbolically: the same model as ``sitl_sim.dynamics.plant.dynamics``."""
     roll, pitch, thrust = x[6], x[7], u[0]
     thrust_cos_roll = thrust * cs.cos(roll)
     acc = cs.vertcat(

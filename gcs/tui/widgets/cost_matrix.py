@@ -10,7 +10,7 @@ from rich.text import Text
 from textual.containers import ScrollableContainer
 from textual.widgets import Static
 
-from gcs.plan_types import PlanResult
+from gcs.planning.plan_types import PlanResult
 from gcs.tui.palette import agent_colour
 
 CHOSEN_STYLE = "bold black on #87d75f"

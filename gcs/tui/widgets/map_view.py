@@ -16,7 +16,7 @@ from textual.geometry import Region
 from textual.strip import Strip
 from textual.widget import Widget
 
-from gcs.plan_types import PlanResult
+from gcs.planning.plan_types import PlanResult
 from gcs.tui.palette import QUIET_STYLE, agent_colour, blend, vehicle_label
 from gcs.tui.view_models import MapModel, Vec3, VehicleView
 from gcs.tui.widgets.map_render import (

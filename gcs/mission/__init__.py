@@ -1,0 +1,1 @@
+"""Mission files: TOML into frozen dataclasses, their items, limits and exports (pure)."""

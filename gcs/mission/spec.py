@@ -1,0 +1,238 @@
+"""Mission files: TOML loaded into frozen, validated dataclasses.
+
+Every validation error is a :class:`gcs.errors.MissionError` naming the file, the field
+(dotted, with list indices, e.g. ``agents[2].start_m``) and what is wrong.
+Coordinates are in the world frame: x east, y north, z up, metres.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal
+
+from gcs.errors import MissionError
+from gcs.frames import GeoOrigin
+
+Vec3 = tuple[float, float, float]
+Objective = Literal["sum", "bottleneck"]
+OccupiedMode = Literal["impassable", "reference"]
+AtGoal = Literal["land", "hover"]
+
+INSIDE_TOL_M = 1e-9
+"""A point this close to an obstacle's surface counts as inside (voxel centres computed in
+floating point, e.g. 0.6000000000000005, must not slip out of a face at 0.6)."""
+
+DEFAULT_ORIGIN_LLA: Vec3 = (65.6177, 22.1370, 10.0)
+"""Fixed default geodetic origin (Luleå, the paper's lab) when a mission gives none."""
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box obstacle."""
+
+    min_m: Vec3
+    """Lower corner (x, y, z), world metres."""
+    max_m: Vec3
+    """Upper corner (x, y, z), world metres."""
+    kind: Literal["box"] = "box"
+    """Obstacle kind tag."""
+
+    def contains(self, p_world_m: Vec3) -> bool:
+        """True when the point lies inside the closed box."""
+        t = INSIDE_TOL_M
+        return all(
+            lo - t <= v <= hi + t
+            for lo, v, hi in zip(self.min_m, p_world_m, self.max_m, strict=True)
+        )
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """Vertical cylinder obstacle."""
+
+    center_m: tuple[float, float]
+    """Axis position (x, y), world metres."""
+    radius_m: float
+    """Radius, metres."""
+    z_m: tuple[float, float]
+    """Bottom and top z, world metres."""
+    kind: Literal["cylinder"] = "cylinder"
+    """Obstacle kind tag."""
+
+    def contains(self, p_world_m: Vec3) -> bool:
+        """True when the point lies inside the closed cylinder."""
+        dx = p_world_m[0] - self.center_m[0]
+        dy = p_world_m[1] - self.center_m[1]
+        t = INSIDE_TOL_M
+        inside_z = self.z_m[0] - t <= p_world_m[2] <= self.z_m[1] + t
+        return inside_z and math.hypot(dx, dy) <= self.radius_m + t
+
+
+Obstacle = Box | Cylinder
+
+
+@dataclass(frozen=True)
+class WorldSpec:
+    """The known 3D map: bounds, resolution, geodetic origin, obstacles and an optional OctoMap."""
+
+    bounds_min_m: Vec3
+    """Lower corner of the mapped volume, world metres."""
+    bounds_max_m: Vec3
+    """Upper corner of the mapped volume, world metres."""
+    resolution_m: float
+    """Voxel edge length, metres."""
+    origin_lla: Vec3 = DEFAULT_ORIGIN_LLA
+    """Latitude (deg), longitude (deg), altitude AMSL (m) of the world origin."""
+    map_path: Path | None = None
+    """OctoMap .bt file (resolved against the mission file's folder), or None."""
+    obstacles: tuple[Obstacle, ...] = ()
+    """Box and cylinder obstacles, rasterised at the resolution."""
+
+    @property
+    def geo_origin(self) -> GeoOrigin:
+        """The origin as a frame-conversion object."""
+        return GeoOrigin(*self.origin_lla)
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """Grid size (nx, ny, nz) in voxels."""
+        return tuple(  # type: ignore[return-value]
+            max(1, round((hi - lo) / self.resolution_m))
+            for lo, hi in zip(self.bounds_min_m, self.bounds_max_m, strict=True)
+        )
+
+    def voxel_of(self, p_world_m: Vec3) -> tuple[int, int, int]:
+        """Index of the voxel that contains a point: floor((p - origin) / resolution)."""
+        return tuple(  # type: ignore[return-value]
+            math.floor((v - lo) / self.resolution_m)
+            for v, lo in zip(p_world_m, self.bounds_min_m, strict=True)
+        )
+
+    def voxel_center(self, index: tuple[int, int, int]) -> Vec3:
+        """World centre of a voxel: origin + (index + 0.5) * resolution."""
+        return tuple(  # type: ignore[return-value]
+            lo + (i + 0.5) * self.resolution_m
+            for i, lo in zip(index, self.bounds_min_m, strict=True)
+        )
+
+    def in_bounds(self, p_world_m: Vec3) -> bool:
+        """True when the point's voxel is inside the grid."""
+        idx = self.voxel_of(p_world_m)
+        return all(0 <= i < n for i, n in zip(idx, self.shape, strict=True))
+
+
+@dataclass(frozen=True)
+class PlannerSpec:
+    """D*+ planner and assignment settings."""
+
+    risk_radius_vox: int = 2
+    """D*+ safety distance r, voxels (Chebyshev radius of the risk cube)."""
+    unknown_cost: float = 10000.0
+    """D*+ cost U of an unknown voxel; also scales the risk layer."""
+    objective: Objective = "sum"
+    """"sum" (Hungarian, the paper) or "bottleneck" (minimise the largest cost, then the sum)."""
+    occupied: OccupiedMode = "impassable"
+    """"impassable" (default) or "reference" (occupied voxels cost 2e9, as the C++ D*+)."""
+
+
+@dataclass(frozen=True)
+class FlightSpec:
+    """How the vehicles fly the assigned paths."""
+
+    cruise_speed_mps: float = 1.0
+    """Cruise speed along the path, m/s."""
+    takeoff_alt_m: float = 1.0
+    """Height above the start position of the take-off item, metres."""
+    acceptance_radius_m: float = 0.4
+    """A goal counts as reached within this distance (the paper's 0.4 m)."""
+    timeout_s: float = 300.0
+    """Give up on the flight after this much simulated time, seconds."""
+    reuse_vehicles: bool = False
+    """Re-assignment may send vehicles that already reached their goal to unserved goals."""
+    body_radius_m: float = 0.15
+    """Radius of the sphere that models a vehicle's body for crash checks, metres."""
+    separation_m: float = 1.0
+    """Least distance kept between two vehicles' centres (planned and watched), metres."""
+    at_goal: AtGoal = "land"
+    """"land" at each goal (default) or "hover" there (then landed only where it is safe)."""
+
+
+@dataclass(frozen=True)
+class SimSpec:
+    """Disturbances of the simulator that flies this mission (all off by default)."""
+
+    wind_mps: Vec3 = (0.0, 0.0, 0.0)
+    """Mean wind (x east, y north, z up), m/s, acting through the plant's drag."""
+    gust_mps: float = 0.0
+    """Standard deviation of the gusts around the mean wind, m/s (0: no gusts)."""
+    gps_noise_m: float = 0.0
+    """Standard deviation of the noise on the reported position, metres (0: exact)."""
+    seed: int = 0
+    """Seed of the disturbances: the same seed flies the same gusts and noise."""
+
+
+@dataclass(frozen=True)
+class Agent:
+    """One UAV of the fleet."""
+
+    id: str
+    """Unique name of the agent, e.g. "A1"."""
+    start_m: Vec3
+    """Start position, world metres."""
+    sysid: int | None = None
+    """MAVLink system id of the vehicle flying this agent (None: in order, 1, 2, ...)."""
+
+
+@dataclass(frozen=True)
+class Goal:
+    """One target position to serve."""
+
+    id: str
+    """Unique name of the goal, e.g. "T1"."""
+    position_m: Vec3
+    """Goal position, world metres."""
+
+
+@dataclass(frozen=True)
+class Mission:
+    """A whole mission file."""
+
+    path: Path
+    """The file this mission was loaded from."""
+    world: WorldSpec
+    """The known map."""
+    planner: PlannerSpec
+    """Planner and assignment settings."""
+    flight: FlightSpec
+    """Flight settings."""
+    agents: tuple[Agent, ...]
+    """The fleet."""
+    goals: tuple[Goal, ...]
+    """The targets."""
+    name: str = ""
+    """Optional human-readable name."""
+    sim: SimSpec = field(default_factory=SimSpec)
+    """Simulator disturbances ([sim] table; used by sitl-sim --mission and gcs fly's simulator)."""
+    extra: dict[str, Any] = field(default_factory=dict, compare=False, repr=False)
+    """Reserved for tools; always empty from load_mission."""
+
+
+def load_mission(path: str | Path) -> Mission:
+    """Read and validate a mission file; raises MissionError on any problem."""
+    from gcs.mission.parse import parse_mission
+
+    p = Path(path)
+    if p.is_dir():
+        raise MissionError(str(p), "<file>", "is a directory, not a mission file")
+    if not p.is_file():
+        raise MissionError(str(p), "<file>", "no such file")
+    try:
+        data = tomllib.loads(p.read_text(encoding="utf-8"))
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise MissionError(str(p), "<file>", f"not valid TOML: {exc}") from None
+    except OSError as exc:
+        raise MissionError(str(p), "<file>", f"cannot read: {exc.strerror}") from None
+    return parse_mission(p, data)

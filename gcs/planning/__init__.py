@@ -1,0 +1,1 @@
+"""Planning (pure): the voxel world, D*+ costs, searches, cost matrix, assignment, paths."""

@@ -1,0 +1,142 @@
+"""Conflicts: two predicted bodies closer than the separation at the same time.
+
+Trajectories are sampled on one time grid (:class:`Samples`); every pair is checked at once
+with numpy. Each vehicle may fly up to ``margin_s`` early or late along its predicted track.
+When both are off by the same amount their distance is one the prediction reaches at
+another time; what matters is the difference of the two errors, up to ``2 margin_s``. So a
+pair (i, j) is in conflict when, for some time t and some shift ``|s| <= 2 margin_s``,
+``|p_i(t + s) - p_j(t)| < separation_m``: exact up to the sampling. It is evaluated in two
+stages: a bound first (``|p_i(t) - p_j(t)| - reach_i(t)``, with ``reach_i(t)`` the farthest
+vehicle i gets from ``p_i(t)`` within the shift window), then the exact shifted minimum only
+where the bound fails (near encounters).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.planning.deconflict.predict import Trajectory
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+SAMPLE_DT_S = 0.1
+"""Spacing of the common time grid, s."""
+TOL_M = 1e-3
+"""A distance this little under the separation still counts as kept (float rounding of two
+pads placed exactly ``separation_m`` apart), m."""
+
+
+@dataclass(frozen=True)
+class Samples:
+    """Trajectories on a common grid ``t_k = k * dt_s``."""
+
+    agents: tuple[str, ...]
+    dt_s: float
+    points_m: FloatArray
+    """(n, T, 3) positions, world metres."""
+
+
+@dataclass(frozen=True)
+class Conflict:
+    """The closest approach of one pair of vehicles in conflict."""
+
+    a: str
+    b: str
+    time_s: float
+    """Time of the closest approach, s from the common start."""
+    distance_m: float
+    """Predicted distance between the centres then (no timing error), m."""
+    point_m: tuple[float, float, float]
+    """Midpoint of the two centres then, world metres."""
+
+
+def window_samples(margin_s: float, dt_s: float) -> int:
+    """Samples of the relative shift window (2 margin_s) on each side."""
+    return int(np.ceil(2.0 * margin_s / dt_s - 1e-9))
+
+
+def reach_m(points_m: FloatArray, w: int) -> FloatArray:
+    """(..., T): the farthest a track gets from p(t) within t +- w samples, m."""
+    out = np.zeros(points_m.shape[:-1])
+    n = points_m.shape[-2]
+    for s in range(1, min(w, n - 1) + 1):
+        step = np.linalg.norm(points_m[..., s:, :] - points_m[..., :-s, :], axis=-1)
+        out[..., s:] = np.maximum(out[..., s:], step)
+        out[..., :-s] = np.maximum(out[..., :-s], step)
+    return out
+
+
+def shifted_min_m(track_m: FloatArray, others_m: FloatArray, t_idx: IntArray, w: int) -> FloatArray:
+    """min over |s| <= w of |track(t + s) - other(t)| at the given (other, t) entries."""
+    n = track_m.shape[0]
+    shifts = np.arange(-w, w + 1)
+    idx = np.clip(t_idx[:, None] + shifts[None, :], 0, n - 1)
+    d = np.linalg.norm(track_m[idx] - others_m[:, None, :], axis=-1)
+    result: FloatArray = d.min(axis=1)
+    return result
+
+
+def too_close(
+    track_m: FloatArray, reach: FloatArray, others_m: FloatArray, separation_m: float, w: int
+) -> NDArray[np.bool_]:
+    """(m,): which of the other tracks (m, T, 3) one track (T, 3) comes too close to."""
+    d = np.linalg.norm(others_m - track_m[None], axis=-1)
+    maybe = d - reach[None] < separation_m - TOL_M
+    rows, cols = np.nonzero(maybe)
+    bad = np.zeros(others_m.shape[0], dtype=bool)
+    if rows.size == 0:
+        return bad
+    exact = shifted_min_m(track_m, others_m[rows, cols], cols.astype(np.int64), w)
+    bad[rows[exact < separation_m - TOL_M]] = True
+    return bad
+
+
+def sample(trajectories: Sequence[Trajectory], horizon_s: float, dt_s: float) -> Samples:
+    """Every trajectory on the grid 0, dt, ..., >= horizon_s."""
+    steps = int(np.ceil(horizon_s / dt_s)) + 1
+    times = dt_s * np.arange(steps, dtype=np.float64)
+    points = (
+        np.stack([tr.at(times) for tr in trajectories]) if trajectories else np.zeros((0, steps, 3))
+    )
+    return Samples(tuple(t.agent for t in trajectories), dt_s, points)
+
+
+def find_conflicts(s: Samples, separation_m: float, margin_s: float = 0.0) -> list[Conflict]:
+    """Every pair whose predicted bodies come closer than the separation (with the margin)."""
+    w = window_samples(margin_s, s.dt_s)
+    reach = reach_m(s.points_m, w)
+    out: list[Conflict] = []
+    for i in range(len(s.agents)):
+        others = s.points_m[i + 1 :]
+        if others.shape[0] == 0:
+            continue
+        bad = too_close(s.points_m[i], reach[i], others, separation_m, w)
+        for k in np.flatnonzero(bad):
+            j = i + 1 + int(k)
+            d = np.linalg.norm(s.points_m[i] - s.points_m[j], axis=-1)
+            t = int(np.argmin(d))
+            mid = 0.5 * (s.points_m[i, t] + s.points_m[j, t])
+            out.append(
+                Conflict(
+                    s.agents[i],
+                    s.agents[j],
+                    t * s.dt_s,
+                    float(d[t]),
+                    (float(mid[0]), float(mid[1]), float(mid[2])),
+                )
+            )
+    return out
+
+
+def min_separation_m(s: Samples) -> float:
+    """Smallest predicted distance between any two centres at any time (inf: < 2 vehicles)."""
+    best = float("inf")
+    for i in range(len(s.agents) - 1):
+        d = np.linalg.norm(s.points_m[i + 1 :] - s.points_m[i][None], axis=-1)
+        best = min(best, float(d.min()))
+    return best

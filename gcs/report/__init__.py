@@ -1,0 +1,1 @@
+"""What a run leaves for people: the flight report, its plot, tracks, plan text."""

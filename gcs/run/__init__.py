@@ -1,0 +1,1 @@
+"""One run's edges: its folder and files, signals, and the embedded simulator process."""

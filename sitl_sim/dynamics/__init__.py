@@ -1,0 +1,1 @@
+"""The plant and the world it touches (pure): dynamics, wind, ground, contacts, crashes."""

@@ -1,0 +1,93 @@
+"""The shared board of vehicle states: positions and contact marks of every vehicle of a
+simulator, in shared memory, so that vehicles stepped by different worker processes can touch.
+
+The Supervisor creates one board (:func:`create`, a lock-free ``multiprocessing`` RawArray of
+the spawn context) and hands it to every worker. Row i belongs to vehicle i (fleet index):
+``[x, y, z, state, hit_by]``. Every tick each worker writes x, y, z and state
+(:mod:`sitl_sim.dynamics.contact`: absent, on the ground, in the air) of its own vehicles, then
+looks
+for contacts of its vehicles with every vehicle. A worker that finds a contact of its vehicle
+i with another worker's vehicle j crashes i and writes ``hit_by = i + 1`` into row j; the
+owner of j crashes j when it sees the mark (both crash even if only one worker saw the
+contact, e.g. because the other had not stepped yet). Each 8-byte field has one writer at a
+time (the owner writes columns 0..3, others column 4), so no lock is needed; another
+worker's row is at most one of its ticks old.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from sitl_sim.dynamics.contact import ABSENT, IntArray, contacts
+from sitl_sim.dynamics.plant import FloatArray
+
+COLUMNS = 5
+IX_STATE = 3
+IX_HIT_BY = 4
+
+
+def create(ctx: Any, n_vehicles: int) -> Any:
+    """A zeroed board for ``n_vehicles`` in shared memory (pass it to the workers)."""
+    return ctx.RawArray("d", n_vehicles * COLUMNS)
+
+
+class ContactBoard:
+    """A worker's view of the shared board (numpy over the shared buffer)."""
+
+    def __init__(self, raw: Any, n_vehicles: int) -> None:
+        self._raw = raw  # keeps the shared buffer alive
+        self.table: FloatArray = np.frombuffer(raw, dtype=np.float64).reshape(n_vehicles, COLUMNS)
+
+    @classmethod
+    def local(cls, n_vehicles: int) -> ContactBoard:
+        """A board in this process only (one worker, or tests)."""
+        return cls(bytearray(n_vehicles * COLUMNS * 8), n_vehicles)
+
+    def write(self, index: int, position_m: FloatArray, state: float) -> None:
+        """Publish vehicle ``index``'s position and state."""
+        row = self.table[index]
+        row[0:3] = position_m[0:3]
+        row[IX_STATE] = state
+
+    def write_many(self, indices: IntArray, positions_m: FloatArray, states: FloatArray) -> None:
+        """Publish the positions (n, 3) and states (n,) of vehicles ``indices``."""
+        self.table[indices, 0:3] = positions_m[:, 0:3]
+        self.table[indices, IX_STATE] = states
+
+    def positions_m(self) -> FloatArray:
+        """A snapshot of every vehicle's position (n, 3)."""
+        snapshot: FloatArray = self.table[:, 0:3].copy()
+        return snapshot
+
+    def states(self) -> FloatArray:
+        """A snapshot of every vehicle's state (n,)."""
+        snapshot: FloatArray = self.table[:, IX_STATE].copy()
+        return snapshot
+
+    def mark_hit(self, index: int, by_index: int) -> None:
+        """Tell vehicle ``index``'s worker that vehicle ``by_index`` touched it."""
+        self.table[index, IX_HIT_BY] = by_index + 1
+
+    def hit_by(self, index: int) -> int | None:
+        """The vehicle another worker saw touching vehicle ``index``, or None."""
+        mark = int(self.table[index, IX_HIT_BY])
+        return mark - 1 if mark > 0 else None
+
+    def resolve(self, own: IntArray, body_radius_m: float) -> list[tuple[int, int]]:
+        """Every (mine, other) such that vehicle ``mine`` (one of ``own``) must crash
+        because it touches ``other``: contacts seen now (the other vehicle, if it is not
+        ours, is marked so that its worker crashes it too) and marks left by other workers.
+        Call after writing every own vehicle."""
+        found = contacts(own, self.positions_m(), self.states(), body_radius_m)
+        if found:
+            mine = {int(i) for i in own}
+            for a, b in found:
+                if b not in mine:
+                    self.mark_hit(b, a)
+        marks = self.table[own, IX_HIT_BY]
+        hit = (marks > 0.0) & (self.table[own, IX_STATE] != ABSENT)
+        for i, mark in zip(own[hit], marks[hit], strict=True):
+            found.append((int(i), int(mark) - 1))
+        return found

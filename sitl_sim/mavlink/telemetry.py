@@ -1,0 +1,283 @@
+"""Telemetry streams at PX4-like default rates, re-timed by SET_MESSAGE_INTERVAL.
+
+Default rates follow PX4's MAVLINK_MODE_NORMAL stream table, rounded to a period that is a
+whole number of 20 Hz control ticks: HEARTBEAT 1 Hz, SYS_STATUS 1 Hz, EXTENDED_SYS_STATE
+1 Hz, ATTITUDE 20 Hz (PX4: 15), GLOBAL_POSITION_INT 5 Hz, LOCAL_POSITION_NED 5 Hz (PX4: 1),
+HOME_POSITION 0.5 Hz, BATTERY_STATUS 0.5 Hz, MISSION_CURRENT 1 Hz (and on change),
+GPS_RAW_INT 1 Hz (a perfect 3D fix), VFR_HUD 4 Hz.
+
+Position: what the vehicle REPORTS (LOCAL_POSITION_NED, GLOBAL_POSITION_INT with its
+relative altitude, GPS_RAW_INT, VFR_HUD's altitude) is the true position plus the vehicle's
+``position_error_m`` (:mod:`sitl_sim.dynamics.disturbance`: zero unless ``--gps-noise-m``);
+velocities,
+attitude and HOME_POSITION are exact.
+
+Attitude: the plant's world-frame (ENU, yaw 0 = facing east) roll/pitch become NED body
+Euler angles through ``gcs.frames.world_attitude_to_ned``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from gcs.frames import degE7, world_attitude_to_ned, world_rates_to_ned, world_to_ned
+from sitl_sim.autopilot.modes import base_mode
+from sitl_sim.dynamics.clock import Rates
+from sitl_sim.dynamics.plant import FloatArray
+
+if TYPE_CHECKING:
+    from sitl_sim.mavlink.vehicle import Vehicle
+
+MSG_HEARTBEAT = 0
+MSG_SYS_STATUS = 1
+MSG_GPS_RAW_INT = 24
+MSG_ATTITUDE = 30
+MSG_LOCAL_POSITION_NED = 32
+MSG_GLOBAL_POSITION_INT = 33
+MSG_MISSION_CURRENT = 42
+MSG_VFR_HUD = 74
+MSG_BATTERY_STATUS = 147
+MSG_AUTOPILOT_VERSION = 148
+MSG_HOME_POSITION = 242
+MSG_EXTENDED_SYS_STATE = 245
+
+DEFAULT_RATES_HZ: dict[int, float] = {
+    MSG_HEARTBEAT: 1.0,
+    MSG_SYS_STATUS: 1.0,
+    MSG_EXTENDED_SYS_STATE: 1.0,
+    MSG_ATTITUDE: 20.0,
+    MSG_GLOBAL_POSITION_INT: 5.0,
+    MSG_LOCAL_POSITION_NED: 5.0,
+    MSG_HOME_POSITION: 0.5,
+    MSG_BATTERY_STATUS: 0.5,
+    MSG_MISSION_CURRENT: 1.0,
+    MSG_GPS_RAW_INT: 1.0,
+    MSG_VFR_HUD: 4.0,
+}
+
+MAV_TYPE_QUADROTOR = 2
+MAV_AUTOPILOT_PX4 = 12
+MAV_STATE_STANDBY = 3
+MAV_STATE_ACTIVE = 4
+MAV_STATE_EMERGENCY = 6
+SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20 | 0x400 | 0x800 | 0x1000 | 0x8000 | 0x200000
+"""Gyro, accel, mag, baro, GPS, angular rate / attitude / yaw position control, motors, AHRS."""
+PREARM_CHECK = 0x10000000
+"""MAV_SYS_STATUS_PREARM_CHECK: set in health when arming checks pass."""
+BATTERY_FULL_V = 16.8
+BATTERY_EMPTY_V = 13.2
+"""4S pack: full and empty voltage, V."""
+MISSION_STATE_NO_MISSION = 1
+MISSION_STATE_NOT_STARTED = 2
+MISSION_STATE_ACTIVE = 3
+MISSION_STATE_COMPLETE = 5
+
+
+class StreamScheduler:
+    """Which streams are due at a control tick; periods are whole numbers of ticks."""
+
+    def __init__(self, rates: Rates, defaults: dict[int, float] | None = None) -> None:
+        self.rates = rates
+        self.defaults = dict(defaults or DEFAULT_RATES_HZ)
+        self.period_ticks = {m: rates.ticks_for_rate(hz) for m, hz in self.defaults.items()}
+        self._phase = {m: i % max(1, p) for i, (m, p) in enumerate(self.period_ticks.items())}
+
+    def due(self, tick: int) -> list[int]:
+        """Message ids to send at this tick."""
+        return [m for m, p in self.period_ticks.items() if p > 0 and tick % p == self._phase[m] % p]
+
+    def set_interval(self, msg_id: int, interval_us: float) -> bool:
+        """SET_MESSAGE_INTERVAL: -1 disables, 0 restores the default; False if unknown."""
+        if msg_id not in self.defaults:
+            return False
+        if interval_us < 0:
+            self.period_ticks[msg_id] = 0
+        elif interval_us == 0:
+            self.period_ticks[msg_id] = self.rates.ticks_for_rate(self.defaults[msg_id])
+        else:
+            self.period_ticks[msg_id] = self.rates.ticks_for_interval(interval_us * 1e-6)
+        self._phase[msg_id] = 0
+        return True
+
+    def interval_us(self, msg_id: int) -> int:
+        """Current interval (-1 disabled, 0 unknown)."""
+        ticks = self.period_ticks.get(msg_id)
+        if ticks is None:
+            return 0
+        return -1 if ticks == 0 else round(ticks * self.rates.tick_s * 1e6)
+
+
+def heartbeat(v: Vehicle) -> Any:
+    ap = v.autopilot
+    state = (
+        MAV_STATE_EMERGENCY if ap.crashed else (MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY)
+    )
+    return v.mav.heartbeat_encode(
+        MAV_TYPE_QUADROTOR,
+        MAV_AUTOPILOT_PX4,
+        base_mode(ap.armed, ap.mode),
+        ap.mode.custom_mode,
+        state,
+        3,
+    )
+
+
+def battery_fraction(v: Vehicle) -> float:
+    """Remaining charge in [0, 1]: linear in armed time over BAT_ENDURANCE_S."""
+    return max(0.0, 1.0 - v.armed_time_s / v.params.get("BAT_ENDURANCE_S"))
+
+
+def sys_status(v: Vehicle) -> Any:
+    frac = battery_fraction(v)
+    health = SENSORS | (PREARM_CHECK if v.autopilot.prearm_ok else 0)
+    volts = BATTERY_EMPTY_V + frac * (BATTERY_FULL_V - BATTERY_EMPTY_V)
+    current_ca = 1000 if v.autopilot.flying else 50
+    return v.mav.sys_status_encode(
+        SENSORS | PREARM_CHECK,
+        SENSORS | PREARM_CHECK,
+        health,
+        200,
+        round(volts * 1000),
+        current_ca,
+        round(frac * 100),
+        0,
+        0,
+        0,
+        0,
+        0,
+        0,
+    )
+
+
+def battery_status(v: Vehicle) -> Any:
+    frac = battery_fraction(v)
+    volts = BATTERY_EMPTY_V + frac * (BATTERY_FULL_V - BATTERY_EMPTY_V)
+    cell_mv = round(volts * 1000 / 4)
+    cells = [cell_mv] * 4 + [65535] * 6
+    current_ca = 1000 if v.autopilot.flying else 50
+    return v.mav.battery_status_encode(0, 1, 1, 2500, cells, current_ca, -1, -1, round(frac * 100))
+
+
+def attitude(v: Vehicle) -> Any:
+    roll, pitch, yaw = world_attitude_to_ned(float(v.x[6]), float(v.x[7]), 0.0)
+    p, q, r = world_rates_to_ned(float(v.rates_rps[0]), float(v.rates_rps[1]), 0.0)
+    return v.mav.attitude_encode(v.time_boot_ms, roll, pitch, yaw, p, q, r)
+
+
+def reported_position_m(v: Vehicle) -> FloatArray:
+    """The position the vehicle reports: true position plus the position noise, world m."""
+    p: FloatArray = v.x[0:3] + v.position_error_m
+    return p
+
+
+def local_position_ned(v: Vehicle) -> Any:
+    p = world_to_ned(reported_position_m(v))
+    vel = world_to_ned(v.x[3:6])
+    return v.mav.local_position_ned_encode(
+        v.time_boot_ms,
+        float(p[0]),
+        float(p[1]),
+        float(p[2]),
+        float(vel[0]),
+        float(vel[1]),
+        float(vel[2]),
+    )
+
+
+def global_position_int(v: Vehicle) -> Any:
+    p = reported_position_m(v)
+    lat, lon, alt = v.origin.world_to_global(p)
+    vel = world_to_ned(v.x[3:6])
+    rel_mm = round((float(p[2]) - float(v.autopilot.home_m[2])) * 1000)
+    return v.mav.global_position_int_encode(
+        v.time_boot_ms,
+        degE7(lat),
+        degE7(lon),
+        round(alt * 1000),
+        rel_mm,
+        _cm(vel[0]),
+        _cm(vel[1]),
+        _cm(vel[2]),
+        9000,
+    )
+
+
+def _cm(value: float) -> int:
+    return int(np.clip(round(float(value) * 100), -32768, 32767))
+
+
+GPS_FIX_3D = 3
+GPS_SATELLITES = 12
+GPS_EPH_CM = 80
+"""Reported horizontal dilution (HDOP x 100) of the simulated fix."""
+
+
+def gps_raw_int(v: Vehicle) -> Any:
+    lat, lon, alt = v.origin.world_to_global(reported_position_m(v))
+    speed_cms = round(float(np.hypot(v.x[3], v.x[4])) * 100)
+    return v.mav.gps_raw_int_encode(
+        v.time_boot_ms * 1000, GPS_FIX_3D, degE7(lat), degE7(lon), round(alt * 1000),
+        GPS_EPH_CM, GPS_EPH_CM, min(speed_cms, 65534), 9000, GPS_SATELLITES,
+    )  # fmt: skip
+
+
+def vfr_hud(v: Vehicle) -> Any:
+    ground_speed = float(np.hypot(v.x[3], v.x[4]))
+    _, _, alt = v.origin.world_to_global(reported_position_m(v))
+    throttle = 50 if v.autopilot.flying else 0
+    return v.mav.vfr_hud_encode(ground_speed, ground_speed, 90, throttle, alt, float(v.x[5]))
+
+
+def home_position(v: Vehicle) -> Any:
+    home = v.autopilot.home_m
+    lat, lon, alt = v.origin.world_to_global(home)
+    ned = world_to_ned(home)
+    return v.mav.home_position_encode(
+        degE7(lat),
+        degE7(lon),
+        round(alt * 1000),
+        float(ned[0]),
+        float(ned[1]),
+        float(ned[2]),
+        [1.0, 0.0, 0.0, 0.0],
+        0.0,
+        0.0,
+        0.0,
+        v.time_boot_ms * 1000,
+    )
+
+
+def extended_sys_state(v: Vehicle) -> Any:
+    return v.mav.extended_sys_state_encode(0, v.autopilot.landed_state)
+
+
+def mission_current(v: Vehicle) -> Any:
+    ap = v.autopilot
+    total = len(ap.mission)
+    if total == 0:
+        state = MISSION_STATE_NO_MISSION
+    elif ap.mission_finished:
+        state = MISSION_STATE_COMPLETE
+    elif ap.mode.label == "AUTO.MISSION" and ap.armed:
+        state = MISSION_STATE_ACTIVE
+    else:
+        state = MISSION_STATE_NOT_STARTED
+    return v.mav.mission_current_encode(ap.current_seq, total, state, 0)
+
+
+BUILDERS: dict[int, Callable[[Vehicle], Any]] = {
+    MSG_HEARTBEAT: heartbeat,
+    MSG_SYS_STATUS: sys_status,
+    MSG_ATTITUDE: attitude,
+    MSG_LOCAL_POSITION_NED: local_position_ned,
+    MSG_GLOBAL_POSITION_INT: global_position_int,
+    MSG_MISSION_CURRENT: mission_current,
+    MSG_BATTERY_STATUS: battery_status,
+    MSG_HOME_POSITION: home_position,
+    MSG_EXTENDED_SYS_STATE: extended_sys_state,
+    MSG_GPS_RAW_INT: gps_raw_int,
+    MSG_VFR_HUD: vfr_hud,
+}

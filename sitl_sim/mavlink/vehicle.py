@@ -1,0 +1,402 @@
+"""One simulated vehicle: MAVLink endpoint + autopilot + parameters + mission protocol.
+
+The worker loop (``sitl_sim.process.runner``) owns the plant state of all its vehicles and calls,
+every control tick: ``receive(t, wall)``, ``reference(t, wall)`` (NMPC reference or None),
+``solve(x_ref)``, then after the plant step ``after_step(t, x)`` and ``send_telemetry(tick)``.
+A vehicle ignores every message whose target_system is neither its id nor 0 (and whose
+target_component is neither 1 nor 0).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, TextIO
+
+import numpy as np
+
+from gcs.frames import GeoOrigin, from_degE7, ned_to_world
+from gcs.mission.spec import FlightSpec
+from sitl_sim.autopilot.commander import SEV_WARNING, Autopilot
+from sitl_sim.autopilot.datalink_loss import DatalinkLoss
+from sitl_sim.autopilot.mission_items import MISSION_TYPE_MISSION, MissionItem
+from sitl_sim.autopilot.params import ParamStore, decode_value, default_definitions, param_name
+from sitl_sim.dynamics.clock import Rates
+from sitl_sim.dynamics.ground import GroundModel
+from sitl_sim.dynamics.plant import NX, FloatArray
+from sitl_sim.mavlink import commands
+from sitl_sim.mavlink.endpoint import Address, MavEndpoint, PacketFilter
+from sitl_sim.mavlink.failures import VehicleFaults
+from sitl_sim.mavlink.log_guard import write_log
+from sitl_sim.mavlink.mission_protocol import MissionProtocol
+from sitl_sim.mavlink.telemetry import (
+    BUILDERS,
+    MSG_HOME_POSITION,
+    MSG_MISSION_CURRENT,
+    StreamScheduler,
+)
+
+MAV_FRAME_LOCAL_NED = 1
+MAV_FRAME_GLOBAL_INT = 5
+MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
+POS_IGNORE = 1 | 2 | 4
+VEL_IGNORE = 8 | 16 | 32
+MAX_SETPOINT_M = 10_000.0
+"""Offboard position setpoints farther than this from the origin are refused, m."""
+MAX_SETPOINT_MPS = 20.0
+"""Offboard velocity setpoints faster than this are refused, m/s."""
+REFUSAL_TEXT_PERIOD_S = 2.0
+"""At most one STATUSTEXT about refused setpoints per this many seconds (wall)."""
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """Everything a worker needs to create vehicle ``index`` (picklable)."""
+
+    index: int
+    sysid: int
+    start_m: tuple[float, float, float]
+    listen: Address
+    destinations: tuple[Address, ...]
+    log_dir: str | None = None
+
+
+class Vehicle:
+    """A vehicle's software: everything except the plant and the NMPC numerics."""
+
+    def __init__(
+        self,
+        spec: VehicleSpec,
+        rates: Rates,
+        origin: GeoOrigin,
+        ground: GroundModel,
+        flight: FlightSpec,
+        packet_filter: PacketFilter | None = None,
+    ) -> None:
+        self.spec = spec
+        self.sysid = spec.sysid
+        self.origin = origin
+        self.rates = rates
+        log_dir = Path(spec.log_dir) if spec.log_dir else None
+        tlog = log_dir / f"vehicle-{spec.sysid}.tlog" if log_dir else None
+        self.endpoint = MavEndpoint(
+            spec.sysid, spec.listen, spec.destinations, packet_filter=packet_filter, tlog_path=tlog
+        )
+        self.mav = self.endpoint.mav
+        self.params = ParamStore(default_definitions(spec.sysid, flight))
+        self.autopilot = Autopilot(self.params, origin, np.array(spec.start_m), ground)
+        self.scheduler = StreamScheduler(rates)
+        self.x = np.zeros(NX)
+        self.x[0:3] = spec.start_m
+        self.position_error_m: FloatArray = np.zeros(3)  # reported-position noise, world m
+        self.crash_reason: str | None = None  # what it crashed on (ground truth, run log)
+        self.collided_with_sysid: int | None = None  # the other vehicle of a collision
+        self.rates_rps = np.zeros(2)
+        self.time_boot_ms = 0
+        self.sim_time_s = 0.0
+        self.armed_time_s = 0.0
+        self.fence: list[MissionItem] = []
+        self.rally: list[MissionItem] = []
+        self._refusal_wall = -math.inf
+        self.refused_setpoints = 0
+        self.log: TextIO | None = (
+            (log_dir / f"vehicle-{spec.sysid}.log").open("a", encoding="utf-8") if log_dir else None
+        )
+        self.protocol = MissionProtocol(
+            self.send, self.mav, self._commit, self._stored, lambda: self.autopilot.current_seq
+        )
+        self._dispatch = self._handlers()
+        self._after_ack: list[Any] = []
+        self.faults = VehicleFaults(self)
+        """Injected failures, link mute and signing (sitl_sim.mavlink.failures)."""
+        self.datalink = DatalinkLoss(self.autopilot, self.params)
+        """The data-link-loss failsafe: NAV_DLL_ACT after COM_DL_LOSS_T without a GCS."""
+        self.record("start", start_m=list(spec.start_m), listen=list(spec.listen))
+
+    # -- output ----------------------------------------------------------------------------
+    def send(self, msg: Any) -> None:
+        """Encode and send one message."""
+        self.endpoint.send(msg)
+
+    def send_after_ack(self, msg: Any) -> None:
+        """A command's answer (REQUEST_MESSAGE...): sent right after its COMMAND_ACK."""
+        self._after_ack.append(msg)
+
+    def record(self, event: str, **fields: Any) -> None:
+        """Append one JSON line to the vehicle's run log (when --log-dir is set)."""
+        if self.log is None:
+            return
+        line = {"t_s": round(self.sim_time_s, 3), "sysid": self.sysid, "event": event, **fields}
+        if not write_log(self.log, json.dumps(line) + "\n"):
+            self.log = None  # a full disk: the vehicle flies on without its run log
+
+    def statustext(self, severity: int, text: str) -> None:
+        """STATUSTEXT (50 chars) and a run-log line."""
+        self.send(self.mav.statustext_encode(severity, text.encode("ascii", "replace")[:50]))
+        self.record("statustext", severity=severity, text=text)
+
+    def flush_events(self) -> None:
+        """Turn the autopilot's queued events into MAVLink messages."""
+        events, self.autopilot.events = self.autopilot.events, []
+        for ev in events:
+            if ev.kind == "text":
+                self.statustext(ev.value, ev.text)
+            elif ev.kind == "reached":
+                self.send(self.mav.mission_item_reached_encode(ev.value))
+                self.record("item_reached", seq=ev.value)
+            elif ev.kind == "current":
+                self.send(BUILDERS[MSG_MISSION_CURRENT](self))
+
+    def send_telemetry(self, tick: int) -> None:
+        """The streams due at this tick."""
+        for msg_id in self.scheduler.due(tick):
+            try:
+                self.send(BUILDERS[msg_id](self))
+            except (ValueError, OverflowError, struct.error) as exc:  # e.g. a non-finite state
+                self.record("telemetry_error", message=msg_id, error=repr(exc))
+
+    def close(self) -> None:
+        """Release the socket and the log files."""
+        self.endpoint.close()
+        if self.log is not None:
+            self.log.close()
+            self.log = None
+
+    # -- the loop --------------------------------------------------------------------------
+    def set_time(self, t: float, time_boot_ms: int) -> None:
+        """Simulated time of the current tick."""
+        self.sim_time_s = t
+        self.time_boot_ms = time_boot_ms
+
+    def receive(self, t: float, wall: float) -> None:
+        """Handle every message that arrived; never raises on bad input."""
+        self.faults.poll(t, wall)
+        for msg in self.endpoint.receive():
+            try:
+                self._handle(msg, t, wall)
+            except Exception as exc:  # a message must never kill the vehicle
+                self.record("handler_error", message=msg.get_type(), error=repr(exc))
+        self.protocol.poll(wall)
+        self.flush_events()
+
+    def reference(self, t: float, wall: float, horizon: int, ts_s: float) -> FloatArray | None:
+        """NMPC reference for this tick, or None when the motors are idle."""
+        ref = self.autopilot.control(t, wall, self.x, horizon, ts_s)
+        self.flush_events()
+        return None if self.faults.motors_off else ref
+
+    def after_step(self, t: float, x_new: FloatArray, dt_s: float) -> None:
+        """Store the new state, derive attitude rates, run detections."""
+        self.rates_rps = (x_new[6:8] - self.x[6:8]) / dt_s
+        self.x = x_new.copy()
+        if self.autopilot.armed:
+            self.armed_time_s += dt_s
+        was_armed = self.autopilot.armed
+        self.autopilot.after_step(t, self.x, time.monotonic())
+        if was_armed != self.autopilot.armed:
+            self.record("disarmed")
+        self.faults.after_step(t)
+        self.datalink.check(t, time.monotonic())
+        self.flush_events()
+
+    def crash(self, t: float, what: str, other_sysid: int | None = None) -> None:
+        """Stop the vehicle for good and say so (``other_sysid``: the vehicle it hit)."""
+        self.autopilot.crash(t, what)
+        self.crash_reason, self.collided_with_sysid = what, other_sysid
+        self.x[3:6] = 0.0
+        position = [round(float(v), 3) for v in self.x[0:3]]
+        self.record("crash", position_m=position, what=what, other_sysid=other_sysid)
+        self.flush_events()
+
+    # -- input -----------------------------------------------------------------------------
+    def _handlers(self) -> dict[str, Any]:
+        table: dict[str, Any] = {
+            "COMMAND_LONG": self._on_command_long,
+            "COMMAND_INT": self._on_command_int,
+            "SET_POSITION_TARGET_LOCAL_NED": self._on_setpoint_local,
+            "SET_POSITION_TARGET_GLOBAL_INT": self._on_setpoint_global,
+            "PARAM_REQUEST_LIST": self._on_param_list,
+            "PARAM_REQUEST_READ": self._on_param_read,
+            "PARAM_SET": self._on_param_set,
+            "TIMESYNC": self._on_timesync,
+            "PING": self._on_ping,
+            "MISSION_CLEAR_ALL": self._on_clear,
+            "MISSION_SET_CURRENT": self._on_set_current,
+            "HEARTBEAT": lambda m, t, w: self.datalink.heard(int(m.type), w),
+        }
+        for name, fn in self.protocol.handlers.items():
+            table[name] = lambda m, t, w, fn=fn: fn(m, (m.get_srcSystem(), m.get_srcComponent()))
+        return table
+
+    def _addressed_to_me(self, msg: Any) -> bool:
+        target = getattr(msg, "target_system", 0)
+        if target not in (0, self.sysid):
+            return False
+        return getattr(msg, "target_component", 0) in (0, self.endpoint.compid)
+
+    def _handle(self, msg: Any, t: float, wall: float) -> None:
+        handler = self._dispatch.get(msg.get_type())
+        if handler is None or not self._addressed_to_me(msg):
+            return
+        handler(msg, t, wall)
+
+    def _on_command_long(self, msg: Any, t: float, wall: float) -> None:
+        params = (
+            float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4),
+            float(msg.param5), float(msg.param6), float(msg.param7),
+        )  # fmt: skip
+        self._run_command(msg, commands.Command(int(msg.command), params, None), t, wall)
+
+    def _on_command_int(self, msg: Any, t: float, wall: float) -> None:
+        params = (
+            float(msg.param1), float(msg.param2), float(msg.param3), float(msg.param4),
+            float(msg.x), float(msg.y), float(msg.z),
+        )  # fmt: skip
+        self._run_command(msg, commands.Command(int(msg.command), params, int(msg.frame)), t, wall)
+
+    def _run_command(self, msg: Any, cmd: commands.Command, t: float, wall: float) -> None:
+        before = (self.autopilot.armed, self.autopilot.mode)
+        self._after_ack.clear()
+        result = commands.handle(self, cmd, t, wall)
+        ack = self.mav.command_ack_encode(
+            cmd.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
+        )
+        self.send(ack)
+        for answer in self._after_ack:
+            self.send(answer)
+        self._after_ack.clear()
+        after = (self.autopilot.armed, self.autopilot.mode)
+        if after != before:
+            self.record("state", armed=after[0], mode=after[1].label, command=cmd.command)
+        if after[0] and not before[0]:
+            self.send(BUILDERS[MSG_HOME_POSITION](self))  # home is set at arming
+        self.flush_events()
+
+    # offboard ---------------------------------------------------------------------------
+    def _refuse_setpoint(self, wall: float, why: str) -> None:
+        self.refused_setpoints += 1
+        if wall - self._refusal_wall >= REFUSAL_TEXT_PERIOD_S:
+            self._refusal_wall = wall
+            self.statustext(SEV_WARNING, f"Setpoint refused: {why}")
+
+    def _on_setpoint_local(self, msg: Any, t: float, wall: float) -> None:
+        if int(msg.coordinate_frame) != MAV_FRAME_LOCAL_NED:
+            self._refuse_setpoint(wall, f"frame {msg.coordinate_frame}")
+            return
+        mask = int(msg.type_mask)
+        pos = vel = None
+        if not mask & POS_IGNORE:
+            ned = np.array([msg.x, msg.y, msg.z], dtype=np.float64)
+            if not (np.isfinite(ned).all() and np.abs(ned).max() <= MAX_SETPOINT_M):
+                self._refuse_setpoint(wall, "bad position")
+                return
+            pos = ned_to_world(ned)
+        elif not mask & VEL_IGNORE:
+            ned_v = np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64)
+            if not (np.isfinite(ned_v).all() and np.abs(ned_v).max() <= MAX_SETPOINT_MPS):
+                self._refuse_setpoint(wall, "bad velocity")
+                return
+            vel = ned_to_world(ned_v)
+        else:
+            self._refuse_setpoint(wall, "no position or velocity")
+            return
+        self.autopilot.offboard_setpoint(wall, pos, vel)
+
+    def _on_setpoint_global(self, msg: Any, t: float, wall: float) -> None:
+        frame = int(msg.coordinate_frame)
+        if frame not in (MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) or (
+            int(msg.type_mask) & POS_IGNORE
+        ):
+            self._refuse_setpoint(wall, "unsupported global setpoint")
+            return
+        lat, lon, alt = from_degE7(int(msg.lat_int)), from_degE7(int(msg.lon_int)), float(msg.alt)
+        if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt) and abs(alt) < 1e4):
+            self._refuse_setpoint(wall, "bad position")
+            return
+        relative = frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+        z_m = self.origin.mavlink_alt_to_world_z(alt, relative, float(self.autopilot.home_m[2]))
+        pos = self.origin.global_to_world(lat, lon, self.origin.alt_m + z_m)
+        if np.abs(pos).max() > MAX_SETPOINT_M:
+            self._refuse_setpoint(wall, "too far")
+            return
+        self.autopilot.offboard_setpoint(wall, pos, None)
+
+    # params -------------------------------------------------------------------------------
+    def _send_param(self, index: int) -> None:
+        name, value, ptype = self.params.wire(index)
+        self.send(self.mav.param_value_encode(name, value, ptype, len(self.params), index))
+
+    def _on_param_list(self, msg: Any, t: float, wall: float) -> None:
+        for i in range(len(self.params)):
+            self._send_param(i)
+
+    def _on_param_read(self, msg: Any, t: float, wall: float) -> None:
+        index = self.params.lookup(param_name(msg.param_id), int(msg.param_index))
+        if index is not None:
+            self._send_param(index)
+
+    def _on_param_set(self, msg: Any, t: float, wall: float) -> None:
+        name = param_name(msg.param_id)
+        index = self.params.lookup(name, -1)
+        if index is None:
+            self.statustext(SEV_WARNING, f"Unknown parameter {name}")
+            return
+        problem = self.params.set(index, decode_value(float(msg.param_value), int(msg.param_type)))
+        if problem is not None:
+            self.statustext(SEV_WARNING, f"Param refused: {problem}")
+        else:
+            self.record("param_set", name=name, value=self.params.get(name))
+        self._send_param(index)
+
+    # time ---------------------------------------------------------------------------------
+    def _on_timesync(self, msg: Any, t: float, wall: float) -> None:
+        if int(msg.tc1) == 0:
+            now_ns = round(self.sim_time_s * 1e9)
+            self.send(self.mav.timesync_encode(now_ns, int(msg.ts1)))
+
+    def _on_ping(self, msg: Any, t: float, wall: float) -> None:
+        if int(msg.target_system) == 0 and int(msg.target_component) == 0:
+            self.send(
+                self.mav.ping_encode(
+                    int(msg.time_usec), int(msg.seq), msg.get_srcSystem(), msg.get_srcComponent()
+                )
+            )
+
+    # missions -----------------------------------------------------------------------------
+    def _commit(self, mission_type: int, items: list[MissionItem]) -> None:
+        if mission_type == MISSION_TYPE_MISSION:
+            if items and items == self.autopilot.mission:  # the same list again (an upload
+                self.record("mission_unchanged", items=len(items))  # restarted after a lost
+                return  # final ACK): keep the progress instead of starting over
+            if items:
+                self.autopilot.set_mission(self.sim_time_s, items)
+            else:
+                self.autopilot.clear_mission(self.sim_time_s)
+            self.record("mission", items=len(items))
+        elif mission_type == 1:
+            self.fence = list(items)
+        else:
+            self.rally = list(items)
+
+    def _stored(self, mission_type: int) -> list[MissionItem]:
+        if mission_type == MISSION_TYPE_MISSION:
+            return self.autopilot.mission
+        return self.fence if mission_type == 1 else self.rally
+
+    def _on_clear(self, msg: Any, t: float, wall: float) -> None:
+        mtype = int(getattr(msg, "mission_type", 0))
+        self.protocol.clear(mtype, (msg.get_srcSystem(), msg.get_srcComponent()))
+
+    def _on_set_current(self, msg: Any, t: float, wall: float) -> None:
+        if not self.autopilot.set_current(t, int(msg.seq)):
+            self.statustext(SEV_WARNING, f"Set current refused: no item {msg.seq}")
+            self.send(BUILDERS[MSG_MISSION_CURRENT](self))
+
+
+def wall_now() -> float:
+    """The wall clock the link time-outs use."""
+    return time.monotonic()

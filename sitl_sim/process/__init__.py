@@ -1,0 +1,1 @@
+"""The simulator's processes: CLI, supervisor and workers, clocks, ports, ground truth."""

@@ -1,0 +1,1 @@
+"""For other teams' tests: sitl_sim.Fleet and the pytest plugin."""
