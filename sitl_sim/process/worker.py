@@ -37,6 +37,7 @@ from sitl_sim.process.lockstep import MAX_WAIT_S, Lockstep
 from sitl_sim.process.tick_stats import TickTimes
 
 if TYPE_CHECKING:
+    from sitl_sim.nmpc import NmpcConfig
     from sitl_sim.process.runner import SimConfig
 
 
@@ -76,6 +77,8 @@ class Worker:
         self.u = np.zeros((self.n, 3))
         self.u_prev = hover_input(self.n)
         self.solvers: list[Any] = []
+        self.nmpc_config: NmpcConfig | None = None
+        """The problem the solvers are built for (its horizon and step shape each reference)."""
         self.solver_error: str | None = None
         self.crash: Any = None
         """Built with the solvers, after the vehicles heartbeat (nobody flies before)."""
@@ -125,7 +128,7 @@ class Worker:
             self.solver_error = f"NMPC solver unavailable: {exc}"
             print(f"sitl-sim: error: {self.solver_error}", file=sys.stderr)
             return
-        self.solvers = solvers
+        self.solvers, self.nmpc_config = solvers, cfg
         for v in self.vehicles:
             v.autopilot.solver_ready = True
 
@@ -172,11 +175,11 @@ class Worker:
         t = self.clock.sim_time_s
         wall = time.monotonic()
         ms = self.clock.time_boot_ms
-        horizon, ts = 20, self.rates.tick_s
+        cfg = self.nmpc_config
         for i, v in enumerate(self.vehicles):
             v.set_time(t, ms)
             v.receive(t, wall)
-            ref = v.reference(t, wall, horizon, ts) if self.solvers else None
+            ref = v.reference(t, wall, cfg.horizon, cfg.ts_s) if cfg and self.solvers else None
             if ref is None:
                 self.u[i] = 0.0
                 if self.solvers:
