@@ -1,0 +1,194 @@
+"""A routing problem as PyVRP data, and PyVRP's best solution back as goal orders.
+
+Encoding (PyVRP's own modelling idioms): each vehicle is a vehicle type of one vehicle with its
+start as its start depot; it ends at its start (``return = "start"``) or at a shared virtual
+depot reached from anywhere at no cost (``"stay"``, an open route). Vehicles that fly the same
+matrix at the same speed and may serve the same goals share a routing profile; an edge into a
+goal a vehicle may not serve is given a duration no route can absorb, which is how PyVRP's own
+instance reader models allowed vehicles. Payloads are a load dimension in grams, endurance is
+the vehicle's shift duration, time windows and service times are the clients'. Every goal is
+optional with a prize far above any route's cost, so a goal that does not fit together with the
+others is left unplanned (and reported) rather than making the whole solution infeasible. The
+prize is just above the most a goal can add to a route (two longest edges and its service): a
+larger one would outweigh PyVRP's bounded penalties and steer its search to infeasible routes.
+A deadline (the end of every vehicle's shift) is what the makespan search tightens.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import Any, cast
+
+import numpy as np
+import pyvrp
+from numpy.typing import NDArray
+
+from gcs.routing.problem import RoutingProblem
+
+TIME_UNITS_PER_S = 100
+"""Times and costs are integers in PyVRP: hundredths of a second."""
+G_PER_KG = 1000
+"""Payloads are integers in PyVRP: grams."""
+BIG = 1 << 40
+"""An edge no route can take (a duration beyond every shift)."""
+NO_LIMIT = (1 << 62) - 1
+
+
+def _units(seconds: float, up: bool) -> int:
+    """Seconds as integer units, rounded so that a route the solver accepts stays feasible."""
+    if not math.isfinite(seconds):
+        return NO_LIMIT
+    scaled = seconds * TIME_UNITS_PER_S
+    return math.ceil(scaled - 1e-9) if up else math.floor(scaled + 1e-9)
+
+
+class _Stop:
+    """PyVRP stopping criterion: the time limit, and a progress call per improvement."""
+
+    def __init__(self, time_limit_s: float, progress: Callable[[float], None] | None) -> None:
+        self._runtime = pyvrp.stop.MaxRuntime(time_limit_s)
+        self._progress = progress
+        self._best = math.inf
+
+    def __call__(self, best_cost: int) -> bool:
+        if self._progress is not None and best_cost < self._best:
+            self._best = best_cost
+            self._progress(best_cost / TIME_UNITS_PER_S)
+        return bool(self._runtime(best_cost))
+
+
+def _profile_matrix(
+    problem: RoutingProblem,
+    v: int,
+    goals: list[int],
+    allowed_row: NDArray[np.bool_],
+    n_loc: int,
+    stay_loc: int | None,
+) -> NDArray[np.int64]:
+    """Integer duration matrix over the model's locations for vehicle v's profile."""
+    n_v = problem.n_vehicles
+    points = np.array(list(range(n_v)) + [n_v + g for g in goals])
+    flight = problem.flight_s(v)[np.ix_(points, points)] * TIME_UNITS_PER_S
+    mat = np.full((n_loc, n_loc), BIG, dtype=np.int64)
+    k = len(points)
+    finite = np.isfinite(flight)
+    mat[:k, :k] = np.where(finite, np.ceil(np.where(finite, flight, 0.0)), BIG).astype(np.int64)
+    blocked = np.array([not allowed_row[g] for g in goals], dtype=bool)
+    mat[:, n_v:k][:, blocked] = BIG
+    if stay_loc is not None:
+        mat[:, stay_loc] = 0
+    np.fill_diagonal(mat, 0)
+    return mat
+
+
+def _profiles(
+    problem: RoutingProblem, allowed: NDArray[np.bool_], goals: list[int]
+) -> tuple[list[NDArray[np.int64]], list[int]]:
+    """One matrix per (matrix, speed, allowed goals) of the fleet, and each vehicle's index."""
+    n_v = problem.n_vehicles
+    stays = any(v.return_to == "stay" for v in problem.vehicles)
+    n_loc = n_v + len(goals) + (1 if stays else 0)
+    stay_loc = n_v + len(goals) if stays else None
+    keys: dict[tuple[int, float, bytes], int] = {}
+    matrices: list[NDArray[np.int64]] = []
+    profile_of = []
+    for v, veh in enumerate(problem.vehicles):
+        key = (v if problem.cost_m.ndim == 3 else 0, veh.speed_mps, allowed[v].tobytes())
+        if key not in keys:
+            keys[key] = len(matrices)
+            matrices.append(_profile_matrix(problem, v, goals, allowed[v], n_loc, stay_loc))
+        profile_of.append(keys[key])
+    return matrices, profile_of
+
+
+def build_data(
+    problem: RoutingProblem,
+    allowed: NDArray[np.bool_],
+    goals: list[int],
+    deadline_s: float = math.inf,
+) -> pyvrp.ProblemData:
+    """PyVRP data for the given (servable) goals; clients are numbered as ``goals``."""
+    n_v = problem.n_vehicles
+    matrices, profile_of = _profiles(problem, allowed, goals)
+    longest = max(int(np.where(m < BIG, m, 0).max()) for m in matrices)
+    service = max((_units(problem.goals[g].service_s, up=True) for g in goals), default=0)
+    prize = 2 * longest + service + 1
+    stays = any(v.return_to == "stay" for v in problem.vehicles)
+    n_loc = n_v + len(goals) + (1 if stays else 0)
+    stay_loc = n_v + len(goals) if stays else None
+    locations = [pyvrp.Location(0.0, 0.0) for _ in range(n_loc)]
+    depots = [pyvrp.Depot(location=v) for v in range(n_v)]
+    if stay_loc is not None:
+        depots.append(pyvrp.Depot(location=stay_loc))
+    loads = any(problem.goals[g].payload_kg > 0 for g in goals)
+    clients = []
+    for i, g in enumerate(goals):
+        goal = problem.goals[g]
+        clients.append(
+            pyvrp.Client(
+                location=n_v + i,
+                delivery=[round(goal.payload_kg * G_PER_KG)] if loads else [],
+                service_duration=_units(goal.service_s, up=True),
+                tw_early=_units(goal.earliest_s, up=True),
+                tw_late=_units(goal.latest_s, up=False),
+                prize=prize,
+                required=False,
+            )
+        )
+    types = []
+    for v, veh in enumerate(problem.vehicles):
+        cap = veh.payload_kg * G_PER_KG
+        types.append(
+            pyvrp.VehicleType(
+                num_available=1,
+                capacity=[NO_LIMIT if not math.isfinite(cap) else round(cap)] if loads else [],
+                start_depot=v,
+                end_depot=v if veh.return_to == "start" or stay_loc is None else n_v,
+                shift_duration=_units(veh.endurance_s, up=False),
+                tw_late=_units(deadline_s, up=False),
+                profile=profile_of[v],
+                name=veh.name,
+            )
+        )
+    return pyvrp.ProblemData(
+        locations=locations,
+        clients=clients,
+        depots=depots,
+        vehicle_types=types,
+        distance_matrices=cast(Any, matrices),
+        duration_matrices=cast(Any, matrices),
+    )
+
+
+def solve_orders(
+    problem: RoutingProblem,
+    allowed: NDArray[np.bool_],
+    goals: list[int],
+    time_limit_s: float,
+    progress: Callable[[float], None] | None = None,
+    seed: int = 0,
+    deadline_s: float = math.inf,
+) -> list[list[int]]:
+    """Goal order per vehicle of PyVRP's best solution within the time limit.
+
+    Routes PyVRP could not make feasible are returned as they are: the caller checks them.
+    """
+    orders: list[list[int]] = [[] for _ in problem.vehicles]
+    if not goals:
+        return orders
+    data = build_data(problem, allowed, goals, deadline_s)
+    # every goal is optional, so the empty solution is feasible: starting there keeps the whole
+    # run inside the time limit (PyVRP's default start, a local search from a random solution,
+    # is not bounded by it and takes seconds on a thousand goals)
+    result = pyvrp.solve(
+        data,
+        stop=_Stop(time_limit_s, progress),
+        seed=seed,
+        collect_stats=False,
+        display=False,
+        initial_solution=pyvrp.Solution(data, []),
+    )
+    for route in result.best.routes():
+        orders[route.vehicle_type()] = [goals[a.idx] for a in route if a.is_client()]
+    return orders
