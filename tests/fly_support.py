@@ -47,13 +47,16 @@ def gcs(*args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess[str
 
 
 def tlog_messages(path: Path) -> list[Any]:
-    """Every message of a .tlog, read with pymavlink's mavlogfile."""
+    """Every message of a .tlog, read with pymavlink's mavlogfile. A tlog read while it is
+    being written can end in a partial record, which pymavlink returns as BAD_DATA (source
+    system 0): skipped, as the ground station's own readers do."""
     from pymavlink import mavutil
 
     log = mavutil.mavlogfile(str(path))
     out = []
     while (msg := log.recv_match()) is not None:
-        out.append(msg)
+        if msg.get_type() != "BAD_DATA":
+            out.append(msg)
     log.close()
     return out
 

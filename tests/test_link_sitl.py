@@ -172,11 +172,6 @@ def test_a_vehicle_that_never_answers_is_a_link_error() -> None:
         block.release()
 
 
-@pytest.mark.xfail(
-    reason="now and then a packet with source system 0 lands in a tlog (seen in 2 of about 8 "
-    "runs this session; cause not found yet)",
-    strict=False,
-)
 def test_tlog_holds_both_directions_per_vehicle(link: Link, logs: Path) -> None:
     for sysid in (1, 2):  # something sent to each (not left to the tests that ran before)
         commands.set_message_interval(link, sysid, 33, 0.1)
