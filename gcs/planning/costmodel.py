@@ -15,50 +15,14 @@ removes them from the graph (so a path may cross a wall when nothing else exists
 
 from __future__ import annotations
 
-import math
-
-import numba
 import numpy as np
 from numpy.typing import NDArray
 
 from gcs.mission.spec import PlannerSpec
+from gcs.planning.kernels import kernel
 
 REFERENCE_OCCUPIED_COST = 2e9
 """Cell value of an occupied voxel in the reference D*+ (``occupied = "reference"``)."""
-
-
-@numba.njit(cache=True, nogil=True)
-def _risk_kernel(occupied: NDArray[np.bool_], r: int, u: float) -> NDArray[np.float64]:
-    nx, ny, nz = occupied.shape
-    risk = np.zeros((nx, ny, nz), dtype=np.float64)
-    table = np.zeros(3 * r * r + 1, dtype=np.float64)
-    for d2 in range(3 * r * r + 1):
-        table[d2] = math.floor(u / (d2 + 2.0))
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                if not occupied[i, j, k] or _interior(occupied, i, j, k):
-                    continue
-                for a in range(max(0, i - r), min(nx, i + r + 1)):
-                    for b in range(max(0, j - r), min(ny, j + r + 1)):
-                        for c in range(max(0, k - r), min(nz, k + r + 1)):
-                            v = table[(a - i) ** 2 + (b - j) ** 2 + (c - k) ** 2]
-                            if v > risk[a, b, c]:
-                                risk[a, b, c] = v
-    return risk
-
-
-@numba.njit(cache=True, nogil=True)
-def _interior(occupied: NDArray[np.bool_], i: int, j: int, k: int) -> bool:
-    """All 26 neighbours occupied or outside: such a voxel is never the nearest obstacle."""
-    nx, ny, nz = occupied.shape
-    for a in range(i - 1, i + 2):
-        for b in range(j - 1, j + 2):
-            for c in range(k - 1, k + 2):
-                inside = 0 <= a < nx and 0 <= b < ny and 0 <= c < nz
-                if inside and not occupied[a, b, c]:
-                    return False
-    return True
 
 
 def risk_layer(
@@ -68,41 +32,8 @@ def risk_layer(
     occupied = np.ascontiguousarray(occupancy == 1)
     if radius_vox <= 0:
         return np.zeros(occupancy.shape, dtype=np.float64)
-    return _risk_kernel(occupied, int(radius_vox), float(unknown_cost))  # type: ignore[no-any-return]
-
-
-@numba.njit(cache=True, nogil=True)
-def _cell_kernel(
-    occ: NDArray[np.int8], r: int, u: float, occupied_value: float
-) -> NDArray[np.float64]:
-    """Cell values in one array: base value (1, U or occupied) plus the risk maximum."""
-    nx, ny, nz = occ.shape
-    cost = np.empty((nx, ny, nz), dtype=np.float64)
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                s = occ[i, j, k]
-                cost[i, j, k] = occupied_value if s == 1 else (u if s == -1 else 1.0)
-    table = np.zeros(3 * r * r + 1, dtype=np.float64)
-    for d2 in range(3 * r * r + 1):
-        table[d2] = math.floor(u / (d2 + 2.0))
-    occupied = occ == 1
-    for i in range(nx):
-        for j in range(ny):
-            for k in range(nz):
-                if r == 0 or not occupied[i, j, k] or _interior(occupied, i, j, k):
-                    continue
-                for a in range(max(0, i - r), min(nx, i + r + 1)):
-                    for b in range(max(0, j - r), min(ny, j + r + 1)):
-                        for c in range(max(0, k - r), min(nz, k + r + 1)):
-                            s = occ[a, b, c]
-                            if s == 1:
-                                continue
-                            v = table[(a - i) ** 2 + (b - j) ** 2 + (c - k) ** 2]
-                            v += u if s == -1 else 1.0
-                            if v > cost[a, b, c]:
-                                cost[a, b, c] = v
-    return cost
+    risk: NDArray[np.float64] = kernel("risk_layer")(occupied, int(radius_vox), float(unknown_cost))
+    return risk
 
 
 def cell_costs(occupancy: NDArray[np.int8], planner: PlannerSpec) -> NDArray[np.float64]:
@@ -110,7 +41,10 @@ def cell_costs(occupancy: NDArray[np.int8], planner: PlannerSpec) -> NDArray[np.
     occupied_value = REFERENCE_OCCUPIED_COST if planner.occupied == "reference" else np.inf
     occ = np.ascontiguousarray(occupancy, dtype=np.int8)
     r = int(planner.risk_radius_vox)
-    return _cell_kernel(occ, r, float(planner.unknown_cost), occupied_value)  # type: ignore[no-any-return]
+    cost: NDArray[np.float64] = kernel("cell_costs")(
+        occ, r, float(planner.unknown_cost), float(occupied_value)
+    )
+    return cost
 
 
 def edge_cost(c_a: float, c_b: float, step_vox: float) -> float:

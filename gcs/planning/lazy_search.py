@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.planning.bound_kernel import _frontier_bounds
+from gcs.planning.kernels import kernel
 from gcs.planning.search import (
     ESCAPE_CAP,
     MAX_HEURISTIC_TARGETS,
@@ -21,7 +21,6 @@ from gcs.planning.search import (
     _run,
     default_threads,
 )
-from gcs.planning.search_kernel import _balls, _settled
 
 FRONTIER_MIN_EXPANDED = 4096
 """Frontier bounds only from searches at least this big: a small search proves little more
@@ -60,10 +59,10 @@ def astar_rows(
             use_h = len(targets) <= MAX_HEURISTIC_TARGETS
             before = ws.expanded
             got = ws.run(flat, shape, int(src[r]), targets, use_h)
-            out[r] = _settled(ws.g, ws.stamp, ws.pos, ws.gen, seen)
+            out[r] = kernel("settled")(ws.g, ws.stamp, ws.pos, ws.gen, seen)
             if ws.expanded - before >= FRONTIER_MIN_EXPANDED:
                 _, hg, hn = ws.heap
-                bounds[r] = _frontier_bounds(hg, hn, ws.open_size, shape, seen, tail)
+                bounds[r] = kernel("frontier_bounds")(hg, hn, ws.open_size, shape, seen, tail)
             for t, c in zip(targets, got, strict=True):
                 if c < np.inf:
                     paths[(int(r), int(t))] = ws.path_to(int(t))
@@ -91,7 +90,7 @@ def escape_excess(
     tgt = np.asarray(targets, dtype=np.int64)
     ws = Workspace(len(flat))
     ends = np.unique(np.concatenate([src, tgt]))
-    (start, ids, xs, m, _), *_ = _balls(
+    (start, ids, xs, m, _), *_ = kernel("balls")(
         flat, shape, ends, ESCAPE_CAP, ws.g, ws.stamp, ws.pos, 1, *ws.heap
     )
 

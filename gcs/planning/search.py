@@ -21,6 +21,7 @@ run on all cores through Python threads (the kernels release the GIL).
 
 from __future__ import annotations
 
+import math
 import os
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
@@ -28,7 +29,7 @@ from concurrent.futures import ThreadPoolExecutor
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.planning.search_kernel import SQRT2, SQRT3, _balls, _search, _settled, _trace
+from gcs.planning.kernels import kernel
 
 __all__ = [
     "SQRT2",
@@ -39,6 +40,8 @@ __all__ = [
     "voxel_ids",
 ]
 
+SQRT2 = math.sqrt(2.0)
+SQRT3 = math.sqrt(3.0)
 STAMP_MAX = np.iinfo(np.int16).max
 """Searches per workspace before the stamps are cleared."""
 MAX_HEURISTIC_TARGETS = 32
@@ -95,14 +98,14 @@ class Workspace:
             self.gen = 0
         balls: Balls = NO_BALLS
         if use_h:
-            balls, *heap = _balls(
+            balls, *heap = kernel("balls")(
                 cost, shape, targets, ESCAPE_CAP, self.g, self.stamp, self.pos, self.gen + 1,
                 *self.heap,
             )  # fmt: skip
             self.heap = (heap[0], heap[1], heap[2])
             self.gen += len(targets)
         self.gen += 1
-        hf, hg, hn, expanded, self.open_size = _search(
+        hf, hg, hn, expanded, self.open_size = kernel("search")(
             cost,
             shape,
             src,
@@ -118,13 +121,16 @@ class Workspace:
         self.heap = (hf, hg, hn)
         self.expanded += int(expanded)
         self._last = (cost, shape, src)
-        return _settled(self.g, self.stamp, self.pos, self.gen, targets)  # type: ignore[no-any-return]
+        got: NDArray[np.float64] = kernel("settled")(
+            self.g, self.stamp, self.pos, self.gen, targets
+        )
+        return got
 
     def path_to(self, target: int) -> NDArray[np.int64]:
         """Path (voxel ids, source first) of the last search to a target it settled."""
         assert self._last is not None
         cost, shape, src = self._last
-        path: NDArray[np.int64] = _trace(
+        path: NDArray[np.int64] = kernel("trace")(
             cost, shape, self.g, self.stamp, self.pos, self.gen, src, target
         )
         return path
