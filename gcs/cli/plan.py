@@ -84,6 +84,10 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     mission = load_mission(args.mission)
     load_s = time.perf_counter() - t0
+    if mission.planner.assignment == "routes":
+        from gcs.cli.plan_routes import run_routes
+
+        return run_routes(args, mission, load_s)
     pairs = len(mission.agents) * len(mission.goals)
     full = args.full if args.full is not None else pairs <= FULL_MATRIX_MAX_PAIRS
     world = VoxelWorld.from_spec(mission.world)

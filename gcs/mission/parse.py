@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from gcs.errors import MissionError
+from gcs.mission import route_fields
 from gcs.mission.spec import (
     DEFAULT_ORIGIN_LLA,
     Agent,
@@ -51,6 +52,7 @@ _TOP_KEYS = {"name", "world", "planner", "flight", "agents", "goals", "sim"}
 _SIM_KEYS = {"wind_mps", "gust_mps", "gps_noise_m", "seed"}
 _WORLD_KEYS = {"bounds_min_m", "bounds_max_m", "resolution_m", "origin_lla", "map", "obstacles"}
 _PLANNER_KEYS = {"risk_radius_vox", "unknown_cost", "objective", "occupied"}
+_PLANNER_KEYS |= route_fields.PLANNER_KEYS
 _FLIGHT_KEYS = {
     "cruise_speed_mps",
     "takeoff_alt_m",
@@ -133,8 +135,10 @@ def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
     world = _world(ctx, ctx.required(data, "world", ""))
     planner = _planner(ctx, data.get("planner", {}))
     flight = _flight(ctx, data.get("flight", {}))
-    agents = _agents(ctx, data.get("agents", []), world)
-    goals = _goals(ctx, data.get("goals", []), world)
+    routes = planner.assignment == "routes"
+    agents = _agents(ctx, data.get("agents", []), world, routes)
+    goals = _goals(ctx, data.get("goals", []), world, routes)
+    route_fields.check_requirements(ctx, agents, goals)
     if not agents:
         raise ctx.fail("agents", "at least one agent is needed")
     if not goals:
@@ -232,13 +236,11 @@ def _planner(ctx: _Ctx, raw: Any) -> PlannerSpec:
             f"must be >= 1 (a free voxel costs 1; unknown space cheaper than free space "
             f"breaks the search's admissible heuristic), got {u:g}",
         )
-    objective = t.get("objective", d.objective)
-    if objective not in ("sum", "bottleneck"):
-        raise ctx.fail("planner.objective", f'must be "sum" or "bottleneck", got {objective!r}')
+    routing = route_fields.planner_fields(ctx, t, t.get("objective", d.objective))
     occupied = t.get("occupied", d.occupied)
     if occupied not in ("impassable", "reference"):
         raise ctx.fail("planner.occupied", f'must be "impassable" or "reference", got {occupied!r}')
-    return PlannerSpec(r, u, objective, occupied)
+    return PlannerSpec(r, u, occupied=occupied, **routing)
 
 
 def _flight(ctx: _Ctx, raw: Any) -> FlightSpec:
@@ -284,12 +286,12 @@ def _sim(ctx: _Ctx, raw: Any) -> SimSpec:
     return SimSpec(wind, gust, noise, seed)
 
 
-def _agents(ctx: _Ctx, raw: Any, world: WorldSpec) -> tuple[Agent, ...]:
+def _agents(ctx: _Ctx, raw: Any, world: WorldSpec, routes: bool) -> tuple[Agent, ...]:
     items = _array_of_tables(ctx, raw, "agents")
     agents: list[Agent] = []
     for i, t in enumerate(items):
         fld = f"agents[{i}]"
-        ctx.table(t, fld, {"id", "start_m", "sysid"})
+        ctx.table(t, fld, {"id", "start_m", "sysid"} | route_fields.AGENT_KEYS)
         aid = ctx.ident(ctx.required(t, "id", fld), f"{fld}.id")
         start = ctx.vec3(ctx.required(t, "start_m", fld), f"{fld}.start_m")
         sysid = t.get("sysid")
@@ -298,22 +300,22 @@ def _agents(ctx: _Ctx, raw: Any, world: WorldSpec) -> tuple[Agent, ...]:
         ):
             raise ctx.fail(f"{fld}.sysid", "must be an integer in 1..255")
         _check_point(ctx, world, start, f"{fld}.start_m", aid)
-        agents.append(Agent(aid, start, sysid))
+        agents.append(Agent(aid, start, sysid, **route_fields.agent_fields(ctx, t, fld, routes)))
     _unique(ctx, [a.id for a in agents], "agents", "id")
     _unique(ctx, [a.sysid for a in agents if a.sysid is not None], "agents", "sysid")
     return tuple(agents)
 
 
-def _goals(ctx: _Ctx, raw: Any, world: WorldSpec) -> tuple[Goal, ...]:
+def _goals(ctx: _Ctx, raw: Any, world: WorldSpec, routes: bool) -> tuple[Goal, ...]:
     items = _array_of_tables(ctx, raw, "goals")
     goals: list[Goal] = []
     for i, t in enumerate(items):
         fld = f"goals[{i}]"
-        ctx.table(t, fld, {"id", "position_m"})
+        ctx.table(t, fld, {"id", "position_m"} | route_fields.GOAL_KEYS)
         gid = ctx.ident(ctx.required(t, "id", fld), f"{fld}.id")
         pos = ctx.vec3(ctx.required(t, "position_m", fld), f"{fld}.position_m")
         _check_point(ctx, world, pos, f"{fld}.position_m", gid)
-        goals.append(Goal(gid, pos))
+        goals.append(Goal(gid, pos, **route_fields.goal_fields(ctx, t, fld, routes)))
     _unique(ctx, [g.id for g in goals], "goals", "id")
     return tuple(goals)
 

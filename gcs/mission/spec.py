@@ -20,6 +20,11 @@ Vec3 = tuple[float, float, float]
 Objective = Literal["sum", "bottleneck"]
 OccupiedMode = Literal["impassable", "reference"]
 AtGoal = Literal["land", "hover"]
+Assignment = Literal["one-to-one", "routes"]
+RouteObjective = Literal["sum", "makespan"]
+ReturnMode = Literal["start", "stay"]
+DEFAULT_ROUTE_TIME_LIMIT_S = 3.0
+"""Time the routing solver may take when the mission sets no [planner] time_limit_s."""
 
 INSIDE_TOL_M = 1e-9
 """A point this close to an obstacle's surface counts as inside (voxel centres computed in
@@ -136,6 +141,13 @@ class PlannerSpec:
     """"sum" (Hungarian, the paper) or "bottleneck" (minimise the largest cost, then the sum)."""
     occupied: OccupiedMode = "impassable"
     """"impassable" (default) or "reference" (occupied voxels cost 2e9, as the C++ D*+)."""
+    assignment: Assignment = "one-to-one"
+    """"one-to-one" (the paper's Hungarian method) or "routes" (each vehicle a goal sequence)."""
+    route_objective: RouteObjective = "sum"
+    """Routes: "sum" (total flight time) or "makespan" (when the last route ends); the
+    file's ``objective`` key when ``assignment = "routes"``."""
+    time_limit_s: float = DEFAULT_ROUTE_TIME_LIMIT_S
+    """Routes: how long the routing solver may search, seconds."""
 
 
 @dataclass(frozen=True)
@@ -184,6 +196,16 @@ class Agent:
     """Start position, world metres."""
     sysid: int | None = None
     """MAVLink system id of the vehicle flying this agent (None: in order, 1, 2, ...)."""
+    capabilities: tuple[str, ...] = ()
+    """Routes: what it carries (e.g. "camera"); a goal's ``requires`` must be among them."""
+    cruise_speed_mps: float | None = None
+    """Routes: its own cruise speed, m/s (None: [flight] cruise_speed_mps)."""
+    endurance_s: float = math.inf
+    """Routes: flight time its battery gives, seconds (inf: no limit)."""
+    payload_kg: float = math.inf
+    """Routes: what it can carry, kg (inf: no limit)."""
+    return_to: ReturnMode = "start"
+    """Routes: the file's ``return``: "start" (come back) or "stay" (at the last goal)."""
 
 
 @dataclass(frozen=True)
@@ -194,6 +216,16 @@ class Goal:
     """Unique name of the goal, e.g. "T1"."""
     position_m: Vec3
     """Goal position, world metres."""
+    service_s: float = 0.0
+    """Routes: time spent at the goal (hover for an inspection), seconds."""
+    requires: tuple[str, ...] = ()
+    """Routes: capabilities the serving vehicle must have."""
+    payload_kg: float = 0.0
+    """Routes: payload taken from the serving vehicle's capacity, kg."""
+    earliest_s: float = 0.0
+    """Routes: service may not start before this, seconds after the fleet's start."""
+    latest_s: float = math.inf
+    """Routes: service must start by this, seconds after the fleet's start (inf: any time)."""
 
 
 @dataclass(frozen=True)

@@ -17,6 +17,7 @@ A deadline (the end of every vehicle's shift) is what the makespan search tighte
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from typing import Any, cast
 
@@ -33,6 +34,8 @@ G_PER_KG = 1000
 BIG = 1 << 40
 """An edge no route can take (a duration beyond every shift)."""
 NO_LIMIT = (1 << 62) - 1
+PROGRESS_EVERY_S = 0.5
+"""Progress is reported at least this often while the solver searches."""
 
 
 def _units(seconds: float, up: bool) -> int:
@@ -44,16 +47,24 @@ def _units(seconds: float, up: bool) -> int:
 
 
 class _Stop:
-    """PyVRP stopping criterion: the time limit, and a progress call per improvement."""
+    """PyVRP stopping criterion: the time limit, and progress calls while it searches.
+
+    ``progress`` gets the best objective so far, in seconds: flight time plus the prize of
+    every goal not placed yet, on each improvement and at least every PROGRESS_EVERY_S.
+    """
 
     def __init__(self, time_limit_s: float, progress: Callable[[float], None] | None) -> None:
         self._runtime = pyvrp.stop.MaxRuntime(time_limit_s)
         self._progress = progress
         self._best = math.inf
+        self._last = time.perf_counter()
 
     def __call__(self, best_cost: int) -> bool:
-        if self._progress is not None and best_cost < self._best:
-            self._best = best_cost
+        now = time.perf_counter()
+        if self._progress is not None and (
+            best_cost < self._best or now - self._last >= PROGRESS_EVERY_S
+        ):
+            self._best, self._last = min(self._best, best_cost), now
             self._progress(best_cost / TIME_UNITS_PER_S)
         return bool(self._runtime(best_cost))
 

@@ -1,0 +1,218 @@
+"""Plan a routes mission (``[planner] assignment = "routes"``): D*+ costs between all points,
+flight times per vehicle (its own speed), the routes, and the flyable path of every leg.
+
+The solver sees D*+ costs (risk included) divided by each vehicle's cruise speed, the same
+costs the one-to-one planner assigns on; the legs of the chosen routes are then searched again
+(A*, one per leg) for their voxel paths and simplified waypoints, as ``gcs plan`` gives them
+for one-to-one missions.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.errors import MissionError
+from gcs.mission.spec import Mission, Vec3
+from gcs.planning.costmodel import cell_costs
+from gcs.planning.search import astar_pairs, voxel_ids, voxel_indices
+from gcs.planning.simplify import path_length_m, waypoints_m
+from gcs.planning.world import OCCUPIED, VoxelWorld
+from gcs.routing.costs import point_costs
+from gcs.routing.problem import RouteGoal, RouteVehicle, RoutingProblem, RoutingSolution
+from gcs.routing.solve import solve
+
+
+@dataclass(frozen=True)
+class RouteLeg:
+    """One flown leg of a route: to a goal, or back to the start (``to`` is the agent)."""
+
+    to: str
+    cost_m: float
+    """D*+ cost, metres."""
+    length_m: float
+    waypoints_m: tuple[Vec3, ...]
+
+
+@dataclass(frozen=True)
+class RoutePlan:
+    """A routes mission planned: the problem, its solution, the legs, the time per stage."""
+
+    agents: tuple[str, ...]
+    goals: tuple[str, ...]
+    problem: RoutingProblem = field(repr=False)
+    solution: RoutingSolution
+    legs: dict[str, tuple[RouteLeg, ...]]
+    timings_s: dict[str, float]
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``gcs plan --json`` object of a routes mission (inf as null)."""
+
+        def num(v: float) -> float | None:
+            return float(v) if math.isfinite(v) else None
+
+        sol = self.solution
+        routes = {}
+        for r in sol.routes:
+            aid = self.agents[r.vehicle]
+            routes[aid] = {
+                "goals": [self.goals[g] for g in r.goals],
+                "depart_s": r.depart_s,
+                "end_s": r.end_s,
+                "flight_s": r.flight_s,
+                "duration_s": r.duration_s,
+                "stops": [
+                    {
+                        "goal": self.goals[s.goal],
+                        "arrive_s": s.arrive_s,
+                        "start_s": s.start_s,
+                        "served_s": s.served_s,
+                    }
+                    for s in r.stops
+                ],
+                "legs": [
+                    {
+                        "to": leg.to,
+                        "cost_m": leg.cost_m,
+                        "length_m": leg.length_m,
+                        "waypoints_m": [list(w) for w in leg.waypoints_m],
+                    }
+                    for leg in self.legs[aid]
+                ],
+            }
+        return {
+            "assignment": "routes",
+            "objective": sol.objective,
+            "agents": list(self.agents),
+            "goals": list(self.goals),
+            "routes": routes,
+            "unserved": {self.goals[u.goal]: u.reason for u in sol.unserved},
+            "cost_s": num(sol.cost),
+            "sum_flight_s": num(sol.sum_flight_s),
+            "makespan_s": num(sol.makespan_s),
+            "timings_s": dict(self.timings_s),
+        }
+
+
+def routing_problem(mission: Mission, cost_m: NDArray[np.float64]) -> RoutingProblem:
+    """The mission's fleet and goals as a routing problem on the all-points costs."""
+    vehicles = tuple(
+        RouteVehicle(
+            name=a.id,
+            speed_mps=a.cruise_speed_mps or mission.flight.cruise_speed_mps,
+            capabilities=frozenset(a.capabilities),
+            payload_kg=a.payload_kg,
+            endurance_s=a.endurance_s,
+            return_to=a.return_to,
+        )
+        for a in mission.agents
+    )
+    goals = tuple(
+        RouteGoal(
+            name=g.id,
+            service_s=g.service_s,
+            requires=frozenset(g.requires),
+            payload_kg=g.payload_kg,
+            earliest_s=g.earliest_s,
+            latest_s=g.latest_s,
+        )
+        for g in mission.goals
+    )
+    return RoutingProblem(vehicles, goals, cost_m, mission.planner.route_objective)
+
+
+def _voxel(world: VoxelWorld, mission: Mission, p: Vec3, fld: str) -> tuple[int, int, int]:
+    idx = world.voxel_of(p)
+    if not world.index_in_bounds(idx):
+        raise MissionError(str(mission.path), fld, f"{list(p)} is outside the world bounds")
+    if world.state_of(idx) == OCCUPIED:
+        raise MissionError(str(mission.path), fld, f"is inside the map at voxel {list(idx)}")
+    return idx
+
+
+def plan_routes(
+    mission: Mission,
+    world: VoxelWorld | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> RoutePlan:
+    """Costs, routes and leg paths of a routes mission (its [planner] time_limit_s)."""
+    timings: dict[str, float] = {}
+    t0 = time.perf_counter()
+    world = world if world is not None else VoxelWorld.from_spec(mission.world)
+    cost = cell_costs(world.occupancy, mission.planner)
+    starts = np.array(
+        [
+            _voxel(world, mission, a.start_m, f"agents[{i}].start_m")
+            for i, a in enumerate(mission.agents)
+        ]
+    )
+    goals = np.array(
+        [
+            _voxel(world, mission, g.position_m, f"goals[{j}].position_m")
+            for j, g in enumerate(mission.goals)
+        ]
+    )
+    timings["world"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    pc = point_costs(cost, starts, goals, world.resolution_m)
+    timings["costs"] = time.perf_counter() - t0
+    problem = routing_problem(mission, pc.cost_m)
+    solution = solve(problem, mission.planner.time_limit_s, progress)
+    timings["routes"] = solution.solve_s
+    t0 = time.perf_counter()
+    legs = _legs(world, cost, problem, solution, np.concatenate([starts, goals]))
+    timings["paths"] = time.perf_counter() - t0
+    timings["total"] = sum(timings.values())
+    return RoutePlan(
+        agents=tuple(a.id for a in mission.agents),
+        goals=tuple(g.id for g in mission.goals),
+        problem=problem,
+        solution=solution,
+        legs=legs,
+        timings_s=timings,
+    )
+
+
+def _legs(
+    world: VoxelWorld,
+    cost: NDArray[np.float64],
+    problem: RoutingProblem,
+    solution: RoutingSolution,
+    points: NDArray[np.int64],
+) -> dict[str, tuple[RouteLeg, ...]]:
+    """The voxel path and waypoints of every leg of every route (one A* per leg)."""
+    n_v = problem.n_vehicles
+    pairs: list[tuple[int, int, int]] = []  # (vehicle, from point, to point)
+    for r in solution.routes:
+        chain = [r.vehicle] + [n_v + g for g in r.goals]
+        if r.stops and problem.vehicles[r.vehicle].return_to == "start":
+            chain.append(r.vehicle)
+        pairs += [(r.vehicle, a, b) for a, b in itertools.pairwise(chain)]
+    found: list[NDArray[np.int64]] = []
+    if pairs:
+        src = voxel_ids(world.shape, points[[a for _, a, _ in pairs]])
+        dst = voxel_ids(world.shape, points[[b for _, _, b in pairs]])
+        _, found, _ = astar_pairs(cost, src, dst)
+    clearance = world.clearance_m()
+    legs: dict[str, list[RouteLeg]] = {v.name: [] for v in problem.vehicles}
+    for (v, a, b), ids in zip(pairs, found, strict=True):
+        vox = voxel_indices(world.shape, ids)
+        to = problem.vehicles[b].name if b < n_v else problem.goals[b - n_v].name
+        legs[problem.vehicles[v].name].append(
+            RouteLeg(
+                to=to,
+                cost_m=float(problem.vehicle_cost_m(v)[a, b]),
+                length_m=path_length_m(vox, world.resolution_m),
+                waypoints_m=tuple(
+                    waypoints_m(vox, cost, clearance, world.origin_m, world.resolution_m)
+                ),
+            )
+        )
+    return {k: tuple(v) for k, v in legs.items()}
