@@ -10,11 +10,9 @@ import json
 import math
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
-from rich.console import Console
-from rich.table import Table
 
 from gcs.errors import OutputError
 from gcs.mission.spec import load_mission
@@ -23,6 +21,9 @@ from gcs.planning.plan import plan_mission
 from gcs.planning.plan_types import PlanResult
 from gcs.planning.world import VoxelWorld
 from gcs.report.plan_text import MAX_COLS, MAX_LINES, MAX_ROWS, left_out, names_line
+
+if TYPE_CHECKING:  # rich is imported only to print tables: --json never needs it
+    from rich.console import Console
 
 FULL_MATRIX_MAX_PAIRS = 400
 """Default mode: the full matrix up to this many agent-goal pairs, lazy exact beyond."""
@@ -114,6 +115,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         import sys
 
+        from rich.console import Console
+
         width = (
             None if sys.stdout.isatty() else max(100, 18 + 13 * min(len(result.goals), MAX_COLS))
         )
@@ -128,6 +131,8 @@ def _cell(value: float, exact: bool) -> str:
 
 
 def _print_tables(result: PlanResult, objective: str, mode: str, pairs: int, con: Console) -> None:
+    from rich.table import Table
+
     searched = int(result.cost_exact.sum())
     why = f"{pairs} pairs" + (f" <= {FULL_MATRIX_MAX_PAIRS}" if mode == "full" else "")
     con.print(f"cost matrix: [bold]{mode}[/bold] ({why}; {searched} of {pairs} entries exact)")
@@ -181,6 +186,8 @@ def _print_tables(result: PlanResult, objective: str, mode: str, pairs: int, con
 
 def _print_schedule(result: PlanResult, con: Console) -> None:
     """The schedule table, the predicted separation and what resolved each conflict."""
+    from rich.table import Table
+
     dec = result.deconfliction
     if dec is None:
         return

@@ -19,11 +19,16 @@ assignment is returned with those goals in ``unserved_goals``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import importlib.machinery
+import importlib.util
+import sys
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
 
 import numpy as np
+import scipy
 from numpy.typing import NDArray
-from scipy.optimize import linear_sum_assignment
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import maximum_bipartite_matching
 
@@ -33,6 +38,41 @@ from gcs.planning.plan_types import Assignment
 
 TIE_REL = 1e-7
 """Totals closer than this (relative to the largest finite cost) count as equal."""
+
+_LSAP: list[Callable[..., Any]] = []
+
+
+def _linear_sum_assignment(costs: NDArray[np.float64]) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """scipy's Hungarian solver, without importing all of scipy.optimize first.
+
+    ``scipy.optimize.linear_sum_assignment`` is the compiled ``scipy.optimize._lsap``
+    extension, which needs only numpy; the package's ``__init__`` imports every optimiser,
+    a large part of a fresh ``gcs plan`` process. So the extension is loaded from its file
+    (registered under its own name, where scipy.optimize finds it later) unless
+    scipy.optimize is already imported or the file is not where scipy keeps it.
+    """
+    if not _LSAP:
+        name = "scipy.optimize._lsap"
+        found = sys.modules.get(name)
+        if found is None and "scipy.optimize" not in sys.modules:
+            folder = Path(scipy.__file__).parent / "optimize"
+            files = [folder / f"_lsap{sfx}" for sfx in importlib.machinery.EXTENSION_SUFFIXES]
+            spec = next(
+                (importlib.util.spec_from_file_location(name, p) for p in files if p.is_file()),
+                None,
+            )
+            if spec is not None and spec.loader is not None:
+                found = importlib.util.module_from_spec(spec)
+                spec.loader.exec_module(found)
+                sys.modules[name] = found
+        if found is None:
+            from scipy.optimize import linear_sum_assignment
+
+            _LSAP.append(linear_sum_assignment)
+        else:
+            _LSAP.append(found.linear_sum_assignment)
+    rows, cols = _LSAP[0](costs)
+    return rows, cols
 
 
 def max_matching_size(reachable: NDArray[np.bool_]) -> int:
@@ -53,11 +93,11 @@ def _min_sum(
     lam = 0.5 * TIE_REL * top / (k * top * top) if top > 0 and capt_ties else 0.0
     tied = finite + lam * finite * finite
     if k == min(costs.shape):
-        rows, cols = linear_sum_assignment(np.where(reachable, tied, np.inf))
+        rows, cols = _linear_sum_assignment(np.where(reachable, tied, np.inf))
     else:
         # every forbidden pair costs more than any full set of allowed ones: fewest forbidden first
         big = (top * (1.0 + TIE_REL) + 1.0) * (min(costs.shape) + 1)
-        rows, cols = linear_sum_assignment(np.where(reachable, tied, big))
+        rows, cols = _linear_sum_assignment(np.where(reachable, tied, big))
     return [(int(r), int(c)) for r, c in zip(rows, cols, strict=True) if reachable[r, c]]
 
 
