@@ -4,43 +4,19 @@ one 2 m door, and two streams of three through one crossing, keep at least
 
 from __future__ import annotations
 
-import itertools
 import json
 from pathlib import Path
 
-import numpy as np
 import pytest
+from deconflict_support import flown_min_separation_m
 from fly_support import ROOT, assert_no_traceback, gcs
 
-from gcs.link.tlog import read_track
 from gcs.mission.spec import load_mission
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 DOOR = ROOT / "missions" / "door_6uav.toml"
 CROSSING = ROOT / "missions" / "crossing_6uav.toml"
-
-
-def flown_min_separation_m(run: Path, mission_path: Path) -> tuple[float, str]:
-    """Smallest distance between two vehicles' recorded centres at the same wall time."""
-    geo = load_mission(mission_path).world.geo_origin
-    tracks = {}
-    for tlog in sorted(run.glob("*_sys*.tlog")):
-        samples = read_track(tlog, geo)
-        t = np.array([s.t_wall_s for s in samples])
-        p = np.array([s.p_world_m for s in samples])
-        tracks[tlog.name.split("_")[0]] = (t, p)
-    t0 = max(t[0] for t, _ in tracks.values())
-    t1 = min(t[-1] for t, _ in tracks.values())
-    grid = np.arange(t0, t1, 0.01)
-    at = {
-        a: np.stack([np.interp(grid, t, p[:, k]) for k in range(3)], axis=1)
-        for a, (t, p) in tracks.items()
-    }
-    best, pair = np.inf, ""
-    for a, b in itertools.combinations(sorted(at), 2):
-        d = float(np.linalg.norm(at[a] - at[b], axis=1).min())
-        if d < best:
-            best, pair = d, f"{a}-{b}"
-    return best, pair
 
 
 @pytest.mark.parametrize("mission", [DOOR, CROSSING], ids=["door", "crossing"])
