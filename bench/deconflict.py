@@ -3,7 +3,7 @@
 Scenario classes (4 to 32 vehicles each, several seeds):
 
 - ``rooms``: an open 24 m x 24 m room with a few random pillars; pads on one side, goals
-  anywhere (pads 1 m apart, goals at least 1.3 m apart: a landing ends up to 0.1 m off its point);
+  anywhere (pads ``PAD_STEP_M`` apart, goals at least ``GOAL_GAP_M`` apart);
 - ``doors``: the room split by a wall with one 2 m door; everybody crosses it;
 - ``corridors``: two rooms joined by a 2 m corridor, half the fleet going each way;
 - ``city``: the seeded city-block map of :mod:`gcs.planning.citymap` (60 x 60 x 15 m), goals in the
@@ -27,6 +27,7 @@ import statistics
 import subprocess
 import sys
 import tempfile
+import time
 from pathlib import Path
 from typing import Any
 
@@ -36,6 +37,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from gcs.errors import GcsError  # noqa: E402
+from gcs.mission.box_toml import box_mission_toml  # noqa: E402
 from gcs.mission.spec import load_mission  # noqa: E402
 from gcs.planning.citymap import generate_city, mission_toml  # noqa: E402
 from gcs.planning.plan import plan_mission  # noqa: E402
@@ -43,29 +45,26 @@ from gcs.planning.plan import plan_mission  # noqa: E402
 Box = tuple[tuple[float, float, float], tuple[float, float, float]]
 HALF_M = 12.0
 """Half the side of the indoor rooms, m."""
+PAD_STEP_M = 1.3
+"""Spacing of the launch pads, m: ``separation_m`` (1 m) plus the position error budget. Two
+pads exactly ``separation_m`` apart leave none: while one vehicle climbs off its pad next to
+the other, the error of both reported positions (``gps_noise_m`` 0.05 m per axis, drifting
+for seconds) and the take-off's drift in the wind put the measured distance under
+``separation_m - 0.05`` in most flights, whatever the schedule."""
+GOAL_GAP_M = 1.5
+"""Least horizontal distance between two goals, m: the separation, the error budget and a
+landing's 0.1 m offset from its point."""
 
 
 def _toml(name: str, boxes: list[Box], starts: list[Any], goals: list[Any], half_x: float) -> str:
-    lines = [
-        f'name = "{name}"',
-        "[world]",
-        f"bounds_min_m = [{-half_x}, {-HALF_M}, -1.0]",
-        f"bounds_max_m = [{half_x}, {HALF_M}, 2.2]",
-        "resolution_m = 0.4",
-    ]
-    for lo, hi in boxes:
-        lines += [
-            "[[world.obstacles]]",
-            'kind = "box"',
-            f"min_m = {list(lo)}",
-            f"max_m = {list(hi)}",
-        ]
-    lines += ["[planner]", "risk_radius_vox = 1", "[flight]", "cruise_speed_mps = 1.0"]
-    for i, s in enumerate(starts, 1):
-        lines += ["[[agents]]", f'id = "A{i}"', f"start_m = [{s[0]:.2f}, {s[1]:.2f}, 0.0]"]
-    for i, g in enumerate(goals, 1):
-        lines += ["[[goals]]", f'id = "T{i}"', f"position_m = [{g[0]:.2f}, {g[1]:.2f}, {g[2]:.2f}]"]
-    return "\n".join(lines) + "\n"
+    """One indoor scenario's mission text (the writer the tests use too)."""
+    return box_mission_toml(
+        name,
+        ((-half_x, -HALF_M, -1.0), (half_x, HALF_M, 2.2)),
+        boxes,
+        [(round(float(s[0]), 2), round(float(s[1]), 2), 0.0) for s in starts],
+        [tuple(round(float(v), 2) for v in g) for g in goals],
+    )
 
 
 def _spread(
@@ -93,12 +92,11 @@ def _spread(
 
 
 def _pads(n: int, x_m: float, rows: int = 2) -> list[Any]:
-    """Launch pads 1 m apart in rows facing +x (or -x for x_m > 0)."""
+    """Launch pads PAD_STEP_M apart in rows facing +x (or -x for x_m > 0)."""
     per_row = int(np.ceil(n / rows))
-    step = -1.0 if x_m > 0 else 1.0
-    return [
-        (x_m + step * (k // per_row), -per_row / 2.0 + 0.5 + (k % per_row), 0.0) for k in range(n)
-    ]
+    step = -PAD_STEP_M if x_m > 0 else PAD_STEP_M
+    y0 = -PAD_STEP_M * (per_row - 1) / 2.0
+    return [(x_m + step * (k // per_row), y0 + PAD_STEP_M * (k % per_row), 0.0) for k in range(n)]
 
 
 def scenario(kind: str, n: int, seed: int) -> str:
@@ -113,7 +111,7 @@ def scenario(kind: str, n: int, seed: int) -> str:
         for _ in range(4):
             cx, cy = (round(float(v) / 0.4) * 0.4 for v in rng.uniform(-6.0, 8.0, size=2))
             boxes.append(((cx, cy, -1.0), (cx + 1.2, cy + 1.2, 2.2)))
-        goals = _spread(rng, n, (-2.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.3, boxes)
+        goals = _spread(rng, n, (-2.0, -10.0, 0.4), (10.0, 10.0, 1.6), GOAL_GAP_M, boxes)
         return _toml(name, boxes, _pads(n, -10.0), goals, HALF_M)
     if kind == "doors":
         y = round(float(rng.uniform(-6.0, 6.0)) / 0.4) * 0.4
@@ -121,14 +119,14 @@ def scenario(kind: str, n: int, seed: int) -> str:
             ((-0.2, -HALF_M, -1.0), (0.2, y - 1.0, 2.2)),
             ((-0.2, y + 1.0, -1.0), (0.2, HALF_M, 2.2)),
         ]
-        goals = _spread(rng, n, (3.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.3)
+        goals = _spread(rng, n, (3.0, -10.0, 0.4), (10.0, 10.0, 1.6), GOAL_GAP_M)
         return _toml(name, wall, _pads(n, -10.0), goals, HALF_M)
     # corridors: two rooms (x < -4 and x > 4) joined by a corridor y in [-1, 1]
     walls = [((-4.0, -HALF_M, -1.0), (4.0, -1.0, 2.2)), ((-4.0, 1.0, -1.0), (4.0, HALF_M, 2.2))]
     west, east = n // 2, n - n // 2
     starts = _pads(west, -10.0) + _pads(east, 10.0)
-    goals = _spread(rng, east, (-10.0, -10.0, 0.4), (-6.0, 10.0, 1.6), 1.3) + _spread(
-        rng, west, (6.0, -10.0, 0.4), (10.0, 10.0, 1.6), 1.2
+    goals = _spread(rng, east, (-10.0, -10.0, 0.4), (-6.0, 10.0, 1.6), GOAL_GAP_M) + _spread(
+        rng, west, (6.0, -10.0, 0.4), (10.0, 10.0, 1.6), GOAL_GAP_M
     )
     return _toml(name, walls, starts, goals, 14.0)
 
@@ -176,10 +174,17 @@ def fly_one(row: dict[str, Any], folder: Path, speed: float) -> None:
     out = folder / f"run_{path.stem}"
     cmd = [sys.executable, "-m", "gcs", "fly", str(path), "--speed", str(speed),
            "--out", str(out)]  # fmt: skip
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    wall_s = time.monotonic()
+    try:
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
+    except subprocess.TimeoutExpired:
+        row["flown"] = {"exit": None, "error": "gcs fly timed out after 900 s"}
+        return
+    wall_s = time.monotonic() - wall_s
     report_path = out / "report.json"
     if not report_path.exists():
         row["flown"] = {"exit": proc.returncode, "error": proc.stderr.strip()[-300:]}
+        print(f"  NOT flown {path.stem}: exit {proc.returncode}", file=sys.stderr)
         return
     report = json.loads(report_path.read_text())
     sep = report["separation"]
@@ -190,10 +195,12 @@ def fly_one(row: dict[str, Any], folder: Path, speed: float) -> None:
         "violations": len(sep.get("violations", [])),
         "contacts": sum(1 for v in report["vehicles"] if v.get("crashed")),
         "holds": sep.get("watch", {}).get("holds", 0),
+        "wall_s": round(wall_s, 1),
     }
     f = row["flown"]
-    print(f"  flew {path.stem}: exit {f['exit']}, min {f['min_centre_distance_m']:.2f} m, "
-          f"{f['contacts']} contact(s), {f['holds']} hold(s)", file=sys.stderr)  # fmt: skip
+    print(f"  flew {path.stem}: exit {f['exit']}, min {f['min_centre_distance_m']} m, "
+          f"{f['contacts']} contact(s), {f['holds']} hold(s), {f['wall_s']} s", file=sys.stderr,
+          flush=True)  # fmt: skip
 
 
 def flown_summary(rows: list[dict[str, Any]], separation_m: float = 1.0) -> dict[str, Any]:
@@ -211,34 +218,12 @@ def flown_summary(rows: list[dict[str, Any]], separation_m: float = 1.0) -> dict
     }
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seeds", type=int, default=3)
-    ap.add_argument("--sizes", default="4,8,16,32")
-    ap.add_argument("--classes", default="rooms,doors,corridors,city")
-    ap.add_argument(
-        "--fly-max",
-        type=int,
-        default=0,
-        help="also fly resolved scenarios of at most N vehicles (0: none)",
-    )
-    ap.add_argument("--fly-speed", type=float, default=10.0, help="simulator speed of the flights")
-    args = ap.parse_args()
-    sizes = [int(s) for s in args.sizes.split(",")]
-    rows: list[dict[str, Any]] = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for kind in args.classes.split(","):
-            for n in sizes:
-                for seed in range(args.seeds):
-                    r = run_one(kind, n, seed, Path(tmp))
-                    if r is not None:
-                        rows.append(r)
-                        if n <= args.fly_max and r["conflicts_after"] == 0:
-                            fly_one(r, Path(tmp), args.fly_speed)
+def summary_of(rows: list[dict[str, Any]], classes: list[str], fly: bool) -> dict[str, Any]:
+    """Print the per-class table (and the flown line) of the rows; return the JSON summary."""
     head = ("class", "runs", "before", "after", "min sep m", "overhead med", "overhead max")
     print(" ".join(f"{h:>12}" for h in (*head, "time med s", "time max s")))
     summary: dict[str, Any] = {}
-    for kind in args.classes.split(","):
+    for kind in classes:
         rs = [r for r in rows if r["class"] == kind]
         if not rs:
             continue
@@ -252,6 +237,8 @@ def main() -> None:
             "median_time_s": statistics.median(r["deconfliction_s"] for r in rs),
             "max_time_s": max(r["deconfliction_s"] for r in rs),
         }
+        if fly:
+            s["flown"] = flown_summary(rs)
         summary[kind] = s
         cells = (
             kind, s["runs"], s["conflicts_before"], s["conflicts_after"],
@@ -272,13 +259,61 @@ def main() -> None:
         "median_deconfliction_s_32": statistics.median(big) if big else None,
         "classes": summary,
     }
-    if args.fly_max:
+    if fly:
         out["flown"] = flown_summary(rows)
         f = out["flown"]
         print(f"flown: {f['flown']} scenarios ({f['successes']} success), least separation "
               f"{f['min_flown_separation_m']} m, {f['separation_violations']} violation(s), "
               f"{f['contacts']} contact(s), {f['watch_holds']} watch hold(s)")  # fmt: skip
-    print(json.dumps(out))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--seed-start", type=int, default=0, help="first seed (to run in chunks)")
+    ap.add_argument("--sizes", default="4,8,16,32")
+    ap.add_argument("--classes", default="rooms,doors,corridors,city")
+    ap.add_argument(
+        "--fly-max",
+        type=int,
+        default=0,
+        help="also fly resolved scenarios of at most N vehicles (0: none)",
+    )
+    ap.add_argument("--fly-speed", type=float, default=10.0, help="simulator speed of the flights")
+    ap.add_argument("--keep", type=Path, help="keep mission files and run folders in this folder")
+    ap.add_argument("--rows", type=Path, help="append each scenario's row to this JSON-lines file")
+    ap.add_argument(
+        "--summarise",
+        type=Path,
+        nargs="+",
+        help="only print the table and JSON line of rows saved by --rows (chunks merged)",
+    )
+    args = ap.parse_args()
+    classes = args.classes.split(",")
+    if args.summarise:
+        saved = [json.loads(ln) for f in args.summarise for ln in f.read_text().splitlines() if ln]
+        fly = any("flown" in r for r in saved)
+        print(json.dumps(summary_of(saved, classes, fly)))
+        return
+    sizes = [int(s) for s in args.sizes.split(",")]
+    rows: list[dict[str, Any]] = []
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = args.keep or Path(tmp)
+        folder.mkdir(parents=True, exist_ok=True)
+        for kind in classes:
+            for n in sizes:
+                for seed in range(args.seed_start, args.seed_start + args.seeds):
+                    r = run_one(kind, n, seed, folder)
+                    if r is None:
+                        continue
+                    if n <= args.fly_max and r["conflicts_after"] == 0:
+                        fly_one(r, folder, args.fly_speed)
+                    rows.append(r)
+                    if args.rows:
+                        with args.rows.open("a") as f:
+                            f.write(json.dumps(r) + "\n")
+    print(json.dumps(summary_of(rows, classes, bool(args.fly_max))))
 
 
 if __name__ == "__main__":
