@@ -1,10 +1,11 @@
-"""In-flight re-assignment is deconflicted: a vehicle holding in the air on the new path is
-an obstacle (hand-made link snapshots, no I/O)."""
+"""In-flight re-assignment is deconflicted: a vehicle hovering where it is on the new path
+(held, or lost but still flying) is an obstacle (hand-made link snapshots, no I/O)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 from deconflict_support import write_mission
 
 from gcs.core.fleet import FleetCore
@@ -26,7 +27,8 @@ class _Link:
         return list(self.where)
 
 
-def test_a_held_vehicle_on_the_new_path_is_avoided(tmp_path: Path) -> None:
+@pytest.mark.parametrize("mark", ["held", "lost"])
+def test_a_hovering_vehicle_on_the_new_path_is_avoided(tmp_path: Path, mark: str) -> None:
     path = write_mission(
         tmp_path / "m.toml", ((-6.0, -4.0, -1.0), (6.0, 4.0, 2.2)), [],
         [(-5.0, 0.0, 0.0), (0.0, -3.0, 0.0)], [(5.0, 0.0, 1.0)],
@@ -35,7 +37,8 @@ def test_a_held_vehicle_on_the_new_path_is_avoided(tmp_path: Path) -> None:
     core = FleetCore(mission)
     here: Vec3 = (-4.0, 0.0, 1.0)
     core.link = _Link({1: (here, "IN_AIR"), 2: ((0.0, 0.0, 1.0), "IN_AIR")})  # type: ignore[assignment]
-    core.runs["A2"].held = True  # holds right on A1's straight line to T1
+    # hovers right on A1's straight line to T1: held, or lost (silent) but still in the air
+    setattr(core.runs["A2"], mark, True)
     starts = {"A1": here}
     plan = plan_mission(
         mission, starts_m=starts, agent_ids=["A1"], goal_ids=["T1"], world=core.world()
