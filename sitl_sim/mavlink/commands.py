@@ -13,11 +13,13 @@ more than 1000 m above home) is DENIED with a STATUSTEXT (:mod:`sitl_sim.autopil
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+
+from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.frames import from_degE7
-from sitl_sim.autopilot.commander import (
+from sitl_sim.autopilot.codes import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
     MAV_RESULT_TEMPORARILY_REJECTED,
@@ -31,31 +33,26 @@ from sitl_sim.autopilot.modes import (
     SUB_AUTO_MISSION,
     mode_from_main_sub,
 )
-from sitl_sim.mavlink.failures import CMD_INJECT_FAILURE, inject_failure_command
+from sitl_sim.mavlink.failures import inject_failure_command
 from sitl_sim.mavlink.telemetry import BUILDERS, MSG_AUTOPILOT_VERSION, MSG_HEARTBEAT
+from sitl_sim.mavlink.views import CommandTarget
 
-if TYPE_CHECKING:
-    from sitl_sim.mavlink.vehicle import Vehicle
-
-CMD_NAV_RETURN_TO_LAUNCH = 20
-CMD_NAV_LAND = 21
-CMD_NAV_TAKEOFF = 22
-CMD_DO_SET_MODE = 176
-CMD_DO_REPOSITION = 192
-CMD_DO_SET_MISSION_CURRENT = 224
-CMD_MISSION_START = 300
-CMD_COMPONENT_ARM_DISARM = 400
-CMD_GET_MESSAGE_INTERVAL = 510
-CMD_SET_MESSAGE_INTERVAL = 511
-CMD_REQUEST_MESSAGE = 512
-CMD_REQUEST_AUTOPILOT_CAPABILITIES = 520
 FORCE_MAGIC = 21196
 """param2 of ARM_DISARM that forces the action (PX4)."""
 
-CAPABILITIES = 1 | 2 | 4 | 8 | 16 | 128 | 256 | 8192 | 16384 | 32768
-"""MISSION_FLOAT, PARAM_FLOAT, MISSION_INT, COMMAND_INT, PARAM_ENCODE_BYTEWISE,
-SET_POSITION_TARGET_LOCAL_NED, SET_POSITION_TARGET_GLOBAL_INT, MAVLINK2, MISSION_FENCE,
-MISSION_RALLY."""
+CAPABILITIES: int = (
+    mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_FLOAT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_BYTEWISE
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_GLOBAL_INT
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_FENCE
+    | mavlink2.MAV_PROTOCOL_CAPABILITY_MISSION_RALLY
+)
+"""What AUTOPILOT_VERSION claims (MAVSDK and QGroundControl check these bits)."""
 FLIGHT_SW_VERSION = (1 << 24) | (14 << 16) | (0 << 8) | 255
 """Reported as PX4 v1.14.0 release (major, minor, patch, type 255 = release)."""
 
@@ -70,7 +67,10 @@ class Command:
     """COMMAND_INT's frame (param5/6 are then degE7 integers); None for COMMAND_LONG."""
 
 
-def handle(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+Handler = Callable[[CommandTarget, Command, float, float], int]
+
+
+def handle(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     """Execute a command and return its MAV_RESULT."""
     handler = _HANDLERS.get(cmd.command)
     if handler is None:
@@ -78,7 +78,7 @@ def handle(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return handler(v, cmd, t, wall)
 
 
-def _arm(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _arm(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     p1, p2 = cmd.params[0], cmd.params[1]
     if p1 == 1.0:
         return v.autopilot.arm(t)
@@ -87,7 +87,7 @@ def _arm(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return MAV_RESULT_DENIED
 
 
-def _takeoff(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _takeoff(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     alt = cmd.params[6]
     if not math.isfinite(alt) or (cmd.frame is None and alt == 0.0):
         return v.autopilot.takeoff(t, None)
@@ -98,15 +98,15 @@ def _takeoff(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return v.autopilot.takeoff(t, z)
 
 
-def _land(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _land(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     return v.autopilot.land(t)
 
 
-def _rtl(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _rtl(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     return v.autopilot.rtl(t)
 
 
-def _set_mode(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _set_mode(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     base, main, sub = cmd.params[0], cmd.params[1], cmd.params[2]
     if not all(math.isfinite(p) for p in (base, main, sub)):
         return MAV_RESULT_DENIED
@@ -123,13 +123,13 @@ def _set_mode(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return v.autopilot.set_mode(t, wall, mode)
 
 
-def _mission_start(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _mission_start(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     first = cmd.params[0]
     start = int(first) if math.isfinite(first) and 0 <= first < 1e6 else 0
     return v.autopilot.start_mission(t, start)
 
 
-def _set_current(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _set_current(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     seq = cmd.params[0]
     if not math.isfinite(seq) or not v.autopilot.set_current(t, int(seq)):
         return MAV_RESULT_DENIED
@@ -142,7 +142,7 @@ def _msg_id(value: float) -> int | None:
     return int(value)
 
 
-def _set_interval(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _set_interval(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     msg_id = _msg_id(cmd.params[0])
     interval = cmd.params[1]
     if msg_id is None or not math.isfinite(interval) or msg_id == MSG_HEARTBEAT:
@@ -152,7 +152,7 @@ def _set_interval(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return MAV_RESULT_ACCEPTED
 
 
-def _get_interval(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _get_interval(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     msg_id = _msg_id(cmd.params[0])
     if msg_id is None:
         return MAV_RESULT_DENIED
@@ -160,7 +160,7 @@ def _get_interval(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return MAV_RESULT_ACCEPTED
 
 
-def _request_message(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _request_message(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     msg_id = _msg_id(cmd.params[0])
     if msg_id == MSG_AUTOPILOT_VERSION:
         send_autopilot_version(v)
@@ -171,7 +171,7 @@ def _request_message(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return MAV_RESULT_UNSUPPORTED
 
 
-def _reposition(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _reposition(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     lat, lon, alt = cmd.params[4], cmd.params[5], cmd.params[6]
     if cmd.frame is not None:
         lat, lon = from_degE7(int(lat)), from_degE7(int(lon))
@@ -191,12 +191,12 @@ def _reposition(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
     return v.autopilot.reposition(t, point)
 
 
-def _capabilities(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def _capabilities(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     send_autopilot_version(v)
     return MAV_RESULT_ACCEPTED
 
 
-def send_autopilot_version(v: Vehicle) -> None:
+def send_autopilot_version(v: CommandTarget) -> None:
     """AUTOPILOT_VERSION with the capability bits MAVSDK and QGroundControl check."""
     zeros8 = [0] * 8
     v.send_after_ack(
@@ -216,18 +216,18 @@ def send_autopilot_version(v: Vehicle) -> None:
     )
 
 
-_HANDLERS = {
-    CMD_COMPONENT_ARM_DISARM: _arm,
-    CMD_NAV_TAKEOFF: _takeoff,
-    CMD_NAV_LAND: _land,
-    CMD_NAV_RETURN_TO_LAUNCH: _rtl,
-    CMD_DO_SET_MODE: _set_mode,
-    CMD_MISSION_START: _mission_start,
-    CMD_DO_SET_MISSION_CURRENT: _set_current,
-    CMD_SET_MESSAGE_INTERVAL: _set_interval,
-    CMD_GET_MESSAGE_INTERVAL: _get_interval,
-    CMD_REQUEST_MESSAGE: _request_message,
-    CMD_REQUEST_AUTOPILOT_CAPABILITIES: _capabilities,
-    CMD_DO_REPOSITION: _reposition,
-    CMD_INJECT_FAILURE: inject_failure_command,
+_HANDLERS: dict[int, Handler] = {
+    mavlink2.MAV_CMD_COMPONENT_ARM_DISARM: _arm,
+    mavlink2.MAV_CMD_NAV_TAKEOFF: _takeoff,
+    mavlink2.MAV_CMD_NAV_LAND: _land,
+    mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH: _rtl,
+    mavlink2.MAV_CMD_DO_SET_MODE: _set_mode,
+    mavlink2.MAV_CMD_MISSION_START: _mission_start,
+    mavlink2.MAV_CMD_DO_SET_MISSION_CURRENT: _set_current,
+    mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL: _set_interval,
+    mavlink2.MAV_CMD_GET_MESSAGE_INTERVAL: _get_interval,
+    mavlink2.MAV_CMD_REQUEST_MESSAGE: _request_message,
+    mavlink2.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _capabilities,
+    mavlink2.MAV_CMD_DO_REPOSITION: _reposition,
+    mavlink2.MAV_CMD_INJECT_FAILURE: inject_failure_command,
 }

@@ -25,7 +25,9 @@ import math
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
-from sitl_sim.autopilot.commander import (
+from pymavlink.dialects.v20 import common as mavlink2
+
+from sitl_sim.autopilot.codes import (
     MAV_RESULT_ACCEPTED,
     MAV_RESULT_DENIED,
     MAV_RESULT_UNSUPPORTED,
@@ -36,16 +38,15 @@ from sitl_sim.autopilot.commander import (
 from sitl_sim.errors import ConfigError
 from sitl_sim.mavlink.impairment import ImpairedLink, LinkImpairment
 from sitl_sim.mavlink.signing import SigningGuard
+from sitl_sim.mavlink.views import CommandTarget, FaultTarget
 
 if TYPE_CHECKING:
     from sitl_sim.mavlink.commands import Command
-    from sitl_sim.mavlink.vehicle import Vehicle
 
-CMD_INJECT_FAILURE = 420
-FAILURE_UNIT_SYSTEM_MOTOR = 101
-FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL = 105
-FAILURE_TYPE_OK = 0
-FAILURE_TYPE_OFF = 1
+FAILURE_UNIT_SYSTEM_MOTOR: int = mavlink2.FAILURE_UNIT_SYSTEM_MOTOR
+FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL: int = mavlink2.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL
+FAILURE_TYPE_OK: int = mavlink2.FAILURE_TYPE_OK
+FAILURE_TYPE_OFF: int = mavlink2.FAILURE_TYPE_OFF
 UNIT_NAMES = {FAILURE_UNIT_SYSTEM_MOTOR: "motor", FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL: "link"}
 SUPPORTED_TYPES = (FAILURE_TYPE_OK, FAILURE_TYPE_OFF)
 GROUND_CONTACT_M = 0.01
@@ -93,7 +94,7 @@ def parse_scheduled(text: str) -> ScheduledFailure:
 class VehicleFaults:
     """The failures of one vehicle and its link/signing hooks."""
 
-    def __init__(self, vehicle: Vehicle) -> None:
+    def __init__(self, vehicle: FaultTarget) -> None:
         self.v = vehicle
         self.motors_off = False
         self.link_lost = False
@@ -110,11 +111,11 @@ class VehicleFaults:
 
     def link(self) -> ImpairedLink:
         """The vehicle's packet filter (a pass-through one is installed when there is none)."""
-        current = self.v.endpoint.packet_filter
+        current = self.v.packet_filter
         if isinstance(current, ImpairedLink):
             return current
         link = ImpairedLink(LinkImpairment(), 0, self.v.sysid)
-        self.v.endpoint.packet_filter = link
+        self.v.packet_filter = link
         return link
 
     # -- injection -------------------------------------------------------------------------
@@ -185,7 +186,7 @@ class VehicleFaults:
             self.v.crash(t, f"hit the ground at {falling_mps:.1f} m/s (motor failure)")
 
 
-def inject_failure_command(v: Vehicle, cmd: Command, t: float, wall: float) -> int:
+def inject_failure_command(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     """MAV_CMD_INJECT_FAILURE handler (DENIED unless SYS_FAILURE_EN = 1)."""
     if v.params.get("SYS_FAILURE_EN") != 1.0:
         v.statustext(SEV_WARNING, "Failure injection disabled: SYS_FAILURE_EN = 0")

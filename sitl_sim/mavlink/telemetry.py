@@ -19,61 +19,64 @@ Euler angles through ``gcs.frames.world_attitude_to_ned``.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.frames import degE7, world_attitude_to_ned, world_rates_to_ned, world_to_ned
 from sitl_sim.autopilot.modes import base_mode
 from sitl_sim.dynamics.clock import Rates
 from sitl_sim.dynamics.plant import FloatArray
+from sitl_sim.mavlink.views import TelemetrySource
 
-if TYPE_CHECKING:
-    from sitl_sim.mavlink.vehicle import Vehicle
-
-MSG_HEARTBEAT = 0
-MSG_SYS_STATUS = 1
-MSG_GPS_RAW_INT = 24
-MSG_ATTITUDE = 30
-MSG_LOCAL_POSITION_NED = 32
-MSG_GLOBAL_POSITION_INT = 33
-MSG_MISSION_CURRENT = 42
-MSG_VFR_HUD = 74
-MSG_BATTERY_STATUS = 147
-MSG_AUTOPILOT_VERSION = 148
-MSG_HOME_POSITION = 242
-MSG_EXTENDED_SYS_STATE = 245
+MSG_HEARTBEAT: int = mavlink2.MAVLINK_MSG_ID_HEARTBEAT
+MSG_MISSION_CURRENT: int = mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT
+MSG_AUTOPILOT_VERSION: int = mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION
+MSG_HOME_POSITION: int = mavlink2.MAVLINK_MSG_ID_HOME_POSITION
+"""The message ids other modules name (the tables below use pymavlink's directly)."""
 
 DEFAULT_RATES_HZ: dict[int, float] = {
-    MSG_HEARTBEAT: 1.0,
-    MSG_SYS_STATUS: 1.0,
-    MSG_EXTENDED_SYS_STATE: 1.0,
-    MSG_ATTITUDE: 20.0,
-    MSG_GLOBAL_POSITION_INT: 5.0,
-    MSG_LOCAL_POSITION_NED: 5.0,
-    MSG_HOME_POSITION: 0.5,
-    MSG_BATTERY_STATUS: 0.5,
-    MSG_MISSION_CURRENT: 1.0,
-    MSG_GPS_RAW_INT: 1.0,
-    MSG_VFR_HUD: 4.0,
+    mavlink2.MAVLINK_MSG_ID_HEARTBEAT: 1.0,
+    mavlink2.MAVLINK_MSG_ID_SYS_STATUS: 1.0,
+    mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: 1.0,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE: 20.0,
+    mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 5.0,
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: 5.0,
+    mavlink2.MAVLINK_MSG_ID_HOME_POSITION: 0.5,
+    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: 0.5,
+    mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: 1.0,
+    mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: 1.0,
+    mavlink2.MAVLINK_MSG_ID_VFR_HUD: 4.0,
 }
 
-MAV_TYPE_QUADROTOR = 2
-MAV_AUTOPILOT_PX4 = 12
-MAV_STATE_STANDBY = 3
-MAV_STATE_ACTIVE = 4
-MAV_STATE_EMERGENCY = 6
-SENSORS = 0x1 | 0x2 | 0x4 | 0x8 | 0x20 | 0x400 | 0x800 | 0x1000 | 0x8000 | 0x200000
+MAV_TYPE_QUADROTOR: int = mavlink2.MAV_TYPE_QUADROTOR
+MAV_AUTOPILOT_PX4: int = mavlink2.MAV_AUTOPILOT_PX4
+MAV_STATE_STANDBY: int = mavlink2.MAV_STATE_STANDBY
+MAV_STATE_ACTIVE: int = mavlink2.MAV_STATE_ACTIVE
+MAV_STATE_EMERGENCY: int = mavlink2.MAV_STATE_EMERGENCY
+SENSORS: int = (
+    mavlink2.MAV_SYS_STATUS_SENSOR_3D_GYRO
+    | mavlink2.MAV_SYS_STATUS_SENSOR_3D_ACCEL
+    | mavlink2.MAV_SYS_STATUS_SENSOR_3D_MAG
+    | mavlink2.MAV_SYS_STATUS_SENSOR_ABSOLUTE_PRESSURE
+    | mavlink2.MAV_SYS_STATUS_SENSOR_GPS
+    | mavlink2.MAV_SYS_STATUS_SENSOR_ANGULAR_RATE_CONTROL
+    | mavlink2.MAV_SYS_STATUS_SENSOR_ATTITUDE_STABILIZATION
+    | mavlink2.MAV_SYS_STATUS_SENSOR_YAW_POSITION
+    | mavlink2.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
+    | mavlink2.MAV_SYS_STATUS_AHRS
+)
 """Gyro, accel, mag, baro, GPS, angular rate / attitude / yaw position control, motors, AHRS."""
-PREARM_CHECK = 0x10000000
-"""MAV_SYS_STATUS_PREARM_CHECK: set in health when arming checks pass."""
+PREARM_CHECK: int = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+"""Set in health when arming checks pass."""
 BATTERY_FULL_V = 16.8
 BATTERY_EMPTY_V = 13.2
 """4S pack: full and empty voltage, V."""
-MISSION_STATE_NO_MISSION = 1
-MISSION_STATE_NOT_STARTED = 2
-MISSION_STATE_ACTIVE = 3
-MISSION_STATE_COMPLETE = 5
+MISSION_STATE_NO_MISSION: int = mavlink2.MISSION_STATE_NO_MISSION
+MISSION_STATE_NOT_STARTED: int = mavlink2.MISSION_STATE_NOT_STARTED
+MISSION_STATE_ACTIVE: int = mavlink2.MISSION_STATE_ACTIVE
+MISSION_STATE_COMPLETE: int = mavlink2.MISSION_STATE_COMPLETE
 
 
 class StreamScheduler:
@@ -110,7 +113,7 @@ class StreamScheduler:
         return -1 if ticks == 0 else round(ticks * self.rates.tick_s * 1e6)
 
 
-def heartbeat(v: Vehicle) -> Any:
+def heartbeat(v: TelemetrySource) -> Any:
     ap = v.autopilot
     state = (
         MAV_STATE_EMERGENCY if ap.crashed else (MAV_STATE_ACTIVE if ap.armed else MAV_STATE_STANDBY)
@@ -125,12 +128,12 @@ def heartbeat(v: Vehicle) -> Any:
     )
 
 
-def battery_fraction(v: Vehicle) -> float:
+def battery_fraction(v: TelemetrySource) -> float:
     """Remaining charge in [0, 1]: linear in armed time over BAT_ENDURANCE_S."""
     return max(0.0, 1.0 - v.armed_time_s / v.params.get("BAT_ENDURANCE_S"))
 
 
-def sys_status(v: Vehicle) -> Any:
+def sys_status(v: TelemetrySource) -> Any:
     frac = battery_fraction(v)
     health = SENSORS | (PREARM_CHECK if v.autopilot.prearm_ok else 0)
     volts = BATTERY_EMPTY_V + frac * (BATTERY_FULL_V - BATTERY_EMPTY_V)
@@ -152,7 +155,7 @@ def sys_status(v: Vehicle) -> Any:
     )
 
 
-def battery_status(v: Vehicle) -> Any:
+def battery_status(v: TelemetrySource) -> Any:
     frac = battery_fraction(v)
     volts = BATTERY_EMPTY_V + frac * (BATTERY_FULL_V - BATTERY_EMPTY_V)
     cell_mv = round(volts * 1000 / 4)
@@ -161,19 +164,19 @@ def battery_status(v: Vehicle) -> Any:
     return v.mav.battery_status_encode(0, 1, 1, 2500, cells, current_ca, -1, -1, round(frac * 100))
 
 
-def attitude(v: Vehicle) -> Any:
+def attitude(v: TelemetrySource) -> Any:
     roll, pitch, yaw = world_attitude_to_ned(float(v.x[6]), float(v.x[7]), 0.0)
     p, q, r = world_rates_to_ned(float(v.rates_rps[0]), float(v.rates_rps[1]), 0.0)
     return v.mav.attitude_encode(v.time_boot_ms, roll, pitch, yaw, p, q, r)
 
 
-def reported_position_m(v: Vehicle) -> FloatArray:
+def reported_position_m(v: TelemetrySource) -> FloatArray:
     """The position the vehicle reports: true position plus the position noise, world m."""
     p: FloatArray = v.x[0:3] + v.position_error_m
     return p
 
 
-def local_position_ned(v: Vehicle) -> Any:
+def local_position_ned(v: TelemetrySource) -> Any:
     p = world_to_ned(reported_position_m(v))
     vel = world_to_ned(v.x[3:6])
     return v.mav.local_position_ned_encode(
@@ -187,7 +190,7 @@ def local_position_ned(v: Vehicle) -> Any:
     )
 
 
-def global_position_int(v: Vehicle) -> Any:
+def global_position_int(v: TelemetrySource) -> Any:
     p = reported_position_m(v)
     lat, lon, alt = v.origin.world_to_global(p)
     vel = world_to_ned(v.x[3:6])
@@ -209,13 +212,13 @@ def _cm(value: float) -> int:
     return int(np.clip(round(float(value) * 100), -32768, 32767))
 
 
-GPS_FIX_3D = 3
+GPS_FIX_3D: int = mavlink2.GPS_FIX_TYPE_3D_FIX
 GPS_SATELLITES = 12
 GPS_EPH_CM = 80
 """Reported horizontal dilution (HDOP x 100) of the simulated fix."""
 
 
-def gps_raw_int(v: Vehicle) -> Any:
+def gps_raw_int(v: TelemetrySource) -> Any:
     lat, lon, alt = v.origin.world_to_global(reported_position_m(v))
     speed_cms = round(float(np.hypot(v.x[3], v.x[4])) * 100)
     return v.mav.gps_raw_int_encode(
@@ -224,14 +227,14 @@ def gps_raw_int(v: Vehicle) -> Any:
     )  # fmt: skip
 
 
-def vfr_hud(v: Vehicle) -> Any:
+def vfr_hud(v: TelemetrySource) -> Any:
     ground_speed = float(np.hypot(v.x[3], v.x[4]))
     _, _, alt = v.origin.world_to_global(reported_position_m(v))
     throttle = 50 if v.autopilot.flying else 0
     return v.mav.vfr_hud_encode(ground_speed, ground_speed, 90, throttle, alt, float(v.x[5]))
 
 
-def home_position(v: Vehicle) -> Any:
+def home_position(v: TelemetrySource) -> Any:
     home = v.autopilot.home_m
     lat, lon, alt = v.origin.world_to_global(home)
     ned = world_to_ned(home)
@@ -250,11 +253,11 @@ def home_position(v: Vehicle) -> Any:
     )
 
 
-def extended_sys_state(v: Vehicle) -> Any:
+def extended_sys_state(v: TelemetrySource) -> Any:
     return v.mav.extended_sys_state_encode(0, v.autopilot.landed_state)
 
 
-def mission_current(v: Vehicle) -> Any:
+def mission_current(v: TelemetrySource) -> Any:
     ap = v.autopilot
     total = len(ap.mission)
     if total == 0:
@@ -268,16 +271,16 @@ def mission_current(v: Vehicle) -> Any:
     return v.mav.mission_current_encode(ap.current_seq, total, state, 0)
 
 
-BUILDERS: dict[int, Callable[[Vehicle], Any]] = {
-    MSG_HEARTBEAT: heartbeat,
-    MSG_SYS_STATUS: sys_status,
-    MSG_ATTITUDE: attitude,
-    MSG_LOCAL_POSITION_NED: local_position_ned,
-    MSG_GLOBAL_POSITION_INT: global_position_int,
-    MSG_MISSION_CURRENT: mission_current,
-    MSG_BATTERY_STATUS: battery_status,
-    MSG_HOME_POSITION: home_position,
-    MSG_EXTENDED_SYS_STATE: extended_sys_state,
-    MSG_GPS_RAW_INT: gps_raw_int,
-    MSG_VFR_HUD: vfr_hud,
+BUILDERS: dict[int, Callable[[TelemetrySource], Any]] = {
+    mavlink2.MAVLINK_MSG_ID_HEARTBEAT: heartbeat,
+    mavlink2.MAVLINK_MSG_ID_SYS_STATUS: sys_status,
+    mavlink2.MAVLINK_MSG_ID_ATTITUDE: attitude,
+    mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED: local_position_ned,
+    mavlink2.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: global_position_int,
+    mavlink2.MAVLINK_MSG_ID_MISSION_CURRENT: mission_current,
+    mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS: battery_status,
+    mavlink2.MAVLINK_MSG_ID_HOME_POSITION: home_position,
+    mavlink2.MAVLINK_MSG_ID_EXTENDED_SYS_STATE: extended_sys_state,
+    mavlink2.MAVLINK_MSG_ID_GPS_RAW_INT: gps_raw_int,
+    mavlink2.MAVLINK_MSG_ID_VFR_HUD: vfr_hud,
 }

@@ -10,7 +10,6 @@ target_component is neither 1 nor 0).
 from __future__ import annotations
 
 import json
-import math
 import struct
 import time
 from dataclasses import dataclass
@@ -19,12 +18,13 @@ from typing import Any, TextIO
 
 import numpy as np
 
-from gcs.frames import GeoOrigin, from_degE7, ned_to_world
+from gcs.frames import GeoOrigin
 from gcs.mission.spec import FlightSpec
-from sitl_sim.autopilot.commander import SEV_WARNING, Autopilot
+from sitl_sim.autopilot.codes import SEV_WARNING
+from sitl_sim.autopilot.commander import Autopilot
 from sitl_sim.autopilot.datalink_loss import DatalinkLoss
-from sitl_sim.autopilot.mission_items import MISSION_TYPE_MISSION, MissionItem
-from sitl_sim.autopilot.params import ParamStore, decode_value, default_definitions, param_name
+from sitl_sim.autopilot.mission_items import MISSION_TYPE_FENCE, MISSION_TYPE_MISSION, MissionItem
+from sitl_sim.autopilot.params import ParamStore, default_definitions
 from sitl_sim.dynamics.clock import Rates
 from sitl_sim.dynamics.ground import GroundModel
 from sitl_sim.dynamics.plant import NX, FloatArray
@@ -33,24 +33,14 @@ from sitl_sim.mavlink.endpoint import Address, MavEndpoint, PacketFilter
 from sitl_sim.mavlink.failures import VehicleFaults
 from sitl_sim.mavlink.log_guard import write_log
 from sitl_sim.mavlink.mission_protocol import MissionProtocol
+from sitl_sim.mavlink.offboard_input import OffboardInput
+from sitl_sim.mavlink.param_service import ParamService
 from sitl_sim.mavlink.telemetry import (
     BUILDERS,
     MSG_HOME_POSITION,
     MSG_MISSION_CURRENT,
     StreamScheduler,
 )
-
-MAV_FRAME_LOCAL_NED = 1
-MAV_FRAME_GLOBAL_INT = 5
-MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 6
-POS_IGNORE = 1 | 2 | 4
-VEL_IGNORE = 8 | 16 | 32
-MAX_SETPOINT_M = 10_000.0
-"""Offboard position setpoints farther than this from the origin are refused, m."""
-MAX_SETPOINT_MPS = 20.0
-"""Offboard velocity setpoints faster than this are refused, m/s."""
-REFUSAL_TEXT_PERIOD_S = 2.0
-"""At most one STATUSTEXT about refused setpoints per this many seconds (wall)."""
 
 
 @dataclass(frozen=True)
@@ -101,8 +91,10 @@ class Vehicle:
         self.armed_time_s = 0.0
         self.fence: list[MissionItem] = []
         self.rally: list[MissionItem] = []
-        self._refusal_wall = -math.inf
-        self.refused_setpoints = 0
+        self.param_service = ParamService(self.params, self)
+        """PARAM_* (sitl_sim.mavlink.param_service): the store and this vehicle's outbox."""
+        self.offboard_input = OffboardInput(self.autopilot, origin, self)
+        """SET_POSITION_TARGET_* (sitl_sim.mavlink.offboard_input)."""
         self.log: TextIO | None = (
             (log_dir / f"vehicle-{spec.sysid}.log").open("a", encoding="utf-8") if log_dir else None
         )
@@ -116,6 +108,15 @@ class Vehicle:
         self.datalink = DatalinkLoss(self.autopilot, self.params)
         """The data-link-loss failsafe: NAV_DLL_ACT after COM_DL_LOSS_T without a GCS."""
         self.record("start", start_m=list(spec.start_m), listen=list(spec.listen))
+
+    @property
+    def packet_filter(self) -> PacketFilter | None:
+        """The endpoint's packet filter (impaired link, mute, signing checks)."""
+        return self.endpoint.packet_filter
+
+    @packet_filter.setter
+    def packet_filter(self, value: PacketFilter | None) -> None:
+        self.endpoint.packet_filter = value
 
     # -- output ----------------------------------------------------------------------------
     def send(self, msg: Any) -> None:
@@ -217,11 +218,11 @@ class Vehicle:
         table: dict[str, Any] = {
             "COMMAND_LONG": self._on_command_long,
             "COMMAND_INT": self._on_command_int,
-            "SET_POSITION_TARGET_LOCAL_NED": self._on_setpoint_local,
-            "SET_POSITION_TARGET_GLOBAL_INT": self._on_setpoint_global,
-            "PARAM_REQUEST_LIST": self._on_param_list,
-            "PARAM_REQUEST_READ": self._on_param_read,
-            "PARAM_SET": self._on_param_set,
+            "SET_POSITION_TARGET_LOCAL_NED": self.offboard_input.on_local,
+            "SET_POSITION_TARGET_GLOBAL_INT": self.offboard_input.on_global,
+            "PARAM_REQUEST_LIST": self.param_service.on_list,
+            "PARAM_REQUEST_READ": self.param_service.on_read,
+            "PARAM_SET": self.param_service.on_set,
             "TIMESYNC": self._on_timesync,
             "PING": self._on_ping,
             "MISSION_CLEAR_ALL": self._on_clear,
@@ -276,82 +277,6 @@ class Vehicle:
             self.send(BUILDERS[MSG_HOME_POSITION](self))  # home is set at arming
         self.flush_events()
 
-    # offboard ---------------------------------------------------------------------------
-    def _refuse_setpoint(self, wall: float, why: str) -> None:
-        self.refused_setpoints += 1
-        if wall - self._refusal_wall >= REFUSAL_TEXT_PERIOD_S:
-            self._refusal_wall = wall
-            self.statustext(SEV_WARNING, f"Setpoint refused: {why}")
-
-    def _on_setpoint_local(self, msg: Any, t: float, wall: float) -> None:
-        if int(msg.coordinate_frame) != MAV_FRAME_LOCAL_NED:
-            self._refuse_setpoint(wall, f"frame {msg.coordinate_frame}")
-            return
-        mask = int(msg.type_mask)
-        pos = vel = None
-        if not mask & POS_IGNORE:
-            ned = np.array([msg.x, msg.y, msg.z], dtype=np.float64)
-            if not (np.isfinite(ned).all() and np.abs(ned).max() <= MAX_SETPOINT_M):
-                self._refuse_setpoint(wall, "bad position")
-                return
-            pos = ned_to_world(ned)
-        elif not mask & VEL_IGNORE:
-            ned_v = np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64)
-            if not (np.isfinite(ned_v).all() and np.abs(ned_v).max() <= MAX_SETPOINT_MPS):
-                self._refuse_setpoint(wall, "bad velocity")
-                return
-            vel = ned_to_world(ned_v)
-        else:
-            self._refuse_setpoint(wall, "no position or velocity")
-            return
-        self.autopilot.offboard_setpoint(wall, pos, vel)
-
-    def _on_setpoint_global(self, msg: Any, t: float, wall: float) -> None:
-        frame = int(msg.coordinate_frame)
-        if frame not in (MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT) or (
-            int(msg.type_mask) & POS_IGNORE
-        ):
-            self._refuse_setpoint(wall, "unsupported global setpoint")
-            return
-        lat, lon, alt = from_degE7(int(msg.lat_int)), from_degE7(int(msg.lon_int)), float(msg.alt)
-        if not (abs(lat) <= 90 and abs(lon) <= 180 and math.isfinite(alt) and abs(alt) < 1e4):
-            self._refuse_setpoint(wall, "bad position")
-            return
-        relative = frame == MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
-        z_m = self.origin.mavlink_alt_to_world_z(alt, relative, float(self.autopilot.home_m[2]))
-        pos = self.origin.global_to_world(lat, lon, self.origin.alt_m + z_m)
-        if np.abs(pos).max() > MAX_SETPOINT_M:
-            self._refuse_setpoint(wall, "too far")
-            return
-        self.autopilot.offboard_setpoint(wall, pos, None)
-
-    # params -------------------------------------------------------------------------------
-    def _send_param(self, index: int) -> None:
-        name, value, ptype = self.params.wire(index)
-        self.send(self.mav.param_value_encode(name, value, ptype, len(self.params), index))
-
-    def _on_param_list(self, msg: Any, t: float, wall: float) -> None:
-        for i in range(len(self.params)):
-            self._send_param(i)
-
-    def _on_param_read(self, msg: Any, t: float, wall: float) -> None:
-        index = self.params.lookup(param_name(msg.param_id), int(msg.param_index))
-        if index is not None:
-            self._send_param(index)
-
-    def _on_param_set(self, msg: Any, t: float, wall: float) -> None:
-        name = param_name(msg.param_id)
-        index = self.params.lookup(name, -1)
-        if index is None:
-            self.statustext(SEV_WARNING, f"Unknown parameter {name}")
-            return
-        problem = self.params.set(index, decode_value(float(msg.param_value), int(msg.param_type)))
-        if problem is not None:
-            self.statustext(SEV_WARNING, f"Param refused: {problem}")
-        else:
-            self.record("param_set", name=name, value=self.params.get(name))
-        self._send_param(index)
-
     # time ---------------------------------------------------------------------------------
     def _on_timesync(self, msg: Any, t: float, wall: float) -> None:
         if int(msg.tc1) == 0:
@@ -377,7 +302,7 @@ class Vehicle:
             else:
                 self.autopilot.clear_mission(self.sim_time_s)
             self.record("mission", items=len(items))
-        elif mission_type == 1:
+        elif mission_type == MISSION_TYPE_FENCE:
             self.fence = list(items)
         else:
             self.rally = list(items)
@@ -385,7 +310,7 @@ class Vehicle:
     def _stored(self, mission_type: int) -> list[MissionItem]:
         if mission_type == MISSION_TYPE_MISSION:
             return self.autopilot.mission
-        return self.fence if mission_type == 1 else self.rally
+        return self.fence if mission_type == MISSION_TYPE_FENCE else self.rally
 
     def _on_clear(self, msg: Any, t: float, wall: float) -> None:
         mtype = int(getattr(msg, "mission_type", 0))
