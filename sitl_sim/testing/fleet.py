@@ -28,32 +28,29 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
-from sitl_sim.errors import ConfigError, SimError
+from sitl_sim.errors import SimError
 from sitl_sim.process.ports import HOST, PortBlock, PortsUnavailable, reserve_block
 from sitl_sim.process.procgroup import group_pids
 from sitl_sim.process.truth import ENV_PORT, TruthListener
 from sitl_sim.testing.fleet_mavlink import (
     MAV_RESULT_ACCEPTED,
-    MAV_RESULT_UNSUPPORTED,
     FailureInjectionUnavailable,
+    InjectionRefused,
     failure_codes,
     inject_failure,
+    refusal,
     wait_heartbeats,
 )
+from sitl_sim.testing.fleet_options import FleetOptions, Point
 from sitl_sim.testing.fleet_process import SimProcess
 from sitl_sim.testing.fleet_vehicle import FleetVehicle
+
+__all__ = ["FailureInjectionUnavailable", "Fleet", "InjectionRefused", "live_fleets"]
 
 START_TIMEOUT_S = 120.0
 """Default wait for every vehicle (the first run ever may build the NMPC solver: ~1 min)."""
 BIND_RETRIES = 3
 """Port blocks tried when another program grabs a probed port before the simulator binds."""
-INJECTION_FLAG = "--allow-failure-injection"
-"""sitl-sim's switch for MAV_CMD_INJECT_FAILURE (PX4's SYS_FAILURE_EN = 1)."""
-SIGNING_FLAG = "--signing-key-file"
-RESERVED_ARGS = ("--port-offset", "--gcs-port", "--log-dir")
-"""sitl-sim options the Fleet sets itself."""
-
-Point = tuple[float, float, float]
 _LIVE: weakref.WeakSet[Fleet] = weakref.WeakSet()
 
 
@@ -96,21 +93,19 @@ class Fleet:
         SYS_FAILURE_EN = 1 for :meth:`inject`. ``output_path``: where sitl-sim's console
         output goes (default ``log_dir/sitl-sim.log``).
         """
-        if (mission is None) == (vehicles is None):
-            raise ConfigError("Fleet needs exactly one of mission= or vehicles=")
-        for arg in extra_args:
-            if arg.split("=")[0] in RESERVED_ARGS:
-                raise ConfigError(f"extra_args: {arg} is set by the Fleet")
-        self.mission = Path(mission).resolve() if mission is not None else None
-        self.speed = speed
+        self.options = FleetOptions.of(
+            mission, vehicles, start_m, speed, seed, allow_failure_injection, extra_args
+        )
+        """The simulator's options, typed (``options.argv``: its command line)."""
+        resolved = self.options.resolve()
+        self.mission = self.options.mission
+        self.speed = self.options.speed
         self.seed = seed
         self.wait_armable = wait_armable
         self.start_timeout_s = start_timeout_s
-        self._args = self._sim_args(vehicles, start_m, extra_args)
-        if allow_failure_injection and _cli_knows(INJECTION_FLAG):
-            self._args.append(INJECTION_FLAG)
-        self._specs, self.origin_lla = _parse_specs(self._args)
-        self._signing_key = _signing_key(extra_args)
+        self._specs: tuple[tuple[int, Point], ...] = resolved.vehicles
+        self.origin_lla = resolved.origin_lla
+        self._signing_key = resolved.signing_secret
         self._offset = port_offset
         self.log_dir = Path(log_dir) if log_dir is not None else None
         self._output_path = Path(output_path) if output_path is not None else None
@@ -119,15 +114,6 @@ class Fleet:
         self._proc: SimProcess | None = None
         self._truth: TruthListener | None = None
         self._finalizer: weakref.finalize[..., Any] | None = None
-
-    def _sim_args(
-        self, n: int | None, start_m: Sequence[Sequence[float]] | None, extra: Sequence[str]
-    ) -> list[str]:
-        args = ["--mission", str(self.mission)] if self.mission else ["--vehicles", str(n)]
-        for p in start_m or ():
-            args += ["--start-m", ",".join(f"{float(v):g}" for v in p)]
-        seed = [] if self.seed is None else ["--seed", str(self.seed)]
-        return [*args, "--speed", f"{self.speed:g}", *seed, *extra]
 
     # -- start / stop ----------------------------------------------------------------------
     def start(self) -> Fleet:
@@ -163,7 +149,7 @@ class Fleet:
                 gcs.bind((HOST, block.gcs_port))
             except OSError:
                 raise _PortsTaken from None
-            args = [*self._args, "--port-offset", str(block.offset), "--log-dir", str(self.log_dir)]
+            args = self.options.run_argv(block.offset, self.log_dir)
             output = self.sim_log_path
             assert output is not None
             self._proc = proc = SimProcess(
@@ -286,9 +272,10 @@ class Fleet:
         """Inject a failure into vehicle ``sysid`` with MAV_CMD_INJECT_FAILURE, PX4's way,
         over a side channel to the port the vehicle listens on. ``failure``: a FAILURE_UNIT
         name ("motor", "link_lost", "gps", ...) or number; ``failure_type``: "off", "ok"
-        (clears it), ... Raises FailureInjectionUnavailable if the simulator answers
-        MAV_RESULT_UNSUPPORTED, SimError if it refuses. A "link_lost" vehicle may go silent
-        before it acknowledges: no answer then counts as done."""
+        (clears it), ... Raises InjectionRefused (a SimError) if the vehicle refuses, its
+        ``result`` the MAV_RESULT answered (FailureInjectionUnavailable for
+        MAV_RESULT_UNSUPPORTED); a "link_lost" vehicle may go silent before it acknowledges:
+        no answer then counts as done."""
         unit, kind = failure_codes(failure, failure_type)
         v = self.vehicle(sysid)
         if not self.alive():
@@ -299,71 +286,11 @@ class Fleet:
             return
         if result is None:
             raise SimError(f"vehicle {sysid} did not answer MAV_CMD_INJECT_FAILURE")
-        if result == MAV_RESULT_UNSUPPORTED:
-            raise FailureInjectionUnavailable(
-                f"vehicle {sysid} does not support failure {failure!r} (MAV_RESULT_UNSUPPORTED)"
-            )
-        hint = " (SYS_FAILURE_EN = 0: allow_failure_injection=False?)" if result == 2 else ""
-        raise SimError(f"vehicle {sysid} refused failure {failure!r}: MAV_RESULT {result}{hint}")
+        raise refusal(sysid, failure, result)
 
 
 class _PortsTaken(Exception):
     """The simulator could not bind a port that was free when probed."""
-
-
-def _parse_specs(args: list[str]) -> tuple[list[tuple[int, Point]], Point]:
-    """(sysid, start) per vehicle, exactly as sitl-sim will derive them (validates args),
-    and the world origin (lat_deg, lon_deg, alt_amsl_m)."""
-    from gcs.errors import GcsError
-    from sitl_sim.process.cli import build_parser, make_config
-
-    parser = build_parser()
-    try:
-        with contextlib.redirect_stderr(_Discard()):
-            ns = parser.parse_args(args)
-    except SystemExit:
-        raise ConfigError(f"bad sitl-sim arguments: {' '.join(args)}") from None
-    try:
-        config = make_config(ns)
-    except SimError:
-        raise
-    except GcsError as exc:  # a bad mission file
-        raise ConfigError(str(exc)) from None
-    return [(s.sysid, s.start_m) for s in config.vehicles], config.origin_lla
-
-
-def _signing_key(extra: Sequence[str]) -> bytes | None:
-    """The secret of ``--signing-key-file FILE`` in the simulator's options: the fleet signs
-    its own side-channel commands with it (never printed)."""
-    path = None
-    for i, arg in enumerate(extra):
-        if arg == SIGNING_FLAG and i + 1 < len(extra):
-            path = extra[i + 1]
-        elif arg.startswith(SIGNING_FLAG + "="):
-            path = arg.split("=", 1)[1]
-    if path is None:
-        return None
-    from gcs.errors import GcsError
-    from gcs.signing.key import load_signing_key
-
-    try:
-        return load_signing_key(path).secret
-    except GcsError as exc:
-        raise ConfigError(str(exc)) from None
-
-
-def _cli_knows(option: str) -> bool:
-    from sitl_sim.process.cli import build_parser
-
-    return option in build_parser()._option_string_actions
-
-
-class _Discard:
-    def write(self, text: str) -> int:
-        return len(text)
-
-    def flush(self) -> None:
-        pass
 
 
 def _vehicle(

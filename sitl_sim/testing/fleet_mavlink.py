@@ -8,32 +8,74 @@ import time
 from collections.abc import Callable
 from typing import Any
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from sitl_sim.errors import SimError
 
 HOST = "127.0.0.1"
-PREARM_CHECK = 0x10000000
-"""MAV_SYS_STATUS_PREARM_CHECK: set in SYS_STATUS health once the vehicle is armable."""
-MAV_CMD_INJECT_FAILURE = 420
+PREARM_CHECK: int = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
+"""Set in SYS_STATUS health once the vehicle is armable."""
+MAV_CMD_INJECT_FAILURE: int = mavlink2.MAV_CMD_INJECT_FAILURE
 FLEET_SYSID = 254
 """System id of the fleet's side channel (MAVSDK uses 245, QGroundControl 255)."""
-MAV_RESULT_ACCEPTED = 0
-MAV_RESULT_UNSUPPORTED = 3
+MAV_RESULT_ACCEPTED: int = mavlink2.MAV_RESULT_ACCEPTED
+MAV_RESULT_DENIED: int = mavlink2.MAV_RESULT_DENIED
+MAV_RESULT_UNSUPPORTED: int = mavlink2.MAV_RESULT_UNSUPPORTED
+
+
+def _names(enum: str, prefixes: tuple[str, ...]) -> dict[str, int]:
+    """pymavlink's entries of ``enum`` by their short lower-case name (prefix cut)."""
+    names = {}
+    for value, entry in mavlink2.enums[enum].items():
+        if entry.name.endswith("_ENUM_END"):
+            continue
+        short = next(entry.name[len(p) :] for p in prefixes if entry.name.startswith(p))
+        names[short.lower()] = int(value)
+    return names
+
 
 FAILURE_UNITS = {
-    "gyro": 0, "accel": 1, "mag": 2, "baro": 3, "gps": 4, "optical_flow": 5, "vio": 6,
-    "distance_sensor": 7, "airspeed": 8, "battery": 100, "motor": 101, "servo": 102,
-    "avoidance": 103, "rc_signal": 104, "mavlink_signal": 105, "link_lost": 105,
-}  # fmt: skip
-"""MAVLink FAILURE_UNIT by name ("link_lost" = SYSTEM_MAVLINK_SIGNAL: it stops sending)."""
-FAILURE_TYPES = {
-    "ok": 0, "off": 1, "stuck": 2, "garbage": 3, "wrong": 4, "slow": 5, "delayed": 6,
-    "intermittent": 7,
-}  # fmt: skip
+    **_names("FAILURE_UNIT", ("FAILURE_UNIT_SENSOR_", "FAILURE_UNIT_SYSTEM_")),
+    "link_lost": mavlink2.FAILURE_UNIT_SYSTEM_MAVLINK_SIGNAL,
+}
+"""MAVLink FAILURE_UNIT by name ("gps", "motor", ...; "link_lost" = SYSTEM_MAVLINK_SIGNAL:
+it stops sending)."""
+FAILURE_TYPES = _names("FAILURE_TYPE", ("FAILURE_TYPE_",))
 """MAVLink FAILURE_TYPE by name ("ok" clears a failure)."""
 
 
-class FailureInjectionUnavailable(SimError):
-    """The simulator does not support MAV_CMD_INJECT_FAILURE (or this failure)."""
+class InjectionRefused(SimError):
+    """A vehicle refused MAV_CMD_INJECT_FAILURE: ``result`` is the MAV_RESULT it answered."""
+
+    def __init__(self, sysid: int, failure: str | int, result: int) -> None:
+        super().__init__(self.describe(sysid, failure, result))
+        self.sysid = sysid
+        self.failure = failure
+        self.result = result
+        """The COMMAND_ACK's MAV_RESULT (DENIED: SYS_FAILURE_EN = 0; UNSUPPORTED...)."""
+
+    @staticmethod
+    def describe(sysid: int, failure: str | int, result: int) -> str:
+        """The message of this refusal."""
+        hint = " (SYS_FAILURE_EN = 0: allow_failure_injection=False?)"
+        why = hint if result == MAV_RESULT_DENIED else ""
+        return f"vehicle {sysid} refused failure {failure!r}: MAV_RESULT {result}{why}"
+
+
+class FailureInjectionUnavailable(InjectionRefused):
+    """The simulator does not support MAV_CMD_INJECT_FAILURE (or this failure):
+    MAV_RESULT_UNSUPPORTED."""
+
+    @staticmethod
+    def describe(sysid: int, failure: str | int, result: int) -> str:
+        """The message of this refusal."""
+        return f"vehicle {sysid} does not support failure {failure!r} (MAV_RESULT_UNSUPPORTED)"
+
+
+def refusal(sysid: int, failure: str | int, result: int) -> InjectionRefused:
+    """The error of a refused injection (FailureInjectionUnavailable for UNSUPPORTED)."""
+    kind = FailureInjectionUnavailable if result == MAV_RESULT_UNSUPPORTED else InjectionRefused
+    return kind(sysid, failure, result)
 
 
 SIDE_LINK_ID = 7
@@ -41,8 +83,6 @@ SIDE_LINK_ID = 7
 
 
 def _parser(key: bytes | None = None) -> Any:
-    from pymavlink.dialects.v20 import common as mavlink2
-
     mav = mavlink2.MAVLink(None, srcSystem=FLEET_SYSID, srcComponent=190)
     mav.robust_parsing = True
     if key is not None:
