@@ -19,25 +19,12 @@ from pathlib import Path
 import pytest
 from fly_support import DATA, ROOT, wait_for
 
-from sitl_sim.process.procgroup import group_pids
-
-
-def _children(pid: int) -> list[int]:
-    """Live processes whose parent is ``pid``."""
-    found = []
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(")", 1)[1].split()
-        except (OSError, IndexError):
-            continue
-        if int(fields[1]) == pid and fields[0] not in ("Z", "X"):
-            found.append(int(stat.parent.name))
-    return found
+from sitl_sim.process.procgroup import child_pids, group_pids, kill_group
 
 
 def _sim_of(pid: int) -> int | None:
     """The console's sitl-sim child (None before it started)."""
-    for child in _children(pid):
+    for child in child_pids(pid):
         try:
             cmdline = Path(f"/proc/{child}/cmdline").read_bytes()
         except OSError:
@@ -45,6 +32,15 @@ def _sim_of(pid: int) -> int | None:
         if b"sitl-sim" in cmdline or b"sitl_sim" in cmdline:
             return child
     return None
+
+
+def _end(parent: subprocess.Popen[bytes], sim_pid: int | None) -> None:
+    """Whatever a test leaves running: the parent killed, the simulator's group too."""
+    if parent.poll() is None:
+        parent.kill()
+        parent.wait()
+    if sim_pid is not None and group_pids(sim_pid):
+        kill_group(sim_pid, signal.SIGKILL)
 
 
 def _drain(fd: int, screen: bytearray) -> None:
@@ -94,11 +90,7 @@ def test_the_simulator_ends_with_the_tui(tmp_path: Path, how: str) -> None:
             assert code == 128 + getattr(signal, how), code
         wait_for(lambda: not group_pids(sim_pid), 30.0, "no simulator process left")
     finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        if sim_pid is not None and group_pids(sim_pid):
-            os.killpg(sim_pid, signal.SIGKILL)
+        _end(proc, sim_pid)
         if how != "SIGHUP":
             os.close(master)
 
@@ -146,8 +138,4 @@ def test_sitl_sim_exit_with_parent_ends_when_its_parent_is_killed(
             with pytest.raises(AssertionError):
                 wait_for(lambda: not group_pids(sim_pid), 3.0, "the simulator gone")
     finally:
-        if parent.poll() is None:
-            parent.kill()
-            parent.wait()
-        if sim_pid is not None and group_pids(sim_pid):
-            os.killpg(sim_pid, signal.SIGKILL)
+        _end(parent, sim_pid)

@@ -11,7 +11,7 @@ import contextlib
 import os
 import signal
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 
@@ -29,17 +29,25 @@ def pid_alive(pid: int) -> bool:
     return True
 
 
-def group_pids(pgid: int) -> list[int]:
-    """Live (non-zombie) processes of process group ``pgid``, read from /proc."""
-    found = []
+def _live_stats() -> Iterator[tuple[int, list[str]]]:
+    """(pid, the /proc stat fields after the command name) of every live process."""
     for stat in Path("/proc").glob("[0-9]*/stat"):
         try:
             fields = stat.read_text().rsplit(")", 1)[1].split()
         except (OSError, IndexError):
             continue
-        if len(fields) > 2 and int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
-            found.append(int(stat.parent.name))
-    return sorted(found)
+        if len(fields) > 2 and fields[0] not in ("Z", "X"):
+            yield int(stat.parent.name), fields
+
+
+def group_pids(pgid: int) -> list[int]:
+    """Live (non-zombie) processes of process group ``pgid``, read from /proc."""
+    return sorted(pid for pid, fields in _live_stats() if int(fields[2]) == pgid)
+
+
+def child_pids(ppid: int) -> list[int]:
+    """Live (non-zombie) children of process ``ppid``, read from /proc."""
+    return sorted(pid for pid, fields in _live_stats() if int(fields[1]) == ppid)
 
 
 def kill_group(pgid: int, sig: int = signal.SIGKILL) -> None:
