@@ -61,20 +61,20 @@ class OffboardInput:
             self._refuse(wall, f"frame {msg.coordinate_frame}")
             return
         mask = int(msg.type_mask)
-        if not mask & POS_IGNORE:
-            pos = _world(msg.x, msg.y, msg.z, MAX_SETPOINT_M)
-            if pos is None:
-                self._refuse(wall, "bad position")
-            else:
-                self.autopilot.offboard_setpoint(wall, pos, None)
+        is_position = not mask & POS_IGNORE
+        if is_position:
+            world = _world(msg.x, msg.y, msg.z, MAX_SETPOINT_M)
         elif not mask & VEL_IGNORE:
-            vel = _world(msg.vx, msg.vy, msg.vz, MAX_SETPOINT_MPS)
-            if vel is None:
-                self._refuse(wall, "bad velocity")
-            else:
-                self.autopilot.offboard_setpoint(wall, None, vel)
+            world = _world(msg.vx, msg.vy, msg.vz, MAX_SETPOINT_MPS)
         else:
             self._refuse(wall, "no position or velocity")
+            return
+        if world is None:
+            self._refuse(wall, "bad position" if is_position else "bad velocity")
+        elif is_position:
+            self.autopilot.offboard_setpoint(wall, world, None)
+        else:
+            self.autopilot.offboard_setpoint(wall, None, world)
 
     def on_global(self, msg: Any, t: float, wall: float) -> None:
         """SET_POSITION_TARGET_GLOBAL_INT: a position (AMSL or relative to home)."""

@@ -75,6 +75,8 @@ class ParamReader(Protocol):
 class TelemetrySource(Protocol):
     """What the telemetry builders read: the encoder, the flight status, the body's state."""
 
+    mav: Any
+    """The vehicle's pymavlink encoder."""
     origin: GeoOrigin
     x: FloatArray
     """The plant state (position, velocity, attitude), world frame."""
@@ -83,10 +85,6 @@ class TelemetrySource(Protocol):
     """The reported position's noise, world m."""
     time_boot_ms: int
     armed_time_s: float
-
-    @property
-    def mav(self) -> Any:
-        """The vehicle's pymavlink encoder."""
 
     @property
     def autopilot(self) -> FlightStatus:
