@@ -17,6 +17,7 @@ from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
 from gcs.core.monitor import VehicleRun
 from gcs.core.reassign import Reassignment
+from gcs.core.run_state import Phase, Standing
 from gcs.errors import GcsError
 from gcs.mission.items import MissionItem
 from gcs.planning.plan_types import PathPlan
@@ -173,10 +174,15 @@ def _restore(core: FleetCore, state: dict[str, Any]) -> None:
                                     p["length_m"], p["min_clearance_m"])  # fmt: skip
         run.started_wall_s = _monotonic(rec["started_unix_s"])
         run.mission_since_wall_s = _monotonic(rec["mission_since_unix_s"])
-        run.goal_reached, run.landed = rec["goal_reached"], rec["landed"]
-        run.airborne = rec["airborne"]
-        run.crashed, run.lost, run.returned = rec["crashed"], rec["lost"], rec["returned"]
-        run.held = bool(rec.get("held", rec["returned"]))  # older checkpoints: returned = held
+        marks = {
+            Standing.CRASHED: rec["crashed"], Standing.LOST: rec["lost"],
+            Standing.RETURNED: rec["returned"],
+            Standing.HELD: rec.get("held", rec["returned"]),  # older checkpoints: returned = held
+        }  # fmt: skip
+        standing = Standing.ACTIVE
+        for mark, on in marks.items():
+            standing = standing.with_(mark, bool(on))
+        run.restore_state(Phase.of(rec["airborne"], rec["goal_reached"], rec["landed"]), standing)
         run.t_start_boot_s = rec["t_start_boot_s"]
         if rec["goal_distance_m"] is not None:
             run.goal_distance_m = rec["goal_distance_m"]

@@ -10,11 +10,10 @@ from concurrent.futures import ThreadPoolExecutor
 from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
+from gcs.core.link_port import VEHICLE_COMMANDS, LinkPort
 from gcs.core.monitor import VehicleRun
+from gcs.core.safe_landing import split_landings
 from gcs.errors import CommandDenied, GcsError, LinkError
-from gcs.link import commands
-from gcs.link.connection import Link
-from gcs.link.params import set_param_real32
 from gcs.mission.items import MAV_CMD_NAV_DELAY
 from gcs.mission.spec import Mission
 
@@ -26,13 +25,6 @@ delay is longer gets COM_DISARM_PRFLT = delay + this before it is armed."""
 if TYPE_CHECKING:
     from gcs.core.separation_guard import SeparationGuard
 
-VEHICLE_COMMANDS: dict[str, Callable[[Link, int], None]] = {
-    "hold": commands.hold,
-    "rtl": commands.return_to_launch,
-    "land": commands.land,
-}
-"""The operator commands one vehicle can be sent (:meth:`FleetCommands.command_vehicle`)."""
-
 
 class FleetCommands:
     """Commands of the fleet core (its state lives in FleetCore)."""
@@ -40,7 +32,7 @@ class FleetCommands:
     mission: Mission
     bus: ev.EventBus
     runs: dict[str, VehicleRun]
-    link: Link | None
+    link: LinkPort | None
     separation: SeparationGuard
 
     if TYPE_CHECKING:
@@ -49,50 +41,53 @@ class FleetCommands:
 
         def wait(self, until: Callable[[], bool], timeout_s: float) -> bool: ...
 
-    def _link(self) -> Link:
+    def require_link(self) -> LinkPort:
+        """The link in use (LinkError when there is none yet)."""
         if self.link is None:
             raise LinkError("not connected")
         return self.link
 
-    def _hold_landed_in_mission(self, agents: Sequence[str]) -> None:
+    _link = require_link  # the name bench/soak.py still calls
+
+    def hold_landed_in_mission(self, agents: Sequence[str]) -> None:
         """AUTO.LOITER for the vehicles on the ground still in AUTO.MISSION (they landed at the
         end of an earlier mission). As PX4 does, such a vehicle starts a mission when it is
         armed, or at once when a new one is uploaded while it is still armed: before the
         others, and at a high --speed it may even finish before MISSION_START, which then
         flies the mission again or finds it finished. Vehicles in the air are left alone."""
-        link = self._link()
+        link = self.require_link()
 
         def landed_in_mission(aid: str) -> bool:
             snap = link.snapshot(self.runs[aid].sysid)
             return snap.mode == "AUTO.MISSION" and snap.on_ground
 
         chosen = [a for a in agents if landed_in_mission(a)]
-        self._for_each(chosen, lambda a: commands.hold(link, self.runs[a].sysid), "hold", True)
+        self.for_each(chosen, lambda a: link.hold(self.runs[a].sysid), "hold", True)
 
-    def _arm(self, link: Link, agent: str, patience_s: float = 180.0) -> None:
+    def arm_vehicle(self, link: LinkPort, agent: str, patience_s: float = 180.0) -> None:
         """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:
         the first start of sitl-sim builds its NMPC solver), and saying so once."""
         sysid = self.runs[agent].sysid
-        delay_s = self._pad_delay_s(agent)
+        delay_s = self.pad_delay_s(agent)
         if delay_s > 0.5 * PREFLIGHT_DISARM_S:
-            set_param_real32(link, sysid, "COM_DISARM_PRFLT", delay_s + PREFLIGHT_DISARM_S)
+            link.set_param(sysid, "COM_DISARM_PRFLT", delay_s + PREFLIGHT_DISARM_S)
         deadline = time.monotonic() + patience_s
         told = False
         while True:
             try:
-                commands.arm(link, sysid)
+                link.arm(sysid)
                 return
             except CommandDenied as exc:
                 if "TEMPORARILY_REJECTED" not in str(exc) or time.monotonic() > deadline:
                     raise
                 if not told:
                     told = True
-                    text = link.vehicle(sysid).last_statustext()
+                    text = link.last_statustext(sysid)
                     why = f" ({text})" if text else ""
                     self.bus.emit(ev.Info(message=f"{agent}: not ready to arm yet{why}, waiting"))
                 time.sleep(0.2)
 
-    def _pad_delay_s(self, agent: str) -> float:
+    def pad_delay_s(self, agent: str) -> float:
         """The start delay the vehicle's mission waits on its pad (its first NAV_DELAY)."""
         mission = self.runs[agent].mission
         if mission is None or not mission.items:
@@ -100,9 +95,11 @@ class FleetCommands:
         first = mission.items[0]
         return float(first.params[0]) if first.command == MAV_CMD_NAV_DELAY else 0.0
 
-    def _for_each(
+    def for_each(
         self, agents: Sequence[str], fn: Callable[[str], None], action: str, strict: bool = False
     ) -> None:
+        """``fn`` for every agent at once (threads), a CommandResult each; ``strict``: the
+        first failure is raised once all are done."""
         if not agents:
             return
         with ThreadPoolExecutor(max_workers=min(16, len(agents))) as pool:
@@ -125,9 +122,9 @@ class FleetCommands:
             raise first
 
     # --- operator actions -----------------------------------------------------------------
-    def _flying(self) -> list[str]:
+    def flying(self) -> list[str]:
         """Agents whose vehicle is armed or off the ground, and still answering."""
-        link = self._link()
+        link = self.require_link()
         out = []
         for aid, r in self.runs.items():
             if (r.lost and not r.returned) or r.crashed or r.sysid not in link.sysids():
@@ -137,7 +134,7 @@ class FleetCommands:
                 out.append(aid)
         return out
 
-    def _taken_over(self, agents: Sequence[str]) -> list[str]:
+    def taken_over(self, agents: Sequence[str]) -> list[str]:
         """The operator (or the core's fault policy) commands these vehicles now: the
         separation watch no longer releases them."""
         for aid in agents:
@@ -146,19 +143,19 @@ class FleetCommands:
 
     def hold_all(self) -> None:
         """Every vehicle in the air holds its position."""
-        link, chosen = self._link(), self._taken_over(self._flying())
-        self._for_each(chosen, lambda a: commands.hold(link, self.runs[a].sysid), "hold")
+        link, chosen = self.require_link(), self.taken_over(self.flying())
+        self.for_each(chosen, lambda a: link.hold(self.runs[a].sysid), "hold")
 
     def land_all(self, agents: Sequence[str] | None = None) -> None:
         """Every vehicle (or the given ones) lands where it is."""
-        link = self._link()
-        chosen = self._taken_over(self._flying() if agents is None else list(agents))
-        self._for_each(chosen, lambda a: commands.land(link, self.runs[a].sysid), "land")
+        link = self.require_link()
+        chosen = self.taken_over(self.flying() if agents is None else list(agents))
+        self.for_each(chosen, lambda a: link.land(self.runs[a].sysid), "land")
 
     def rtl_all(self) -> None:
         """Every vehicle returns to its launch position."""
-        link, chosen = self._link(), self._taken_over(self._flying())
-        self._for_each(chosen, lambda a: commands.return_to_launch(link, self.runs[a].sysid), "rtl")
+        link, chosen = self.require_link(), self.taken_over(self.flying())
+        self.for_each(chosen, lambda a: link.return_to_launch(self.runs[a].sysid), "rtl")
 
     def abort(self) -> None:
         """Hold, then land: what Ctrl-C does."""
@@ -171,21 +168,21 @@ class FleetCommands:
         (no answer) raised."""
         if agent not in self.runs or action not in VEHICLE_COMMANDS:
             raise GcsError(f"no command {action!r} for agent {agent!r}")
-        link, send = self._link(), VEHICLE_COMMANDS[action]
-        self._for_each(
-            self._taken_over([agent]), lambda a: send(link, self.runs[a].sysid), action, True
+        link, send = self.require_link(), VEHICLE_COMMANDS[action]
+        self.for_each(
+            self.taken_over([agent]), lambda a: send(link, self.runs[a].sysid), action, True
         )
 
-    def _hold(self, aid: str, why: str) -> None:
+    def hold_for_good(self, aid: str, why: str) -> None:
         """Hold one vehicle (in the air: AUTO.LOITER) and never re-use it; a refused or
         unanswered hold is an Alert naming the vehicle and the result, nothing more."""
-        run, link = self.runs[aid], self._link()
-        self._taken_over([aid])
+        run, link = self.runs[aid], self.require_link()
+        self.taken_over([aid])
         run.held = True
         self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) {why}"))
         try:
             if not link.snapshot(run.sysid).on_ground:
-                commands.hold(link, run.sysid)
+                link.hold(run.sysid)
         except GcsError as exc:
             self.bus.emit(ev.CommandResult(
                 action="hold", agent=aid, sysid=run.sysid, ok=False, message=str(exc)))  # fmt: skip
@@ -195,7 +192,7 @@ class FleetCommands:
     def land_held(self, patience_s: float) -> list[str]:
         """Land the held vehicles still in the air (said in an Alert) and wait for them;
         returns the ones not on the ground within ``patience_s``."""
-        link = self._link()
+        link = self.require_link()
         heard = set(link.sysids())
         up = [
             a
@@ -205,18 +202,28 @@ class FleetCommands:
         ]  # fmt: skip
         if not up:
             return []
-        self.bus.emit(ev.Alert(message=f"the flight is over: landing held {', '.join(up)}"))
-        self.land_all(up)
+        # never onto another vehicle: one with a vehicle under it holds where it is
+        known = {
+            a: link.snapshot(r.sysid).p_world_m for a, r in self.runs.items() if r.sysid in heard
+        }
+        where = {a: p for a, p in known.items() if p is not None}
+        up, blocked = split_landings(up, where, self.mission.flight.separation_m)
+        for a, (under, h_m) in blocked.items():
+            self.bus.emit(ev.Alert(message=f"{a} not landed: {under} is {h_m:.2f} m under it"))
+        if up:
+            self.bus.emit(ev.Alert(message=f"the flight is over: landing held {', '.join(up)}"))
+            self.land_all(up)
 
         def airborne() -> list[str]:
             return [a for a in up if not link.snapshot(self.runs[a].sysid).on_ground]
 
-        self.wait(lambda: not airborne(), patience_s)
-        return airborne()
+        if up:
+            self.wait(lambda: not airborne(), patience_s)
+        return airborne() + list(blocked)
 
     def all_landed(self) -> bool:
         """Every vehicle that was armed is on the ground again (or out of contact)."""
-        link = self._link()
+        link = self.require_link()
         heard = set(link.sysids())
         return all(
             r.lost or r.crashed or r.sysid not in heard or link.snapshot(r.sysid).on_ground

@@ -6,32 +6,25 @@ vehicles, and the operator's re-plan (a mixin of :class:`gcs.core.fleet.FleetCor
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, cast
+from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
 from gcs.core import reassign as ra
 from gcs.core.fleet_commands import FleetCommands
 from gcs.core.mission_build import VehicleMission
 from gcs.errors import GcsError
-from gcs.link import commands
-from gcs.link.mission_upload import upload_mission
 from gcs.mission.spec import Objective
-
-if TYPE_CHECKING:
-    from gcs.core.fleet import FleetCore
-
-MAV_CMD_DO_SET_MISSION_CURRENT = 224
 
 
 class FleetReassign(FleetCommands):
     """Re-assignment in flight (its state lives in FleetCore)."""
 
     reassignments: list[ra.Reassignment]
-    _failed_replans: set[tuple[frozenset[str], frozenset[str]]]
+    failed_replans: set[tuple[frozenset[str], frozenset[str]]]
 
-    def _core(self) -> FleetCore:
-        """This object as the FleetCore it is part of (what gcs.core.reassign reads)."""
-        return cast("FleetCore", self)
+    if TYPE_CHECKING:
+
+        def fleet_view(self) -> ra.FleetView: ...
 
     def reassign(
         self, reason: str, *, include_flying: bool = True, objective: Objective | None = None
@@ -40,20 +33,25 @@ class FleetReassign(FleetCommands):
         missions in flight and go on (see :mod:`gcs.core.reassign`); None if nothing to do
         or planning failed (said in an Alert: the flight goes on as it was)."""
         try:
-            re = ra.replan(self._core(), reason, include_flying=include_flying, objective=objective)
+            re = ra.replan(
+                self.fleet_view(), reason, include_flying=include_flying, objective=objective,
+                refresh=self.fleet_view,
+            )  # fmt: skip
         except GcsError as exc:
             self.bus.emit(ra.planning_failed(reason, exc))
             return None
         if re is None:
             self.bus.emit(ev.Alert(message=f"{reason}: no vehicle can take an open goal"))
             return None
-        missions = ra.continuation_missions(self._core(), re)
+        missions = ra.continuation_missions(self.fleet_view(), re)
         failed = self._fly_new_missions(re, missions)
         re = re.flown({a: a not in failed for a in missions}, failed)
         self.reassignments.append(re)
         self.bus.emit(re.event())
         for aid, why in failed.items():
-            self._hold(aid, f"new mission ({why}) failed: holding it, re-planning without it")
+            self.hold_for_good(
+                aid, f"new mission ({why}) failed: holding it, re-planning without it"
+            )
         dropped = [
             a
             for a in re.old_assignment
@@ -75,31 +73,31 @@ class FleetReassign(FleetCommands):
         that failed (that vehicle keeps its old mission in the records)."""
         goals = {g.id: g for g in self.mission.goals}
         assert re.plan is not None
-        paths, link = re.plan.paths, self._link()
+        paths, link = re.plan.paths, self.require_link()
         failed: dict[str, str] = {}
 
         def fly(aid: str) -> None:
             mission, airborne = missions[aid]
             run = self.runs[aid]
             try:
-                retries = upload_mission(link, run.sysid, mission.items)
+                retries = link.upload_mission(run.sysid, mission.items)
                 n = len(mission.items)
                 self.bus.emit(
                     ev.MissionUploaded(agent=aid, sysid=run.sysid, items=n, retries=retries)
                 )
                 if airborne:  # go on from item 0 of the new mission without landing
-                    commands.send_command(link, run.sysid, MAV_CMD_DO_SET_MISSION_CURRENT, (0.0,))
+                    link.set_mission_current(run.sysid, 0)
                     if link.snapshot(run.sysid).mode != "AUTO.MISSION":
-                        commands.start_mission(link, run.sysid)
+                        link.start_mission(run.sysid)
                 else:
-                    self._arm(link, aid)
-                    commands.start_mission(link, run.sysid)
+                    self.arm_vehicle(link, aid)
+                    link.start_mission(run.sysid)
             except Exception as exc:
                 failed[aid] = f"{mission.goal}: {exc}"
                 raise
             run.take_mission(goals[mission.goal], paths[aid], mission, time.monotonic())
 
-        self._for_each(list(missions), fly, "reassign")
+        self.for_each(list(missions), fly, "reassign")
         return failed
 
     def operator_replan(self, objective: Objective | None = None) -> ra.Reassignment:
@@ -114,17 +112,18 @@ class FleetReassign(FleetCommands):
             raise GcsError("nothing re-assigned (see the alert)")
         return re
 
-    def _tick_reassign(self) -> None:
+    def tick_reassign(self) -> None:
         """Hold vehicles heard again after being lost; give unserved goals to freed ones."""
         for aid, run in self.runs.items():
             if run.returned and not run.held:
-                self._hold(aid, "is back: holding it, not re-using it")
-        open_ = ra.unserved_goals(self._core())
+                self.hold_for_good(aid, "is back: holding it, not re-using it")
+        view = self.fleet_view()
+        open_ = ra.unserved_goals(view)
         if not open_:
             return
-        free = ra.candidates(self._core(), include_flying=False)
+        free = ra.candidates(view, include_flying=False)
         key = (frozenset(open_), frozenset(free))
-        if not free or key in self._failed_replans:
+        if not free or key in self.failed_replans:
             return
         if self.reassign("vehicle(s) free for unserved goal(s)", include_flying=False) is None:
-            self._failed_replans.add(key)
+            self.failed_replans.add(key)

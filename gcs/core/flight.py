@@ -14,6 +14,7 @@ from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
 from gcs.core.outcome import FlightResult, Outcome, losses_of
 from gcs.errors import GcsError, PlanningError
+from gcs.link.fleet_link import FleetLink
 from gcs.mission.spec import Goal, Mission
 from gcs.run.disk_fault import DiskFullError
 from gcs.run.folder import RunFolder
@@ -261,15 +262,14 @@ class Flight:
     ) -> None:
         agent_of = {run.sysid: aid for aid, run in self.core.runs.items()}
         name_of = lambda sysid: f"{agent_of.get(sysid, 'vehicle')}_sys{sysid}"  # noqa: E731
-        self.core.connect(
-            urls,
-            timeout_s,
+        link = FleetLink(
+            urls, self.mission.world.geo_origin,
             tlog_factory=self.folder.tlog_factory(name_of, append=append),
-            poll=self._sim.check_alive if self._sim else None,
-            signing_key=self.options.signing_key,
-            optional_sysids=optional_sysids,
+            signing_key=self.options.signing_key, on_warning=self.core.link_warning,
             vehicle_addresses=self._sim_addresses(),
-        )
+        )  # fmt: skip
+        poll = self._sim.check_alive if self._sim else None
+        self.core.attach(link, timeout_s, poll=poll, optional_sysids=optional_sysids)
 
     def _sim_addresses(self) -> dict[int, tuple[str, int]] | None:
         """Where the embedded simulator's vehicles send from (their listen ports): each

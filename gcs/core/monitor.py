@@ -3,6 +3,12 @@
 :class:`VehicleRun` is fed snapshots and new track samples by the fleet core and returns the
 events they imply. Goal reached: the 3D distance to the goal is within the acceptance
 radius while the vehicle flies to (or has just passed) the goal item, before it lands.
+
+A run's state is two enums (:mod:`gcs.core.run_state`): its :class:`Phase` (pending, en
+route, at the goal, landed ...; moves only along the table ``PHASE_MOVES``) and its
+:class:`Standing` (crashed, lost, heard again, held: marks that are never taken back).
+The booleans (``airborne``, ``landed``, ``lost``, ...) are views of them; setting one is a
+transition, and an illegal one raises :class:`IllegalTransition`.
 """
 
 from __future__ import annotations
@@ -13,6 +19,7 @@ from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
 from gcs.core.mission_build import VehicleMission, distance_to_go_m
+from gcs.core.run_state import IllegalTransition, Phase, Standing
 from gcs.mission.items import MAV_CMD_NAV_TAKEOFF
 from gcs.mission.spec import Agent, Goal
 from gcs.planning.plan_types import PathPlan
@@ -22,6 +29,7 @@ if TYPE_CHECKING:  # a type only: the monitor does no I/O and needs no pymavlink
     from gcs.link.vehicle_state import VehicleSnapshot
 
 AIRBORNE_STATES = ("IN_AIR", "TAKEOFF", "LANDING")
+__all__ = ["AIRBORNE_STATES", "IllegalTransition", "Phase", "Standing", "VehicleRun", "silence_s"]
 
 
 def silence_s(snap: VehicleSnapshot, now_s: float) -> float:
@@ -45,17 +53,11 @@ class VehicleRun:
     track_len: int = 0
     """Index of the next track sample to read (:meth:`VehicleState.track_from`)."""
     started_wall_s: float | None = None
-    airborne: bool = False
     goal_distance_m: float = math.inf
-    goal_reached: bool = False
-    landed: bool = False
-    crashed: bool = False
-    lost: bool = False
-    returned: bool = False
-    """Heard again after being declared lost (held, never re-used)."""
-    held: bool = False
-    """Held by the ground station (a returned vehicle, or one whose new mission could not be
-    uploaded): flies to no goal, takes none, and is landed at the end of the flight."""
+    phase: Phase = Phase.PENDING
+    """Where the vehicle is in its mission (set only along ``PHASE_MOVES``)."""
+    standing: Standing = Standing.ACTIVE
+    """Crashed, lost, heard again, held: marks only ever added."""
     mission_since_wall_s: float | None = None
     """When the current mission started (a re-assigned vehicle's new mission)."""
     history: list[tuple[str, VehicleMission]] = field(default_factory=list)
@@ -69,6 +71,84 @@ class VehicleRun:
     """The vehicle's own word on its crash (its STATUSTEXT "Crash: ...", prefix dropped)."""
     crash_phase: str = ""
     """What it was doing when it crashed: "landing at T1", "flying to T1" or ""."""
+
+    def __setattr__(self, name: str, value: object) -> None:
+        """Every change of ``phase`` or ``standing`` is checked (IllegalTransition)."""
+        if name == "phase" and "phase" in self.__dict__:
+            self.phase.check_move(value)  # type: ignore[arg-type]
+        elif name == "standing" and "standing" in self.__dict__:
+            self.standing.check_move(value)  # type: ignore[arg-type]
+        super().__setattr__(name, value)
+
+    def restore_state(self, phase: Phase, standing: Standing) -> None:
+        """Put back a recorded state (a checkpoint): not a transition, not checked."""
+        object.__setattr__(self, "phase", phase)
+        object.__setattr__(self, "standing", standing)
+
+    # The booleans of the two enums; setting one is the transition it names.
+    @property
+    def airborne(self) -> bool:
+        """Seen in the air on this mission and not landed since."""
+        return self.phase.airborne
+
+    @airborne.setter
+    def airborne(self, value: bool) -> None:
+        self.phase = self.phase.with_(airborne=value)
+
+    @property
+    def goal_reached(self) -> bool:
+        """Its current goal was reached."""
+        return self.phase.goal_reached
+
+    @goal_reached.setter
+    def goal_reached(self, value: bool) -> None:
+        self.phase = self.phase.with_(goal_reached=value)
+
+    @property
+    def landed(self) -> bool:
+        """Landed after flying its current mission."""
+        return self.phase.landed
+
+    @landed.setter
+    def landed(self, value: bool) -> None:
+        self.phase = self.phase.with_(landed=value)
+
+    @property
+    def crashed(self) -> bool:
+        """Crashed (said so itself)."""
+        return Standing.CRASHED in self.standing
+
+    @crashed.setter
+    def crashed(self, value: bool) -> None:
+        self.standing = self.standing.with_(Standing.CRASHED, value)
+
+    @property
+    def lost(self) -> bool:
+        """Declared lost (silent for longer than the timeout), even if heard again since."""
+        return Standing.LOST in self.standing
+
+    @lost.setter
+    def lost(self, value: bool) -> None:
+        self.standing = self.standing.with_(Standing.LOST, value)
+
+    @property
+    def returned(self) -> bool:
+        """Heard again after being declared lost (held, never re-used)."""
+        return Standing.RETURNED in self.standing
+
+    @returned.setter
+    def returned(self, value: bool) -> None:
+        self.standing = self.standing.with_(Standing.RETURNED, value)
+
+    @property
+    def held(self) -> bool:
+        """Held by the ground station (a returned vehicle, or one whose new mission could not
+        be uploaded): flies to no goal, takes none, and is landed at the end of the flight."""
+        return Standing.HELD in self.standing
+
+    @held.setter
+    def held(self, value: bool) -> None:
+        self.standing = self.standing.with_(Standing.HELD, value)
 
     @property
     def assigned(self) -> bool:
@@ -135,8 +215,8 @@ class VehicleRun:
         if self.mission is not None and self.goal is not None:
             self.history.append((self.goal.id, self.mission))
         self.goal, self.path, self.mission = goal, path, mission
-        self.goal_reached, self.goal_distance_m = False, math.inf
-        self.landed = False
+        self.goal_distance_m = math.inf
+        self.phase = self.phase.new_mission()
         if self.started_wall_s is None:
             self.started_wall_s = now_s
         self.mission_since_wall_s = now_s
@@ -168,7 +248,7 @@ class VehicleRun:
         # from the recorded track): a reached goal is proof enough that it flew
         flew = self.airborne or (self.goal_reached and not snap.armed)
         if flew and not self.landed and snap.on_ground:
-            self.landed, self.airborne = True, False
+            self.landed = True
             self.t_end_boot_s = self.last_boot_s
             out.append(ev.Landed(agent=self.agent.id, sysid=self.sysid))
 

@@ -36,6 +36,19 @@ class Outcome(enum.StrEnum):
         return {Outcome.SUCCESS: 0, Outcome.SERVED_WITH_LOSSES: 3, Outcome.FAILED: 1}[self]
 
 
+class Ending(enum.StrEnum):
+    """Why the monitoring of a flight stopped (what callers branch on, never the reason)."""
+
+    FINISHED = "finished"
+    """Every assigned vehicle was done (landed, dropped out or held)."""
+    TIMED_OUT = "timed_out"
+    """The flight did not finish within its time limit (the vehicles are then landed)."""
+    HELD_NOT_LANDED = "held_not_landed"
+    """Done, but a held vehicle did not land within the patience given."""
+    NOT_FLOWN = "not_flown"
+    """The flight ended outside the monitoring (an error, an interrupt)."""
+
+
 @dataclass(frozen=True)
 class Loss:
     """One vehicle the flight lost: crashed, or lost and never heard again."""
@@ -60,8 +73,12 @@ class FlightResult:
     reason: str
     """For people; never parsed."""
     losses: tuple[Loss, ...] = ()
-    timed_out: bool = False
-    """The flight did not finish within its time limit (the vehicles are then landed)."""
+    ending: Ending = Ending.FINISHED
+
+    @property
+    def timed_out(self) -> bool:
+        """The flight did not finish within its time limit (the vehicles are then landed)."""
+        return self.ending is Ending.TIMED_OUT
 
     @property
     def goals_served(self) -> bool:
@@ -113,7 +130,7 @@ def judge(
     losses = losses_of(runs)
     if timed_out_s is not None:
         reason = f"timed out after {timed_out_s:g} s"
-        return FlightResult(Outcome.FAILED, reason, losses, timed_out=True)
+        return FlightResult(Outcome.FAILED, reason, losses, Ending.TIMED_OUT)
     assigned = [r for r in runs if r.assigned]
     served = goals_served(assigned, reached_goals, bool(reassign_reasons))
     if not served:
@@ -133,10 +150,10 @@ def judge(
     if not_landed:
         names, wait_s = ", ".join(not_landed), round(landing_patience_s)
         reason = f"{reason}; held vehicle(s) {names} did not land within {wait_s} s"
-        outcome = Outcome.FAILED
+        return FlightResult(Outcome.FAILED, reason, losses, Ending.HELD_NOT_LANDED)
     return FlightResult(outcome, reason, losses)
 
 
 def failed(reason: str) -> FlightResult:
     """A flight that failed outside the monitoring (an error, an interrupt)."""
-    return FlightResult(Outcome.FAILED, reason)
+    return FlightResult(Outcome.FAILED, reason, ending=Ending.NOT_FLOWN)

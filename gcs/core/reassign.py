@@ -13,24 +13,29 @@ vehicle is an obstacle, where it is (held, lost but still flying, waiting, lande
 or along the rest of its mission (one flying on to its goal), and the re-assigned vehicles
 get start delays (in the air: a NAV_DELAY hold where they are) or re-planned paths. A
 vehicle flying on to the same goal gets a new mission only when its schedule changed.
+
+Everything here is a function of a :class:`FleetView` (the runs, the vehicles' snapshots,
+the goals reached, the mission and its world): no link, no I/O, no fleet core internals.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, Protocol
 
 from gcs.core import events as ev
 from gcs.core.mission_build import VehicleMission, build_continuation_mission
 from gcs.core.monitor import VehicleRun
 from gcs.errors import GcsError
-from gcs.mission.spec import Objective, Vec3
+from gcs.mission.spec import Mission, Objective, Vec3
 from gcs.planning.deconflict.predict import FlightLegs
 from gcs.planning.plan_types import PlanResult
+from gcs.planning.world import VoxelWorld
 
-if TYPE_CHECKING:
-    from gcs.core.fleet import FleetCore
+if TYPE_CHECKING:  # a type only: re-assignment reads snapshots, it does no I/O
+    from gcs.link.vehicle_state import VehicleSnapshot
 
 FULL_MATRIX_MAX_PAIRS = 400
 """Exact costs of every pair up to this many pairs; lazy (bounded) evaluation above."""
@@ -96,6 +101,38 @@ class Reassignment:
         )  # fmt: skip
 
 
+@dataclass(frozen=True)
+class FleetView:
+    """What re-assignment reads of a flight, at one moment."""
+
+    mission: Mission
+    world: VoxelWorld
+    runs: Mapping[str, VehicleRun]
+    snapshots: Mapping[int, VehicleSnapshot]
+    """System id -> newest snapshot, of every vehicle heard."""
+    reached_goals: frozenset[str]
+
+    def snapshot(self, run: VehicleRun) -> VehicleSnapshot | None:
+        """The run's vehicle's snapshot (None: never heard)."""
+        return self.snapshots.get(run.sysid)
+
+
+class HasFleetView(Protocol):
+    """Anything that shows its flight as a FleetView (the fleet core)."""
+
+    def fleet_view(self) -> FleetView:
+        """The flight as it is now."""
+        ...
+
+
+Fleet = FleetView | HasFleetView
+
+
+def view_of(fleet: Fleet) -> FleetView:
+    """The view itself, or the view a fleet core shows now."""
+    return fleet if isinstance(fleet, FleetView) else fleet.fleet_view()
+
+
 def full_matrix_for(n_agents: int, n_goals: int) -> bool:
     """Exact costs of every pair for small problems (as ``gcs plan`` decides)."""
     return n_agents * n_goals <= FULL_MATRIX_MAX_PAIRS
@@ -119,54 +156,59 @@ def is_free(run: VehicleRun, reuse: bool) -> bool:
     return spare or (reuse and done)
 
 
-def open_goals(core: FleetCore) -> list[str]:
+def open_goals(fleet: Fleet) -> list[str]:
     """Goals of the mission not reached yet, in mission order."""
-    return [g.id for g in core.mission.goals if g.id not in core.reached_goals]
+    view = view_of(fleet)
+    return [g.id for g in view.mission.goals if g.id not in view.reached_goals]
 
 
-def unserved_goals(core: FleetCore) -> list[str]:
+def unserved_goals(fleet: Fleet) -> list[str]:
     """Open goals no active vehicle flies to."""
-    flown = {r.goal.id for r in core.runs.values() if r.goal and is_flying_to_goal(r)}
-    return [g for g in open_goals(core) if g not in flown]
+    view = view_of(fleet)
+    flown = {r.goal.id for r in view.runs.values() if r.goal and is_flying_to_goal(r)}
+    return [g for g in open_goals(view) if g not in flown]
 
 
-def candidates(core: FleetCore, *, include_flying: bool) -> dict[str, Vec3]:
+def candidates(fleet: Fleet, *, include_flying: bool) -> dict[str, Vec3]:
     """Agent id -> current position of the vehicles that may take a goal."""
-    link = core._link()
-    heard = set(link.sysids())
-    reuse = core.mission.flight.reuse_vehicles
+    view = view_of(fleet)
+    reuse = view.mission.flight.reuse_vehicles
     out: dict[str, Vec3] = {}
-    for aid, run in core.runs.items():
-        if run.sysid not in heard:
+    for aid, run in view.runs.items():
+        snap = view.snapshot(run)
+        if snap is None:
             continue
         if not (is_free(run, reuse) or (include_flying and is_flying_to_goal(run))):
             continue
-        p = link.snapshot(run.sysid).p_world_m
-        if p is not None:
-            out[aid] = p
+        if snap.p_world_m is not None:
+            out[aid] = snap.p_world_m
     return out
 
 
 def replan(
-    core: FleetCore,
+    fleet: Fleet,
     reason: str,
     *,
     include_flying: bool = True,
     objective: Objective | None = None,
+    refresh: Callable[[], FleetView] | None = None,
 ) -> Reassignment | None:
     """Plan the open goals for the candidate vehicles (with the mission's objective unless
-    one is given); None when there is nothing to do.
+    one is given) and deconflict the new paths; None when there is nothing to do.
 
-    Raises GcsError when planning fails (a vehicle inside an obstacle's voxel, ...).
+    ``refresh``: the flight as it is once the planner is done (the vehicles fly on while it
+    runs), which the deconfliction reads; None: the same view. Raises GcsError when
+    planning fails (a vehicle inside an obstacle's voxel, ...).
     """
     from gcs.planning.plan import plan_mission
 
-    goals = open_goals(core) if include_flying else unserved_goals(core)
-    starts = candidates(core, include_flying=include_flying)
+    view = view_of(fleet)
+    goals = open_goals(view) if include_flying else unserved_goals(view)
+    starts = candidates(view, include_flying=include_flying)
     if not goals or not starts:
         return None
     t0 = time.monotonic()
-    mission = core.mission
+    mission = view.mission
     if objective is not None:
         mission = replace(mission, planner=replace(mission.planner, objective=objective))
     plan = plan_mission(
@@ -175,17 +217,18 @@ def replan(
         starts_m=starts,
         agent_ids=list(starts),
         goal_ids=goals,
-        world=core.world(),
+        world=view.world,
         allow_partial=True,
     )
     if plan.paths:
-        plan = deconflict_replan(core, plan, starts)
+        plan = deconflict_replan(refresh() if refresh is not None else view, plan, starts)
     plan_s = time.monotonic() - t0
     if not plan.paths:
         return None
-    old = {a: r.goal.id for a, r in core.runs.items() if r.goal and not r.goal_reached}
+    runs = view.runs
+    old = {a: r.goal.id for a, r in runs.items() if r.goal and not r.goal_reached}
     new = {aid: p.goal for aid, p in plan.paths.items()}
-    boot = [r.last_boot_s for r in core.runs.values() if r.last_boot_s is not None]
+    boot = [r.last_boot_s for r in runs.values() if r.last_boot_s is not None]
     return Reassignment(
         t_unix_s=time.time(),
         t_sim_s=max(boot) if boot else None,
@@ -200,7 +243,7 @@ def replan(
     )
 
 
-def _rest_of_mission(core: FleetCore, run: VehicleRun, p_m: Vec3, seq: int) -> FlightLegs | None:
+def rest_of_mission(view: FleetView, run: VehicleRun, p_m: Vec3, seq: int) -> FlightLegs | None:
     """The legs a vehicle still flies of its current mission, from where it is."""
     from gcs.planning.deconflict.schedule import land_z_m
 
@@ -208,70 +251,71 @@ def _rest_of_mission(core: FleetCore, run: VehicleRun, p_m: Vec3, seq: int) -> F
     if m is None:
         return None
     rest = m.route_m[max(seq, 0) : m.goal_seq + 1] or (m.goal_m,)
-    land_z = land_z_m(core.world(), core.mission, m.goal_m, run.agent.start_m)
+    land_z = land_z_m(view.world, view.mission, m.goal_m, run.agent.start_m)
     lands = len(m.items) - 1 > m.goal_seq  # a landing item after the goal
     return FlightLegs(run.agent.id, p_m, tuple(rest), None, land_z, lands=lands)
 
 
-def deconflict_replan(core: FleetCore, plan: PlanResult, starts: dict[str, Vec3]) -> PlanResult:
-    """The re-assignment's paths with a schedule that keeps clear of every other vehicle."""
+def deconflict_replan(fleet: Fleet, plan: PlanResult, starts: dict[str, Vec3]) -> PlanResult:
+    """The re-assignment's paths with a schedule that keeps clear of every other vehicle
+    heard (one never heard is nowhere known, and no obstacle)."""
     from gcs.planning.costmodel import cell_costs
     from gcs.planning.deconflict.schedule import deconflict_paths
 
-    link = core._link()
+    view = view_of(fleet)
     airborne: set[str] = set()
     parked: dict[str, Vec3] = {}
     fixed: dict[str, FlightLegs] = {}
-    for aid, run in core.runs.items():
-        snap = link.snapshot(run.sysid)
-        if snap.p_world_m is None:
+    for aid, run in view.runs.items():
+        snap = view.snapshot(run)
+        if snap is None or snap.p_world_m is None:
             continue
         if aid in starts:
             if not snap.on_ground:
                 airborne.add(aid)
             continue
         flying_on = is_flying_to_goal(run) and not snap.on_ground and not run.lost
-        rest = _rest_of_mission(core, run, snap.p_world_m, snap.mission_seq) if flying_on else None
+        rest = rest_of_mission(view, run, snap.p_world_m, snap.mission_seq) if flying_on else None
         if rest is not None:
             fixed[aid] = rest
         else:
             parked[aid] = snap.p_world_m
-    world = core.world()
+    world, mission = view.world, view.mission
     dec = deconflict_paths(
-        core.mission, world, cell_costs(world.occupancy, core.mission.planner), plan.paths,
+        mission, world, cell_costs(world.occupancy, mission.planner), plan.paths,
         starts, airborne=frozenset(airborne), parked_m=parked, fixed=fixed,
     )  # fmt: skip
     return replace(plan, paths=dec.paths, deconfliction=dec)
 
 
-def _rescheduled(re: Reassignment, aid: str) -> bool:
+def rescheduled(re: Reassignment, aid: str) -> bool:
+    """The re-assignment's deconfliction changed this vehicle's schedule or path."""
     dec = re.plan.deconfliction if re.plan is not None else None
     if dec is None:
         return False
     return any(c.agent == aid for c in dec.changes)
 
 
-def continuation_missions(
-    core: FleetCore, re: Reassignment
-) -> dict[str, tuple[VehicleMission, bool]]:
+def continuation_missions(fleet: Fleet, re: Reassignment) -> dict[str, tuple[VehicleMission, bool]]:
     """New missions of the vehicles whose goal changed: agent -> (mission, airborne)."""
     assert re.plan is not None
-    link = core._link()
-    goals = {g.id: g for g in core.mission.goals}
+    view = view_of(fleet)
+    mission = view.mission
+    goals = {g.id: g for g in mission.goals}
     out: dict[str, tuple[VehicleMission, bool]] = {}
     for aid, path in re.plan.paths.items():
-        run = core.runs[aid]
+        run = view.runs[aid]
         same = re.old_assignment.get(aid) == path.goal and is_flying_to_goal(run)
-        if same and not _rescheduled(re, aid):
+        if same and not rescheduled(re, aid):
             continue  # already flying there, on schedule: leave its mission alone
-        snap = link.snapshot(run.sysid)
-        assert snap.p_world_m is not None
+        snap = view.snapshot(run)
+        assert snap is not None and snap.p_world_m is not None
         airborne = not snap.on_ground
-        mission = build_continuation_mission(
-            path, snap.p_world_m, goals[path.goal].position_m, core.mission.flight,
-            core.mission.world.geo_origin, airborne=airborne,
+        new = build_continuation_mission(
+            path, snap.p_world_m, goals[path.goal].position_m, mission.flight,
+            mission.world.geo_origin, airborne=airborne,
         )  # fmt: skip
-        out[aid] = (mission, airborne)
+        out[aid] = (new, airborne)
     return out
 
 

@@ -26,7 +26,6 @@ from gcs.core import events as ev
 from gcs.core.checkpoint import ResumeError, items_of, restore, validate_state
 from gcs.core.flight import Flight, FlyOptions
 from gcs.core.resume_progress import recognise_unwatched_progress
-from gcs.link.mission_upload import download_mission
 from gcs.mission.spec import load_mission
 from gcs.run.folder import STATE_FILE, RunFolder
 from gcs.signing.key import SigningKey, load_signing_key
@@ -197,13 +196,13 @@ class ResumedFlight(Flight):
 
     def _check_missions(self) -> None:
         """Each vehicle still in contact must hold the mission the run recorded."""
-        link = self.core._link()
+        link = self.core.require_link()
         for aid, run in self.core.runs.items():
             rec = self.state["runs"][aid]
             if rec["items"] is None or run.lost or run.crashed:
                 continue
             want = items_of(rec["items"])
-            got = download_mission(link, run.sysid)
+            got = link.download_mission(run.sysid)
             bad = [w.seq for w, g in zip(want, got, strict=False) if not w.same_content(g)]
             if len(got) != len(want) or bad:
                 where = f"item {bad[0]} differs" if bad else f"{len(got)} items, not {len(want)}"
@@ -220,7 +219,7 @@ class ResumedFlight(Flight):
         """After a kill in the "go" stage: arm and start the vehicles that had not started
         (on the ground, not in AUTO.MISSION, at item 0); one found started without a
         recorded start time is taken as started when "go" was recorded."""
-        link = self.core._link()
+        link = self.core.require_link()
         since = self.state.get("updated_unix_s")
         go_at = time.monotonic() - (time.time() - since) if isinstance(since, float) else None
         runs = {

@@ -23,7 +23,7 @@ SEQ_WAIT_S = 5.0
 def recognise_unwatched_progress(core: FleetCore) -> list[str]:
     """Count the goals reached and the landings made while nobody watched (events and the
     fleet core's records, as if seen live); returns the agents whose goal was counted."""
-    link = core._link()
+    link = core.require_link()
     runs = {
         aid: r for aid, r in core.runs.items()
         if r.mission is not None and r.started_wall_s is not None
@@ -55,7 +55,7 @@ def recognise_unwatched_progress(core: FleetCore) -> list[str]:
             core.bus.emit(ev.GoalReached(agent=aid, goal=mission.goal, distance_m=d))
             counted.append(aid)
         if landed and not run.landed:
-            run.landed, run.airborne = True, False
+            run.landed = True
             core.bus.emit(ev.Landed(agent=aid, sysid=run.sysid))
     core.changed()
     return counted

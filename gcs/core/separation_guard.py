@@ -17,7 +17,6 @@ from typing import TYPE_CHECKING, Any
 from gcs.core import events as ev
 from gcs.core import separation as sep
 from gcs.errors import GcsError
-from gcs.link import commands
 
 if TYPE_CHECKING:
     from gcs.core.fleet import FleetCore
@@ -60,7 +59,7 @@ class SeparationGuard:
         """A vehicle the watch held that was seen in AUTO.LOITER and is in another mode now
         was commanded by someone else (the operator, a landing, a new mission): the watch
         never releases it."""
-        link = self.core._link()
+        link = self.core.require_link()
         for aid in list(self.watch.held):
             mode = link.snapshot(self.core.runs[aid].sysid).mode
             if mode == "AUTO.LOITER":
@@ -140,17 +139,15 @@ class SeparationGuard:
             why = (
                 f"blocked by {decision.blocked_by} standing in its way for {decision.held_s:.0f} s"
             )
-            self.core._hold(decision.agent, f"{why}: holding it, not re-using it")
+            self.core.hold_for_good(decision.agent, f"{why}: holding it, not re-using it")
             return
         run = runs[decision.agent]
-        link = self.core._link()
+        link = self.core.require_link()
         try:
             if isinstance(decision, sep.Hold):
-                commands.hold(link, run.sysid)
+                link.hold(run.sysid)
             else:
-                commands.set_px4_mode(
-                    link, run.sysid, commands.PX4_MAIN_AUTO, commands.PX4_AUTO_MISSION
-                )
+                link.resume_mission(run.sysid)
             ok, message = True, ""
         except GcsError as exc:
             ok, message = False, str(exc)

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore, expected_sysids
 from gcs.errors import LinkError
+from gcs.link.fleet_link import FleetLink
 from gcs.mission.spec import Mission, Objective
 from gcs.planning.plan_types import PlanResult
 from gcs.signing.key import SigningKey
@@ -24,7 +25,7 @@ from gcs.tui.core_events import entry_of, outcome_entry
 from gcs.tui.view_models import LogEntry, VehicleView
 
 if TYPE_CHECKING:
-    from gcs.link.connection import Link
+    from gcs.core.link_port import LinkPort
 
 CONNECT_TIMEOUT_S = 30.0
 EMBEDDED_CONNECT_TIMEOUT_S = 120.0
@@ -103,7 +104,9 @@ class CoreBackend:
             if sim_alive is not None:
                 sim_alive()
 
-        self.core.connect(urls, timeout_s, poll=poll, signing_key=self.signing_key)
+        geo = self.mission.world.geo_origin
+        link = FleetLink(urls, geo, signing_key=self.signing_key, on_warning=self.core.link_warning)
+        self.core.attach(link, timeout_s, poll=poll)
 
     def _sim_signing_args(self) -> list[str] | None:
         key = self.signing_key
@@ -275,5 +278,5 @@ VEHICLE_SENT: dict[VehicleAction, str] = {
 """What goes out for each per-vehicle action (as the event log says)."""
 
 
-def _airborne(link: Link, sysid: int) -> bool:
+def _airborne(link: LinkPort, sysid: int) -> bool:
     return sysid in link.sysids() and not link.snapshot(sysid).on_ground
