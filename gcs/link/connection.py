@@ -47,7 +47,7 @@ from gcs.signing.check import SignatureChecker, signing_timestamp
 from gcs.signing.key import SigningKey
 
 GCS_SYSTEM_ID = 255
-GCS_COMPONENT_ID = 190  # MAV_COMP_ID_MISSIONPLANNER, as QGroundControl
+GCS_COMPONENT_ID = mavlink2.MAV_COMP_ID_MISSIONPLANNER  # as QGroundControl
 _RX_POLL_S = 0.2
 _WAIT_STEP_S = 0.05
 
@@ -263,7 +263,7 @@ class Link:
         return packer
 
     def _send_heartbeat(self, endpoint: _Endpoint, addr: tuple[str, int]) -> None:
-        msg = self.mav.heartbeat_encode(MAV_TYPE_GCS, 8, 0, 0, 4)  # MAV_AUTOPILOT_INVALID
+        msg = _gcs_heartbeat(self.mav)
         with self._send_lock:
             buf = self._pack(None, msg)
             with suppress(OSError):
@@ -272,7 +272,7 @@ class Link:
     def send_gcs_heartbeats(self) -> None:
         """One GCS heartbeat to every known vehicle (call at about 1 Hz)."""
         for sysid in self.sysids():
-            self.send(sysid, self.mav.heartbeat_encode(MAV_TYPE_GCS, 8, 0, 0, 4))
+            self.send(sysid, _gcs_heartbeat(self.mav))
 
     @contextmanager
     def subscribe(self, sysid: int, types: Sequence[str]) -> Iterator[Subscription]:
@@ -363,7 +363,16 @@ class Link:
         self.close()
 
 
+def _gcs_heartbeat(mav: Any) -> Any:
+    """A ground station's HEARTBEAT (MAV_TYPE_GCS, no autopilot, active)."""
+    return mav.heartbeat_encode(
+        MAV_TYPE_GCS, mavlink2.MAV_AUTOPILOT_INVALID, 0, 0, mavlink2.MAV_STATE_ACTIVE
+    )
+
+
 def _is_vehicle_heartbeat(msg: Any) -> bool:
     return bool(
-        msg.get_type() == "HEARTBEAT" and msg.get_srcComponent() == 1 and msg.type != MAV_TYPE_GCS
+        msg.get_type() == "HEARTBEAT"
+        and msg.get_srcComponent() == mavlink2.MAV_COMP_ID_AUTOPILOT1
+        and msg.type != MAV_TYPE_GCS
     )

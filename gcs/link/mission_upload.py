@@ -41,12 +41,16 @@ DOWNLOAD_MAX_RETRIES = 15
 answers requests), so one step fails when request or answer is lost: at 30 % loss each way
 a try fails with p = 1 - 0.7**2 = 0.51, and the standard's 5 retries lose a step with
 0.51**6 = 1.8 % (a 10-item mission fails one download in six); 15 retries: 2e-5."""
-MAV_MISSION_OPERATION_CANCELLED = 15
-_COUNT_REFUSALS = (3, 4, 14)
+MAV_MISSION_OPERATION_CANCELLED = mavlink2.MAV_MISSION_OPERATION_CANCELLED
+_COUNT_REFUSALS = (
+    mavlink2.MAV_MISSION_UNSUPPORTED,
+    mavlink2.MAV_MISSION_NO_SPACE,
+    mavlink2.MAV_MISSION_DENIED,
+)
 """MAV_MISSION_UNSUPPORTED, NO_SPACE and DENIED: a vehicle's answer to MISSION_COUNT itself,
 taken at once (any other early ACK, e.g. INVALID_SEQUENCE, belongs to an earlier transfer)."""
-MAV_MISSION_ACCEPTED = 0
-MAV_MISSION_TYPE_MISSION = 0
+MAV_MISSION_ACCEPTED = mavlink2.MAV_MISSION_ACCEPTED
+MAV_MISSION_TYPE_MISSION = mavlink2.MAV_MISSION_TYPE_MISSION
 _TARGET_COMPONENT = 1
 
 

@@ -19,18 +19,35 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from pymavlink import mavutil
+from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.frames import GeoOrigin, from_degE7, ned_to_world
 from gcs.track import TrackSample
 
 Vec3 = tuple[float, float, float]
 
-MAV_STATE_EMERGENCY = 6
-MAV_TYPE_GCS = 6
-LANDED_STATES = {0: "UNDEFINED", 1: "ON_GROUND", 2: "IN_AIR", 3: "TAKEOFF", 4: "LANDING"}
-_PX4_MAIN = {1: "MANUAL", 2: "ALTCTL", 3: "POSCTL", 4: "AUTO", 5: "ACRO", 6: "OFFBOARD"}
-_PX4_MAIN |= {7: "STABILIZED", 8: "RATTITUDE"}
-_PX4_AUTO = {1: "READY", 2: "TAKEOFF", 3: "LOITER", 4: "MISSION", 5: "RTL", 6: "LAND"}
+
+def _enum_names(enum: str) -> dict[int, str]:
+    return {v: e.name for v, e in mavlink2.enums[enum].items() if not e.name.endswith("_ENUM_END")}
+
+
+def _px4_names(prefix: str) -> dict[int, str]:
+    """PX4's custom mode numbers (pymavlink's mavutil) -> their names without ``prefix``."""
+    return {
+        getattr(mavutil, n): n.removeprefix(prefix) for n in dir(mavutil) if n.startswith(prefix)
+    }
+
+
+MAV = mavlink2
+MAV_STATE_EMERGENCY = MAV.MAV_STATE_EMERGENCY
+MAV_TYPE_GCS = MAV.MAV_TYPE_GCS
+LANDED_STATES = {
+    v: name.removeprefix("MAV_LANDED_STATE_") for v, name in _enum_names("MAV_LANDED_STATE").items()
+}
+"""EXTENDED_SYS_STATE.landed_state -> "UNDEFINED", "ON_GROUND", "IN_AIR", "TAKEOFF", ..."""
+_PX4_MAIN = _px4_names("PX4_CUSTOM_MAIN_MODE_")
+_PX4_AUTO = _px4_names("PX4_CUSTOM_SUB_MODE_AUTO_")
 _TRACK_MIN_STEP_M = 0.02
 _TRACK_MAX_GAP_S = 1.0
 TRACK_WINDOW = 1024
@@ -42,7 +59,7 @@ def px4_mode_name(custom_mode: int) -> str:
     main = (custom_mode >> 16) & 0xFF
     sub = (custom_mode >> 24) & 0xFF
     name = _PX4_MAIN.get(main, f"MODE{main}")
-    if main == 4:
+    if main == mavutil.PX4_CUSTOM_MAIN_MODE_AUTO:
         return f"AUTO.{_PX4_AUTO.get(sub, str(sub))}"
     return name
 
