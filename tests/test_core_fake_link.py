@@ -1,0 +1,178 @@
+"""The flight core on a fake fleet (tests/fake_link.py): whole flights, re-assignment after
+a loss, holds of vehicles heard again, landing of held vehicles at the end, failed uploads,
+timeouts and resume, in-process in milliseconds (no simulator, no sockets)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from fake_link import FakeLink
+
+from gcs.core import events as ev
+from gcs.core.checkpoint import restore, state_json
+from gcs.core.fleet import FleetCore
+from gcs.core.outcome import Ending, Outcome
+from gcs.core.resume_progress import recognise_unwatched_progress
+from gcs.mission.spec import Mission, load_mission
+
+DATA = Path(__file__).parent / "data"
+
+
+def _core(name: str, **kw: object) -> tuple[FleetCore, FakeLink, list[ev.Event]]:
+    """A planned, uploaded and started core on a fake fleet (separation watch off unless
+    asked: the fake jumps from item to item)."""
+    mission = load_mission(DATA / name)
+    bus = ev.EventBus()
+    seen: list[ev.Event] = []
+    bus.subscribe(seen.append)
+    core = FleetCore(mission, bus, separation_watch=bool(kw.pop("watch", False)))
+    core.supervisor.period_s = 0.0
+    link = _fleet(mission)
+    core.poll_checks.append(link.step)
+    core.attach(link, 1.0)
+    core.plan()
+    core.upload()
+    core.go()
+    return core, link, seen
+
+
+def _fleet(mission: Mission) -> FakeLink:
+    homes = {i + 1: a.start_m for i, a in enumerate(mission.agents)}
+    return FakeLink(mission.world.geo_origin, homes)
+
+
+def _once(cond: Callable[[], bool], act: Callable[[], None]) -> Callable[[], None]:
+    """A poll check that acts once, the first time ``cond()`` holds."""
+    done = [False]
+
+    def check() -> None:
+        if not done[0] and cond():
+            done[0] = True
+            act()
+
+    return check
+
+
+def _victim(core: FleetCore) -> tuple[str, int]:
+    aid = next(a for a, r in core.runs.items() if r.assigned)
+    return aid, core.runs[aid].sysid
+
+
+def test_a_whole_flight_on_the_fake_fleet_succeeds() -> None:
+    core, link, seen = _core("fly_2v2g.toml")
+    result = core.fly_until_done(10.0)
+    assert result.outcome is Outcome.SUCCESS and result.ending is Ending.FINISHED
+    assert core.reached_goals == {"T1", "T2"}
+    assert all(r.landed and r.goal_reached for r in core.runs.values())
+    assert sum(isinstance(e, ev.Landed) for e in seen) == 2
+    assert [w for s, w in link.sent if w == "arm"] == ["arm", "arm"]
+
+
+def test_a_lost_vehicle_s_goal_is_flown_by_the_spare() -> None:
+    core, link, _seen = _core("fly_3v2g.toml")
+    victim, sysid = _victim(core)
+    goal = core.runs[victim].goal
+    assert goal is not None
+    core.poll_checks.append(_once(lambda: link.vehicles[sysid].in_air, lambda: link.silence(sysid)))
+    result = core.fly_until_done(10.0, reassign=True)
+    assert result.outcome is Outcome.SERVED_WITH_LOSSES, result.reason
+    (re,) = core.reassignments
+    taker = next(a for a, g in re.new_assignment.items() if g == goal.id)
+    assert taker != victim and core.runs[taker].goal_reached
+    assert core.runs[victim].lost and not core.runs[victim].goal_reached
+    assert [x.agent for x in result.losses] == [victim]
+
+
+def test_a_vehicle_heard_again_is_held_then_landed_at_the_end() -> None:
+    core, link, seen = _core("fly_3v2g.toml")
+    victim, sysid = _victim(core)
+    core.poll_checks.append(_once(lambda: link.vehicles[sysid].in_air, lambda: link.silence(sysid)))
+    core.poll_checks.append(_once(lambda: bool(core.reassignments), lambda: link.speak(sysid)))
+    result = core.fly_until_done(10.0, reassign=True)
+    run = core.runs[victim]
+    assert run.returned and run.held
+    assert (sysid, "hold") in link.sent and (sysid, "land") in link.sent
+    assert link.sent.index((sysid, "hold")) < link.sent.index((sysid, "land"))
+    assert not link.vehicles[sysid].in_air  # landed before the flight was judged
+    assert any(isinstance(e, ev.VehicleReturned) for e in seen)
+    assert result.outcome is Outcome.SUCCESS, result.reason  # heard again: accounted for
+
+
+def test_a_held_vehicle_that_does_not_land_fails_the_flight() -> None:
+    core, link, _seen = _core("fly_3v2g.toml")
+    victim, sysid = _victim(core)
+    core.poll_checks.append(_once(lambda: link.vehicles[sysid].in_air, lambda: link.silence(sysid)))
+    core.poll_checks.append(_once(lambda: bool(core.reassignments), lambda: link.speak(sysid)))
+    link.deny["land"] = "MAV_RESULT_DENIED"
+    result = core.fly_until_done(10.0, reassign=True, land_patience_s=0.05)
+    assert core.runs[victim].held
+    assert result.outcome is Outcome.FAILED and result.ending is Ending.HELD_NOT_LANDED
+    assert victim in result.reason
+
+
+def test_a_failed_upload_holds_that_vehicle_and_never_reuses_it() -> None:
+    core, link, seen = _core("fly_3v2g.toml")
+    _victim_id, sysid = _victim(core)
+    spare = next(a for a, r in core.runs.items() if not r.assigned)
+    link.refuse_uploads.add(core.runs[spare].sysid)
+    core.poll_checks.append(_once(lambda: link.vehicles[sysid].in_air, lambda: link.silence(sysid)))
+    result = core.fly_until_done(10.0, reassign=True)
+    first = core.reassignments[0]
+    assert spare in first.failed and spare not in first.new_assignment
+    assert core.runs[spare].held and not link.vehicles[core.runs[spare].sysid].armed
+    assert result.outcome is Outcome.FAILED
+    assert any(isinstance(e, ev.Alert) and "holding it" in e.message for e in seen)
+
+
+def test_without_reassignment_a_loss_lands_the_others() -> None:
+    core, link, _seen = _core("fly_2v2g.toml")
+    victim, sysid = _victim(core)
+    all_up = lambda: all(v.in_air for v in link.vehicles.values())  # noqa: E731
+    core.poll_checks.append(_once(all_up, lambda: link.silence(sysid)))
+    result = core.fly_until_done(10.0)
+    assert result.ending is Ending.FINISHED  # the others landed: not a timeout
+    others = [r.sysid for a, r in core.runs.items() if a != victim]
+    assert all((s, "land") in link.sent for s in others)
+    assert result.outcome is Outcome.FAILED and not core.reassignments
+
+
+def test_a_timeout_is_typed_not_parsed() -> None:
+    core, link, _seen = _core("fly_2v2g.toml")
+    for v in link.vehicles.values():
+        v.mode = "AUTO.LOITER"  # nobody flies on
+    core.poll_checks.append(lambda: [link.hold(s) for s in link.vehicles])
+    result = core.fly_until_done(0.05)
+    assert result.ending is Ending.TIMED_OUT and result.timed_out
+    assert result.outcome is Outcome.FAILED
+
+
+def test_abort_holds_then_lands_every_flying_vehicle() -> None:
+    core, link, _seen = _core("fly_2v2g.toml")
+    assert core.wait(lambda: all(v.in_air for v in link.vehicles.values()), 5.0)
+    link.sent.clear()
+    core.abort()
+    kinds = [w for _s, w in link.sent]
+    assert kinds.count("hold") == 2 and kinds.count("land") == 2
+    assert kinds.index("land") > max(i for i, k in enumerate(kinds) if k == "hold")
+    assert core.wait(core.all_landed, 5.0)
+
+
+def test_resume_counts_what_happened_unwatched_and_flies_on() -> None:
+    core, link, _seen = _core("fly_2v2g.toml")
+    first, sysid = _victim(core)
+    assert core.wait(lambda: link.vehicles[sysid].in_air, 5.0)
+    state = state_json(core, "fly", {"urls": []})
+    for _ in range(40):  # the ground station is dead: the vehicles fly on, nobody polls
+        link.step()
+    assert not link.vehicles[sysid].in_air
+    fresh = FleetCore(core.mission, separation_watch=False)
+    fresh.supervisor.period_s = 0.0
+    restore(fresh, state)
+    fresh.poll_checks.append(link.step)
+    fresh.attach(link, 1.0)
+    counted = recognise_unwatched_progress(fresh)
+    assert first in counted and fresh.runs[first].goal_reached and fresh.runs[first].landed
+    result = fresh.fly_until_done(5.0)
+    assert result.outcome is Outcome.SUCCESS, result.reason
+    assert fresh.reached_goals == {"T1", "T2"}
