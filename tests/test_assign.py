@@ -17,6 +17,8 @@ from gcs.mission.spec import load_mission
 from gcs.planning.assign import solve_assignment
 from gcs.planning.plan import plan_mission
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 ROOT = Path(__file__).resolve().parent.parent
 
 

@@ -25,6 +25,8 @@ from sitl_sim.errors import ConfigError
 from sitl_sim.process.lifetime import parse_params
 from sitl_sim.process.ports import holds_lock
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 MAV_TYPE_QUADROTOR = 2
 
 

@@ -10,6 +10,8 @@ import pytest
 from deconflict_support import write_mission
 from fly_support import ROOT, assert_no_traceback, gcs
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 BOUNDS = ((-4.0, -4.0, -1.0), (4.0, 4.0, 2.2))
 ROOF = ((0.0, 0.0, -1.0), (2.0, 2.0, 0.6))
 """A building 1.6 m tall: its roof at z = 0.6 is ground."""

@@ -14,6 +14,7 @@ import json
 from pathlib import Path
 
 import numpy as np
+import pytest
 from fly_support import DATA, assert_no_traceback, gcs
 
 from gcs.mission.spec import load_mission
@@ -23,6 +24,8 @@ from gcs.planning.deconflict.profile import VehicleProfile
 from gcs.planning.deconflict.schedule import land_z_m
 from gcs.planning.plan_types import PathPlan
 from gcs.planning.world import VoxelWorld
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 MISSION = DATA / "deconflict_track_1v.toml"
 MISSION_START = 300

@@ -19,6 +19,8 @@ from sitl_sim.errors import ConfigError, SimError
 from sitl_sim.process.ports import PortsUnavailable, lock_dir, reserve_block, try_block
 from sitl_sim.process.procgroup import group_pids
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "missions" / "paper_4uav.toml"
 

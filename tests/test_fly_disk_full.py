@@ -26,6 +26,8 @@ from gcs.mission.spec import load_mission
 from sitl_sim.process.procgroup import pid_alive
 from sitl_sim.process.truth import ENV_PORT, TruthListener
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 DISK_SIZE = "8m"
 
 

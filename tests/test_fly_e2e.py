@@ -25,6 +25,8 @@ from gcs.planning.plan import plan_mission
 from sitl_sim import Fleet
 from sitl_sim.process.ports import reserve_block
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 SPEED = "20"
 
 

@@ -26,6 +26,8 @@ from gcs.planning.plan import plan_mission
 from sitl_sim import Fleet
 from sitl_sim.process.ports import reserve_block
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 
 def test_vehicle_that_never_appears_is_named(tmp_path: Path) -> None:
     """A 2-vehicle sim, a 3-agent mission: system id 3 never sends a heartbeat."""

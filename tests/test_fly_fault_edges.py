@@ -18,6 +18,7 @@ from pathlib import Path
 from types import TracebackType
 from typing import Any
 
+import pytest
 from fly_support import DATA, free_udp_port, relay_fleet
 from lossy_relay import LossyRelay
 from pymavlink.dialects.v20 import common as mavlink2
@@ -28,6 +29,8 @@ from gcs.core.reporting import write_report
 from gcs.mission.spec import load_mission
 from gcs.run.folder import RunFolder
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 MAV_CMD_NAV_LAND, MAV_CMD_DO_SET_MODE = 21, 176
 MAV_RESULT_ACCEPTED, MAV_RESULT_DENIED = 0, 2

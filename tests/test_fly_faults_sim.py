@@ -8,6 +8,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 from fly_support import DATA, assert_no_traceback, gcs, tlog_messages
 
 from gcs.core import events as ev
@@ -15,6 +16,8 @@ from gcs.core.fleet import FleetCore
 from gcs.link import commands
 from gcs.mission.spec import load_mission
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 MAV_CMD_INJECT_FAILURE = 420
 UNIT_MAVLINK_SIGNAL, TYPE_OK, TYPE_OFF = 105, 0, 1

@@ -13,11 +13,14 @@ import sys
 import threading
 from pathlib import Path
 
+import pytest
 from fly_support import DATA, ROOT, read_state, tlog_messages, wait_for
 from forge_support import FORGED_TEXT, MAV, encoder, forgeries
 
 from gcs.mission.spec import load_mission
 from sitl_sim.process.ports import BASE_API_PORT
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 MISSION = DATA / "fly_2v2g.toml"
 FLOOD_PERIOD_S = 0.05

@@ -12,6 +12,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from fly_support import DATA, assert_no_traceback, gcs, read_state, wait_for
 from lifecycle_support import all_airborne, lock_holders, start_fly, vehicle_log
 
@@ -20,6 +21,8 @@ from gcs.core.flight import Flight, FlyOptions
 from gcs.mission.spec import load_mission
 from gcs.planning.plan import plan_mission
 from sitl_sim.process.procgroup import group_pids, pid_alive, stop_process_group
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 FAILSAFE_TEXT = "Connection to ground station lost: failsafe AUTO.LAND"
 

@@ -8,11 +8,14 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from fly_support import ROOT, assert_no_traceback
 
 from gcs.link.connection import GCS_SYSTEM_ID
 from gcs.run.fly_limits import MAX_FLEET, max_fleet
 from sitl_sim.process.ports import BASE_API_PORT, BASE_LISTEN_PORT
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 
 def fleet_mission(path: Path, n_agents: int) -> Path:

@@ -15,9 +15,12 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 from fly_support import DATA, PAPER, ROOT, assert_no_traceback
 
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 SPARE = '\n[[agents]]\nid = "A5"\nstart_m = [4.0, 3.5, 0.0]\n'
 

@@ -7,9 +7,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
 from fly_support import PAPER, assert_no_traceback, gcs
 
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 IMPAIRED = ["--link-loss", "0.2", "--link-dup", "0.05", "--link-delay-ms", "0:40"]
 

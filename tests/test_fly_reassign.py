@@ -8,6 +8,7 @@ import time
 from contextlib import ExitStack
 from pathlib import Path
 
+import pytest
 from fly_support import DATA, relay_fleet
 
 from gcs.core import events as ev
@@ -16,6 +17,8 @@ from gcs.core.reporting import write_report
 from gcs.mission.spec import load_mission
 from gcs.run.folder import RunFolder
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 MISSION = DATA / "fly_3v2g.toml"
 

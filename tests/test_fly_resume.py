@@ -14,10 +14,13 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
 from fly_support import DATA, assert_no_traceback, gcs, read_state, tlog_messages, wait_for
 
 from sitl_sim.process.ports import lock_dir
 from sitl_sim.process.procgroup import pid_alive
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 
 def _locked(offset: int) -> bool:

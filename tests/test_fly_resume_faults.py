@@ -24,6 +24,8 @@ from gcs.signing.key import load_signing_key
 from sitl_sim import Fleet
 from sitl_sim.process.procgroup import pid_alive
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 
 def _planned_checkpoint(out: Path, stage: str = "fly") -> Path:
     """A real checkpoint of a planned 2-vehicle flight (no vehicles behind its URL)."""

@@ -19,6 +19,8 @@ from gcs.mission.spec import Goal, load_mission
 from gcs.planning.plan import plan_mission
 from sitl_sim import Fleet
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 
 @pytest.mark.xfail(
     reason="the second flight back to the pads times out since this session's safety changes "

@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pytest
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
@@ -19,6 +20,8 @@ from gcs.mission.items import MissionItem
 from gcs.mission.spec import Goal, Mission, load_mission
 from gcs.run.folder import RunFolder
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 CROSSING = """
 name = "two vehicles crossing at the origin"

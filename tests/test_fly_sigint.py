@@ -14,6 +14,8 @@ from pathlib import Path
 import pytest
 from fly_support import DATA, ROOT, free_udp_port, read_state, wait_for
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 CONNECT_TIMEOUT_S = 90.0
 INTERRUPT_NOTICED_S = 2.0
 """The flight says it was interrupted within this long after SIGINT, s."""

@@ -13,6 +13,8 @@ from lifecycle_support import all_airborne, lock_holders, sim_group, start_fly, 
 
 from sitl_sim.process.procgroup import group_pids
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 
 @pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
 def test_signal_in_flight_lands_writes_every_output_and_leaves_nothing(

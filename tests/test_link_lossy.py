@@ -8,6 +8,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+import pytest
 from fly_support import DATA, tlog_messages
 from lossy_relay import LossyRelay
 
@@ -17,6 +18,8 @@ from gcs.link.mission_upload import download_mission, upload_mission
 from gcs.mission.items import MissionItem
 from gcs.mission.spec import load_mission
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 MISSION = DATA / "fly_2v2g.toml"
 UPLOADS = 4

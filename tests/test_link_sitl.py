@@ -22,6 +22,8 @@ from gcs.mission.spec import load_mission
 from sitl_sim import Fleet
 from sitl_sim.process.ports import reserve_block
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 MISSION = DATA / "fly_2v2g.toml"
 
 

@@ -38,6 +38,8 @@ from gcs.signing.check import BAD_SIGNATURE, FUTURE, MAVLINK1, UNSIGNED
 from gcs.signing.key import SigningKey, load_signing_key
 from sitl_sim import Fleet
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 MISSION = DATA / "fly_2v2g.toml"
 GEO = load_mission(MISSION).world.geo_origin
 STARTS = {i + 1: a.start_m for i, a in enumerate(load_mission(MISSION).agents)}

@@ -16,6 +16,8 @@ from gcs.mission.spec import load_mission
 from gcs.planning.octomap_io import write_bt_grid
 from gcs.planning.plan import plan_mission
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 BASE = """\
 [world]
 bounds_min_m = [0.0, 0.0, 0.0]

@@ -18,6 +18,8 @@ from sitl_sim.nmpc.build_cache import READY_MARKER, cache_root, ensure_built
 from sitl_sim.nmpc.closed_loop import fly
 from sitl_sim.nmpc.model import predict
 
+pytestmark = pytest.mark.sitl  # starts processes (concurrent solver builds)
+
 CONFIG = NmpcConfig()
 N = CONFIG.horizon
 START_M = np.array([0.0, 0.0, 1.0])

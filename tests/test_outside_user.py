@@ -15,6 +15,10 @@ import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+import pytest
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 CASES = Path(__file__).parent / "data" / "sitl_parallel_cases.py"
 
 

@@ -19,6 +19,8 @@ from gcs.planning.octomap_io import read_bt_grid
 from gcs.planning.plan import plan_mission
 from gcs.planning.world import VoxelWorld
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 ROOT = Path(__file__).resolve().parent.parent
 PAPER = ROOT / "missions" / "paper_4uav.toml"
 

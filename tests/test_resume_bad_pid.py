@@ -15,6 +15,8 @@ from gcs.core.flight import Flight, FlyOptions
 from gcs.mission.spec import load_mission
 from gcs.planning.plan import plan_mission
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 
 @pytest.mark.parametrize("pid", ["abc", -5, 0, True, 2**31, 2**63, 1.5])
 def test_a_bad_sim_pid_is_one_line_naming_file_and_key(tmp_path: Path, pid: object) -> None:

@@ -14,6 +14,8 @@ from gcs.link import Link
 from gcs.mission.spec import load_mission
 from gcs.signing.key import SigningKeyError, load_signing_key
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 
 def test_raw_and_passphrase_keys(tmp_path: Path) -> None:
     raw = bytes(range(32))

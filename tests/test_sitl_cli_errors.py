@@ -8,6 +8,8 @@ from pathlib import Path
 
 import pytest
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 SITL_SIM = Path(sys.executable).with_name("sitl-sim")
 """The real console script, installed next to the interpreter running the tests."""
 

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import pytest
 from mav_raw_client import RawClient, from_system
 
 from gcs.frames import GeoOrigin, degE7
@@ -26,6 +27,8 @@ from gcs.mission.items import MissionItem
 from gcs.mission.spec import DEFAULT_ORIGIN_LLA
 from sitl_sim import Fleet
 from sitl_sim.process.ports import reserve_block
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 PACKETS = 400
 LOSS, DUP = 0.3, 0.2

@@ -19,6 +19,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from sitl_sim import Fleet, FleetVehicle, VehicleTruth
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 HANDLED = [
     "COMMAND_LONG",
     "COMMAND_INT",

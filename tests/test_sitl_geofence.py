@@ -17,6 +17,8 @@ from test_sitl_protocol import ORIGIN, POSITION_MASK, Client
 
 from sitl_sim import Fleet
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 MISSION_ACCEPTED, MISSION_ERROR = 0, 1
 ACCEPTED, DENIED = 0, 2
 HOLD_MODE = (4 << 16) | (3 << 24)

@@ -11,12 +11,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 from mav_raw_client import RawClient, from_system
 
 from gcs.frames import degE7, world_to_ned
 from sitl_sim import Fleet
 from sitl_sim.process.truth import VehicleTruth
 from sitl_sim.testing.fleet_vehicle import FleetVehicle
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 CMD_ARM, CMD_TAKEOFF, CMD_LAND, CMD_REPOSITION = 400, 22, 21, 192
 MAV_STATE_EMERGENCY = 6

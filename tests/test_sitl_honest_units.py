@@ -23,6 +23,8 @@ from sitl_sim.dynamics.plant import Plant, PlantParams, hover_input
 from sitl_sim.errors import ConfigError
 from sitl_sim.process.cli import build_parser, make_config
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 RADIUS_M = 0.15
 SITL_SIM = Path(sys.executable).with_name("sitl-sim")
 

@@ -18,6 +18,8 @@ from gcs.frames import GeoOrigin, degE7
 from gcs.mission.spec import DEFAULT_ORIGIN_LLA
 from sitl_sim import Fleet
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 STARTS = [(0.0, 0.0, 0.0), (4.0, 0.0, 0.0)]
 SPEED = 5

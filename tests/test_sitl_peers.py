@@ -13,6 +13,8 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from sitl_sim import Fleet, FleetVehicle
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 KEY = hashlib.sha256(b"peer-test-passphrase").digest()
 
 

@@ -22,6 +22,8 @@ from gcs.frames import GeoOrigin, degE7
 from gcs.mission.spec import DEFAULT_ORIGIN_LLA
 from sitl_sim import Fleet
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 ORIGIN = GeoOrigin(*DEFAULT_ORIGIN_LLA)
 MISSION_ACCEPTED, UNSUPPORTED_FRAME, UNSUPPORTED, INVALID_SEQUENCE, CANCELLED = 0, 2, 3, 13, 15
 OFFBOARD_MODE = 6 << 16

@@ -17,12 +17,15 @@ import time
 from pathlib import Path
 from typing import Any
 
+import pytest
 from fly_support import wait_for
 from mav_raw_client import RawClient, from_system
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 PASSPHRASE = "correct-horse-battery-staple"  # MAVProxy takes one word
 KEY = hashlib.sha256(PASSPHRASE.encode()).digest()

@@ -9,6 +9,7 @@ import contextlib
 import time
 from pathlib import Path
 
+import pytest
 from fly_support import tlog_messages, wait_for
 from forge_support import YEAR_S, encoder
 from mav_raw_client import RawClient
@@ -20,6 +21,8 @@ from gcs.link.mission_upload import download_mission
 from gcs.signing.check import MAX_FUTURE_S, packet_timestamp, signing_timestamp
 from gcs.signing.key import load_signing_key
 from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 CMD_REQUEST_MESSAGE, MSG_HOME_POSITION = 512, 242
 WRONG_KEY = bytes(range(32))

@@ -6,7 +6,11 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from sitl_sim.process.ports import reserve_block
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 MISSION = """\
 [world]

@@ -42,6 +42,8 @@ from gcs.tui.widgets.fleet_table import FleetTable
 from gcs.tui.widgets.map_view import MapView
 from sitl_sim import Fleet
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 ROOT = Path(__file__).resolve().parents[1]
 PAPER = ROOT / "missions" / "paper_4uav.toml"
 CONNECT_S = 150.0  # the very first sitl-sim start may build the NMPC solver

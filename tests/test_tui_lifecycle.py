@@ -21,6 +21,8 @@ from fly_support import DATA, ROOT, wait_for
 
 from sitl_sim.process.procgroup import child_pids, group_pids, kill_group
 
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
 
 def _sim_of(pid: int) -> int | None:
     """The console's sitl-sim child (None before it started)."""
