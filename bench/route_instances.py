@@ -1,36 +1,51 @@
-"""Seeded routing instances for the routing bench: random points, Euclidean-ish costs.
+"""Seeded routing instances for the routing benches: on a city map (D*+ costs between all
+points, :mod:`gcs.routing.costs`) or on random points (Euclidean-ish costs, no search).
 
-Heterogeneous on purpose: three cruise speeds, a camera on every other vehicle (and on about a
-third of the goals' requirements), a payload on a fifth of the goals that only the carriers
-take, time windows on a tenth of the goals, endurance that binds, and open routes (``stay``)
-on odd vehicles.
+Heterogeneous on purpose: three cruise speeds, a camera on every other vehicle (and in about
+a third of the goals' requirements), a payload on a fifth of the goals that only the carriers
+(every third vehicle) take, time windows on a tenth of the goals, an endurance that binds, and
+open routes (``stay``) on odd vehicles.
 """
 
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
+from numpy.typing import NDArray
 
+from gcs.mission.spec import PlannerSpec
+from gcs.planning.citymap import generate_city
+from gcs.planning.costmodel import cell_costs
+from gcs.routing.costs import DEFAULT_NEAREST, point_costs
 from gcs.routing.problem import RouteGoal, RouteObjective, RouteVehicle, RoutingProblem
 
 SIZES: tuple[tuple[int, int], ...] = ((4, 40), (16, 200), (50, 1000))
 SPEEDS_MPS = (4.0, 6.0, 8.0)
+CITY_SHAPES: dict[int, tuple[int, int, int]] = {
+    40: (60, 60, 15),
+    200: (100, 100, 20),
+    1000: (160, 160, 20),
+}
+"""City grid per goal count: about the same density of goals in the streets."""
 
 
-def random_problem(
-    n_vehicles: int, n_goals: int, seed: int = 0, objective: RouteObjective = "sum"
+def heterogeneous(
+    cost_m: NDArray[np.float64],
+    n_vehicles: int,
+    n_goals: int,
+    seed: int = 0,
+    objective: RouteObjective = "sum",
 ) -> RoutingProblem:
-    """A seeded instance: points in a square, costs 1.1-1.2 x the straight distance."""
-    rng = np.random.default_rng(seed)
-    side_m = 60.0 * math.sqrt(n_goals) + 200.0
-    n_p = n_vehicles + n_goals
-    xy = rng.uniform(0.0, side_m, size=(n_p, 2))
-    dist = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2)
-    noise = rng.uniform(0.0, 0.1, size=(n_p, n_p))
-    cost = dist * (1.1 + (noise + noise.T) / 2.0)
-    per_goal_s = 35.0
-    endurance_s = 2.0 * per_goal_s * n_goals / n_vehicles + side_m / min(SPEEDS_MPS)
+    """The fleet and goals described above, on the given all-points costs."""
+    rng = np.random.default_rng(seed + 1)
+    goal_costs = cost_m[n_vehicles:, n_vehicles:].copy()
+    np.fill_diagonal(goal_costs, np.inf)
+    nearest_m = float(np.median(np.min(goal_costs, axis=1)))
+    reach_m = float(np.max(np.where(np.isfinite(cost_m), cost_m, 0.0)))
+    per_goal_s = 17.5 + nearest_m / min(SPEEDS_MPS)
+    endurance_s = 2.0 * per_goal_s * n_goals / n_vehicles + reach_m / min(SPEEDS_MPS)
     carriers = len(range(0, n_vehicles, 3))
     carry_kg = 0.3 * max(4, math.ceil(0.3 * n_goals / carriers))
     vehicles = tuple(
@@ -61,4 +76,33 @@ def random_problem(
                 latest_s=latest,
             )
         )
-    return RoutingProblem(vehicles, tuple(goals), cost, objective)
+    return RoutingProblem(vehicles, tuple(goals), cost_m, objective)
+
+
+def random_problem(
+    n_vehicles: int, n_goals: int, seed: int = 0, objective: RouteObjective = "sum"
+) -> RoutingProblem:
+    """Points in a square, costs 1.1-1.2 x the straight distance."""
+    rng = np.random.default_rng(seed)
+    side_m = 60.0 * math.sqrt(n_goals) + 200.0
+    n_p = n_vehicles + n_goals
+    xy = rng.uniform(0.0, side_m, size=(n_p, 2))
+    dist = np.linalg.norm(xy[:, None, :] - xy[None, :, :], axis=2)
+    noise = rng.uniform(0.0, 0.1, size=(n_p, n_p))
+    cost = dist * (1.1 + (noise + noise.T) / 2.0)
+    return heterogeneous(cost, n_vehicles, n_goals, seed, objective)
+
+
+def city_costs(n_vehicles: int, n_goals: int, seed: int = 0) -> tuple[NDArray[np.float64], float]:
+    """All-points D*+ costs (metres) on a seeded city map, and the seconds they took (nearest
+    mode beyond 2 x DEFAULT_NEAREST goals, as ``gcs plan`` does)."""
+    shape = CITY_SHAPES.get(n_goals, (100, 100, 20))
+    city = generate_city(shape, 1.0, seed=seed, n_agents=n_vehicles, n_goals=n_goals)
+    world = city.world
+    t0 = time.perf_counter()
+    cost = cell_costs(world.occupancy, PlannerSpec())
+    starts = np.array([world.voxel_of(p) for p in city.starts_m])
+    goals = np.array([world.voxel_of(p) for p in city.goals_m])
+    nearest = DEFAULT_NEAREST if n_goals > 2 * DEFAULT_NEAREST else None
+    pc = point_costs(cost, starts, goals, world.resolution_m, nearest)
+    return pc.cost_m, time.perf_counter() - t0

@@ -108,13 +108,10 @@ def test_goals_that_fit_no_route_together_are_reported() -> None:
 
 
 def test_time_windows_endurance_and_service_are_met() -> None:
+    """An endurance below the longest unconstrained route: the work is shared to fit it."""
     rng = np.random.default_rng(3)
     n_v, n_g = 3, 24
     xy = [tuple(p) for p in rng.uniform(0, 400, size=(n_v + n_g, 2))]
-    vehicles = [
-        RouteVehicle(f"v{v}", speed_mps=5.0, endurance_s=900.0, return_to="start")
-        for v in range(n_v)
-    ]
     goals = [
         RouteGoal(
             f"g{g}",
@@ -124,11 +121,18 @@ def test_time_windows_endurance_and_service_are_met() -> None:
         )
         for g in range(n_g)
     ]
-    pb = _line_problem(vehicles, goals, xy)  # type: ignore[arg-type]
+
+    def fleet(endurance_s: float) -> list[RouteVehicle]:
+        return [RouteVehicle(f"v{v}", speed_mps=5.0, endurance_s=endurance_s) for v in range(n_v)]
+
+    free = solve(_line_problem(fleet(math.inf), goals, xy), time_limit_s=LIMIT_S)  # type: ignore[arg-type]
+    longest_s = max(r.duration_s for r in free.routes)
+    endurance_s = 0.8 * longest_s
+    pb = _line_problem(fleet(endurance_s), goals, xy)  # type: ignore[arg-type]
     sol = solve(pb, time_limit_s=LIMIT_S)
     assert not sol.unserved
     for r in sol.routes:
-        assert r.duration_s <= 900.0 + 1e-6
+        assert r.duration_s <= endurance_s + 1e-6
         for s in r.stops:
             g = pb.goals[s.goal]
             assert g.earliest_s - 1e-6 <= s.start_s <= g.latest_s + 1e-6

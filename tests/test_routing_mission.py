@@ -233,6 +233,27 @@ def test_point_costs_are_the_planners_costs() -> None:
     assert pc.searches == len(goals)
 
 
+@pytest.mark.parametrize("nearest", [2, 6])
+def test_nearest_mode_is_exact_nearby_and_an_upper_bound_elsewhere(nearest: int) -> None:
+    """Few searches, each to its nearest goals: exact where searched, never below elsewhere."""
+    m = load_mission(INSPECTION)
+    world = VoxelWorld.from_spec(m.world)
+    cost = cell_costs(world.occupancy, m.planner)
+    starts = np.array([world.voxel_of(a.start_m) for a in m.agents])
+    goals = np.array([world.voxel_of(g.position_m) for g in m.goals])
+    full = point_costs(cost, starts, goals, world.resolution_m)
+    near = point_costs(cost, starts, goals, world.resolution_m, nearest=nearest)
+    n = len(starts)
+    used = np.ones(full.cost_m.shape, dtype=bool)
+    used[:n, :n] = False
+    assert np.isfinite(near.cost_m[used]).all()  # every pair a route may fly has a cost
+    both = near.exact & used
+    np.testing.assert_allclose(near.cost_m[both], full.cost_m[both], rtol=1e-9)
+    assert (near.cost_m[used] >= full.cost_m[used] - 1e-9).all()
+    assert (~near.exact[used]).any()  # some entries are bounds, not searched
+    assert near.expanded < full.expanded
+
+
 def test_one_goal_per_agent_gives_table_ii(tmp_path: Path) -> None:
     """The paper mission as routes, one goal per agent (capacity): the Hungarian answer."""
     text = PAPER.read_text()

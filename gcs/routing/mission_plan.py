@@ -13,7 +13,7 @@ import itertools
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -25,8 +25,9 @@ from gcs.planning.costmodel import cell_costs
 from gcs.planning.search import astar_pairs, voxel_ids, voxel_indices
 from gcs.planning.simplify import path_length_m, waypoints_m
 from gcs.planning.world import OCCUPIED, VoxelWorld
-from gcs.routing.costs import point_costs
+from gcs.routing.costs import DEFAULT_NEAREST, point_costs
 from gcs.routing.problem import RouteGoal, RouteVehicle, RoutingProblem, RoutingSolution
+from gcs.routing.schedule import route_times
 from gcs.routing.solve import solve
 
 
@@ -161,13 +162,15 @@ def plan_routes(
     )
     timings["world"] = time.perf_counter() - t0
     t0 = time.perf_counter()
-    pc = point_costs(cost, starts, goals, world.resolution_m)
+    nearest = DEFAULT_NEAREST if len(goals) > 2 * DEFAULT_NEAREST else None
+    pc = point_costs(cost, starts, goals, world.resolution_m, nearest)
     timings["costs"] = time.perf_counter() - t0
     problem = routing_problem(mission, pc.cost_m)
     solution = solve(problem, mission.planner.time_limit_s, progress)
     timings["routes"] = solution.solve_s
     t0 = time.perf_counter()
-    legs = _legs(world, cost, problem, solution, np.concatenate([starts, goals]))
+    legs, leg_costs = _legs(world, cost, problem, solution, np.concatenate([starts, goals]))
+    problem, solution = _exact_legs(problem, solution, leg_costs)
     timings["paths"] = time.perf_counter() - t0
     timings["total"] = sum(timings.values())
     return RoutePlan(
@@ -180,14 +183,33 @@ def plan_routes(
     )
 
 
+def _exact_legs(
+    problem: RoutingProblem, solution: RoutingSolution, leg_costs: dict[tuple[int, int], float]
+) -> tuple[RoutingProblem, RoutingSolution]:
+    """The flown legs' searched costs in place of the bounds the solver saw, times again.
+
+    A searched cost is never above its bound (see :mod:`gcs.routing.costs`), so each route
+    stays within its windows and endurance; only its times get earlier.
+    """
+    if problem.cost_m.ndim != 2:
+        return problem, solution
+    cost_m = problem.cost_m.copy()
+    for (a, b), c in leg_costs.items():
+        cost_m[a, b] = cost_m[b, a] = min(c, cost_m[a, b])
+    exact = replace(problem, cost_m=cost_m)
+    routes = tuple(route_times(exact, r.vehicle, list(r.goals)) for r in solution.routes)
+    return exact, replace(solution, routes=routes)
+
+
 def _legs(
     world: VoxelWorld,
     cost: NDArray[np.float64],
     problem: RoutingProblem,
     solution: RoutingSolution,
     points: NDArray[np.int64],
-) -> dict[str, tuple[RouteLeg, ...]]:
-    """The voxel path and waypoints of every leg of every route (one A* per leg)."""
+) -> tuple[dict[str, tuple[RouteLeg, ...]], dict[tuple[int, int], float]]:
+    """The voxel path and waypoints of every leg of every route (one A* per leg), and the
+    searched cost (metres) of each leg by (from point, to point)."""
     n_v = problem.n_vehicles
     pairs: list[tuple[int, int, int]] = []  # (vehicle, from point, to point)
     for r in solution.routes:
@@ -196,23 +218,26 @@ def _legs(
             chain.append(r.vehicle)
         pairs += [(r.vehicle, a, b) for a, b in itertools.pairwise(chain)]
     found: list[NDArray[np.int64]] = []
+    searched = np.zeros(0)
     if pairs:
         src = voxel_ids(world.shape, points[[a for _, a, _ in pairs]])
         dst = voxel_ids(world.shape, points[[b for _, _, b in pairs]])
-        _, found, _ = astar_pairs(cost, src, dst)
+        searched, found, _ = astar_pairs(cost, src, dst)
     clearance = world.clearance_m()
     legs: dict[str, list[RouteLeg]] = {v.name: [] for v in problem.vehicles}
-    for (v, a, b), ids in zip(pairs, found, strict=True):
+    leg_costs: dict[tuple[int, int], float] = {}
+    for (v, a, b), ids, c in zip(pairs, found, searched, strict=True):
         vox = voxel_indices(world.shape, ids)
         to = problem.vehicles[b].name if b < n_v else problem.goals[b - n_v].name
+        leg_costs[(a, b)] = float(c) * world.resolution_m
         legs[problem.vehicles[v].name].append(
             RouteLeg(
                 to=to,
-                cost_m=float(problem.vehicle_cost_m(v)[a, b]),
+                cost_m=leg_costs[(a, b)],
                 length_m=path_length_m(vox, world.resolution_m),
                 waypoints_m=tuple(
                     waypoints_m(vox, cost, clearance, world.origin_m, world.resolution_m)
                 ),
             )
         )
-    return {k: tuple(v) for k, v in legs.items()}
+    return {k: tuple(v) for k, v in legs.items()}, leg_costs
