@@ -146,3 +146,21 @@ def test_voxel_centre_on_a_box_face_counts_as_inside() -> None:
     assert world.axis_centres(0)[i] > 0.6  # rounding error puts the centre just outside
     assert world.occupancy[i, 2, 0] == 1
     assert s.obstacles[0].contains(s.voxel_center((i, 2, 0)))
+
+
+def test_cell_costs_are_cached_per_cost_model_until_invalidated() -> None:
+    from dataclasses import replace
+
+    occ = np.zeros((12, 12, 6), dtype=np.int8)
+    occ[5:7, 5:7, :3] = 1
+    world = VoxelWorld(occ, (0.0, 0.0, 0.0), 1.0)
+    planner = PlannerSpec()
+    first = world.cell_costs(planner)
+    np.testing.assert_array_equal(first, cell_costs(occ, planner))
+    assert world.cell_costs(planner) is first  # a re-plan on the same world reuses it
+    other = world.cell_costs(replace(planner, risk_radius_vox=1))
+    assert other is not first and not np.array_equal(other, first)
+    world.occupancy[0, 0, 0] = 1
+    world.invalidate()
+    again = world.cell_costs(planner)
+    assert again is not first and np.isinf(again[0, 0, 0])

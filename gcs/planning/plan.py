@@ -15,7 +15,6 @@ from gcs.mission.spec import Mission, Vec3
 from gcs.planning.assign import solve_assignment
 from gcs.planning.costmatrix import CostMatrix, lazy_matrix
 from gcs.planning.costmatrix import full_matrix as compute_full_matrix
-from gcs.planning.costmodel import cell_costs
 from gcs.planning.deconflict.refuse import check_endpoints
 from gcs.planning.deconflict.schedule import deconflict_paths
 from gcs.planning.plan_types import Assignment, PathPlan, PlanResult
@@ -171,7 +170,7 @@ def plan_mission(
         world = world if world is not None else VoxelWorld.from_spec(mission.world)
     check_endpoints(mission, world, starts=starts_m is None, goal_ids=g_names)
     with _timed(timings, "costs"):
-        cost = cell_costs(world.occupancy, mission.planner)
+        cost = world.cell_costs(mission.planner)
         starts, goals = _endpoints(world, mission, ai, gi, starts_m)
 
     def solve(m: NDArray[np.float64]) -> Assignment:

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.mission.spec import INSIDE_TOL_M, Box, Cylinder, Obstacle, Vec3, WorldSpec
+from gcs.mission.spec import INSIDE_TOL_M, Box, Cylinder, Obstacle, PlannerSpec, Vec3, WorldSpec
 
 FREE = 0
 OCCUPIED = 1
@@ -35,6 +35,9 @@ class VoxelWorld:
     resolution_m: float
     """Voxel edge length, metres."""
     _clearance: NDArray[np.float32] | None = field(default=None, repr=False)
+    _costs: dict[tuple[str, int, float], NDArray[np.float64]] = field(
+        default_factory=dict, repr=False
+    )
 
     @property
     def shape(self) -> Index3:
@@ -134,9 +137,25 @@ class VoxelWorld:
             self._clearance = clearance_grid(self.occupancy == OCCUPIED, self.resolution_m)
         return self._clearance
 
+    def cell_costs(self, planner: PlannerSpec) -> NDArray[np.float64]:
+        """D*+ cell values of this grid for a planner (:func:`gcs.planning.costmodel.cell_costs`).
+
+        Cached per cost model, because every re-assignment in flight plans on the same world
+        again; callers must not write to the array (copy it first). Call :meth:`invalidate`
+        after editing ``occupancy``.
+        """
+        key = (planner.occupied, int(planner.risk_radius_vox), float(planner.unknown_cost))
+        found = self._costs.get(key)
+        if found is None:
+            from gcs.planning.costmodel import cell_costs
+
+            found = self._costs[key] = cell_costs(self.occupancy, planner)
+        return found
+
     def invalidate(self) -> None:
         """Drop cached derived layers (after the occupancy changed)."""
         self._clearance = None
+        self._costs.clear()
 
     def save_npz(self, path: str | Path, cell_cost: NDArray[np.float64]) -> None:
         """Write ``cell_cost``, ``occupancy``, ``origin_m`` and ``resolution_m`` to a .npz."""
