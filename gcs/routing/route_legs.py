@@ -1,0 +1,73 @@
+"""What one vehicle flies for its route, as the flight legs missions and predictions are made of
+(:class:`gcs.planning.deconflict.predict.FlightLegs`): wait on the pad until the route's
+take-off time, take off, the D*+ waypoints of each leg in order with the exact goal position
+last, a hold at each goal (its wait for ``earliest_s`` and its ``service_s``: the goal counts as
+served when the hold is done), then back to the start and land there (``return = "start"``),
+or land at (or hover over) the last goal (``"stay"``, by ``[flight] at_goal``).
+
+``gcs.core.mission_build.mission_from_legs`` turns these legs into uploadable items, and
+``gcs.planning.deconflict.predict.predict`` into predicted positions in time, the same way as
+for a one-to-one path.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from gcs.mission.spec import FlightSpec, Mission, Vec3
+from gcs.planning.deconflict.predict import FlightLegs
+from gcs.routing.mission_plan import RoutePlan
+
+
+@dataclass(frozen=True)
+class RouteLegs:
+    """One vehicle's route as flight legs, and which waypoint serves which goal."""
+
+    legs: FlightLegs
+    goal_waypoints: dict[str, int]
+    """Goal id -> index of its waypoint in ``legs.waypoints_m``."""
+
+
+def route_legs(
+    plan: RoutePlan, mission: Mission, agent: str, land_z_m: float | None = None
+) -> RouteLegs | None:
+    """The flight legs of ``agent``'s route (None when its route is empty).
+
+    ``land_z_m``: ground z under the route's last point, when the mission lands there (the
+    caller knows the ground; None: the prediction holds there).
+    """
+    v = plan.agents.index(agent)
+    route = plan.solution.routes[v]
+    if not route.stops:
+        return None
+    a = mission.agents[v]
+    flight: FlightSpec = mission.flight
+    waypoints: list[Vec3] = []
+    holds: list[float] = []
+    served: dict[str, int] = {}
+    stops = iter(route.stops)
+    for leg in plan.legs[agent]:
+        points = list(leg.waypoints_m[1:]) or [leg.waypoints_m[-1]]
+        is_goal = leg.to in plan.goals
+        if is_goal:
+            points[-1] = mission.goals[plan.goals.index(leg.to)].position_m
+        else:  # back above the pad, then the landing
+            points[-1] = (a.start_m[0], a.start_m[1], a.start_m[2] + flight.takeoff_alt_m)
+        waypoints += points
+        holds += [0.0] * len(points)
+        if is_goal:
+            stop = next(stops)
+            holds[-1] = stop.served_s - stop.arrive_s
+            served[leg.to] = len(waypoints) - 1
+    legs = FlightLegs(
+        agent=agent,
+        start_m=a.start_m,
+        waypoints_m=tuple(waypoints),
+        takeoff_z_m=a.start_m[2] + flight.takeoff_alt_m,
+        land_z_m=land_z_m,
+        lands=flight.at_goal == "land" or a.return_to == "start",
+        start_delay_s=route.depart_s,
+        holds_s=tuple(holds),
+        speed_mps=a.cruise_speed_mps or flight.cruise_speed_mps,
+    )
+    return RouteLegs(legs, served)
