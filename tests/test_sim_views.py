@@ -154,6 +154,9 @@ def test_telemetry_is_built_from_its_view() -> None:
     assert (local.x, local.y, local.z) == (20.0, 10.0, -5.0)
     v.armed_time_s = v.params.get("BAT_ENDURANCE_S") / 2
     assert telemetry.BUILDERS[mavlink2.MAVLINK_MSG_ID_SYS_STATUS](v).battery_remaining == 50
+    v.autopilot.mission, v.autopilot.armed = [object(), object()], True
+    current = telemetry.BUILDERS[telemetry.MSG_MISSION_CURRENT](v)
+    assert (current.total, current.mission_state) == (2, mavlink2.MISSION_STATE_ACTIVE)
 
 
 def test_commands_run_on_their_view() -> None:

@@ -25,7 +25,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.frames import degE7, world_attitude_to_ned, world_rates_to_ned, world_to_ned
-from sitl_sim.autopilot.modes import base_mode
+from sitl_sim.autopilot.modes import FlightMode, base_mode
 from sitl_sim.dynamics.clock import Rates
 from sitl_sim.dynamics.plant import FloatArray
 from sitl_sim.mavlink.views import TelemetrySource
@@ -264,7 +264,7 @@ def mission_current(v: TelemetrySource) -> Any:
         state = MISSION_STATE_NO_MISSION
     elif ap.mission_finished:
         state = MISSION_STATE_COMPLETE
-    elif ap.mode.label == "AUTO.MISSION" and ap.armed:
+    elif ap.mode is FlightMode.MISSION and ap.armed:
         state = MISSION_STATE_ACTIVE
     else:
         state = MISSION_STATE_NOT_STARTED
