@@ -23,7 +23,7 @@ from numpy.typing import NDArray
 from gcs.errors import PlanningError
 from gcs.planning.lazy_search import astar_rows, escape_excess
 from gcs.planning.plan_types import Assignment
-from gcs.planning.search import SQRT2, SQRT3, multi_target_costs, voxel_ids
+from gcs.planning.search import SQRT2, SQRT3, Workspaces, multi_target_costs, voxel_ids
 
 Solver = Callable[[NDArray[np.float64]], Assignment]
 
@@ -47,7 +47,10 @@ class CostMatrix:
 
 
 def lower_bounds(
-    cost: NDArray[np.float64], starts: NDArray[np.int64], goals: NDArray[np.int64]
+    cost: NDArray[np.float64],
+    starts: NDArray[np.int64],
+    goals: NDArray[np.int64],
+    pool: Workspaces | None = None,
 ) -> NDArray[np.float64]:
     """Admissible bounds of the D*+ cost between every start and goal voxel, (A, G)."""
     s = np.asarray(starts, dtype=np.int64)[:, None, :]
@@ -60,7 +63,7 @@ def lower_bounds(
     first_last = 0.5 * (cs - 1.0) + 0.5 * (cg - 1.0)
     sid = voxel_ids(cost.shape, starts)  # type: ignore[arg-type]
     gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
-    bound = 2.0 * octile + np.maximum(first_last, escape_excess(cost, sid, gid, octile))
+    bound = 2.0 * octile + np.maximum(first_last, escape_excess(cost, sid, gid, octile, pool))
     same = np.all(d == 0, axis=2)
     return np.asarray(np.where(same, 0.0, bound), dtype=np.float64)
 
@@ -115,6 +118,7 @@ def exact_pairs(
     goals: NDArray[np.int64],
     pairs: list[tuple[int, int]],
     matrix: CostMatrix,
+    pool: Workspaces | None = None,
 ) -> None:
     """Exact costs of the given (row, column) pairs; writes costs, paths and counters.
 
@@ -131,7 +135,7 @@ def exact_pairs(
     src = voxel_ids(cost.shape, starts[rows])  # type: ignore[arg-type]
     gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
     wanted = [gid[by_row[int(i)]] for i in rows]
-    found, proved, paths, expanded = astar_rows(cost, src, wanted, gid)
+    found, proved, paths, expanded = astar_rows(cost, src, wanted, gid, pool=pool)
     sub = matrix.costs[rows]
     matrix.costs[rows] = np.where(matrix.exact[rows], sub, np.maximum(sub, proved))
     new = np.isfinite(found) & ~matrix.exact[rows]
@@ -168,7 +172,8 @@ def lazy_matrix(
     """Optimal assignment with exact costs for every picked pair, bounds elsewhere."""
     st = np.asarray(starts, dtype=np.int64)
     gl = np.asarray(goals, dtype=np.int64)
-    bounds = lower_bounds(cost, st, gl)
+    pool = Workspaces(cost.size)  # kept between the rounds
+    bounds = lower_bounds(cost, st, gl, pool)
     s_lab, g_lab = components(cost, st, gl)
     apart = s_lab[:, None] != g_lab[None, :]
     bounds[apart] = np.inf  # exact: different regions
@@ -180,5 +185,5 @@ def lazy_matrix(
         todo = [p for p in assignment.pairs if not matrix.exact[p]]
         if not todo:
             return matrix, assignment
-        exact_pairs(cost, st, gl, todo, matrix)
+        exact_pairs(cost, st, gl, todo, matrix, pool)
     raise PlanningError("lazy cost matrix did not converge")  # unreachable: each round adds pairs

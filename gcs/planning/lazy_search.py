@@ -15,7 +15,9 @@ from gcs.planning.kernels import kernel
 from gcs.planning.search import (
     ESCAPE_CAP,
     MAX_HEURISTIC_TARGETS,
+    STAMP_MAX,
     Workspace,
+    Workspaces,
     _chunks,
     _prep,
     _run,
@@ -33,6 +35,7 @@ def astar_rows(
     wanted: list[NDArray[np.int64]],
     watch: NDArray[np.int64],
     threads: int | None = None,
+    pool: Workspaces | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[tuple[int, int], NDArray[np.int64]], int]:
     """One A* per source towards all of its wanted target ids at once.
 
@@ -41,7 +44,8 @@ def astar_rows(
     (:mod:`gcs.planning.bound_kernel`) when
     the search was big enough to prove one (else 0: no information).
     Returns (exact costs (sources, watch), inf where not settled; lower bounds (sources,
-    watch); paths by (source index, wanted id); voxels expanded).
+    watch); paths by (source index, wanted id); voxels expanded). ``pool``: workspaces to
+    reuse (and keep for the next call).
     """
     flat, shape = _prep(cost)
     src = np.asarray(sources, dtype=np.int64)
@@ -51,9 +55,11 @@ def astar_rows(
     bounds = np.zeros((len(src), len(seen)))
     paths: dict[tuple[int, int], NDArray[np.int64]] = {}
     chunks = _chunks(len(src), threads or default_threads(len(flat), len(src)))
+    spaces = pool if pool is not None else Workspaces(len(flat))
 
     def work(idx: NDArray[np.int64]) -> int:
-        ws = Workspace(len(flat))
+        ws = spaces.take()
+        start = ws.expanded
         for r in idx:
             targets = np.unique(wanted[int(r)])
             use_h = len(targets) <= MAX_HEURISTIC_TARGETS
@@ -66,7 +72,8 @@ def astar_rows(
             for t, c in zip(targets, got, strict=True):
                 if c < np.inf:
                     paths[(int(r), int(t))] = ws.path_to(int(t))
-        return ws.expanded
+        spaces.give(ws)
+        return ws.expanded - start
 
     expanded = _run(work, chunks)
     return out, np.minimum(bounds, out), paths, expanded
@@ -77,6 +84,7 @@ def escape_excess(
     sources: NDArray[np.int64],
     targets: NDArray[np.int64],
     octile: NDArray[np.float64],
+    pool: Workspaces | None = None,
 ) -> NDArray[np.float64]:
     """Lower bound (S, T) of every path's cost above ``2 x octile distance``, from escape balls.
 
@@ -88,11 +96,18 @@ def escape_excess(
     flat, shape = _prep(cost)
     src = np.asarray(sources, dtype=np.int64)
     tgt = np.asarray(targets, dtype=np.int64)
-    ws = Workspace(len(flat))
+    ws = pool.take() if pool is not None else Workspace(len(flat))
     ends = np.unique(np.concatenate([src, tgt]))
-    (start, ids, xs, m, _), *_ = kernel("balls")(
-        flat, shape, ends, ESCAPE_CAP, ws.g, ws.stamp, ws.pos, 1, *ws.heap
+    if ws.gen + len(ends) + 1 >= STAMP_MAX:
+        ws.stamp[:] = 0
+        ws.gen = 0
+    (start, ids, xs, m, _), *heap = kernel("balls")(
+        flat, shape, ends, ESCAPE_CAP, ws.g, ws.stamp, ws.pos, ws.gen + 1, *ws.heap
     )
+    ws.heap = (heap[0], heap[1], heap[2])
+    ws.gen += len(ends)
+    if pool is not None:
+        pool.give(ws)
 
     def excess(frm: NDArray[np.int64], to: NDArray[np.int64]) -> NDArray[np.float64]:
         out = np.empty((len(frm), len(to)), np.float64)

@@ -35,6 +35,7 @@ __all__ = [
     "SQRT2",
     "SQRT3",
     "Workspace",
+    "Workspaces",
     "astar_pairs",
     "multi_target_costs",
     "voxel_ids",
@@ -134,6 +135,29 @@ class Workspace:
             cost, shape, self.g, self.stamp, self.pos, self.gen, src, target
         )
         return path
+
+
+class Workspaces:
+    """Workspaces kept for the next batch of searches on the same grid (the lazy matrix's rounds).
+
+    A fresh workspace's pages are faulted in again by its first searches, which costs as much
+    as the short searches of a late round; a kept one only needs a new stamp.
+    """
+
+    def __init__(self, nvox: int) -> None:
+        self.nvox = nvox
+        self._free: list[Workspace] = []
+
+    def take(self) -> Workspace:
+        """A kept workspace, or a new one (thread-safe: list pop and append)."""
+        try:
+            return self._free.pop()
+        except IndexError:
+            return Workspace(self.nvox)
+
+    def give(self, ws: Workspace) -> None:
+        """Keep a workspace for later searches."""
+        self._free.append(ws)
 
 
 def multi_target_kernel(
