@@ -328,3 +328,16 @@ def test_gcs_plan_prints_each_route_with_times() -> None:
     for aid in ("A1", "A2", "A3", "A4"):
         assert aid in out.stdout
     assert "routing:" in out.stderr
+
+
+def test_route_figure_is_drawn(tmp_path: Path) -> None:
+    from gcs.report.route_plot import plot_routes
+
+    path = tmp_path / "m.toml"
+    path.write_text(
+        BASE.replace('assignment = "routes"', 'assignment = "routes"\ntime_limit_s = 0.2')
+    )
+    mission = load_mission(path)
+    world = VoxelWorld.from_spec(mission.world)
+    out = plot_routes(tmp_path / "routes.png", mission, world, plan_routes(mission, world=world))
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
