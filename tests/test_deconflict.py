@@ -177,3 +177,16 @@ def test_32_vehicles_deconflict_in_under_a_second(tmp_path: Path) -> None:
     print(f"32 vehicles: {len(dec.conflicts_before)} conflicts, {dec.elapsed_s:.2f} s")
     assert dec.elapsed_s < 1.0, dec.elapsed_s
     assert not dec.unresolved and dec.predicted_min_separation_m >= 1.0 - 1e-3
+
+
+def test_equal_cost_assignments_prefer_the_smaller_sum_of_squares() -> None:
+    # CAPT's rule (issue 11): both matrices tie between the diagonal and the crossing pairs
+    # (4 = 4); the chosen one has the smaller sum of squared costs, whichever it is
+    from gcs.planning.assign import solve_assignment
+
+    diagonal = np.array([[2.0, 1.0], [3.0, 2.0]])  # squares: 8 (diagonal) vs 10
+    crossing = np.array([[1.0, 2.0], [2.0, 3.0]])  # squares: 10 (diagonal) vs 8
+    assert solve_assignment(diagonal, capt_ties=True).pairs == ((0, 0), (1, 1))
+    assert solve_assignment(crossing, capt_ties=True).pairs == ((0, 1), (1, 0))
+    for costs in (diagonal, crossing):
+        assert solve_assignment(costs, capt_ties=True).total_cost == 4.0
