@@ -15,6 +15,7 @@ import sitl_sim.autopilot.datalink_loss as datalink_loss
 import sitl_sim.autopilot.mission_items as mission_items
 import sitl_sim.autopilot.modes as modes
 import sitl_sim.autopilot.params as params
+import sitl_sim.mavlink.mission_protocol as mission_protocol
 from sitl_sim.autopilot.modes import FlightMode, base_mode, decode_custom_mode
 
 MAIN = [n for n in dir(modes) if n.startswith("MAIN_")]
@@ -54,6 +55,7 @@ OTHERS = [
     (mission_items, "MISSION_TYPE_MISSION", "MAV_MISSION_TYPE_MISSION"),
     (mission_items, "MISSION_TYPE_FENCE", "MAV_MISSION_TYPE_FENCE"),
     (mission_items, "MISSION_TYPE_RALLY", "MAV_MISSION_TYPE_RALLY"),
+    (mission_protocol, "MISSION_TYPE_ALL", "MAV_MISSION_TYPE_ALL"),
 ]
 
 

@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 from gcs.signing.check import MAX_FUTURE_S, SIGNING_EPOCH_UNIX_S, SignatureChecker
 from gcs.signing.check import signing_timestamp as signing_timestamp_now
 from gcs.signing.key import SigningKey
+from sitl_sim.autopilot.codes import SEV_WARNING
 
 if TYPE_CHECKING:
     from sitl_sim.mavlink.vehicle import Vehicle
@@ -33,7 +34,6 @@ if TYPE_CHECKING:
 __all__ = ["MAX_FUTURE_S", "SIGNING_EPOCH_UNIX_S", "SigningGuard", "signing_timestamp_now"]
 REPORT_PERIOD_S = 5.0
 """At most one report of rejected messages per this many seconds (wall)."""
-SEV_WARNING = 4
 VEHICLE_LINK_ID = 0
 
 
