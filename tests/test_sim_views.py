@@ -25,7 +25,15 @@ from sitl_sim.mavlink.impairment import ImpairedLink
 from sitl_sim.mavlink.offboard_input import OffboardInput
 from sitl_sim.mavlink.param_service import ParamService
 
-SERVICES = ["commands", "telemetry", "failures", "param_service", "offboard_input", "views"]
+SERVICES = [
+    "commands",
+    "telemetry",
+    "failures",
+    "param_service",
+    "offboard_input",
+    "signing",
+    "views",
+]
 MAVLINK_DIR = Path(__file__).resolve().parents[1] / "sitl_sim" / "mavlink"
 
 

@@ -21,15 +21,13 @@ from __future__ import annotations
 
 import math
 from collections import Counter
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from gcs.signing.check import MAX_FUTURE_S, SIGNING_EPOCH_UNIX_S, SignatureChecker
 from gcs.signing.check import signing_timestamp as signing_timestamp_now
 from gcs.signing.key import SigningKey
 from sitl_sim.autopilot.codes import SEV_WARNING
-
-if TYPE_CHECKING:
-    from sitl_sim.mavlink.vehicle import Vehicle
+from sitl_sim.mavlink.views import Outbox
 
 __all__ = ["MAX_FUTURE_S", "SIGNING_EPOCH_UNIX_S", "SigningGuard", "signing_timestamp_now"]
 REPORT_PERIOD_S = 5.0
@@ -44,7 +42,7 @@ def _refuse_unsigned(mav: Any, msg_id: int) -> bool:
 class SigningGuard:
     """Signs what a vehicle sends, rejects what is not correctly signed, reports rejections."""
 
-    def __init__(self, vehicle: Vehicle, key: SigningKey) -> None:
+    def __init__(self, vehicle: Outbox, key: SigningKey) -> None:
         self.vehicle = vehicle
         signing = vehicle.mav.signing
         signing.secret_key = key.secret
