@@ -1,0 +1,95 @@
+"""What every avoiding NMPC backend shares: the neighbour slots and the braking fallback.
+
+A solve that does not converge within its budget (or leaves the separation rows violated)
+is not flown: the vehicle brakes along its path instead (:func:`brake_input`), and the
+solver counts it in ``brakes``. Why: an unconverged iterate of the penalty method may still
+cut through a neighbour's predicted positions; braking in a straight line is what the
+neighbours' own predictions of this vehicle can best absorb.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from sitl_sim.dynamics.plant import NX
+from sitl_sim.nmpc.avoid_model import AvoidConfig, AvoidLayout, empty_slots
+from sitl_sim.nmpc.base import STATUS_CONVERGED, NmpcSolver, SolveStatus
+from sitl_sim.nmpc.model import FloatArray, NmpcConfig, NmpcWeights
+
+STATUS_BRAKED = "braked"
+"""The solve did not converge in its budget; the braking input was flown instead."""
+BRAKE_TIME_S = 1.0
+"""Velocity time constant of the braking input, s."""
+BRAKE_MAX_ACCEL_MPS2 = 4.0
+"""Largest horizontal deceleration of the braking input, m/s^2."""
+
+
+def brake_input(x: FloatArray, config: NmpcConfig) -> FloatArray:
+    """Input [T, roll_ref, pitch_ref] that decelerates the vehicle in a straight line and
+    holds its height: a = -v / BRAKE_TIME_S, horizontal part at most BRAKE_MAX_ACCEL_MPS2."""
+    g = config.plant.gravity_mps2
+    a = -np.asarray(x[3:6], dtype=np.float64) / BRAKE_TIME_S
+    horizontal = math.hypot(float(a[0]), float(a[1]))
+    if horizontal > BRAKE_MAX_ACCEL_MPS2:
+        a[0:2] *= BRAKE_MAX_ACCEL_MPS2 / horizontal
+    ax, ay, az_g = float(a[0]), float(a[1]), float(a[2]) + g
+    thrust = math.sqrt(ax * ax + ay * ay + az_g * az_g)
+    roll = -math.asin(max(-1.0, min(1.0, ay / thrust))) if thrust > 0.0 else 0.0
+    pitch = math.atan2(ax, az_g)
+    lo, hi = config.bounds()
+    u: FloatArray = np.clip(np.array([thrust, roll, pitch]), lo[:3], hi[:3])
+    return u
+
+
+class AvoidingSolver(NmpcSolver):
+    """An NMPC solver of the avoiding problem: set the neighbours, then ``solve``."""
+
+    def __init__(self, config: AvoidConfig) -> None:
+        super().__init__(config.base)
+        self.avoid = config
+        self.avoid_layout = AvoidLayout(config.base.horizon, config.neighbours)
+        self._slots = empty_slots(config)
+        self._separation_m = np.zeros(config.neighbours)
+        self.brakes = 0
+        """Solves that did not converge in budget and were replaced by braking."""
+
+    def set_neighbours(self, slots_m: FloatArray, separation_m: FloatArray | float) -> None:
+        """Neighbour slots (k <= M, N, 3) and their distances d (k,) or one for all, for the
+        next solves; missing slots and non-finite positions become far away (no constraint)."""
+        m = self.avoid.neighbours
+        slots = empty_slots(self.avoid)
+        given = np.asarray(slots_m, dtype=np.float64)
+        d = np.zeros(m)
+        if given.size:
+            k = min(len(given), m)
+            slots[:k] = np.where(np.isfinite(given[:k]), given[:k], slots[:k])
+            dist = np.broadcast_to(np.asarray(separation_m, dtype=np.float64), (len(given),))
+            d[:k] = np.where(np.isfinite(dist[:k]), np.maximum(dist[:k], 0.0), 0.0)
+        self._slots = slots
+        self._separation_m = d
+
+    def full_parameters(self, base: FloatArray) -> FloatArray:
+        """The avoiding problem's parameter vector from the base one."""
+        return self.avoid_layout.pack_neighbours(base, self._separation_m, self._slots)
+
+    def solve(
+        self,
+        x0: FloatArray,
+        u_prev: FloatArray,
+        x_ref: FloatArray,
+        weights: NmpcWeights | None = None,
+    ) -> FloatArray:
+        """As :meth:`NmpcSolver.solve`; an unconverged solve brakes (counted in ``brakes``)."""
+        u0 = super().solve(x0, u_prev, x_ref, weights)
+        status = self.last_status
+        if status.status == STATUS_CONVERGED or np.shape(x0) != (NX,):
+            return u0
+        if not np.isfinite(x0).all():
+            return u0
+        self.brakes += 1
+        self.last_status = SolveStatus(STATUS_BRAKED, status.iterations, status.message, True)
+        u_brake = brake_input(np.asarray(x0, dtype=np.float64), self.config)
+        self._u_seq = np.tile(u_brake, self.config.horizon)  # what it flies is what it predicts
+        return u_brake

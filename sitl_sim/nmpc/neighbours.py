@@ -1,0 +1,102 @@
+"""Neighbours of the avoiding NMPC: received predictions aligned in time, picked, biased.
+
+A vehicle broadcasts its predicted positions (its x0 and the N predicted stages, Ts apart).
+A receiver needs them at its own stage times, so a broadcast is interpolated on its stage
+times and, past its end (a late or missed broadcast), extrapolated with its last predicted
+velocity. A neighbour silent for longer than :data:`STALE_S` is kept where it was last known
+and its distance grows with the silence (:data:`GROWTH_MPS`, at most :data:`MAX_GROWTH_M`):
+it may have moved anywhere near there.
+
+The right-of-way rule (who yields): every vehicle passes every other on its right. Each
+neighbour's positions are shifted by ``keep_right_m`` to the left of this vehicle's wanted
+direction of travel (its reference velocity: constant along a leg, so the shift does not jump
+from one period to the next), and its distance grows by the same amount, so the separation
+still holds for the real positions while passing on the left costs more. Two vehicles head-on then
+both turn right and a ring of vehicles swapping places turns into a roundabout: a symmetric
+meeting has no saddle point to stall in. Only the M nearest neighbours (by predicted gap over
+the horizon, within ``radius_m``) get a slot.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from sitl_sim.nmpc.model import FloatArray
+
+STALE_S = 0.5
+"""A neighbour whose newest broadcast is older than this counts as silent, s."""
+GROWTH_MPS = 0.3
+"""Growth of a silent neighbour's distance per second of silence, m/s."""
+MAX_GROWTH_M = 2.0
+"""Largest growth of a silent neighbour's distance, m."""
+KEEP_RIGHT_M = 0.2
+"""Default sideways shift of the right-of-way rule, m."""
+MIN_HEADING = 0.1
+"""A wanted velocity below this has no direction: no shift (hover, holds), m/s."""
+
+
+@dataclass(frozen=True)
+class Broadcast:
+    """One vehicle's predicted trajectory as the radio carries it."""
+
+    sender: int
+    """Fleet index of the sender."""
+    stamp_s: float
+    """Simulated time of the first row (the sender's state when it solved), s."""
+    ts_s: float
+    positions_m: FloatArray
+    """(N + 1, 3): the position at ``stamp_s`` then the N predicted stages."""
+
+
+def aligned(b: Broadcast, t_s: float, n: int, ts_s: float) -> tuple[FloatArray, float]:
+    """The sender's positions at t_s + (k + 1) ts_s, k < n (n, 3), and how much its
+    distance grows (m): interpolated, extrapolated past the end, or held once stale."""
+    age_s = t_s - b.stamp_s
+    rows = np.asarray(b.positions_m, dtype=np.float64)
+    if age_s > STALE_S:
+        grow = min(MAX_GROWTH_M, GROWTH_MPS * (age_s - STALE_S))
+        return np.repeat(rows[:1], n, axis=0), grow
+    times = t_s + ts_s * np.arange(1, n + 1, dtype=np.float64)
+    stage_t = b.stamp_s + b.ts_s * np.arange(len(rows), dtype=np.float64)
+    out = np.empty((n, 3))
+    for axis in range(3):
+        out[:, axis] = np.interp(times, stage_t, rows[:, axis])
+    past = times > stage_t[-1]
+    if past.any() and len(rows) >= 2:
+        velocity = (rows[-1] - rows[-2]) / b.ts_s
+        out[past] = rows[-1] + np.outer(times[past] - stage_t[-1], velocity)
+    return out, 0.0
+
+
+def pick(
+    own_m: FloatArray,
+    others_m: FloatArray,
+    separation_m: FloatArray,
+    slots: int,
+    radius_m: float,
+    heading_xy: FloatArray | None = None,
+    keep_right_m: float = KEEP_RIGHT_M,
+) -> tuple[FloatArray, FloatArray]:
+    """Slots (k <= slots, N, 3) and their distances (k,) for the avoiding solver.
+
+    ``own_m`` (N, 3): this vehicle's predicted positions (or its position repeated);
+    ``others_m`` (n, N, 3) with distances ``separation_m`` (n,): the aligned neighbours;
+    ``heading_xy``: the wanted horizontal direction of travel (None or ~0: no shift)."""
+    others = np.asarray(others_m, dtype=np.float64).reshape(-1, *np.shape(own_m))
+    if len(others) == 0:
+        return np.empty((0, *np.shape(own_m))), np.empty(0)
+    d = np.asarray(separation_m, dtype=np.float64)
+    gaps = np.linalg.norm(others - own_m[None], axis=2).min(axis=1) - d
+    near = np.flatnonzero(gaps <= radius_m)
+    chosen = near[np.argsort(gaps[near], kind="stable")][:slots]
+    picked = others[chosen].copy()
+    if heading_xy is None:
+        return picked, d[chosen]
+    length = float(np.hypot(heading_xy[0], heading_xy[1]))
+    if length < MIN_HEADING:
+        return picked, d[chosen]
+    left = np.array([-heading_xy[1] / length, heading_xy[0] / length, 0.0])
+    picked += keep_right_m * left
+    return picked, d[chosen] + keep_right_m
