@@ -62,7 +62,7 @@ def solve_makespan(
 ) -> list[list[int]]:
     """Goal orders per vehicle that serve the most goals and, among those, end earliest."""
     share_s = time_limit_s / (PROBES + 2)
-    best = pyvrp_model.solve_orders(problem, allowed, goals, 2 * share_s, None, seed)
+    best = pyvrp_model.solve_orders(problem, goals, 2 * share_s, None, seed)
     n_best, hi, _ = _score(problem, best)
     if progress is not None and math.isfinite(hi):
         progress(hi)
@@ -71,7 +71,7 @@ def solve_makespan(
         if not math.isfinite(hi) or hi - lo <= GAP_REL * hi:
             break
         mid = 0.5 * (lo + hi)
-        orders = pyvrp_model.solve_orders(problem, allowed, goals, share_s, None, seed, mid)
+        orders = pyvrp_model.solve_orders(problem, goals, share_s, None, seed, mid)
         n, span, _ = _score(problem, orders)
         if n >= n_best and span <= mid + 1e-6:
             best, n_best, hi = orders, n, span

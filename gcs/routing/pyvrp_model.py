@@ -47,14 +47,14 @@ def _units(seconds: float, up: bool) -> int:
 
 
 class _Stop:
-    """PyVRP stopping criterion: the time limit, and progress calls while it searches.
+    """PyVRP stopping criterion: the deadline (``time.perf_counter``), and progress calls.
 
     ``progress`` gets the best objective so far, in seconds: flight time plus the prize of
     every goal not placed yet, on each improvement and at least every PROGRESS_EVERY_S.
     """
 
-    def __init__(self, time_limit_s: float, progress: Callable[[float], None] | None) -> None:
-        self._runtime = pyvrp.stop.MaxRuntime(time_limit_s)
+    def __init__(self, deadline: float, progress: Callable[[float], None] | None) -> None:
+        self._deadline = deadline
         self._progress = progress
         self._best = math.inf
         self._last = time.perf_counter()
@@ -66,14 +66,14 @@ class _Stop:
         ):
             self._best, self._last = min(self._best, best_cost), now
             self._progress(best_cost / TIME_UNITS_PER_S)
-        return bool(self._runtime(best_cost))
+        return now > self._deadline
 
 
 def _profile_matrix(
     problem: RoutingProblem,
     v: int,
     goals: list[int],
-    allowed_row: NDArray[np.bool_],
+    capable: NDArray[np.bool_],
     n_loc: int,
     stay_loc: int | None,
 ) -> NDArray[np.int64]:
@@ -85,7 +85,7 @@ def _profile_matrix(
     k = len(points)
     finite = np.isfinite(flight)
     mat[:k, :k] = np.where(finite, np.ceil(np.where(finite, flight, 0.0)), BIG).astype(np.int64)
-    blocked = np.array([not allowed_row[g] for g in goals], dtype=bool)
+    blocked = ~capable
     mat[:, n_v:k][:, blocked] = BIG
     if stay_loc is not None:
         mat[:, stay_loc] = 0
@@ -94,9 +94,10 @@ def _profile_matrix(
 
 
 def _profiles(
-    problem: RoutingProblem, allowed: NDArray[np.bool_], goals: list[int]
+    problem: RoutingProblem, goals: list[int]
 ) -> tuple[list[NDArray[np.int64]], list[int]]:
-    """One matrix per (matrix, speed, allowed goals) of the fleet, and each vehicle's index."""
+    """One matrix per (matrix, speed, goals it is capable of) of the fleet, and each
+    vehicle's profile index."""
     n_v = problem.n_vehicles
     stays = any(v.return_to == "stay" for v in problem.vehicles)
     n_loc = n_v + len(goals) + (1 if stays else 0)
@@ -105,23 +106,25 @@ def _profiles(
     matrices: list[NDArray[np.int64]] = []
     profile_of = []
     for v, veh in enumerate(problem.vehicles):
-        key = (v if problem.cost_m.ndim == 3 else 0, veh.speed_mps, allowed[v].tobytes())
+        # only capabilities need the profile: reach, endurance, windows and payloads are
+        # PyVRP's own constraints (BIG edges, shift duration, time windows, capacity)
+        capable = np.array([problem.goals[g].requires <= veh.capabilities for g in goals])
+        key = (v if problem.cost_m.ndim == 3 else 0, veh.speed_mps, capable.tobytes())
         if key not in keys:
             keys[key] = len(matrices)
-            matrices.append(_profile_matrix(problem, v, goals, allowed[v], n_loc, stay_loc))
+            matrices.append(_profile_matrix(problem, v, goals, capable, n_loc, stay_loc))
         profile_of.append(keys[key])
     return matrices, profile_of
 
 
 def build_data(
     problem: RoutingProblem,
-    allowed: NDArray[np.bool_],
     goals: list[int],
     deadline_s: float = math.inf,
 ) -> pyvrp.ProblemData:
     """PyVRP data for the given (servable) goals; clients are numbered as ``goals``."""
     n_v = problem.n_vehicles
-    matrices, profile_of = _profiles(problem, allowed, goals)
+    matrices, profile_of = _profiles(problem, goals)
     longest = max(int(np.where(m < BIG, m, 0).max()) for m in matrices)
     service = max((_units(problem.goals[g].service_s, up=True) for g in goals), default=0)
     prize = 2 * longest + service + 1
@@ -174,27 +177,28 @@ def build_data(
 
 def solve_orders(
     problem: RoutingProblem,
-    allowed: NDArray[np.bool_],
     goals: list[int],
     time_limit_s: float,
     progress: Callable[[float], None] | None = None,
     seed: int = 0,
     deadline_s: float = math.inf,
 ) -> list[list[int]]:
-    """Goal order per vehicle of PyVRP's best solution within the time limit.
+    """Goal order per vehicle of PyVRP's best solution within the time limit (building the
+    data and PyVRP's neighbourhoods included, so the limit is the wall time of this call).
 
     Routes PyVRP could not make feasible are returned as they are: the caller checks them.
     """
     orders: list[list[int]] = [[] for _ in problem.vehicles]
     if not goals:
         return orders
-    data = build_data(problem, allowed, goals, deadline_s)
+    deadline = time.perf_counter() + time_limit_s
+    data = build_data(problem, goals, deadline_s)
     # every goal is optional, so the empty solution is feasible: starting there keeps the whole
     # run inside the time limit (PyVRP's default start, a local search from a random solution,
     # is not bounded by it and takes seconds on a thousand goals)
     result = pyvrp.solve(
         data,
-        stop=_Stop(time_limit_s, progress),
+        stop=_Stop(deadline, progress),
         seed=seed,
         collect_stats=False,
         display=False,

@@ -34,10 +34,11 @@ def solve(
     t0 = time.perf_counter()
     allowed, dead = allowed_pairs(problem)
     goals = [g for g in range(problem.n_goals) if g not in dead]
+    left_s = max(0.0, time_limit_s - (time.perf_counter() - t0))  # the limit is for all of it
     if problem.objective == "makespan":
-        orders = solve_makespan(problem, allowed, goals, time_limit_s, progress, seed)
+        orders = solve_makespan(problem, allowed, goals, left_s, progress, seed)
     else:
-        orders = pyvrp_model.solve_orders(problem, allowed, goals, time_limit_s, progress, seed)
+        orders = pyvrp_model.solve_orders(problem, goals, left_s, progress, seed)
     return solution_from_orders(problem, orders, dead, time.perf_counter() - t0)
 
 
