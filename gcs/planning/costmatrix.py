@@ -135,7 +135,8 @@ def exact_pairs(
     src = voxel_ids(cost.shape, starts[rows])  # type: ignore[arg-type]
     gid = voxel_ids(cost.shape, goals)  # type: ignore[arg-type]
     wanted = [gid[by_row[int(i)]] for i in rows]
-    found, proved, paths, expanded = astar_rows(cost, src, wanted, gid, pool=pool)
+    effort = np.array([matrix.costs[int(i), by_row[int(i)]].max() for i in rows])
+    found, proved, paths, expanded = astar_rows(cost, src, wanted, gid, pool=pool, effort=effort)
     sub = matrix.costs[rows]
     matrix.costs[rows] = np.where(matrix.exact[rows], sub, np.maximum(sub, proved))
     new = np.isfinite(found) & ~matrix.exact[rows]

@@ -8,6 +8,9 @@ way, frontier bounds for the others). :func:`escape_excess` bounds every pair's 
 
 from __future__ import annotations
 
+import threading
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -18,9 +21,7 @@ from gcs.planning.search import (
     STAMP_MAX,
     Workspace,
     Workspaces,
-    _chunks,
     _prep,
-    _run,
     default_threads,
 )
 
@@ -36,6 +37,7 @@ def astar_rows(
     watch: NDArray[np.int64],
     threads: int | None = None,
     pool: Workspaces | None = None,
+    effort: NDArray[np.float64] | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], dict[tuple[int, int], NDArray[np.int64]], int]:
     """One A* per source towards all of its wanted target ids at once.
 
@@ -45,7 +47,9 @@ def astar_rows(
     the search was big enough to prove one (else 0: no information).
     Returns (exact costs (sources, watch), inf where not settled; lower bounds (sources,
     watch); paths by (source index, wanted id); voxels expanded). ``pool``: workspaces to
-    reuse (and keep for the next call).
+    reuse (and keep for the next call). Rows are handed to the threads one at a time, the
+    largest ``effort`` (an estimate, e.g. the cost bound of the row's pairs) first, so one
+    long search does not leave a core idle at the end of a round.
     """
     flat, shape = _prep(cost)
     src = np.asarray(sources, dtype=np.int64)
@@ -54,13 +58,20 @@ def astar_rows(
     out = np.full((len(src), len(seen)), np.inf)
     bounds = np.zeros((len(src), len(seen)))
     paths: dict[tuple[int, int], NDArray[np.int64]] = {}
-    chunks = _chunks(len(src), threads or default_threads(len(flat), len(src)))
+    n_threads = min(len(src), threads or default_threads(len(flat), len(src)))
     spaces = pool if pool is not None else Workspaces(len(flat))
+    order = np.argsort(-effort, kind="stable") if effort is not None else np.arange(len(src))
+    queue = iter(order.tolist())
+    lock = threading.Lock()
 
-    def work(idx: NDArray[np.int64]) -> int:
+    def next_row() -> int | None:
+        with lock:
+            return next(queue, None)
+
+    def work(_: int) -> int:
         ws = spaces.take()
         start = ws.expanded
-        for r in idx:
+        while (r := next_row()) is not None:
             targets = np.unique(wanted[int(r)])
             use_h = len(targets) <= MAX_HEURISTIC_TARGETS
             before = ws.expanded
@@ -75,7 +86,11 @@ def astar_rows(
         spaces.give(ws)
         return ws.expanded - start
 
-    expanded = _run(work, chunks)
+    if n_threads <= 1:
+        expanded = work(0)
+    else:
+        with ThreadPoolExecutor(n_threads) as threads_pool:
+            expanded = sum(threads_pool.map(work, range(n_threads)))
     return out, np.minimum(bounds, out), paths, expanded
 
 
