@@ -77,6 +77,12 @@ def default_definitions(sysid: int, flight: FlightSpec) -> list[ParamDef]:
         # default (0 none, 1 warning, 2 hold, 3 return, 4 terminate, 5 land), GF_PREDICT on
         ParamDef("GF_ACTION", 2, 0, 5, is_int=True),
         ParamDef("GF_PREDICT", 1, 0, 1, is_int=True),
+        # onboard collision avoidance (sitl_sim.process.avoidance): off by default (existing
+        # flights stay as they were); distance between centres, neighbour horizon and radius
+        ParamDef("CA_ENABLE", 0, 0, 1, is_int=True),
+        ParamDef("CA_DIST_M", flight.separation_m, 0.05, 50.0),
+        ParamDef("CA_HORIZON_S", 1.0, 0.05, 1.0),
+        ParamDef("CA_RADIUS_M", 5.0, 0.5, 100.0),
     ]
     for prefix, values in (("NMPC_QX", PAPER_QX), ("NMPC_QU", PAPER_QU), ("NMPC_QDU", PAPER_QDU)):
         defs.extend(ParamDef(f"{prefix}{i}", v, 0.0, 1e6) for i, v in enumerate(values))

@@ -11,7 +11,8 @@ i with another worker's vehicle j crashes i and writes ``hit_by = i + 1`` into r
 owner of j crashes j when it sees the mark (both crash even if only one worker saw the
 contact, e.g. because the other had not stepped yet). Each 8-byte field has one writer at a
 time (the owner writes columns 0..3, others column 4), so no lock is needed; another
-worker's row is at most one of its ticks old.
+worker's row is at most one of its ticks old. The rest of a row is the vehicle's radio
+broadcast (its predicted trajectory), written and read by :mod:`sitl_sim.dynamics.radio`.
 """
 
 from __future__ import annotations
@@ -23,9 +24,15 @@ import numpy as np
 from sitl_sim.dynamics.contact import ABSENT, IntArray, contacts
 from sitl_sim.dynamics.plant import FloatArray
 
-COLUMNS = 5
+CONTACT_COLUMNS = 5
 IX_STATE = 3
 IX_HIT_BY = 4
+RADIO_STAGES = 20
+"""Predicted stages a row's radio part carries (the NMPC's horizon N)."""
+RADIO_COLUMNS = 4 + 3 * (RADIO_STAGES + 1)
+"""The vehicle-to-vehicle radio's part of a row (:mod:`sitl_sim.dynamics.radio`): sequence,
+stamp, Ts, rows, then the positions."""
+COLUMNS = CONTACT_COLUMNS + RADIO_COLUMNS
 
 
 def create(ctx: Any, n_vehicles: int) -> Any:
@@ -44,6 +51,12 @@ class ContactBoard:
     def local(cls, n_vehicles: int) -> ContactBoard:
         """A board in this process only (one worker, or tests)."""
         return cls(bytearray(n_vehicles * COLUMNS * 8), n_vehicles)
+
+    @property
+    def radio_table(self) -> FloatArray:
+        """The radio part of every row (n, RADIO_COLUMNS), a view over the shared buffer."""
+        view: FloatArray = self.table[:, CONTACT_COLUMNS:]
+        return view
 
     def write(self, index: int, position_m: FloatArray, state: float) -> None:
         """Publish vehicle ``index``'s position and state."""

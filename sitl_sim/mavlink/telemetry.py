@@ -271,6 +271,33 @@ def mission_current(v: TelemetrySource) -> Any:
     return v.mav.mission_current_encode(ap.current_seq, total, state, 0)
 
 
+TRAJECTORY_RATE_HZ = 2.0
+"""Rate of TRAJECTORY_REPRESENTATION_WAYPOINTS (the predicted trajectory, issue 13), Hz."""
+TRAJECTORY_POINTS = 5
+"""Points one TRAJECTORY_REPRESENTATION_WAYPOINTS carries (the message's array size)."""
+MSG_TRAJECTORY_WAYPOINTS: int = mavlink2.MAVLINK_MSG_ID_TRAJECTORY_REPRESENTATION_WAYPOINTS
+UINT16_MAX = 65535
+"""TRAJECTORY_REPRESENTATION_WAYPOINTS.command of a point without a command."""
+
+
+def trajectory_waypoints(mav: Any, time_usec: int, predicted_m: FloatArray) -> Any:
+    """TRAJECTORY_REPRESENTATION_WAYPOINTS of the NMPC's predicted positions (k, 3), world m:
+    TRAJECTORY_POINTS of them evenly over the horizon, last one included, local NED (PX4's
+    frame for this message); velocities, accelerations, yaw unused (NaN) as the message allows."""
+    rows = np.asarray(predicted_m, dtype=np.float64)
+    picks = np.linspace(0, len(rows) - 1, min(TRAJECTORY_POINTS, len(rows))).round().astype(int)
+    ned = [world_to_ned(rows[i]) for i in picks]
+    n = len(ned)
+    nan = [float("nan")] * TRAJECTORY_POINTS
+
+    def column(axis: int) -> list[float]:
+        return [float(p[axis]) for p in ned] + nan[n:]
+
+    return mav.trajectory_representation_waypoints_encode(
+        time_usec, n, column(0), column(1), column(2), *([nan] * 8), [UINT16_MAX] * 5
+    )
+
+
 BUILDERS: dict[int, Callable[[TelemetrySource], Any]] = {
     mavlink2.MAVLINK_MSG_ID_HEARTBEAT: heartbeat,
     mavlink2.MAVLINK_MSG_ID_SYS_STATUS: sys_status,

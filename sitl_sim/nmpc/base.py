@@ -77,6 +77,12 @@ class NmpcSolver(ABC):
             self._step_function = step_function(self.config)
         return predict(x0, self.predicted_inputs, self.config, self._step_function)
 
+    def warm_start_from(self, other: NmpcSolver) -> None:
+        """Take another solver's last input sequence as this one's warm start (a vehicle
+        switching between the plain and the avoiding problem keeps flying smoothly)."""
+        seq = other._u_seq
+        self._u_seq = None if seq is None or seq.shape != self._hover_seq.shape else seq.copy()
+
     def reset(self) -> None:
         """Forget the warm start."""
         self._u_seq = None

@@ -14,10 +14,16 @@ from dataclasses import dataclass
 import numpy as np
 
 from sitl_sim.autopilot.reference import Reference
-from sitl_sim.dynamics.plant import NU, NX, Plant, rk4_step
+from sitl_sim.dynamics.plant import Plant
 from sitl_sim.nmpc.avoid_solver import AvoidingSolver
-from sitl_sim.nmpc.model import FloatArray, NmpcConfig
-from sitl_sim.nmpc.neighbours import KEEP_RIGHT_M, Broadcast, aligned, pick
+from sitl_sim.nmpc.model import FloatArray
+from sitl_sim.nmpc.neighbours import (
+    KEEP_RIGHT_M,
+    Broadcast,
+    aligned,
+    broadcast_positions,
+    pick,
+)
 
 DEFAULT_RADIUS_M = 5.0
 """Neighbours whose predicted gap is within this distance get a slot, m."""
@@ -45,19 +51,6 @@ class FleetRun:
     def min_separation_m(self) -> float:
         """Smallest distance between any two centres over the whole run, m."""
         return float(self.pair_distances_m().min())
-
-
-def predicted_positions(x0: FloatArray, u_seq: FloatArray, config: NmpcConfig) -> FloatArray:
-    """x0's position and the N predicted positions (N + 1, 3) of the model (5) (numpy RK4)."""
-    x = np.asarray(x0, dtype=np.float64).reshape(1, NX)
-    out = np.empty((len(u_seq) + 1, 3))
-    out[0] = x[0, 0:3]
-    h = config.ts_s / config.rk4_substeps
-    for k, u in enumerate(u_seq):
-        for _ in range(config.rk4_substeps):
-            x = rk4_step(x, u.reshape(1, NU), config.plant, h)
-        out[k + 1] = x[0, 0:3]
-    return out
 
 
 def fly_fleet(
@@ -106,10 +99,8 @@ def fly_fleet(
             start = time.perf_counter()
             u[i] = solver.solve(x[i], u_prev[i], x_ref)
             row.append(time.perf_counter() - start)
-        casts = [
-            Broadcast(i, t_s, ts_s, predicted_positions(x[i], s.predicted_inputs, config))
-            for i, s in enumerate(solvers)
-        ]
+        rows = broadcast_positions(x, np.stack([s.predicted_inputs for s in solvers]), config)
+        casts = [Broadcast(i, t_s, ts_s, rows[i]) for i in range(n)]
         x = plant.run(x, u, n_sub)
         u_prev = u.copy()
         states.append(x.copy())

@@ -23,7 +23,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from sitl_sim.nmpc.model import FloatArray
+from sitl_sim.dynamics.plant import NX, rk4_step
+from sitl_sim.nmpc.model import FloatArray, NmpcConfig
 
 STALE_S = 0.5
 """A neighbour whose newest broadcast is older than this counts as silent, s."""
@@ -48,6 +49,21 @@ class Broadcast:
     ts_s: float
     positions_m: FloatArray
     """(N + 1, 3): the position at ``stamp_s`` then the N predicted stages."""
+
+
+def broadcast_positions(x: FloatArray, u_seqs: FloatArray, config: NmpcConfig) -> FloatArray:
+    """What n vehicles broadcast: their positions now and the N positions the model (5)
+    predicts under their input sequences (n, N, 3): (n, N + 1, 3), vectorised (numpy RK4)."""
+    xs = np.asarray(x, dtype=np.float64).reshape(-1, NX)
+    u = np.asarray(u_seqs, dtype=np.float64).reshape(len(xs), -1, 3)
+    out = np.empty((len(xs), u.shape[1] + 1, 3))
+    out[:, 0] = xs[:, 0:3]
+    h = config.ts_s / config.rk4_substeps
+    for k in range(u.shape[1]):
+        for _ in range(config.rk4_substeps):
+            xs = rk4_step(xs, u[:, k], config.plant, h)
+        out[:, k + 1] = xs[:, 0:3]
+    return out
 
 
 def aligned(b: Broadcast, t_s: float, n: int, ts_s: float) -> tuple[FloatArray, float]:

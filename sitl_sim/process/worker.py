@@ -33,6 +33,7 @@ from sitl_sim.errors import SolverBuildError
 from sitl_sim.mavlink.fault_config import install
 from sitl_sim.mavlink.log_guard import log_failed
 from sitl_sim.mavlink.vehicle import Vehicle, VehicleSpec
+from sitl_sim.process.avoidance import WorkerAvoidance
 from sitl_sim.process.lockstep import MAX_WAIT_S, Lockstep
 from sitl_sim.process.tick_stats import TickTimes
 
@@ -92,6 +93,8 @@ class Worker:
         self.indices = np.array([s.index for s in specs], dtype=np.int64)
         self._local = {s.index: v for s, v in zip(specs, self.vehicles, strict=True)}
         self._sysid_of = {s.index: s.sysid for s in config.vehicles}
+        self.avoidance = WorkerAvoidance(self.board, self.indices, self.vehicles)
+        """Onboard collision avoidance: the radio, neighbour slots, avoiding solvers."""
         self.disturbances = Disturbances(
             config.disturbances, [s.sysid for s in specs], config.rates.tick_s
         )
@@ -128,6 +131,7 @@ class Worker:
             self.solver_error = f"NMPC solver unavailable: {exc}"
             print(f"sitl-sim: error: {self.solver_error}", file=sys.stderr)
             return
+        self.avoidance.load(backend)
         self.solvers, self.nmpc_config = solvers, cfg
         for v in self.vehicles:
             v.autopilot.solver_ready = True
@@ -176,16 +180,23 @@ class Worker:
         wall = time.monotonic()
         ms = self.clock.time_boot_ms
         cfg = self.nmpc_config
+        used: list[Any] = [None] * self.n
+        self.avoidance.refresh()
         for i, v in enumerate(self.vehicles):
             v.set_time(t, ms)
             v.receive(t, wall)
             ref = v.reference(t, wall, cfg.horizon, cfg.ts_s) if cfg and self.solvers else None
-            if ref is None:
+            if ref is None or cfg is None:
                 self.u[i] = 0.0
                 if self.solvers:
                     self.solvers[i].reset()
             else:
-                self.u[i] = self.solvers[i].solve(v.x, self.u_prev[i], ref, self._weights_for(i))
+                solver = self.avoidance.solver_for(i, t, ref, self.solvers[i], cfg)
+                self.u[i] = solver.solve(v.x, self.u_prev[i], ref, self._weights_for(i))
+                used[i] = solver
+        if cfg is not None:
+            x = np.stack([v.x for v in self.vehicles])
+            self.avoidance.after_solves(t, wall, x, used, self.clock.tick, cfg)
         self.u_prev[:] = self.u
         self._integrate()
         if self.lockstep is not None:
@@ -232,6 +243,7 @@ class Worker:
             ]
         )
         self.board.write_many(self.indices, np.stack([v.x for v in self.vehicles]), states)
+        self.avoidance.watch()
         for mine, other in self.board.resolve(self.indices, self.config.flight.body_radius_m):
             self._collide(t, mine, other)
 
@@ -267,6 +279,9 @@ class Worker:
             "lag_events": self.clock.lag_events,
             "tick_ms_median": median_ms,
             "tick_ms_p99": p99_ms,
+            "ca_avoiding_solves": self.avoidance.avoid_solves,
+            "ca_brakes": self.avoidance.brakes,
+            "closest_approach_m": self.avoidance.closest_m,
         }
 
 

@@ -1,0 +1,211 @@
+"""One worker's side of onboard collision avoidance (issue 13): radio, neighbours, solvers.
+
+Every control tick, for each of the worker's vehicles that flies with ``CA_ENABLE = 1``, the
+newest broadcasts of the other vehicles (:mod:`sitl_sim.dynamics.radio`, also those of other
+workers) are aligned to its stage times, the nearest ones within ``CA_RADIUS_M`` get the
+slots of the avoiding NMPC with distance ``CA_DIST_M`` (stages past ``CA_HORIZON_S`` free),
+and the avoiding solver flies it; with no neighbour near, the plain solver does (same
+problem, cheaper), the warm start carried across. After the solves every flying vehicle
+broadcasts its predicted trajectory, through its own link's impairment (loss, and delay in
+wall time) and silenced by an injected link loss; a landed vehicle or a wreck withdraws.
+The predicted trajectory also goes to the ground station as
+TRAJECTORY_REPRESENTATION_WAYPOINTS at ``TRAJECTORY_RATE_HZ``. A solve that brakes
+(:mod:`sitl_sim.nmpc.avoid_solver`) is counted and written to the vehicle's run log.
+"""
+
+from __future__ import annotations
+
+import random
+import sys
+from typing import Any
+
+import numpy as np
+
+from sitl_sim.dynamics.contact import IN_AIR
+from sitl_sim.dynamics.contact_board import ContactBoard
+from sitl_sim.dynamics.plant import FloatArray
+from sitl_sim.dynamics.radio import Radio
+from sitl_sim.mavlink.impairment import ImpairedLink
+from sitl_sim.mavlink.telemetry import TRAJECTORY_RATE_HZ, trajectory_waypoints
+from sitl_sim.nmpc.avoid_model import FAR_AWAY_M
+from sitl_sim.nmpc.avoid_solver import STATUS_BRAKED, AvoidingSolver
+from sitl_sim.nmpc.base import NmpcSolver
+from sitl_sim.nmpc.model import NmpcConfig
+from sitl_sim.nmpc.neighbours import Broadcast, aligned, broadcast_positions, pick
+
+PREFILTER_MARGIN_M = 4.0
+"""Broadcasts whose first position is farther than CA_RADIUS_M + CA_DIST_M + this are not
+aligned at all (they cannot come within the radius over a 1 s horizon), m."""
+
+
+class WorkerAvoidance:
+    """Radio, neighbour slots and avoiding solvers of one worker's vehicles."""
+
+    def __init__(self, board: ContactBoard, indices: Any, vehicles: list[Any]) -> None:
+        self.board = board
+        self.radio = Radio(board.radio_table)
+        self.indices = [int(i) for i in indices]
+        self.vehicles = vehicles
+        self.solvers: list[AvoidingSolver] = []
+        self.heard: dict[int, Broadcast] = {}
+        self._pending: list[list[tuple[float, Broadcast]]] = [[] for _ in vehicles]
+        self._rng = [random.Random(f"sitl-radio:{v.sysid}") for v in vehicles]
+        self._used_avoid = [False] * len(vehicles)
+        self._braking = [False] * len(vehicles)
+        self._flying = [False] * len(vehicles)
+        self.brakes = 0
+        self.avoid_solves = 0
+        self.closest_m = float("inf")
+        """Smallest distance between centres of one of these vehicles and any other, both
+        in the air, over every tick so far (what the worker's stats report), m."""
+
+    def load(self, backend: str) -> None:
+        """Build one avoiding solver per vehicle (after the plain ones); avoidance stays off
+        with a message when they cannot be built."""
+        try:
+            if backend == "ipopt":
+                from sitl_sim.nmpc.avoid_ipopt import AvoidIpoptSolver
+
+                self.solvers = [AvoidIpoptSolver() for _ in self.vehicles]
+            else:
+                from sitl_sim.nmpc.avoid_backend import AvoidOpenSolver
+
+                self.solvers = [AvoidOpenSolver() for _ in self.vehicles]
+        except Exception as exc:
+            print(f"sitl-sim: collision avoidance unavailable: {exc}", file=sys.stderr)
+            self.solvers = []
+
+    def watch(self) -> None:
+        """Track the closest approach (call after the board holds this tick's positions)."""
+        states = self.board.states()
+        own = np.array(self.indices, dtype=np.int64)
+        airborne = states == IN_AIR
+        if len(own) == 0 or int(airborne.sum()) < 2:
+            return
+        p = self.board.positions_m()
+        dist = np.linalg.norm(p[own][:, None, :] - p[None, :, :], axis=2)
+        dist[np.arange(len(own)), own] = np.inf
+        dist[~airborne[own], :] = np.inf
+        dist[:, ~airborne] = np.inf
+        self.closest_m = min(self.closest_m, float(dist.min()))
+
+    def refresh(self) -> None:
+        """Read every other vehicle's newest broadcast (once per tick)."""
+        mine = set(self.indices)
+        for j in range(len(self.radio.table)):
+            if j in mine:
+                continue
+            got = self.radio.read(j)
+            if got is None:
+                self.heard.pop(j, None)
+            elif isinstance(got, Broadcast):
+                self.heard[j] = got
+
+    def solver_for(
+        self, i: int, t_s: float, x_ref: FloatArray, plain: NmpcSolver, config: NmpcConfig
+    ) -> NmpcSolver:
+        """The solver vehicle i flies this tick: the avoiding one (neighbours set) when it
+        has CA_ENABLE and a neighbour near, else the plain one; warm start carried over."""
+        v = self.vehicles[i]
+        use = bool(self.solvers) and v.params.get("CA_ENABLE") >= 0.5
+        slots: tuple[FloatArray, FloatArray] | None = None
+        if use:
+            slots = self._slots(i, v, t_s, x_ref, config)
+        if slots is None:
+            if self._used_avoid[i]:
+                plain.warm_start_from(self.solvers[i])
+            self._used_avoid[i] = False
+            return plain
+        solver = self.solvers[i]
+        if not self._used_avoid[i]:
+            solver.warm_start_from(plain)
+        self._used_avoid[i] = True
+        solver.set_neighbours(*slots)
+        self.avoid_solves += 1
+        return solver
+
+    def _slots(
+        self, i: int, v: Any, t_s: float, x_ref: FloatArray, config: NmpcConfig
+    ) -> tuple[FloatArray, FloatArray] | None:
+        d = float(v.params.get("CA_DIST_M"))
+        radius = float(v.params.get("CA_RADIUS_M"))
+        reach = radius + d + PREFILTER_MARGIN_M
+        p0 = v.x[0:3]
+        near = [b for b in self.heard.values() if np.linalg.norm(b.positions_m[0] - p0) <= reach]
+        if not near:
+            return None
+        n, ts = config.horizon, config.ts_s
+        views = [aligned(b, t_s, n, ts) for b in near]
+        others = np.stack([view[0] for view in views])
+        dists = np.array([d + view[1] for view in views])
+        own = np.repeat(p0[None], n, axis=0)
+        heading = x_ref[:, 3:5].mean(axis=0)
+        slots, dist = pick(own, others, dists, self.solvers[i].avoid.neighbours, radius, heading)
+        if len(slots) == 0:
+            return None
+        stages = round(float(v.params.get("CA_HORIZON_S")) / ts)
+        slots[:, max(1, stages) :] = FAR_AWAY_M
+        return slots, dist
+
+    def after_solves(
+        self,
+        t_s: float,
+        wall: float,
+        x: FloatArray,
+        used: list[NmpcSolver | None],
+        tick: int,
+        config: NmpcConfig,
+    ) -> None:
+        """Count brakes, broadcast every flying vehicle's prediction, send the MAVLink one."""
+        flying = [k for k, s in enumerate(used) if s is not None]
+        rows = None
+        if flying:
+            seqs = np.stack([used[k].predicted_inputs for k in flying])  # type: ignore[union-attr]
+            rows = broadcast_positions(x[flying], seqs, config)
+        period = max(1, round(1.0 / (TRAJECTORY_RATE_HZ * config.ts_s)))
+        row_of = {k: r for r, k in enumerate(flying)}
+        for k, v in enumerate(self.vehicles):
+            self._count_brake(k, v, used[k], t_s)
+            link = v.packet_filter
+            muted = bool(v.faults.link_lost) or (isinstance(link, ImpairedLink) and link.muted)
+            if k not in row_of or rows is None:
+                self._pending[k].clear()
+                if self._flying[k] and not muted:
+                    self.radio.withdraw(self.indices[k])
+                self._flying[k] = False
+                continue
+            self._flying[k] = True
+            cast = Broadcast(self.indices[k], t_s, config.ts_s, rows[row_of[k]])
+            if not muted:
+                self._send(k, link, cast, wall)
+            if tick % period == 0:
+                v.send(trajectory_waypoints(v.mav, int(t_s * 1e6), rows[row_of[k]][1:]))
+            self._release(k, wall)
+
+    def _send(self, k: int, link: Any, cast: Broadcast, wall: float) -> None:
+        imp = link.impairment if isinstance(link, ImpairedLink) else None
+        if imp is None or not imp.active:
+            self._pending[k].append((wall, cast))
+            return
+        rng = self._rng[k]
+        if imp.loss > 0.0 and rng.random() < imp.loss:
+            return
+        delay_s = rng.uniform(imp.delay_min_ms, imp.delay_max_ms) / 1000.0
+        self._pending[k].append((wall + delay_s, cast))
+
+    def _release(self, k: int, wall: float) -> None:
+        """Publish the newest broadcast whose delay is over (older ones are superseded)."""
+        due = [c for w, c in self._pending[k] if w <= wall]
+        if not due:
+            return
+        self._pending[k] = [(w, c) for w, c in self._pending[k] if w > wall]
+        newest = max(due, key=lambda c: c.stamp_s)
+        self.radio.publish(self.indices[k], newest.stamp_s, newest.ts_s, newest.positions_m)
+
+    def _count_brake(self, k: int, v: Any, solver: NmpcSolver | None, t_s: float) -> None:
+        braked = solver is not None and solver.last_status.status == STATUS_BRAKED
+        if solver is not None and braked:
+            self.brakes += 1
+            if not self._braking[k]:
+                v.record("ca_brake", t=t_s, message=solver.last_status.message)
+        self._braking[k] = braked
