@@ -17,7 +17,8 @@
 
 Each lazy case also reports exact searches, rounds and voxels expanded per exact search.
 
-Prints a table and, LAST, one JSON line. Run: ``/work/venv/bin/python bench/plan.py``.
+Prints a table and, LAST, one JSON line. Run: ``.venv/bin/python bench/plan.py``
+(after ``python -m gcs.planning.aot_build``; the table says which kernels ran).
 """
 
 from __future__ import annotations
@@ -43,6 +44,7 @@ from gcs.planning.assign import solve_assignment
 from gcs.planning.citymap import City, generate_city, generate_tall_city, mission_toml
 from gcs.planning.costmatrix import lazy_matrix
 from gcs.planning.costmodel import cell_costs
+from gcs.planning.kernels import backend
 from gcs.planning.plan import plan_mission
 from gcs.planning.search import astar_pairs, voxel_ids
 
@@ -268,6 +270,7 @@ def main() -> None:
     ap.add_argument("--cli-repeats", type=int, default=3, help="fresh gcs plan processes")
     args = ap.parse_args()
     out = bench_paper(args.repeats)
+    out["kernels"] = backend()  # aot: python -m gcs.planning.aot_build was run; jit: numba
     cold = cli_plan(ROOT / "missions" / "paper_4uav.toml", args.cli_repeats)
     out["paper_cli_wall_s"], out["paper_cli_total_s"] = cold["wall_s"], cold["total_s"]
     out["paper_cli_cpu_s"] = cold["cpu_s"]
@@ -306,7 +309,7 @@ def _table(o: dict[str, Any]) -> None:
         (
             "paper: gcs plan --json, fresh process (median)",
             f"{o['paper_cli_wall_s']:.2f} s wall, total {o['paper_cli_total_s'] * 1e3:.0f} ms",
-            f"< 1 s, < 50 ms; {o['paper_cli_cpu_s']:.2f} s CPU",
+            f"< 1 s, < 50 ms; {o['paper_cli_cpu_s']:.2f} s CPU; {o['kernels']} kernels",
         ),
         (
             "paper assignment / total cost",

@@ -68,7 +68,7 @@ def astar_rows(
         with lock:
             return next(queue, None)
 
-    def work(_: int) -> int:
+    def work(worker: int) -> int:  # one call per thread; worker unused
         ws = spaces.take()
         start = ws.expanded
         while (r := next_row()) is not None:
