@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from sitl_sim.nmpc import NmpcConfig
+from sitl_sim.nmpc.base import STATUS_NOT_SOLVED, SolveStatus
 from sitl_sim.process.cli import build_parser, make_config
 from sitl_sim.process.ports import reserve_block
 from sitl_sim.process.worker import Worker
@@ -17,8 +18,10 @@ from sitl_sim.process.worker import Worker
 class RecordingSolver:
     """Hovers, and keeps the shape of every reference it was asked to follow."""
 
-    def __init__(self) -> None:
+    def __init__(self, horizon: int) -> None:
         self.shapes: list[tuple[int, ...]] = []
+        self.predicted_inputs = np.tile([9.81, 0.0, 0.0], (horizon, 1))
+        self.last_status = SolveStatus(STATUS_NOT_SOLVED, 0, "recording", False)
 
     def solve(self, x: Any, u_prev: Any, ref: Any, weights: Any) -> Any:
         self.shapes.append(np.shape(ref))
@@ -35,7 +38,7 @@ def test_the_reference_follows_the_solvers_horizon() -> None:
         config = make_config(build_parser().parse_args(args))
         worker = Worker(config, list(config.vehicles), 0)
         try:
-            solver = RecordingSolver()
+            solver = RecordingSolver(7)
             worker.solvers, worker.nmpc_config = [solver], NmpcConfig(horizon=7)
             ap = worker.vehicles[0].autopilot
             ap.solver_ready = True
