@@ -176,3 +176,44 @@ def test_resume_counts_what_happened_unwatched_and_flies_on() -> None:
     result = fresh.fly_until_done(5.0)
     assert result.outcome is Outcome.SUCCESS, result.reason
     assert fresh.reached_goals == {"T1", "T2"}
+
+
+def test_reassignment_is_a_function_of_a_fleet_view() -> None:
+    from gcs.core import reassign as ra
+    from gcs.core.mission_build import build_vehicle_mission
+    from gcs.core.monitor import VehicleRun
+    from gcs.link.vehicle_state import VehicleSnapshot
+    from gcs.planning.plan import plan_mission
+    from gcs.planning.world import VoxelWorld
+
+    mission = load_mission(DATA / "fly_3v2g.toml")
+    plan = plan_mission(mission)
+    goals = {g.id: g for g in mission.goals}
+    runs = {a.id: VehicleRun(a, i + 1) for i, a in enumerate(mission.agents)}
+    for aid, path in plan.paths.items():
+        run = runs[aid]
+        run.goal, run.path, run.started_wall_s = goals[path.goal], path, 1.0
+        run.mission = build_vehicle_mission(
+            path, run.agent.start_m, goals[path.goal].position_m, mission.flight,
+            mission.world.geo_origin,
+        )  # fmt: skip
+        run.airborne = True
+    lost = next(iter(plan.paths))
+    runs[lost].lost = True
+
+    def snap(r: VehicleRun) -> VehicleSnapshot:
+        x, y, _z = r.agent.start_m
+        up = r.goal is not None
+        return VehicleSnapshot(
+            sysid=r.sysid, p_world_m=(x, y, 1.0 if up else 0.0), mission_seq=1,
+            landed_state="IN_AIR" if up else "ON_GROUND",
+        )  # fmt: skip
+
+    snaps = {r.sysid: snap(r) for r in runs.values()}
+    view = ra.FleetView(mission, VoxelWorld.from_spec(mission.world), runs, snaps, frozenset())
+    re = ra.replan(view, f"{lost} was lost")
+    assert re is not None and lost not in re.new_assignment
+    assert sorted(re.new_assignment.values()) == ["T1", "T2"]
+    missions = ra.continuation_missions(view, re)
+    spare = next(a for a in runs if a not in plan.paths)
+    assert spare in missions and missions[spare][1] is False  # from its pad: a take-off
