@@ -84,7 +84,7 @@ def run_one(n_v: int, n_g: int, args: argparse.Namespace) -> dict[str, object]:
         best = min(ref.sum_flight_s, sol.sum_flight_s)
         row["ref_sum_flight_s"] = round(ref.sum_flight_s, 1)
         row["ref_unserved"] = len(ref.unserved)
-        row["gap_pct"] = round(100.0 * (sol.sum_flight_s / best - 1.0), 2)
+        row["gap_pct"] = round(100.0 * (sol.sum_flight_s / best - 1.0), 2) if best > 0 else None
     base_sum, base_served, base_broken = hungarian_rounds(problem)
     row["baseline_sum_flight_s"] = round(base_sum, 1)
     row["baseline_served"] = base_served

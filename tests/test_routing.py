@@ -199,3 +199,13 @@ def test_malformed_problems_are_refused() -> None:
         RoutingProblem(
             (RouteVehicle("a"),), (RouteGoal("g", earliest_s=5, latest_s=1),), np.zeros((2, 2))
         )
+
+
+def test_a_time_limit_shorter_than_the_set_up_still_gives_routes() -> None:
+    """The limit covers building the model too; a search is never cut before it placed goals."""
+    rng = np.random.default_rng(1)
+    xy = [tuple(p) for p in rng.uniform(0, 2000, size=(210, 2))]
+    vehicles = [RouteVehicle(f"v{v}") for v in range(10)]
+    goals = [RouteGoal(f"g{g}", service_s=10.0) for g in range(200)]
+    sol = solve(_line_problem(vehicles, goals, xy), time_limit_s=0.001)  # type: ignore[arg-type]
+    assert not sol.unserved

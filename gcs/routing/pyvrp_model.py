@@ -53,20 +53,31 @@ class _Stop:
     every goal not placed yet, on each improvement and at least every PROGRESS_EVERY_S.
     """
 
-    def __init__(self, deadline: float, progress: Callable[[float], None] | None) -> None:
+    def __init__(
+        self, deadline: float, time_limit_s: float, progress: Callable[[float], None] | None
+    ) -> None:
         self._deadline = deadline
+        self._time_limit_s = time_limit_s
         self._progress = progress
         self._best = math.inf
         self._last = time.perf_counter()
+        self._first: float | None = None
+        self._initial = 0
 
     def __call__(self, best_cost: int) -> bool:
         now = time.perf_counter()
+        if self._first is None:
+            self._first, self._initial = now, best_cost
         if self._progress is not None and (
             best_cost < self._best or now - self._last >= PROGRESS_EVERY_S
         ):
             self._best, self._last = min(self._best, best_cost), now
             self._progress(best_cost / TIME_UNITS_PER_S)
-        return now > self._deadline
+        # past the deadline, but never with nothing placed yet while the search has had less
+        # than the time limit itself (a big problem can use the whole limit on set-up)
+        return now > self._deadline and (
+            best_cost < self._initial or now > self._first + self._time_limit_s
+        )
 
 
 def _profile_matrix(
@@ -198,7 +209,7 @@ def solve_orders(
     # is not bounded by it and takes seconds on a thousand goals)
     result = pyvrp.solve(
         data,
-        stop=_Stop(deadline, progress),
+        stop=_Stop(deadline, time_limit_s, progress),
         seed=seed,
         collect_stats=False,
         display=False,
