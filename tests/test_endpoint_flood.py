@@ -18,7 +18,10 @@ from gcs.planning.costmodel import cell_costs, path_cost
 from gcs.planning.search import multi_target_kernel, voxel_ids, voxel_indices
 
 EXPANDED_BOUND = 150_000
-"""Voxels all the searches of one 4 x 4 matrix may expand (the grid has 400 000)."""
+"""Voxels all the searches of one full 4 x 4 matrix may expand (the grid has 400 000)."""
+LAZY_EXPANDED_BOUND = 20_000
+"""The same for the lazy matrix (its optimal assignment with exact assigned costs): about
+12 000 with the escape balls, 2.2 M without them."""
 
 
 @pytest.fixture(scope="module")
@@ -60,7 +63,7 @@ def test_lazy_matrix_in_risk_zones_is_exact_without_flood(risky) -> None:  # typ
     assert asg.total_cost == pytest.approx(want.total_cost, rel=1e-12)
     assert np.all(m.costs[m.exact] == pytest.approx(oracle[m.exact], rel=1e-12))
     assert np.all(m.costs[~m.exact] <= oracle[~m.exact] + 1e-9)
-    assert m.expanded < EXPANDED_BOUND
+    assert m.expanded < LAZY_EXPANDED_BOUND
 
 
 def test_full_mode_plans_paths_without_searching_again(monkeypatch) -> None:  # type: ignore[no-untyped-def]
