@@ -27,6 +27,7 @@ from gcs.planning.search import NO_BALLS, voxel_ids
 pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 ROOT = Path(__file__).resolve().parent.parent
+pytestmark = pytest.mark.timeout(900)  # the first test may build the extension (about a minute)
 
 
 @pytest.fixture(scope="module")
