@@ -45,7 +45,15 @@ class ContactBoard:
 
     def __init__(self, raw: Any, n_vehicles: int) -> None:
         self._raw = raw  # keeps the shared buffer alive
-        self.table: FloatArray = np.frombuffer(raw, dtype=np.float64).reshape(n_vehicles, COLUMNS)
+        flat = np.frombuffer(raw, dtype=np.float64)
+        columns = len(flat) // max(1, n_vehicles)
+        self.table: FloatArray = flat.reshape(n_vehicles, columns)
+        # a buffer of contact columns only (an older caller) gets a radio of this process
+        self._radio: FloatArray = (
+            self.table[:, CONTACT_COLUMNS:COLUMNS]
+            if columns >= COLUMNS
+            else np.zeros((n_vehicles, RADIO_COLUMNS))
+        )
 
     @classmethod
     def local(cls, n_vehicles: int) -> ContactBoard:
@@ -55,8 +63,7 @@ class ContactBoard:
     @property
     def radio_table(self) -> FloatArray:
         """The radio part of every row (n, RADIO_COLUMNS), a view over the shared buffer."""
-        view: FloatArray = self.table[:, CONTACT_COLUMNS:]
-        return view
+        return self._radio
 
     def write(self, index: int, position_m: FloatArray, state: float) -> None:
         """Publish vehicle ``index``'s position and state."""
