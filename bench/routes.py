@@ -2,7 +2,8 @@
 goals on city maps (D*+ costs between all points) or random points.
 
 Per instance: the time the all-points costs took, the routes at the time limit (default: the
-missions' default) with their solve time and flight-time sum, the best sum of a run 10 x as
+missions' default) with their solve time (wall, and the CPU the solver got: on a loaded
+machine far less than the wall time, and the result is worse for it) and flight-time sum, the best sum of a run 10 x as
 long and the gap to it, the goals left unserved, and the one-goal-per-vehicle baseline:
 today's Hungarian method run in rounds (each round gives every vehicle at most one more goal,
 from where it is), which keeps capabilities and payloads but not time windows nor endurance
@@ -69,12 +70,15 @@ def run_one(n_v: int, n_g: int, args: argparse.Namespace) -> dict[str, object]:
         t0 = time.perf_counter()
         problem = random_problem(n_v, n_g, args.seed)
         costs_s = time.perf_counter() - t0
+    cpu0 = time.process_time()
     sol = solve(problem, args.limit, seed=args.seed)
+    cpu_s = time.process_time() - cpu0
     row: dict[str, object] = {
         "size": f"{n_v}x{n_g}",
         "map": args.map,
         "costs_s": round(costs_s, 2),
         "solve_s": round(sol.solve_s, 2),
+        "solve_cpu_s": round(cpu_s, 2),
         "planned_s": round(costs_s + sol.solve_s, 2),
         "sum_flight_s": round(sol.sum_flight_s, 1),
         "unserved": len(sol.unserved),
@@ -101,7 +105,7 @@ def main() -> None:
     ap.add_argument("--no-ref", action="store_true", help="skip the 10x reference runs")
     args = ap.parse_args()
     rows = []
-    cols = ("size", "costs_s", "solve_s", "planned_s", "sum_flight_s", "unserved")
+    cols = ("size", "costs_s", "solve_s", "solve_cpu_s", "planned_s", "sum_flight_s", "unserved")
     cols += ("ref_sum_flight_s", "gap_pct", "baseline_sum_flight_s", "baseline_served")
     print(" ".join(f"{c:>14}" for c in cols), flush=True)
     for size in args.sizes.split(","):
