@@ -1,15 +1,15 @@
 """Routing bench (issue 15): seeded heterogeneous instances, 4 x 40, 16 x 200 and 50 x 1000
 goals on city maps (D*+ costs between all points) or random points.
 
-Per instance: the time the all-points costs took, the routes at the time limit (default: the
+Per instance: the time the all-points costs took; the routes at the time limit (default: the
 missions' default) with their solve time (wall, and the CPU the solver got: on a loaded
-machine far less than the wall time, and the result is worse for it) and flight-time sum, the best sum of a run 10 x as
-long and the gap to it, the goals left unserved, and the one-goal-per-vehicle baseline:
-today's Hungarian method run in rounds (each round gives every vehicle at most one more goal,
-from where it is), which keeps capabilities and payloads but not time windows nor endurance
-(its routes that break them are counted). A table, then one JSON line. Usage:
-``python bench/routes.py [--sizes 4x40,16x200,50x1000] [--map city|random] [--limit S]
-[--seed N] [--no-ref]``.
+machine far less than the wall time, and the result is worse for it) and flight-time sum;
+the best sum of a run 10 x as long and the gap to it; the goals left unserved; and the
+one-goal-per-vehicle baseline: today's Hungarian method run in rounds (each round gives every
+vehicle at most one more goal, from where it is), which keeps capabilities and payloads but
+not time windows nor endurance (its routes that break them are counted). A table, then one
+JSON line. Usage: ``python bench/routes.py [--sizes 4x40,16x200,50x1000] [--map city|random]
+[--limit S] [--seed N] [--no-ref]``.
 """
 
 from __future__ import annotations
