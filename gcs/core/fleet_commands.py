@@ -207,7 +207,9 @@ class FleetCommands:
             a: link.snapshot(r.sysid).p_world_m for a, r in self.runs.items() if r.sysid in heard
         }
         where = {a: p for a, p in known.items() if p is not None}
-        up, blocked = split_landings(up, where, self.mission.flight.separation_m)
+        placed = [a for a in up if a in where]  # no position known: nothing known under it
+        _clear, blocked = split_landings(placed, where, self.mission.flight.separation_m)
+        up = [a for a in up if a not in blocked]
         for a, (under, h_m) in blocked.items():
             self.bus.emit(ev.Alert(message=f"{a} not landed: {under} is {h_m:.2f} m under it"))
         if up:
