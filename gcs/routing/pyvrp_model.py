@@ -34,6 +34,8 @@ G_PER_KG = 1000
 BIG = 1 << 40
 """An edge no route can take (a duration beyond every shift)."""
 NO_LIMIT = (1 << 62) - 1
+RANDOM_START_MAX_GOALS = 300
+"""Up to this many goals the search starts from PyVRP's own (random, improved) solution."""
 PROGRESS_EVERY_S = 0.5
 """Progress is reported at least this often while the solver searches."""
 
@@ -54,20 +56,24 @@ class _Stop:
     """
 
     def __init__(
-        self, deadline: float, time_limit_s: float, progress: Callable[[float], None] | None
+        self,
+        deadline: float,
+        time_limit_s: float,
+        progress: Callable[[float], None] | None,
+        empty_cost: int,
     ) -> None:
         self._deadline = deadline
+        self._empty_cost = empty_cost
         self._time_limit_s = time_limit_s
         self._progress = progress
         self._best = math.inf
         self._last = time.perf_counter()
         self._first: float | None = None
-        self._initial = 0
 
     def __call__(self, best_cost: int) -> bool:
         now = time.perf_counter()
         if self._first is None:
-            self._first, self._initial = now, best_cost
+            self._first = now
         if self._progress is not None and (
             best_cost < self._best or now - self._last >= PROGRESS_EVERY_S
         ):
@@ -76,7 +82,7 @@ class _Stop:
         # past the deadline, but never with nothing placed yet while the search has had less
         # than the time limit itself (a big problem can use the whole limit on set-up)
         return now > self._deadline and (
-            best_cost < self._initial or now > self._first + self._time_limit_s
+            best_cost < self._empty_cost or now > self._first + self._time_limit_s
         )
 
 
@@ -204,16 +210,17 @@ def solve_orders(
         return orders
     deadline = time.perf_counter() + time_limit_s
     data = build_data(problem, goals, deadline_s)
-    # every goal is optional, so the empty solution is feasible: starting there keeps the whole
-    # run inside the time limit (PyVRP's default start, a local search from a random solution,
-    # is not bounded by it and takes seconds on a thousand goals)
+    # PyVRP's default start, a local search from a random solution, is a little better on
+    # small problems but is not bounded by the time limit (seconds on a thousand goals);
+    # every goal is optional, so the empty solution is a feasible start there
+    empty = len(goals) > RANDOM_START_MAX_GOALS
     result = pyvrp.solve(
         data,
-        stop=_Stop(deadline, time_limit_s, progress),
+        stop=_Stop(deadline, time_limit_s, progress, sum(c.prize for c in data.clients())),
         seed=seed,
         collect_stats=False,
         display=False,
-        initial_solution=pyvrp.Solution(data, []),
+        initial_solution=pyvrp.Solution(data, []) if empty else None,
     )
     for route in result.best.routes():
         orders[route.vehicle_type()] = [goals[a.idx] for a in route if a.is_client()]
