@@ -20,22 +20,12 @@ from gcs.errors import CommandDenied, LinkError
 from gcs.link.connection import GCS_SYSTEM_ID, Link
 
 MAV = mavlink2
-MAV_CMD_NAV_RETURN_TO_LAUNCH = MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH
-MAV_CMD_NAV_LAND = MAV.MAV_CMD_NAV_LAND
-MAV_CMD_DO_SET_MODE = MAV.MAV_CMD_DO_SET_MODE
-MAV_CMD_MISSION_START = MAV.MAV_CMD_MISSION_START
+"""MAVLink ids are pymavlink's (``MAV.MAV_CMD_NAV_LAND``, ...); PX4's modes are mavutil's."""
 MAV_CMD_COMPONENT_ARM_DISARM = MAV.MAV_CMD_COMPONENT_ARM_DISARM
-MAV_CMD_SET_MESSAGE_INTERVAL = MAV.MAV_CMD_SET_MESSAGE_INTERVAL
 COMMAND_RETRIES = 8
-MAV_RESULT_ACCEPTED = MAV.MAV_RESULT_ACCEPTED
-MAV_RESULT_IN_PROGRESS = MAV.MAV_RESULT_IN_PROGRESS
-MAV_RESULT_UNSUPPORTED = MAV.MAV_RESULT_UNSUPPORTED
-CUSTOM_MODE_ENABLED = MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
 PX4_MAIN_AUTO = mavutil.PX4_CUSTOM_MAIN_MODE_AUTO
 PX4_AUTO_LOITER = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER
 PX4_AUTO_MISSION = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_MISSION
-PX4_AUTO_RTL = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_RTL
-PX4_AUTO_LAND = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LAND
 
 
 def result_name(result: int) -> str:
@@ -69,10 +59,10 @@ def send_command(
                 ack = sub.get(left)
                 if ack is None or ack.command != command or not _for_us(ack):
                     continue
-                if ack.result == MAV_RESULT_IN_PROGRESS:
+                if ack.result == MAV.MAV_RESULT_IN_PROGRESS:
                     deadline = time.monotonic() + timeout_s
                     continue
-                if ack.result != MAV_RESULT_ACCEPTED:
+                if ack.result != MAV.MAV_RESULT_ACCEPTED:
                     raise CommandDenied(
                         f"system id {sysid} denied {command_name(command)}: "
                         f"{result_name(ack.result)}"
@@ -101,15 +91,17 @@ def disarm(link: Link, sysid: int) -> None:
 
 def set_px4_mode(link: Link, sysid: int, main: int, sub: int = 0) -> None:
     """DO_SET_MODE with a PX4 main and sub mode."""
-    send_command(link, sysid, MAV_CMD_DO_SET_MODE, (CUSTOM_MODE_ENABLED, main, sub))
+    send_command(
+        link, sysid, MAV.MAV_CMD_DO_SET_MODE, (MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
+    )
 
 
 def start_mission(link: Link, sysid: int) -> None:
     """MISSION_START from item 0; AUTO.MISSION mode if the vehicle lacks the command."""
     try:
-        send_command(link, sysid, MAV_CMD_MISSION_START, (0.0, 0.0))
+        send_command(link, sysid, MAV.MAV_CMD_MISSION_START, (0.0, 0.0))
     except CommandDenied as exc:
-        if result_name(MAV_RESULT_UNSUPPORTED) not in str(exc):
+        if result_name(MAV.MAV_RESULT_UNSUPPORTED) not in str(exc):
             raise
         set_px4_mode(link, sysid, PX4_MAIN_AUTO, PX4_AUTO_MISSION)
 
@@ -121,14 +113,14 @@ def hold(link: Link, sysid: int) -> None:
 
 def land(link: Link, sysid: int) -> None:
     """Land where the vehicle is."""
-    send_command(link, sysid, MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, float("nan")) + (0.0,) * 3)
+    send_command(link, sysid, MAV.MAV_CMD_NAV_LAND, (0.0, 0.0, 0.0, float("nan")) + (0.0,) * 3)
 
 
 def return_to_launch(link: Link, sysid: int) -> None:
     """Return to the launch position and land."""
-    send_command(link, sysid, MAV_CMD_NAV_RETURN_TO_LAUNCH)
+    send_command(link, sysid, MAV.MAV_CMD_NAV_RETURN_TO_LAUNCH)
 
 
 def set_message_interval(link: Link, sysid: int, msg_id: int, interval_s: float) -> None:
     """SET_MESSAGE_INTERVAL for one message id."""
-    send_command(link, sysid, MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval_s * 1e6))
+    send_command(link, sysid, MAV.MAV_CMD_SET_MESSAGE_INTERVAL, (msg_id, interval_s * 1e6))
