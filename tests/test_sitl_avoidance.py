@@ -8,6 +8,7 @@ import json
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 from mav_raw_client import RawClient, from_system
@@ -62,7 +63,7 @@ def _closest_m(logs: Path) -> float:
     return min(float(s["closest_approach_m"]) for s in stats)
 
 
-def _swap(tmp_path: Path, avoid: bool) -> tuple[float, list[bool], bool]:
+def _swap(tmp_path: Path, avoid: bool) -> tuple[float, list[bool], bool, Any]:
     """Both vehicles take off, then each flies to the other's place at once."""
     logs = tmp_path / "logs"
     extra = ["--workers", "2", "--param", f"CA_ENABLE={int(avoid)}"]
@@ -79,6 +80,10 @@ def _swap(tmp_path: Path, avoid: bool) -> tuple[float, list[bool], bool]:
             goals = [(8.0, 0.0, alt), (0.0, 0.0, alt)]
             p1.reposition(goals[0])
             p2.reposition(goals[1])
+            trajectory = client.wait_for(
+                lambda m: from_system(v1.sysid, "TRAJECTORY_REPRESENTATION_WAYPOINTS")(m), 5.0
+            )
+            here = v1.fresh_truth().position_ned_m
             deadline = time.monotonic() + 15.0
             while time.monotonic() < deadline:
                 truths = [v1.fresh_truth(), v2.fresh_truth()]
@@ -97,17 +102,22 @@ def _swap(tmp_path: Path, avoid: bool) -> tuple[float, list[bool], bool]:
             ]
         finally:
             client.close()
-    return _closest_m(logs), reached, crashed
+    return _closest_m(logs), reached, crashed, (trajectory, here)
 
 
 def test_head_on_pair_passes_with_the_distance_kept(tmp_path: Path) -> None:
-    closest, reached, crashed = _swap(tmp_path, avoid=True)
+    closest, reached, crashed, (trajectory, here) = _swap(tmp_path, avoid=True)
     assert not crashed
     assert reached == [True, True]
     assert closest >= SEPARATION_M - 0.05, closest
+    # the ground station sees the predicted trajectory: 5 points of the next second, NED
+    assert trajectory is not None and trajectory.valid_points == 5
+    first = (trajectory.pos_x[0], trajectory.pos_y[0], trajectory.pos_z[0])
+    assert math.dist(first, here) < 1.5
+    assert all(math.isfinite(x) for x in trajectory.pos_x)
 
 
 def test_head_on_pair_touches_without_avoidance(tmp_path: Path) -> None:
-    closest, _, crashed = _swap(tmp_path, avoid=False)
+    closest, _, crashed, _ = _swap(tmp_path, avoid=False)
     assert crashed
     assert closest < 0.5, closest

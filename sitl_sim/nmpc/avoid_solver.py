@@ -1,10 +1,11 @@
 """What every avoiding NMPC backend shares: the neighbour slots and the braking fallback.
 
-A solve that does not converge within its budget (or leaves the separation rows violated)
-is not flown: the vehicle brakes along its path instead (:func:`brake_input`), and the
-solver counts it in ``brakes``. Why: an unconverged iterate of the penalty method may still
-cut through a neighbour's predicted positions; braking in a straight line is what the
-neighbours' own predictions of this vehicle can best absorb.
+A solve that does not converge within its budget is checked: its predicted path is flown if
+it keeps every neighbour's distance (within GAP_TOLERANCE_M); otherwise the vehicle brakes
+along its path instead (:func:`brake_input`), and the solver counts it in ``brakes``. Why:
+an unconverged iterate of the penalty method may cut through a neighbour's predicted
+positions; braking in a straight line is what the neighbours' own predictions of this
+vehicle can best absorb.
 """
 
 from __future__ import annotations
@@ -14,12 +15,15 @@ import math
 import numpy as np
 
 from sitl_sim.dynamics.plant import NX
-from sitl_sim.nmpc.avoid_model import AvoidConfig, AvoidLayout, empty_slots
-from sitl_sim.nmpc.base import STATUS_CONVERGED, NmpcSolver, SolveStatus
+from sitl_sim.nmpc.avoid_model import FAR_AWAY_M, AvoidConfig, AvoidLayout, empty_slots
+from sitl_sim.nmpc.base import STATUS_CONVERGED, STATUS_NOT_CONVERGED, NmpcSolver, SolveStatus
 from sitl_sim.nmpc.model import FloatArray, NmpcConfig, NmpcWeights
+from sitl_sim.nmpc.neighbours import broadcast_positions
 
 STATUS_BRAKED = "braked"
 """The solve did not converge in its budget; the braking input was flown instead."""
+GAP_TOLERANCE_M = 0.02
+"""An unconverged solve is flown when its predicted path keeps every distance within this."""
 BRAKE_TIME_S = 1.0
 """Velocity time constant of the braking input, s."""
 BRAKE_MAX_ACCEL_MPS2 = 4.0
@@ -74,6 +78,19 @@ class AvoidingSolver(NmpcSolver):
         """The avoiding problem's parameter vector from the base one."""
         return self.avoid_layout.pack_neighbours(base, self._separation_m, self._slots)
 
+    def predicted_gap_m(self, x0: FloatArray) -> float:
+        """Smallest |p_k - q_j,k| - d_j over the slots and stages of the last sequence's
+        predicted path from x0 (inf without neighbours), m."""
+        active = self._slots[:, 0, 0] < FAR_AWAY_M * 0.5
+        if not active.any():
+            return float("inf")
+        seq = self.predicted_inputs[None]
+        path = broadcast_positions(np.asarray(x0)[None], seq, self.config)[0, 1:]
+        slots = self._slots[active]
+        live = slots[:, :, 0] < FAR_AWAY_M * 0.5
+        gaps = np.linalg.norm(slots - path[None], axis=2) - self._separation_m[active][:, None]
+        return float(np.where(live, gaps, np.inf).min())
+
     def solve(
         self,
         x0: FloatArray,
@@ -88,6 +105,8 @@ class AvoidingSolver(NmpcSolver):
             return u0
         if not np.isfinite(x0).all():
             return u0
+        if status.status == STATUS_NOT_CONVERGED and self.predicted_gap_m(x0) >= -GAP_TOLERANCE_M:
+            return u0  # stopped early, but its predicted path keeps every distance: fly it
         self.brakes += 1
         self.last_status = SolveStatus(STATUS_BRAKED, status.iterations, status.message, True)
         u_brake = brake_input(np.asarray(x0, dtype=np.float64), self.config)

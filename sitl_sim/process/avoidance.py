@@ -58,6 +58,8 @@ class WorkerAvoidance:
         self.closest_m = float("inf")
         """Smallest distance between centres of one of these vehicles and any other, both
         in the air, over every tick so far (what the worker's stats report), m."""
+        self.closest_at: tuple[float, int, int] | None = None
+        """(simulated time, fleet index, other fleet index) of the closest approach."""
 
     def load(self, backend: str) -> None:
         """Build one avoiding solver per vehicle (after the plain ones); avoidance stays off
@@ -75,7 +77,7 @@ class WorkerAvoidance:
             print(f"sitl-sim: collision avoidance unavailable: {exc}", file=sys.stderr)
             self.solvers = []
 
-    def watch(self) -> None:
+    def watch(self, t_s: float) -> None:
         """Track the closest approach (call after the board holds this tick's positions)."""
         states = self.board.states()
         own = np.array(self.indices, dtype=np.int64)
@@ -87,7 +89,10 @@ class WorkerAvoidance:
         dist[np.arange(len(own)), own] = np.inf
         dist[~airborne[own], :] = np.inf
         dist[:, ~airborne] = np.inf
-        self.closest_m = min(self.closest_m, float(dist.min()))
+        r, c = np.unravel_index(int(np.argmin(dist)), dist.shape)
+        if float(dist[r, c]) < self.closest_m:
+            self.closest_m = float(dist[r, c])
+            self.closest_at = (t_s, int(own[r]), int(c))
 
     def refresh(self) -> None:
         """Read every other vehicle's newest broadcast (once per tick)."""

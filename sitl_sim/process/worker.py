@@ -243,7 +243,7 @@ class Worker:
             ]
         )
         self.board.write_many(self.indices, np.stack([v.x for v in self.vehicles]), states)
-        self.avoidance.watch()
+        self.avoidance.watch(t)
         for mine, other in self.board.resolve(self.indices, self.config.flight.body_radius_m):
             self._collide(t, mine, other)
 
@@ -282,6 +282,7 @@ class Worker:
             "ca_avoiding_solves": self.avoidance.avoid_solves,
             "ca_brakes": self.avoidance.brakes,
             "closest_approach_m": self.avoidance.closest_m,
+            "closest_approach_at": self.avoidance.closest_at,
         }
 
 
