@@ -190,3 +190,41 @@ def test_equal_cost_assignments_prefer_the_smaller_sum_of_squares() -> None:
     assert solve_assignment(crossing, capt_ties=True).pairs == ((0, 1), (1, 0))
     for costs in (diagonal, crossing):
         assert solve_assignment(costs, capt_ties=True).total_cost == 4.0
+
+
+def test_a_pad_below_the_goals_ground_is_predicted_on_the_pad() -> None:
+    # a vehicle on a street pad (z 0) landing on a 7 m roof: while it waits its start delay
+    # and while it climbs it is where it is, not lifted towards the roof
+    legs = FlightLegs(
+        "A1", (0.0, 0.0, 0.0), ((0.0, 0.0, 9.0), (3.0, 0.0, 9.0)), 1.0, 7.0, start_delay_s=10.0
+    )
+    tr = predict(legs, VehicleProfile())
+    waiting = tr.at(np.array([0.0, 5.0, 9.9]))
+    assert np.allclose(waiting, 0.0), waiting
+    climbing = tr.at(np.array([10.0 + 0.05 + 2.0]))[0]
+    assert climbing[2] < 3.0, climbing  # about 1 m/s from the pad
+    assert abs(tr.at(np.array([tr.end_s + 1.0]))[0][2] - 7.0) < 1e-6  # landed on the roof
+
+
+def test_a_vehicle_at_rest_is_passed_with_the_error_budget(tmp_path: Path) -> None:
+    # A2 comes to rest (hovers) at T2 first; A1's straight line to T1 passes T2 1.05 m away:
+    # that keeps separation_m but not the budget of a vehicle at rest ending off its point,
+    # so one of them waits and the pair keeps separation_m + rest_margin_m meanwhile
+    margin = VehicleProfile().rest_margin_m
+    path = write_mission(
+        tmp_path / "m.toml", ((-6.0, -4.0, -1.0), (8.0, 4.0, 2.2)), [],
+        [(-5.0, 0.0, 0.0), (1.0, 2.6, 0.0)], [(6.0, 0.0, 1.0), (1.0, 1.05, 1.0)],
+        flight='at_goal = "hover"',
+    )  # fmt: skip
+    mission = load_mission(path)
+    dec = deconflict_forced(mission, [("A1", "T1"), ("A2", "T2")])
+    assert not dec.unresolved
+    a1, a2 = dec.trajectories["A1"], dec.trajectories["A2"]
+    t = np.arange(0.0, max(a1.end_s, a2.end_s) + 2.0, 0.05)
+    d = np.linalg.norm(a1.at(t) - a2.at(t), axis=1)
+    a2_resting = t > a2.end_s
+    a1_moving = (t >= a1.start_s) & (t <= a1.end_s)
+    both = a2_resting & a1_moving
+    assert not both.any() or d[both].min() >= 1.0 + margin - 0.01, d[both].min()
+    undone = deconflict_forced(mission, [("A1", "T1"), ("A2", "T2")], enabled=False)
+    assert undone.conflicts_before  # the bare plan passes the resting A2 too close

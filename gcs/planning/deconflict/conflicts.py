@@ -39,6 +39,11 @@ class Samples:
     dt_s: float
     points_m: FloatArray
     """(n, T, 3) positions, world metres."""
+    moving: NDArray[np.bool_] | None = None
+    """(n, T): the vehicle moves then (between leaving its start and coming to rest); None:
+    not known (every pair is held to the plain separation)."""
+    resting: NDArray[np.bool_] | None = None
+    """(n, T): the vehicle rests at its final point then (landed, or hovering at its goal)."""
 
 
 @dataclass(frozen=True)
@@ -106,30 +111,78 @@ def sample(trajectories: Sequence[Trajectory], horizon_s: float, dt_s: float) ->
     return Samples(tuple(t.agent for t in trajectories), dt_s, points)
 
 
-def find_conflicts(s: Samples, separation_m: float, margin_s: float = 0.0) -> list[Conflict]:
-    """Every pair whose predicted bodies come closer than the separation (with the margin)."""
-    w = window_samples(margin_s, s.dt_s)
-    reach = reach_m(s.points_m, w)
-    out: list[Conflict] = []
-    for i in range(len(s.agents)):
-        others = s.points_m[i + 1 :]
-        if others.shape[0] == 0:
+FAR_M = 1e6
+"""Where a vehicle is put when a check does not apply to it then (each at its own point)."""
+
+
+def _close_pairs(
+    points_m: FloatArray, separation_m: float, w: int, against_m: FloatArray | None = None
+) -> list[tuple[int, int]]:
+    """Every pair (i < j) of tracks closer than the separation within the shift window; with
+    ``against_m``, track i of ``points_m`` against track j of ``against_m`` and the reverse."""
+    reach = reach_m(points_m, w)
+    other_m = points_m if against_m is None else against_m
+    other_reach = reach if against_m is None else reach_m(against_m, w)
+    out: list[tuple[int, int]] = []
+    for i in range(points_m.shape[0]):
+        if i + 1 >= points_m.shape[0]:
             continue
-        bad = too_close(s.points_m[i], reach[i], others, separation_m, w)
-        for k in np.flatnonzero(bad):
-            j = i + 1 + int(k)
-            d = np.linalg.norm(s.points_m[i] - s.points_m[j], axis=-1)
-            t = int(np.argmin(d))
-            mid = 0.5 * (s.points_m[i, t] + s.points_m[j, t])
-            out.append(
-                Conflict(
-                    s.agents[i],
-                    s.agents[j],
-                    t * s.dt_s,
-                    float(d[t]),
-                    (float(mid[0]), float(mid[1]), float(mid[2])),
-                )
+        bad = too_close(points_m[i], reach[i], other_m[i + 1 :], separation_m, w)
+        if against_m is not None:
+            bad |= too_close(other_m[i], other_reach[i], points_m[i + 1 :], separation_m, w)
+        out += [(i, i + 1 + int(k)) for k in np.flatnonzero(bad)]
+    return out
+
+
+def _only_when(points_m: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
+    """The tracks where the mask holds, elsewhere each vehicle far away at its own point."""
+    far = np.zeros_like(points_m)
+    far[:, :, 0] = FAR_M * np.arange(1, points_m.shape[0] + 1)[:, None]
+    masked: FloatArray = np.where(mask[:, :, None], points_m, far)
+    return masked
+
+
+def find_conflicts(
+    s: Samples, separation_m: float, margin_s: float = 0.0, rest_margin_m: float = 0.0
+) -> list[Conflict]:
+    """Every pair whose predicted bodies come closer than the separation (with the timing
+    margin), and, with ``rest_margin_m`` and known ``moving`` / ``resting`` samples, every
+    pair closer than ``separation_m + rest_margin_m`` while one moves and the other rests at
+    its final point (a landing or a hover ends off its point; a pad or a parked vehicle is
+    where it was measured)."""
+    w = window_samples(margin_s, s.dt_s)
+    pairs = _close_pairs(s.points_m, separation_m, w)
+    both: dict[tuple[int, int], NDArray[np.bool_]] = {}
+    if rest_margin_m > 0 and s.moving is not None and s.points_m.shape[0] > 1:
+        moving = s.moving
+        placed = s.resting if s.resting is not None else np.zeros_like(moving)
+        seen = set(pairs)
+        near = _close_pairs(
+            _only_when(s.points_m, moving),
+            separation_m + rest_margin_m,
+            w,
+            _only_when(s.points_m, placed),
+        )
+        for i, j in near:
+            if (i, j) not in seen:
+                pairs.append((i, j))
+                both[(i, j)] = (moving[i] & placed[j]) | (placed[i] & moving[j])
+    out: list[Conflict] = []
+    for i, j in sorted(pairs):
+        d = np.linalg.norm(s.points_m[i] - s.points_m[j], axis=-1)
+        if (i, j) in both and both[(i, j)].any():
+            d = np.where(both[(i, j)], d, np.inf)
+        t = int(np.argmin(d))
+        mid = 0.5 * (s.points_m[i, t] + s.points_m[j, t])
+        out.append(
+            Conflict(
+                s.agents[i],
+                s.agents[j],
+                t * s.dt_s,
+                float(d[t]),
+                (float(mid[0]), float(mid[1]), float(mid[2])),
             )
+        )
     return out
 
 

@@ -6,9 +6,12 @@ final point. Each reserved vehicle is the same three phases with a fixed delay (
 is on its "pad" for ever). Two phases closer than the separation at times within the timing
 window (``w`` samples of relative shift, see :mod:`gcs.planning.deconflict.conflicts`) forbid a set
 of delays: moving against moving forbids ``d`` near ``t - u`` for each close pair of samples
-(found with k-d trees), and each pad or final point forbids a half-line of delays. The
-smallest delay left is the vehicle's start delay; the work does not grow with how long the
-vehicle would have to wait.
+(found with k-d trees), and each pad or final point forbids a half-line of delays. Moving
+against a final point (a landing or a hover ends off its point) keeps the separation plus
+the profile's ``rest_margin_m``; the rest (moving against moving: the timing window covers
+it; pads and parked vehicles, where they were measured; two points at rest) the separation.
+The smallest delay left is the vehicle's start delay; the work does not grow with how long
+the vehicle would have to wait.
 """
 
 from __future__ import annotations
@@ -60,8 +63,10 @@ class Phases:
 class DelaySearch:
     """The reserved vehicles and the delay search against them."""
 
-    def __init__(self, separation_m: float, window: int) -> None:
+    def __init__(self, separation_m: float, window: int, rest_margin_m: float = 0.0) -> None:
         self.r = separation_m - TOL_M
+        self.r_rest = separation_m + rest_margin_m - TOL_M
+        """Moving against a final point: the separation plus the error budget at rest."""
         self.w = window
         self.reserved: list[Phases] = []
 
@@ -80,8 +85,8 @@ class DelaySearch:
         blockers: list[str] = []
         involved: list[Phases] = []
         mine = track.kdtree()
-        lo_box = track.moving.min(axis=0) - self.r
-        hi_box = track.moving.max(axis=0) + self.r
+        lo_box = track.moving.min(axis=0) - self.r_rest
+        hi_box = track.moving.max(axis=0) + self.r_rest
         for other in self.reserved:
             olo, ohi = other.moving.min(axis=0), other.moving.max(axis=0)
             if (olo > hi_box).any() or (ohi < lo_box).any():
@@ -132,7 +137,7 @@ class DelaySearch:
         u_pad = near_u(o.pad)
         if u_pad.size:
             add(0, o.t0 + w - int(u_pad.min()))
-        u_fin = near_u(o.final)
+        u_fin = np.asarray(mine.query_ball_point(o.final, self.r_rest), dtype=np.int64)
         if u_fin.size:
             add(o.end - w - int(u_fin.max()), big)
         # my pad (t < d) against its moving samples and its final point
@@ -146,7 +151,7 @@ class DelaySearch:
             add(o.end - w, big)
         # my final point (t >= d + U) against its moving samples, its pad and its final point
         d_fin = np.linalg.norm(o.moving - x.final, axis=1)
-        k_fin = np.flatnonzero(d_fin < r)
+        k_fin = np.flatnonzero(d_fin < self.r_rest)
         if k_fin.size:
             add(0, o.t0 + int(k_fin.max()) - u_end + w)
         if float(np.linalg.norm(x.final - o.pad)) < r:

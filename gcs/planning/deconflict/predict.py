@@ -66,6 +66,8 @@ class Trajectory:
     """When each waypoint is reached (the take-off point first when there is one), s."""
     end_s: float
     """When the vehicle comes to rest for good (landed, or holding at its goal), s."""
+    start_s: float = 0.0
+    """When it leaves its start (its start delay), s: it moves from then until ``end_s``."""
 
     def at(self, times_s: FloatArray) -> FloatArray:
         """Positions (n, 3) at the given times (n,)."""
@@ -168,6 +170,7 @@ def predict(legs: FlightLegs, profile: VehicleProfile) -> Trajectory:
         if legs.hold_at(k) > 0:
             ref.hold(np.asarray(wp, dtype=np.float64), legs.hold_at(k))
     goal = np.asarray(legs.waypoints_m[-1] if legs.waypoints_m else legs.start_m)
+    descent_from = 0
     if legs.land_z_m is None or not legs.lands:
         ref.hold(goal, 0.0)
         end = ref.t + lag
@@ -175,13 +178,18 @@ def predict(legs: FlightLegs, profile: VehicleProfile) -> Trajectory:
         ref.leg(np.array([goal[0], goal[1], ref.p[2]]), speed, prof.land_xy_radius_m)
         ground = legs.land_z_m
         bottom = np.array([ref.p[0], ref.p[1], ground - prof.land_below_ground_m])
+        descent_from = len(ref.points)
         ref.leg(bottom, prof.land_speed_mps, prof.land_below_ground_m)  # done: touch-down
         end = ref.t + prof.land_detect_s
     times = np.asarray(ref.times) + lag
     points = np.asarray(ref.points)
     if legs.land_z_m is not None and legs.lands:
-        points[:, 2] = np.maximum(points[:, 2], legs.land_z_m)
+        # the descent stops on the ground (it aims below it); only the descent: a pad lower
+        # than the goal's ground (a street next to a roof) is not lifted with it
+        points[descent_from:, 2] = np.maximum(points[descent_from:, 2], legs.land_z_m)
     times = np.concatenate([[0.0], times, [max(end, times[-1]) + 1e-3]])
     points = np.vstack([start, points, points[-1]])
     order = np.maximum.accumulate(times)  # strictly non-decreasing knot times
-    return Trajectory(legs.agent, order, points, tuple(reached), float(end))
+    return Trajectory(
+        legs.agent, order, points, tuple(reached), float(end), float(legs.start_delay_s)
+    )

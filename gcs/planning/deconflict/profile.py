@@ -1,11 +1,11 @@
 """The reference profile of a vehicle: how it flies a mission in time (gcs <-> sitl-sim).
 
 This is the contract between the ground station's prediction
-(:mod:`gcs.planning.deconflict.predict`) and the simulator's AUTO.MISSION (``sitl_sim/autopilot/navigator.py``, ``flight_tasks.py``,
-``guidance.py``, ``reference.py``): the simulator's parameters default to these values
-(``tests/test_deconflict_predict.py`` checks the table of ``sitl_sim/autopilot/params.py``
-against it)
-and a flown sitl-sim mission is compared with the prediction (``tests/test_deconflict_sim.py``).
+(:mod:`gcs.planning.deconflict.predict`) and the simulator's AUTO.MISSION
+(``sitl_sim/autopilot/navigator.py``, ``flight_tasks.py``, ``guidance.py``, ``reference.py``):
+the simulator's parameters default to these values (``tests/test_deconflict_predict.py``
+checks the table of ``sitl_sim/autopilot/params.py`` against it) and a flown sitl-sim
+mission is compared with the prediction (``tests/test_deconflict_sim.py``).
 
 How sitl-sim flies a mission (what the prediction models):
 
@@ -69,6 +69,15 @@ class VehicleProfile:
     prediction's error against the flown track and the spread of the vehicles' starts)."""
     body_radius_m: float = 0.15
     """SIM_BODY_RAD: radius of the body sphere, m."""
+    rest_margin_m: float = 0.1
+    """Error budget of a vehicle at rest at its final point, m: a landing ends up to
+    ``land_xy_radius_m`` off its point and drifts in the wind on the way down, a hover holds
+    off its point in the wind, and the reported position wanders by centimetres for seconds.
+    A vehicle moving past another one at rest there keeps ``separation_m`` plus this; pads
+    and parked vehicles (where they were measured) and two vehicles at rest keep
+    ``separation_m``. Measured on sitl-sim (0.9 m/s wind, 0.3 m/s gusts, 5 cm noise): a
+    vehicle descending 1.0 m from the point where another had landed flew 0.89 m from it by
+    their reports."""
 
     @classmethod
     def from_flight(cls, flight: FlightSpec) -> VehicleProfile:

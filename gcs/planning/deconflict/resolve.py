@@ -180,7 +180,11 @@ def _one_order(
     deadline_s: float,
     replanned_cache: dict[tuple[str, str], FlightLegs | None],
 ) -> tuple[dict[str, FlightLegs], list[Change], list[str]]:
-    search = DelaySearch(separation_m, window_samples(profile.timing_margin_s, SAMPLE_DT_S))
+    search = DelaySearch(
+        separation_m,
+        window_samples(profile.timing_margin_s, SAMPLE_DT_S),
+        profile.rest_margin_m,
+    )
     for name, p in obstacles.parked_m.items():
         search.park(name, np.asarray(p, dtype=np.float64))
     for name, tr in obstacles.fixed.items():

@@ -163,7 +163,9 @@ def deconflict_paths(
     horizon = max((t.end_s for t in before_traj.values()), default=0.0) + 1.0
     fixed_traj = {a: predict(lg, profile) for a, lg in (fixed or {}).items()}
     horizon = max([horizon, *(t.end_s + 1.0 for t in fixed_traj.values())])
-    before = find_conflicts(_samples(before_traj, parked, horizon, fixed_traj), sep, margin)
+    rest_m = profile.rest_margin_m
+    before_samples = _samples(before_traj, parked, horizon, fixed_traj)
+    before = find_conflicts(before_samples, sep, margin, rest_m)
     new_paths = dict(paths)
     changes: tuple[Change, ...] = ()
     if not enabled or not before:
@@ -191,7 +193,7 @@ def deconflict_paths(
                 new_paths[c.agent] = made[(c.agent, final_legs[c.agent].waypoints_m)]
     horizon = max([*(t.end_s for t in trajs.values()), *(t.end_s for t in fixed_traj.values())])
     after_samples = _samples(trajs, parked, horizon + 1.0, fixed_traj)
-    unresolved = find_conflicts(after_samples, sep, margin) if enabled else before
+    unresolved = find_conflicts(after_samples, sep, margin, rest_m) if enabled else before
     replanned_agents = {c.agent for c in changes if c.replanned}
     for a, lg in final_legs.items():
         new_paths[a] = dataclasses.replace(new_paths[a], start_delay_s=lg.start_delay_s)
@@ -230,4 +232,12 @@ def _samples(
         Trajectory(a, np.array([0.0, 1.0]), np.array([p, p], dtype=np.float64), (), 0.0)
         for a, p in parked.items()
     ]
-    return sample([*trajs.values(), *(fixed or {}).values(), *still], horizon_s, SAMPLE_DT_S)
+    flying = [*trajs.values(), *(fixed or {}).values()]
+    s = sample([*flying, *still], horizon_s, SAMPLE_DT_S)
+    t = s.dt_s * np.arange(s.points_m.shape[1])
+    moving = np.zeros(s.points_m.shape[:2], dtype=bool)
+    resting = np.zeros(s.points_m.shape[:2], dtype=bool)
+    for k, tr in enumerate(flying):  # parked ones never move
+        moving[k] = (t >= tr.start_s) & (t <= tr.end_s)
+        resting[k] = t > tr.end_s
+    return dataclasses.replace(s, moving=moving, resting=resting)
