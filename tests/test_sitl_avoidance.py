@@ -121,3 +121,36 @@ def test_head_on_pair_touches_without_avoidance(tmp_path: Path) -> None:
     closest, _, crashed, _ = _swap(tmp_path, avoid=False)
     assert crashed
     assert closest < 0.5, closest
+
+
+def test_a_silent_vehicle_hovering_in_the_path_is_flown_around(tmp_path: Path) -> None:
+    """v2 hovers half-way and loses its link (its radio goes silent too): v1, sent through
+    v2's place, keeps it as its last known state grown with time and flies around it."""
+    logs = tmp_path / "logs"
+    extra = ["--workers", "2", "--param", "CA_ENABLE=1"]
+    starts = [(0.0, 0.0, 0.0), (4.0, 0.2, 0.0)]
+    with Fleet(
+        vehicles=2,
+        start_m=starts,
+        speed=4,
+        log_dir=logs,
+        allow_failure_injection=True,
+        extra_args=extra,
+    ) as fleet:
+        v1, v2 = fleet.vehicles
+        client = RawClient()
+        try:
+            p1, p2 = Pilot(client, v1), Pilot(client, v2)
+            p1.take_off()
+            p2.take_off()
+            for v in (v1, v2):
+                v.wait_for(lambda s: s.in_air and s.position_world_m[2] > 0.8, 30, "take-off")
+            fleet.inject(v2.sysid, "link_lost")
+            alt = v1.fresh_truth().position_world_m[2]
+            goal = (8.0, 0.0, alt)
+            p1.reposition(goal)
+            there = v1.wait_for(lambda s: math.dist(s.position_world_m, goal) < 0.3, 40, "goal")
+            assert not there.crashed and not v2.fresh_truth().crashed
+        finally:
+            client.close()
+    assert _closest_m(logs) >= SEPARATION_M - 0.05
