@@ -152,6 +152,7 @@ def run_one(kind: str, n: int, seed: int, folder: Path) -> dict[str, Any] | None
         "predicted_min_separation_m": dec.predicted_min_separation_m,
         "makespan_overhead": overhead,
         "deconfliction_s": dec.elapsed_s,
+        "deconfliction_cpu_s": dec.cpu_s,
         "replanned": sum(1 for c in dec.changes if c.replanned),
     }
 
@@ -172,13 +173,15 @@ def fly_one(row: dict[str, Any], folder: Path, speed: float) -> None:
     wx, wy = rng.uniform(-1.0, 1.0, 2)
     path.write_text(path.read_text() + SIM_TABLE.format(wx=wx, wy=wy, seed=row["seed"]))
     out = folder / f"run_{path.stem}"
+    # --timeout: a wall-clock limit, not the mission's 300 s / speed (a loaded machine steps
+    # the vehicles slower than the speed asked; the schedule lives in simulated time)
     cmd = [sys.executable, "-m", "gcs", "fly", str(path), "--speed", str(speed),
-           "--out", str(out)]  # fmt: skip
+           "--timeout", "600", "--out", str(out)]  # fmt: skip
     wall_s = time.monotonic()
     try:
         proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=900)
     except subprocess.TimeoutExpired:
-        row["flown"] = {"exit": None, "error": "gcs fly timed out after 900 s"}
+        row["flown"] = {"exit": None, "error": "gcs fly did not end within 900 s"}
         return
     wall_s = time.monotonic() - wall_s
     report_path = out / "report.json"
@@ -248,6 +251,9 @@ def summary_of(rows: list[dict[str, Any]], classes: list[str], fly: bool) -> dic
         )  # fmt: skip
         print(" ".join(f"{c:>12}" for c in cells))
     big = [r["deconfliction_s"] for r in rows if r["vehicles"] == 32]
+    big_cpu = [
+        r["deconfliction_cpu_s"] for r in rows if r["vehicles"] == 32 and "deconfliction_cpu_s" in r
+    ]
     out = {
         "bench": "deconflict",
         "scenarios": len(rows),
@@ -257,6 +263,8 @@ def summary_of(rows: list[dict[str, Any]], classes: list[str], fly: bool) -> dic
         "median_makespan_overhead": statistics.median(r["makespan_overhead"] for r in rows),
         "max_deconfliction_s_32": max(big) if big else None,
         "median_deconfliction_s_32": statistics.median(big) if big else None,
+        "max_deconfliction_cpu_s_32": max(big_cpu) if big_cpu else None,
+        "median_deconfliction_cpu_s_32": statistics.median(big_cpu) if big_cpu else None,
         "classes": summary,
     }
     if fly:

@@ -68,6 +68,9 @@ class Deconfliction:
     enabled: bool = True
     """False: predicted only (``gcs fly --no-deconflict``), nothing changed."""
     trajectories: dict[str, Trajectory] = field(default_factory=dict, compare=False)
+    cpu_s: float = 0.0
+    """Processor time the deconfliction took, s (``elapsed_s`` is wall time: it grows when
+    other processes share the processor)."""
 
     def conflicts_json(self) -> list[dict[str, Any]]:
         """The ``conflicts`` key: each conflict of the unscheduled plan and what resolved it."""
@@ -141,7 +144,7 @@ def deconflict_paths(
     now for ``airborne`` ones); ``parked_m``: vehicles that stay where they are (unassigned
     ones on their pads, vehicles holding in the air); ``fixed``: vehicles that fly on with
     missions this does not change (obstacles in time)."""
-    t0 = time.perf_counter()
+    t0, cpu0 = time.perf_counter(), time.process_time()
     flight = mission.flight
     profile = VehicleProfile.from_flight(flight)
     goals = {g.id: g.position_m for g in mission.goals}
@@ -219,6 +222,7 @@ def deconflict_paths(
         elapsed_s=time.perf_counter() - t0,
         enabled=enabled,
         trajectories=dict(trajs),
+        cpu_s=time.process_time() - cpu0,
     )
 
 
