@@ -85,8 +85,10 @@ class RoutingProblem:
         for v in self.vehicles:
             if not (v.speed_mps > 0 and math.isfinite(v.speed_mps)):
                 raise AssignmentError(f"vehicle {v.name}: speed_mps must be positive and finite")
-            if not v.endurance_s > 0 or not v.payload_kg >= 0:
-                raise AssignmentError(f"vehicle {v.name}: endurance_s and payload_kg must be > 0")
+            if not v.endurance_s > 0:
+                raise AssignmentError(f"vehicle {v.name}: endurance_s must be > 0")
+            if not v.payload_kg >= 0:
+                raise AssignmentError(f"vehicle {v.name}: payload_kg must be >= 0")
         for g in self.goals:
             if g.service_s < 0 or g.payload_kg < 0 or g.earliest_s < 0:
                 raise AssignmentError(
