@@ -115,31 +115,49 @@ FAR_M = 1e6
 """Where a vehicle is put when a check does not apply to it then (each at its own point)."""
 
 
-def _close_pairs(
-    points_m: FloatArray, separation_m: float, w: int, against_m: FloatArray | None = None
-) -> list[tuple[int, int]]:
-    """Every pair (i < j) of tracks closer than the separation within the shift window; with
-    ``against_m``, track i of ``points_m`` against track j of ``against_m`` and the reverse."""
+def _close_pairs(points_m: FloatArray, separation_m: float, w: int) -> list[tuple[int, int]]:
+    """Every pair (i < j) of tracks closer than the separation within the shift window."""
     reach = reach_m(points_m, w)
-    other_m = points_m if against_m is None else against_m
-    other_reach = reach if against_m is None else reach_m(against_m, w)
     out: list[tuple[int, int]] = []
-    for i in range(points_m.shape[0]):
-        if i + 1 >= points_m.shape[0]:
-            continue
-        bad = too_close(points_m[i], reach[i], other_m[i + 1 :], separation_m, w)
-        if against_m is not None:
-            bad |= too_close(other_m[i], other_reach[i], points_m[i + 1 :], separation_m, w)
+    for i in range(points_m.shape[0] - 1):
+        bad = too_close(points_m[i], reach[i], points_m[i + 1 :], separation_m, w)
         out += [(i, i + 1 + int(k)) for k in np.flatnonzero(bad)]
     return out
 
 
-def _only_when(points_m: FloatArray, mask: NDArray[np.bool_]) -> FloatArray:
-    """The tracks where the mask holds, elsewhere each vehicle far away at its own point."""
+def _rest_pairs(
+    points_m: FloatArray,
+    moving: NDArray[np.bool_],
+    resting: NDArray[np.bool_],
+    limit_m: float,
+    w: int,
+) -> list[tuple[int, int]]:
+    """Every pair (i < j) where one, moving (shifted within the window), comes closer than
+    ``limit_m`` to the other resting at its final point. The bound of :func:`too_close` on
+    the whole tracks picks the (pair, time) entries worth the exact check."""
+    reach = reach_m(points_m, w)
     far = np.zeros_like(points_m)
     far[:, :, 0] = FAR_M * np.arange(1, points_m.shape[0] + 1)[:, None]
-    masked: FloatArray = np.where(mask[:, :, None], points_m, far)
-    return masked
+    only_moving = np.where(moving[:, :, None], points_m, far)
+    lim = limit_m - TOL_M
+    out: list[tuple[int, int]] = []
+    for i in range(points_m.shape[0] - 1):
+        others = points_m[i + 1 :]
+        d = np.linalg.norm(others - points_m[i][None], axis=-1)
+        bad = np.zeros(others.shape[0], dtype=bool)
+        rows, cols = np.nonzero((d - reach[i][None] < lim) & resting[i + 1 :])  # i moves
+        if rows.size:
+            exact = shifted_min_m(only_moving[i], others[rows, cols], cols.astype(np.int64), w)
+            bad[rows[exact < lim]] = True
+        rows, cols = np.nonzero((d - reach[i + 1 :] < lim) & resting[i][None])  # j moves
+        for r in np.unique(rows):
+            if bad[r]:
+                continue
+            t_idx = cols[rows == r].astype(np.int64)
+            exact = shifted_min_m(only_moving[i + 1 + r], points_m[i][t_idx], t_idx, w)
+            bad[r] = bool((exact < lim).any())
+        out += [(i, i + 1 + int(k)) for k in np.flatnonzero(bad)]
+    return out
 
 
 def find_conflicts(
@@ -157,13 +175,7 @@ def find_conflicts(
         moving = s.moving
         placed = s.resting if s.resting is not None else np.zeros_like(moving)
         seen = set(pairs)
-        near = _close_pairs(
-            _only_when(s.points_m, moving),
-            separation_m + rest_margin_m,
-            w,
-            _only_when(s.points_m, placed),
-        )
-        for i, j in near:
+        for i, j in _rest_pairs(s.points_m, moving, placed, separation_m + rest_margin_m, w):
             if (i, j) not in seen:
                 pairs.append((i, j))
                 both[(i, j)] = (moving[i] & placed[j]) | (placed[i] & moving[j])
