@@ -45,11 +45,12 @@ class AvoidConfig:
     neighbours: int = MAX_NEIGHBOURS
     method: str = "pm"
     """OpEn's way to hold the separation rows: "alm" (augmented Lagrangian) or "pm"."""
-    delta_tolerance: float = 1e-4
-    """Largest accepted norm of F2 (m^2): the constraint holds to ~delta / (2 d) metres."""
+    delta_tolerance: float = 1e-3
+    """Largest accepted norm of F2 (m^2): the constraint holds to ~delta / (2 d) metres (under
+    a millimetre; 1e-4 took 1.6x the unconverged solves in the ring of eight, in process)."""
     initial_penalty: float = 100.0
     penalty_update_factor: float = 5.0
-    max_outer_iterations: int = 12
+    max_outer_iterations: int = 6
     initial_tolerance: float = 1e-4
     max_warm_penalty: float = 1e4
     """Largest penalty weight carried over to the next solve (keeps PANOC well conditioned)."""

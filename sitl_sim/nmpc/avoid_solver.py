@@ -24,7 +24,7 @@ STATUS_BRAKED = "braked"
 """The solve did not converge in its budget; the braking input was flown instead."""
 GAP_TOLERANCE_M = 0.02
 """An unconverged solve is flown when its predicted path keeps every distance within this."""
-BRAKE_TIME_S = 1.0
+BRAKE_TIME_S = 0.4
 """Velocity time constant of the braking input, s."""
 BRAKE_MAX_ACCEL_MPS2 = 4.0
 """Largest horizontal deceleration of the braking input, m/s^2."""

@@ -48,11 +48,16 @@ class WorkerAvoidance:
         self.vehicles = vehicles
         self.solvers: list[AvoidingSolver] = []
         self.heard: dict[int, Broadcast] = {}
+        self._heard: list[Broadcast] = []
+        self._heard_p0: FloatArray = np.empty((0, 3))
+        self._heard_from: Any = np.empty(0, dtype=np.int64)
         self._pending: list[list[tuple[float, Broadcast]]] = [[] for _ in vehicles]
         self._rng = [random.Random(f"sitl-radio:{v.sysid}") for v in vehicles]
         self._used_avoid = [False] * len(vehicles)
         self._braking = [False] * len(vehicles)
         self._flying = [False] * len(vehicles)
+        self._own_cast: list[Broadcast | None] = [None] * len(vehicles)
+        """Each vehicle's own last prediction: it ranks the neighbours by predicted gap."""
         self.brakes = 0
         self.avoid_solves = 0
         self.closest_m = float("inf")
@@ -95,16 +100,16 @@ class WorkerAvoidance:
             self.closest_at = (t_s, int(own[r]), int(c))
 
     def refresh(self) -> None:
-        """Read every other vehicle's newest broadcast (once per tick)."""
-        mine = set(self.indices)
+        """Read every vehicle's newest broadcast, this worker's own included (once per tick)."""
         for j in range(len(self.radio.table)):
-            if j in mine:
-                continue
             got = self.radio.read(j)
             if got is None:
                 self.heard.pop(j, None)
             elif isinstance(got, Broadcast):
                 self.heard[j] = got
+        self._heard = list(self.heard.values())
+        self._heard_p0 = np.array([b.positions_m[0] for b in self._heard]).reshape(-1, 3)
+        self._heard_from = np.array([b.sender for b in self._heard], dtype=np.int64)
 
     def solver_for(
         self, i: int, t_s: float, x_ref: FloatArray, plain: NmpcSolver, config: NmpcConfig
@@ -136,14 +141,19 @@ class WorkerAvoidance:
         radius = float(v.params.get("CA_RADIUS_M"))
         reach = radius + d + PREFILTER_MARGIN_M
         p0 = v.x[0:3]
-        near = [b for b in self.heard.values() if np.linalg.norm(b.positions_m[0] - p0) <= reach]
-        if not near:
+        if not self._heard:
             return None
+        within = np.linalg.norm(self._heard_p0 - p0, axis=1) <= reach
+        close = np.flatnonzero(within & (self._heard_from != self.indices[i]))  # not itself
+        if len(close) == 0:
+            return None
+        near = [self._heard[j] for j in close]
         n, ts = config.horizon, config.ts_s
         views = [aligned(b, t_s, n, ts) for b in near]
         others = np.stack([view[0] for view in views])
         dists = np.array([d + view[1] for view in views])
-        own = np.repeat(p0[None], n, axis=0)
+        mine = self._own_cast[i]
+        own = aligned(mine, t_s, n, ts)[0] if mine is not None else np.repeat(p0[None], n, 0)
         heading = x_ref[:, 3:5].mean(axis=0)
         slots, dist = pick(own, others, dists, self.solvers[i].avoid.neighbours, radius, heading)
         if len(slots) == 0:
@@ -174,6 +184,7 @@ class WorkerAvoidance:
             link = v.packet_filter
             muted = bool(v.faults.link_lost) or (isinstance(link, ImpairedLink) and link.muted)
             if k not in row_of or rows is None:
+                self._own_cast[k] = None
                 self._pending[k].clear()
                 if self._flying[k] and not muted:
                     self.radio.withdraw(self.indices[k])
@@ -181,6 +192,7 @@ class WorkerAvoidance:
                 continue
             self._flying[k] = True
             cast = Broadcast(self.indices[k], t_s, config.ts_s, rows[row_of[k]])
+            self._own_cast[k] = cast
             if not muted:
                 self._send(k, link, cast, wall)
             if tick % period == 0:
