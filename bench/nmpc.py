@@ -11,6 +11,8 @@ error, max deviation of the closed-loop path from the IPOPT one) and, LAST, one 
 Each scenario is flown ``--repeats`` times (identical paths); a step's time is the best over
 the repeats, which filters preemption by other processes on this shared 2-core machine; the
 p99 over every raw sample is reported too (``p99_raw_ms``).
+The avoiding NMPC of issue 13 follows (bench/nmpc_avoid.py: 0, 2 and 6 neighbours), under
+the JSON key ``avoidance`` (skip it with ``--no-avoidance``).
 Run: ``/work/venv/bin/python bench/nmpc.py`` (pinned to one core unless ``--all-cores``).
 """
 
@@ -121,6 +123,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--all-cores", action="store_true", help="do not pin to one core")
     parser.add_argument("--repeats", type=int, default=3, help="closed-loop runs per scenario")
+    parser.add_argument(
+        "--no-avoidance", action="store_true", help="skip the avoiding NMPC (bench/nmpc_avoid.py)"
+    )
     args = parser.parse_args(argv)
     if not args.all_cores:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -132,7 +137,14 @@ def main(argv: list[str] | None = None) -> int:
     }
     results = {"open": results["open"], "ipopt": results["ipopt"]}
     print_table(results)
-    print(json.dumps(summary(results)))
+    line = summary(results)
+    if not args.no_avoidance:  # issue 13: the avoiding NMPC with 0, 2 and 6 neighbours
+        from nmpc_avoid import COUNTS, measure
+        from nmpc_avoid import print_table as print_avoidance
+
+        line["avoidance"] = {str(n): measure(n, args.repeats) for n in COUNTS}
+        print_avoidance(line["avoidance"])
+    print(json.dumps(line))
     return 0
 
 
