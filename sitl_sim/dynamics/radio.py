@@ -12,11 +12,12 @@ old (:mod:`sitl_sim.nmpc.neighbours` holds and grows it).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from sitl_sim.dynamics.contact_board import RADIO_COLUMNS, RADIO_STAGES
 from sitl_sim.dynamics.plant import FloatArray
-from sitl_sim.nmpc.neighbours import Broadcast
 
 IX_SEQ = 0
 IX_STAMP = 1
@@ -24,6 +25,19 @@ IX_TS = 2
 IX_ROWS = 3
 IX_POS = 4
 MAX_ROWS = RADIO_STAGES + 1
+
+
+@dataclass(frozen=True)
+class Broadcast:
+    """One vehicle's predicted trajectory as the radio carries it."""
+
+    sender: int
+    """Fleet index of the sender."""
+    stamp_s: float
+    """Simulated time of the first row (the sender's state when it solved), s."""
+    ts_s: float
+    positions_m: FloatArray
+    """(N + 1, 3): the position at ``stamp_s`` then the N predicted stages."""
 
 
 class Radio:

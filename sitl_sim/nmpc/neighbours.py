@@ -19,11 +19,10 @@ the horizon, within ``radius_m``) get a slot.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from sitl_sim.dynamics.plant import NX, rk4_step
+from sitl_sim.dynamics.radio import Broadcast
 from sitl_sim.nmpc.model import FloatArray, NmpcConfig
 
 STALE_S = 0.5
@@ -34,21 +33,10 @@ MAX_GROWTH_M = 2.0
 """Largest growth of a silent neighbour's distance, m."""
 KEEP_RIGHT_M = 0.2
 """Default sideways shift of the right-of-way rule, m."""
+__all__ = ["Broadcast", "aligned", "broadcast_positions", "pick"]
+
 MIN_HEADING = 0.1
 """A wanted velocity below this has no direction: no shift (hover, holds), m/s."""
-
-
-@dataclass(frozen=True)
-class Broadcast:
-    """One vehicle's predicted trajectory as the radio carries it."""
-
-    sender: int
-    """Fleet index of the sender."""
-    stamp_s: float
-    """Simulated time of the first row (the sender's state when it solved), s."""
-    ts_s: float
-    positions_m: FloatArray
-    """(N + 1, 3): the position at ``stamp_s`` then the N predicted stages."""
 
 
 def broadcast_positions(x: FloatArray, u_seqs: FloatArray, config: NmpcConfig) -> FloatArray:
