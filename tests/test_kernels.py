@@ -24,10 +24,11 @@ from gcs.planning import aot_build, kernels
 from gcs.planning.citymap import generate_city
 from gcs.planning.search import NO_BALLS, voxel_ids
 
-pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
-
 ROOT = Path(__file__).resolve().parent.parent
-pytestmark = pytest.mark.timeout(900)  # the first test may build the extension (about a minute)
+pytestmark = [
+    pytest.mark.sitl,  # starts processes (the extension build)
+    pytest.mark.timeout(900),  # the first test may build the extension (about a minute)
+]
 
 
 @pytest.fixture(scope="module")
