@@ -14,6 +14,7 @@ import math
 from typing import Any
 
 from gcs.mission.spec import load_mission
+from gcs.run.fly_limits import check_flyable
 
 
 def add_parser(subparsers: Any) -> None:
@@ -55,6 +56,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.tui.app import GcsApp
 
     mission = load_mission(args.mission)
+    check_flyable(mission)
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise GcsError(f"--speed must be a finite number > 0, got {args.speed:g}")
     if args.connect is not None:

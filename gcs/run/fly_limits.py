@@ -48,3 +48,16 @@ def check_fleet_size(mission: Mission, *, embedded: bool) -> None:
             f"{MAVLINK_SYSTEM_IDS} is the ground station's own)"
         )
     raise MissionError(str(mission.path), "agents", f"{n} agents: {why}")
+
+
+def check_flyable(mission: Mission) -> None:
+    """MissionError (exit 2) for a mission ``gcs fly`` and ``gcs tui`` cannot fly yet: a routes
+    mission (``[planner] assignment = "routes"``) plans with ``gcs plan`` only, and flying it
+    one goal per vehicle would silently leave most goals unserved."""
+    if mission.planner.assignment == "routes":
+        raise MissionError(
+            str(mission.path),
+            "planner.assignment",
+            '"routes" missions are planned by gcs plan but not flown yet; gcs fly and gcs tui '
+            'fly "one-to-one" missions only',
+        )
