@@ -259,7 +259,6 @@ def rest_of_mission(view: FleetView, run: VehicleRun, p_m: Vec3, seq: int) -> Fl
 def deconflict_replan(fleet: Fleet, plan: PlanResult, starts: dict[str, Vec3]) -> PlanResult:
     """The re-assignment's paths with a schedule that keeps clear of every other vehicle
     heard (one never heard is nowhere known, and no obstacle)."""
-    from gcs.planning.costmodel import cell_costs
     from gcs.planning.deconflict.schedule import deconflict_paths
 
     view = view_of(fleet)
@@ -282,7 +281,7 @@ def deconflict_replan(fleet: Fleet, plan: PlanResult, starts: dict[str, Vec3]) -
             parked[aid] = snap.p_world_m
     world, mission = view.world, view.mission
     dec = deconflict_paths(
-        mission, world, cell_costs(world.occupancy, mission.planner), plan.paths,
+        mission, world, world.cell_costs(mission.planner), plan.paths,
         starts, airborne=frozenset(airborne), parked_m=parked, fixed=fixed,
     )  # fmt: skip
     return replace(plan, paths=dec.paths, deconfliction=dec)
