@@ -31,11 +31,19 @@ from sitl_sim.nmpc.avoid_model import FAR_AWAY_M
 from sitl_sim.nmpc.avoid_solver import STATUS_BRAKED, AvoidingSolver
 from sitl_sim.nmpc.base import NmpcSolver
 from sitl_sim.nmpc.model import NmpcConfig
-from sitl_sim.nmpc.neighbours import Broadcast, aligned, broadcast_positions, pick
+from sitl_sim.nmpc.neighbours import (
+    MAX_GROWTH_M,
+    Broadcast,
+    aligned,
+    broadcast_positions,
+    pick,
+)
 
-PREFILTER_MARGIN_M = 4.0
-"""Broadcasts whose first position is farther than CA_RADIUS_M + CA_DIST_M + this are not
-aligned at all (they cannot come within the radius over a 1 s horizon), m."""
+PREFILTER_MARGIN_M = 0.5
+"""A broadcast whose first position is farther than CA_RADIUS_M + CA_DIST_M + both speeds
+times the horizon + this is not aligned at all (it cannot come within the radius), m."""
+GROWTH_CLEARANCE_M = 0.3
+"""How far inside this vehicle's current distance a silent neighbour's growth stops, m."""
 
 
 class WorkerAvoidance:
@@ -51,6 +59,7 @@ class WorkerAvoidance:
         self._heard: list[Broadcast] = []
         self._heard_p0: FloatArray = np.empty((0, 3))
         self._heard_from: Any = np.empty(0, dtype=np.int64)
+        self._heard_reach: FloatArray = np.empty(0)
         self._pending: list[list[tuple[float, Broadcast]]] = [[] for _ in vehicles]
         self._rng = [random.Random(f"sitl-radio:{v.sysid}") for v in vehicles]
         self._used_avoid = [False] * len(vehicles)
@@ -110,6 +119,7 @@ class WorkerAvoidance:
         self._heard = list(self.heard.values())
         self._heard_p0 = np.array([b.positions_m[0] for b in self._heard]).reshape(-1, 3)
         self._heard_from = np.array([b.sender for b in self._heard], dtype=np.int64)
+        self._heard_reach = np.array([_reach_m(b) for b in self._heard])
 
     def solver_for(
         self, i: int, t_s: float, x_ref: FloatArray, plain: NmpcSolver, config: NmpcConfig
@@ -139,10 +149,11 @@ class WorkerAvoidance:
     ) -> tuple[FloatArray, FloatArray] | None:
         d = float(v.params.get("CA_DIST_M"))
         radius = float(v.params.get("CA_RADIUS_M"))
-        reach = radius + d + PREFILTER_MARGIN_M
         p0 = v.x[0:3]
         if not self._heard:
             return None
+        own_reach = float(np.linalg.norm(v.x[3:6])) * config.horizon * config.ts_s
+        reach = radius + d + PREFILTER_MARGIN_M + own_reach + self._heard_reach
         within = np.linalg.norm(self._heard_p0 - p0, axis=1) <= reach
         close = np.flatnonzero(within & (self._heard_from != self.indices[i]))  # not itself
         if len(close) == 0:
@@ -151,7 +162,11 @@ class WorkerAvoidance:
         n, ts = config.horizon, config.ts_s
         views = [aligned(b, t_s, n, ts) for b in near]
         others = np.stack([view[0] for view in views])
-        dists = np.array([d + view[1] for view in views])
+        # a silent neighbour's distance grows only as far as this vehicle is from it now: the
+        # growth must not close in on a vehicle that is already flying around it
+        now_m = np.linalg.norm(others[:, 0] - p0, axis=1)
+        grown = np.array([view[1] for view in views])
+        dists = d + np.minimum(grown, np.maximum(0.0, now_m - d - GROWTH_CLEARANCE_M))
         mine = self._own_cast[i]
         own = aligned(mine, t_s, n, ts)[0] if mine is not None else np.repeat(p0[None], n, 0)
         heading = x_ref[:, 3:5].mean(axis=0)
@@ -226,3 +241,10 @@ class WorkerAvoidance:
             if not self._braking[k]:
                 v.record("ca_brake", t=t_s, message=solver.last_status.message)
         self._braking[k] = braked
+
+
+def _reach_m(b: Broadcast) -> float:
+    """How far a broadcast's sender may get from its first position over its prediction,
+    and then some while it is silent (held positions grow), m."""
+    rows = b.positions_m
+    return float(np.linalg.norm(rows - rows[0], axis=1).max()) + MAX_GROWTH_M
