@@ -143,7 +143,7 @@ def one_round(
     starts: dict[str, tuple[float, float, float]] = {}
     if core_prev is not None:
         for aid, run in core_prev.runs.items():
-            p = core_prev._link().snapshot(run.sysid).p_world_m
+            p = core_prev.require_link().snapshot(run.sysid).p_world_m
             if p is not None:
                 lo, hi = base.world.bounds_min_m, base.world.bounds_max_m
                 q = [min(max(v, lo[n] + 0.05), hi[n] - 0.05) for n, v in enumerate(p)]
@@ -262,7 +262,7 @@ def main() -> int:
                     core.wait(core.all_landed, limit)
                 for aid, r in core.runs.items():
                     if r.assigned and not (r.goal_reached and r.landed):
-                        snap = core._link().snapshot(r.sysid)
+                        snap = core.require_link().snapshot(r.sysid)
                         print(f"  {aid}: {reason}; mode {snap.mode}, {r.distance_to_go:.1f} m "
                               f"to go, reached {r.goal_reached}, landed {r.landed}, lost "
                               f"{r.lost}, crashed {r.crashed}, at {snap.p_world_m}",

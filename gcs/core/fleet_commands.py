@@ -47,8 +47,6 @@ class FleetCommands:
             raise LinkError("not connected")
         return self.link
 
-    _link = require_link  # the name bench/soak.py still calls
-
     def hold_landed_in_mission(self, agents: Sequence[str]) -> None:
         """AUTO.LOITER for the vehicles on the ground still in AUTO.MISSION (they landed at the
         end of an earlier mission). As PX4 does, such a vehicle starts a mission when it is
