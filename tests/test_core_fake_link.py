@@ -217,3 +217,41 @@ def test_reassignment_is_a_function_of_a_fleet_view() -> None:
     missions = ra.continuation_missions(view, re)
     spare = next(a for a in runs if a not in plan.paths)
     assert spare in missions and missions[spare][1] is False  # from its pad: a take-off
+
+
+def _hover(name: str, tmp_path: Path, edit: Callable[[str], str] = lambda s: s) -> str:
+    """A copy of a test mission with ``[flight] at_goal = "hover"`` (and an edit)."""
+    text = (DATA / name).read_text().replace("[flight]\n", '[flight]\nat_goal = "hover"\n')
+    (tmp_path / name).write_text(edit(text))
+    return str(tmp_path / name)
+
+
+def test_a_hover_mission_finishes_and_lands_the_vehicles_at_their_goals(tmp_path: Path) -> None:
+    """at_goal = "hover": a vehicle at its goal is done (no landing item to wait for); at the
+    end the ground station lands it where it hovers (flat ground under it)."""
+    core, link, _seen = _core(_hover("fly_2v2g.toml", tmp_path))
+    result = core.fly_until_done(10.0)
+    assert result.outcome is Outcome.SUCCESS and result.ending is Ending.FINISHED, result.reason
+    assert core.reached_goals == {"T1", "T2"}
+    assert sorted(s for s, w in link.sent if w == "land") == [1, 2]
+    assert not any(v.in_air for v in link.vehicles.values())
+
+
+def test_a_hover_over_an_edge_is_not_landed(tmp_path: Path) -> None:
+    """A goal above a step's edge: the vehicle there keeps hovering (an Alert says why) and
+    the other one lands; every goal was served and every vehicle is accounted for."""
+
+    def step_under_t1(text: str) -> str:
+        step = '[[world.obstacles]]\nkind = "box"\nmin_m = [-2.4, -1.0, -1.0]\n'
+        step += "max_m = [-2.0, -0.2, -0.2]\n\n[planner]"
+        text = text.replace("\n[planner]", "\n" + step, 1)
+        return text.replace("position_m = [-2.2, -0.6, 1.2]", "position_m = [-2.0, -0.6, 1.2]")
+
+    core, link, seen = _core(_hover("fly_2v2g.toml", tmp_path, step_under_t1))
+    result = core.fly_until_done(10.0)
+    at_t1 = next(a for a, r in core.runs.items() if r.goal is not None and r.goal.id == "T1")
+    sysid = core.runs[at_t1].sysid
+    assert result.outcome is Outcome.SUCCESS, result.reason
+    assert (sysid, "land") not in link.sent and link.vehicles[sysid].in_air
+    assert [s for s, w in link.sent if w == "land"] == [3 - sysid]
+    assert any(isinstance(e, ev.Alert) and "stays hovering at T1" in e.message for e in seen)

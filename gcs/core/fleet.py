@@ -170,8 +170,10 @@ class FleetCore(FleetPlanning, FleetReassign):
         return [r for r in self.runs.values() if r.assigned]
 
     def done(self) -> bool:
-        """Every assigned vehicle reached its goal and landed, dropped out or is held."""
-        return all(r.finished or r.held for r in self.assigned_runs())
+        """Every assigned vehicle reached its goal and landed (with ``at_goal = "hover"``:
+        reached its goal), dropped out or is held."""
+        hover = self.mission.flight.at_goal == "hover"
+        return all(r.finished or r.held or (hover and r.goal_reached) for r in self.assigned_runs())
 
     # --- re-assignment --------------------------------------------------------------------
     def start_over(self) -> None:
@@ -229,7 +231,18 @@ class FleetCore(FleetPlanning, FleetReassign):
             timed_out_s=timed_out_s,
             not_landed=not_landed,
             landing_patience_s=landing_patience_s,
+            hovering=self.hovering_at_goals(),
         )
+
+    def hovering_at_goals(self) -> list[str]:
+        """With ``at_goal = "hover"``: the assigned vehicles still in the air at their goals."""
+        if self.mission.flight.at_goal != "hover" or self.link is None:
+            return []
+        return [
+            a for a, r in self.runs.items()
+            if r.assigned and r.goal_reached and not (r.landed or r.crashed or r.lost)
+            and not self.link.snapshot(r.sysid).on_ground
+        ]  # fmt: skip
 
     def close(self) -> None:
         """Close the link (and the .tlog files)."""

@@ -24,6 +24,7 @@ delay is longer gets COM_DISARM_PRFLT = delay + this before it is armed."""
 
 if TYPE_CHECKING:
     from gcs.core.separation_guard import SeparationGuard
+    from gcs.planning.world import VoxelWorld
 
 
 class FleetCommands:
@@ -40,6 +41,8 @@ class FleetCommands:
         def changed(self) -> None: ...
 
         def wait(self, until: Callable[[], bool], timeout_s: float) -> bool: ...
+
+        def world(self) -> VoxelWorld: ...
 
     def require_link(self) -> LinkPort:
         """The link in use (LinkError when there is none yet)."""
@@ -189,15 +192,20 @@ class FleetCommands:
 
     def land_held(self, patience_s: float) -> list[str]:
         """Land the held vehicles still in the air (said in an Alert) and wait for them;
-        returns the ones not on the ground within ``patience_s``."""
+        returns the ones not on the ground within ``patience_s``. With ``at_goal = "hover"``
+        the vehicles hovering at their goals are landed too, but only where a straight
+        descent meets flat ground; the others stay hovering (said in an Alert)."""
         link = self.require_link()
         heard = set(link.sysids())
+        hover = self.mission.flight.at_goal == "hover"
         up = [
             a
             for a, r in self.runs.items()
-            if r.held and not r.crashed and r.sysid in heard
-            and not link.snapshot(r.sysid).on_ground
+            if (r.held or (hover and r.assigned and r.goal_reached)) and not r.crashed
+            and r.sysid in heard and not link.snapshot(r.sysid).on_ground
         ]  # fmt: skip
+        if hover:
+            up = self._without_unsafe_hover_landings(up)
         if not up:
             return []
         # never onto another vehicle: one with a vehicle under it holds where it is
@@ -220,6 +228,22 @@ class FleetCommands:
         if up:
             self.wait(lambda: not airborne(), patience_s)
         return airborne() + list(blocked)
+
+    def _without_unsafe_hover_landings(self, up: list[str]) -> list[str]:
+        """``up`` less the vehicles hovering at their goals over an edge or an overhang."""
+        from gcs.planning.deconflict.refuse import lands_flat
+
+        link, world = self.require_link(), self.world()
+        keep = []
+        for a in up:
+            run, p_m = self.runs[a], link.snapshot(self.runs[a].sysid).p_world_m
+            if run.held or p_m is None or lands_flat(self.mission, world, p_m):
+                keep.append(a)
+                continue
+            goal = run.goal.id if run.goal is not None else "its goal"
+            why = "a descent there meets an edge or an overhang"
+            self.bus.emit(ev.Alert(message=f"{a} stays hovering at {goal}: {why}"))
+        return keep
 
     def all_landed(self) -> bool:
         """Every vehicle that was armed is on the ground again (or out of contact)."""

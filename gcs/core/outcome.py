@@ -103,18 +103,26 @@ def losses_of(runs: Sequence[VehicleRun]) -> tuple[Loss, ...]:
     return tuple(out)
 
 
-def goals_served(assigned: Sequence[VehicleRun], reached_goals: set[str], reassigned: bool) -> bool:
+def goals_served(
+    assigned: Sequence[VehicleRun],
+    reached_goals: set[str],
+    reassigned: bool,
+    hovering: Sequence[str] = (),
+) -> bool:
     """Every goal ever assigned was reached by some vehicle, and every assigned vehicle
-    still in contact landed (without re-assignment: each at its own goal)."""
+    still in contact landed (without re-assignment: each at its own goal) or, with
+    ``at_goal = "hover"``, was left hovering at its goal (``hovering``)."""
+
+    def down(r: VehicleRun) -> bool:
+        return r.landed or r.crashed or r.lost or r.agent.id in hovering
+
     if not reassigned:
-        reached = all(r.goal_reached for r in assigned)
-        return reached and all(r.landed for r in assigned if not (r.crashed or r.lost))
+        return all(r.goal_reached for r in assigned) and all(down(r) for r in assigned)
     served = {
         g for r in assigned for g in [r.goal.id if r.goal else ""] + [h[0] for h in r.history]
     }
     served.discard("")
-    active_landed = all(r.landed for r in assigned if not (r.lost or r.crashed))
-    return served <= reached_goals and active_landed
+    return served <= reached_goals and all(down(r) for r in assigned)
 
 
 def judge(
@@ -125,14 +133,17 @@ def judge(
     timed_out_s: float | None = None,
     not_landed: Sequence[str] = (),
     landing_patience_s: float = 0.0,
+    hovering: Sequence[str] = (),
 ) -> FlightResult:
-    """The outcome of a flight from the core's records (see the module's rules)."""
+    """The outcome of a flight from the core's records (see the module's rules);
+    ``hovering``: vehicles of an ``at_goal = "hover"`` mission left hovering at their goals
+    because no safe landing was under them."""
     losses = losses_of(runs)
     if timed_out_s is not None:
         reason = f"timed out after {timed_out_s:g} s"
         return FlightResult(Outcome.FAILED, reason, losses, Ending.TIMED_OUT)
     assigned = [r for r in runs if r.assigned]
-    served = goals_served(assigned, reached_goals, bool(reassign_reasons))
+    served = goals_served(assigned, reached_goals, bool(reassign_reasons), hovering)
     if not served:
         faulted = [r.agent.id for r in assigned if r.crashed or r.lost]
         reason = "not every goal was reached"
@@ -147,6 +158,8 @@ def judge(
         outcome = Outcome.SUCCESS
     else:
         reason, outcome = "every assigned vehicle reached its goal and landed", Outcome.SUCCESS
+        if hovering:
+            reason = f"every goal reached; {', '.join(hovering)} left hovering (no safe landing)"
     if not_landed:
         names, wait_s = ", ".join(not_landed), round(landing_patience_s)
         reason = f"{reason}; held vehicle(s) {names} did not land within {wait_s} s"

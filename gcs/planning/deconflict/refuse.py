@@ -52,6 +52,14 @@ def footprint_grounds_m(
     return [ground_below_m(world, floor_z_m, x, y, p_m[2]) for x, y in pts]
 
 
+def lands_flat(mission: Mission, world: VoxelWorld, p_m: Vec3) -> bool:
+    """A body of the mission's radius descending straight down from p_m meets flat ground
+    (no edge or overhang under its rim): where a hovering vehicle may be landed."""
+    floor = mission.world.bounds_min_m[2]
+    grounds = footprint_grounds_m(world, floor, p_m, mission.flight.body_radius_m)
+    return max(grounds) - min(grounds) <= FLAT_TOL_M
+
+
 def _too_close(
     mission: Mission, names: Sequence[str], points: Sequence[Vec3], fields: Sequence[str], what: str
 ) -> None:
