@@ -404,10 +404,14 @@ def test_cli_starts_the_simulator_and_stops_it_on_quit() -> None:
         _, status = _wait_exit(pid, 30)
         assert os.WIFEXITED(status) and os.WEXITSTATUS(status) == 0
         assert not any(Path(f"/proc/{p}").exists() for p in sims)  # the simulator is stopped
-    finally:
+    finally:  # never left running: SIGTERM, then SIGKILL if it does not exit
         with contextlib.suppress(ProcessLookupError, ChildProcessError):
             os.kill(pid, signal.SIGTERM)
-            os.waitpid(pid, 0)
+            try:
+                _wait_exit(pid, 30)
+            except AssertionError:
+                os.kill(pid, signal.SIGKILL)
+                os.waitpid(pid, 0)
         os.close(fd)
 
 

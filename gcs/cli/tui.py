@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import signal
 from typing import Any
 
 from gcs.mission.spec import load_mission
@@ -82,4 +84,8 @@ def run(args: argparse.Namespace) -> int:
     finally:  # the simulator ends with the console, whatever ended it (also a crash)
         if backend is not None:
             backend.close()
+        if signal.SIGHUP in received:
+            # the terminal is gone: Textual's input thread can spin on the dead tty and keep
+            # the process alive after the console quit; nothing is left to write, so leave
+            os._exit(128 + signal.SIGHUP)
     return 128 + received[0] if received else 0
