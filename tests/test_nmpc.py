@@ -231,11 +231,11 @@ def test_failed_build_raises_and_leaves_nothing(
 
 
 def test_a_failing_cargo_build_raises_with_its_output(tmp_path: Path) -> None:
-    from sitl_sim.nmpc.open_backend import _run_cargo
+    from sitl_sim.nmpc.open_backend import run_cargo
 
     (tmp_path / "Cargo.toml").write_text('[package]\nname = "broken"\nversion = "0.1.0"\n')
     (tmp_path / "src").mkdir()
     (tmp_path / "src" / "lib.rs").write_text("this is not rust\n")
     with pytest.raises(SolverBuildError, match="cargo build failed") as info:
-        _run_cargo(tmp_path, tmp_path / "target")
+        run_cargo(tmp_path, tmp_path / "target")
     assert "error" in str(info.value)

@@ -2,8 +2,8 @@
 nor ``m._x`` on an imported module, nor ``obj._x`` of a name the module does not define
 itself (``self._x`` and ``cls._x`` are the object's own). Parsed with ``ast``, no imports.
 
-``KNOWN`` lists the uses found when the check was written, in files of other owners; each
-is to go (make the name public, or move the code that needs it), and no new one may come.
+``KNOWN`` would list allowed exceptions; it is empty (the last seven uses were made
+public names), and no new one may come.
 """
 
 from __future__ import annotations
@@ -13,15 +13,9 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("gcs", "sitl_sim")
-KNOWN = {
-    ("gcs/mission/route_fields.py", "_Ctx"),
-    ("gcs/planning/bound_kernel.py", "_octile2"),
-    ("gcs/planning/lazy_search.py", "_chunks"),
-    ("gcs/planning/lazy_search.py", "_prep"),
-    ("gcs/planning/lazy_search.py", "_run"),
-    ("gcs/planning/simplify_kernel.py", "_find"),
-    ("sitl_sim/nmpc/avoid_backend.py", "_run_cargo"),
-}
+KNOWN: set[tuple[str, str]] = set()
+STDLIB_API = {("os", "_exit"), ("sys", "_getframe")}
+"""Underscored names that are the standard library's public API."""
 
 
 def _private(name: str) -> bool:
@@ -67,6 +61,8 @@ def private_uses(path: Path) -> list[tuple[int, str]]:
         elif isinstance(node, ast.Attribute) and _private(node.attr):
             base = node.value
             if isinstance(base, ast.Name) and base.id in ("self", "cls"):
+                continue
+            if isinstance(base, ast.Name) and (base.id, node.attr) in STDLIB_API:
                 continue
             of_module = isinstance(base, ast.Name) and base.id in modules
             if of_module or node.attr not in own:

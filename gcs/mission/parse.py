@@ -65,7 +65,7 @@ _FLIGHT_KEYS = {
 }
 
 
-class _Ctx:
+class ParseContext:
     """Carries the file path so every error names it."""
 
     def __init__(self, path: Path) -> None:
@@ -130,7 +130,7 @@ class _Ctx:
 
 def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
     """Validate the parsed TOML of a mission file."""
-    ctx = _Ctx(path)
+    ctx = ParseContext(path)
     ctx.table(data, "", _TOP_KEYS)
     world = _world(ctx, ctx.required(data, "world", ""))
     planner = _planner(ctx, data.get("planner", {}))
@@ -149,7 +149,7 @@ def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
     return Mission(path, world, planner, flight, agents, goals, ctx.string(name, "name"), sim)
 
 
-def _world(ctx: _Ctx, raw: Any) -> WorldSpec:
+def _world(ctx: ParseContext, raw: Any) -> WorldSpec:
     t = ctx.table(raw, "world", _WORLD_KEYS)
     lo = ctx.vec3(ctx.required(t, "bounds_min_m", "world"), "world.bounds_min_m")
     hi = ctx.vec3(ctx.required(t, "bounds_max_m", "world"), "world.bounds_max_m")
@@ -183,7 +183,7 @@ def _world(ctx: _Ctx, raw: Any) -> WorldSpec:
     return WorldSpec(lo, hi, res, lla, map_path, obstacles)
 
 
-def _map_path(ctx: _Ctx, raw: Any) -> Path | None:
+def _map_path(ctx: ParseContext, raw: Any) -> Path | None:
     if raw is None:
         return None
     p = Path(ctx.string(raw, "world.map"))
@@ -200,7 +200,7 @@ def _map_path(ctx: _Ctx, raw: Any) -> Path | None:
     return p
 
 
-def _obstacle(ctx: _Ctx, raw: Any, fld: str) -> Obstacle:
+def _obstacle(ctx: ParseContext, raw: Any, fld: str) -> Obstacle:
     if not isinstance(raw, dict):
         raise ctx.fail(fld, "must be a table")
     kind = raw.get("kind")
@@ -223,7 +223,7 @@ def _obstacle(ctx: _Ctx, raw: Any, fld: str) -> Obstacle:
     raise ctx.fail(f"{fld}.kind", f'must be "box" or "cylinder", got {kind!r}')
 
 
-def _planner(ctx: _Ctx, raw: Any) -> PlannerSpec:
+def _planner(ctx: ParseContext, raw: Any) -> PlannerSpec:
     t = ctx.table(raw, "planner", _PLANNER_KEYS)
     d = PlannerSpec()
     r = t.get("risk_radius_vox", d.risk_radius_vox)
@@ -243,7 +243,7 @@ def _planner(ctx: _Ctx, raw: Any) -> PlannerSpec:
     return PlannerSpec(r, u, occupied=occupied, **routing)
 
 
-def _flight(ctx: _Ctx, raw: Any) -> FlightSpec:
+def _flight(ctx: ParseContext, raw: Any) -> FlightSpec:
     t = ctx.table(raw, "flight", _FLIGHT_KEYS)
     d = FlightSpec()
     reuse = t.get("reuse_vehicles", d.reuse_vehicles)
@@ -265,13 +265,13 @@ def _flight(ctx: _Ctx, raw: Any) -> FlightSpec:
     )
 
 
-def _at_goal(ctx: _Ctx, raw: Any) -> Any:
+def _at_goal(ctx: ParseContext, raw: Any) -> Any:
     if raw not in ("land", "hover"):
         raise ctx.fail("flight.at_goal", f'must be "land" or "hover", got {raw!r}')
     return raw
 
 
-def _sim(ctx: _Ctx, raw: Any) -> SimSpec:
+def _sim(ctx: ParseContext, raw: Any) -> SimSpec:
     t = ctx.table(raw, "sim", _SIM_KEYS)
     d = SimSpec()
     wind = ctx.vec3(t.get("wind_mps", list(d.wind_mps)), "sim.wind_mps")
@@ -286,7 +286,7 @@ def _sim(ctx: _Ctx, raw: Any) -> SimSpec:
     return SimSpec(wind, gust, noise, seed)
 
 
-def _agents(ctx: _Ctx, raw: Any, world: WorldSpec, routes: bool) -> tuple[Agent, ...]:
+def _agents(ctx: ParseContext, raw: Any, world: WorldSpec, routes: bool) -> tuple[Agent, ...]:
     items = _array_of_tables(ctx, raw, "agents")
     agents: list[Agent] = []
     for i, t in enumerate(items):
@@ -306,7 +306,7 @@ def _agents(ctx: _Ctx, raw: Any, world: WorldSpec, routes: bool) -> tuple[Agent,
     return tuple(agents)
 
 
-def _goals(ctx: _Ctx, raw: Any, world: WorldSpec, routes: bool) -> tuple[Goal, ...]:
+def _goals(ctx: ParseContext, raw: Any, world: WorldSpec, routes: bool) -> tuple[Goal, ...]:
     items = _array_of_tables(ctx, raw, "goals")
     goals: list[Goal] = []
     for i, t in enumerate(items):
@@ -320,13 +320,13 @@ def _goals(ctx: _Ctx, raw: Any, world: WorldSpec, routes: bool) -> tuple[Goal, .
     return tuple(goals)
 
 
-def _array_of_tables(ctx: _Ctx, raw: Any, fld: str) -> list[Any]:
+def _array_of_tables(ctx: ParseContext, raw: Any, fld: str) -> list[Any]:
     if not isinstance(raw, list):
         raise ctx.fail(fld, f"must be an array of tables ([[{fld}]])")
     return raw
 
 
-def _unique(ctx: _Ctx, values: list[Any], fld: str, key: str) -> None:
+def _unique(ctx: ParseContext, values: list[Any], fld: str, key: str) -> None:
     seen: dict[Any, int] = {}
     for i, v in enumerate(values):
         if v in seen:
@@ -334,7 +334,7 @@ def _unique(ctx: _Ctx, values: list[Any], fld: str, key: str) -> None:
         seen[v] = i
 
 
-def _check_point(ctx: _Ctx, world: WorldSpec, p: Vec3, fld: str, owner: str) -> None:
+def _check_point(ctx: ParseContext, world: WorldSpec, p: Vec3, fld: str, owner: str) -> None:
     """A start or goal must be inside the bounds and not in an obstacle voxel."""
     idx = world.voxel_of(p)
     if not world.in_bounds(p):
@@ -348,7 +348,7 @@ def _check_point(ctx: _Ctx, world: WorldSpec, p: Vec3, fld: str, owner: str) -> 
 
 
 def _no_shared_voxel(
-    ctx: _Ctx, world: WorldSpec, agents: tuple[Agent, ...], goals: tuple[Goal, ...]
+    ctx: ParseContext, world: WorldSpec, agents: tuple[Agent, ...], goals: tuple[Goal, ...]
 ) -> None:
     """A start and a goal in the same voxel are rejected, as the reference D*+ does."""
     starts = {world.voxel_of(a.start_m): (i, a.id) for i, a in enumerate(agents)}

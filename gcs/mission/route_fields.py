@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING, Any
 from gcs.mission.spec import DEFAULT_ROUTE_TIME_LIMIT_S, Agent, Goal
 
 if TYPE_CHECKING:
-    from gcs.mission.parse import _Ctx
+    from gcs.mission.parse import ParseContext
 
 AGENT_KEYS = frozenset({"capabilities", "cruise_speed_mps", "endurance_s", "payload_kg", "return"})
 GOAL_KEYS = frozenset({"service_s", "requires", "payload_kg", "earliest_s", "latest_s"})
@@ -24,7 +24,7 @@ MAX_TIME_LIMIT_S = 3600.0
 ROUTES_ONLY = 'only with [planner] assignment = "routes"'
 
 
-def planner_fields(ctx: _Ctx, t: dict[str, Any], objective: Any) -> dict[str, Any]:
+def planner_fields(ctx: ParseContext, t: dict[str, Any], objective: Any) -> dict[str, Any]:
     """``assignment``, the objective it allows, and ``time_limit_s``: PlannerSpec keywords."""
     assignment = t.get("assignment", "one-to-one")
     if assignment not in ("one-to-one", "routes"):
@@ -52,12 +52,14 @@ def planner_fields(ctx: _Ctx, t: dict[str, Any], objective: Any) -> dict[str, An
     }
 
 
-def _refuse_unless_routes(ctx: _Ctx, t: dict[str, Any], fld: str, keys: frozenset[str]) -> None:
+def _refuse_unless_routes(
+    ctx: ParseContext, t: dict[str, Any], fld: str, keys: frozenset[str]
+) -> None:
     for key in sorted(keys & set(t)):
         raise ctx.fail(f"{fld}.{key}", ROUTES_ONLY)
 
 
-def _names(ctx: _Ctx, raw: Any, fld: str) -> tuple[str, ...]:
+def _names(ctx: ParseContext, raw: Any, fld: str) -> tuple[str, ...]:
     if not isinstance(raw, list):
         raise ctx.fail(fld, f"must be a list of names, got {type(raw).__name__}")
     names = tuple(ctx.ident(v, f"{fld}[{i}]") for i, v in enumerate(raw))
@@ -67,14 +69,14 @@ def _names(ctx: _Ctx, raw: Any, fld: str) -> tuple[str, ...]:
     return names
 
 
-def _non_negative(ctx: _Ctx, raw: Any, fld: str) -> float:
+def _non_negative(ctx: ParseContext, raw: Any, fld: str) -> float:
     v = ctx.number(raw, fld)
     if v < 0:
         raise ctx.fail(fld, f"must be >= 0, got {v:g}")
     return v
 
 
-def agent_fields(ctx: _Ctx, t: dict[str, Any], fld: str, routes: bool) -> dict[str, Any]:
+def agent_fields(ctx: ParseContext, t: dict[str, Any], fld: str, routes: bool) -> dict[str, Any]:
     """The routing fields of one ``[[agents]]`` table as Agent keywords."""
     if not routes:
         _refuse_unless_routes(ctx, t, fld, AGENT_KEYS)
@@ -96,7 +98,7 @@ def agent_fields(ctx: _Ctx, t: dict[str, Any], fld: str, routes: bool) -> dict[s
     return out
 
 
-def goal_fields(ctx: _Ctx, t: dict[str, Any], fld: str, routes: bool) -> dict[str, Any]:
+def goal_fields(ctx: ParseContext, t: dict[str, Any], fld: str, routes: bool) -> dict[str, Any]:
     """The routing fields of one ``[[goals]]`` table as Goal keywords."""
     if not routes:
         _refuse_unless_routes(ctx, t, fld, GOAL_KEYS)
@@ -117,7 +119,9 @@ def goal_fields(ctx: _Ctx, t: dict[str, Any], fld: str, routes: bool) -> dict[st
     return out
 
 
-def check_requirements(ctx: _Ctx, agents: tuple[Agent, ...], goals: tuple[Goal, ...]) -> None:
+def check_requirements(
+    ctx: ParseContext, agents: tuple[Agent, ...], goals: tuple[Goal, ...]
+) -> None:
     """A goal may only require capabilities some agent has (a typo would leave it unserved)."""
     have = {c for a in agents for c in a.capabilities}
     for j, g in enumerate(goals):

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from gcs.planning.search_kernel import _octile2
+from gcs.planning.search_kernel import octile2
 
 
 @numba.njit(cache=True, nogil=True)
@@ -31,7 +31,7 @@ def _frontier_bounds(hg, hn, size, shape, watch, tail):  # type: ignore[no-untyp
         a, b, c = w // nyz, (w // nz) % ny, w % nz
         gw = hg[s]
         for t in range(nt):
-            d = _octile2(a, b, c, ti[t, 0], ti[t, 1], ti[t, 2])
+            d = octile2(a, b, c, ti[t, 0], ti[t, 1], ti[t, 2])
             val = gw + d + (tail[t] if d > 0.0 else 0.0)
             if val < out[t]:
                 out[t] = val

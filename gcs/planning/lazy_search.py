@@ -21,8 +21,8 @@ from gcs.planning.search import (
     STAMP_MAX,
     Workspace,
     Workspaces,
-    _prep,
     default_threads,
+    prep_costs,
 )
 
 FRONTIER_MIN_EXPANDED = 4096
@@ -51,7 +51,7 @@ def astar_rows(
     largest ``effort`` (an estimate, e.g. the cost bound of the row's pairs) first, so one
     long search does not leave a core idle at the end of a round.
     """
-    flat, shape = _prep(cost)
+    flat, shape = prep_costs(cost)
     src = np.asarray(sources, dtype=np.int64)
     seen = np.asarray(watch, dtype=np.int64)
     tail = 0.5 * (flat[seen] - 1.0)
@@ -108,7 +108,7 @@ def escape_excess(
     pays M_s before its first free voxel and M_t after its last (every free voxel has
     X >= M); one through costly voxels only pays (c_min - 1) per unit of length.
     """
-    flat, shape = _prep(cost)
+    flat, shape = prep_costs(cost)
     src = np.asarray(sources, dtype=np.int64)
     tgt = np.asarray(targets, dtype=np.int64)
     ws = pool.take() if pool is not None else Workspace(len(flat))

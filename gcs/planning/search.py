@@ -225,7 +225,7 @@ def _run(work: Callable[[NDArray[np.int64]], int], chunks: list[NDArray[np.int64
         return sum(pool.map(work, chunks))
 
 
-def _prep(cost: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+def prep_costs(cost: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     flat = np.ascontiguousarray(cost, dtype=np.float64).reshape(-1)
     return flat, np.asarray(cost.shape, dtype=np.int64)
 
@@ -243,7 +243,7 @@ def multi_target_costs(
     nearest unsettled target; with more, the heuristic costs more than it saves: Dijkstra.
     ``paths``: filled with the path of every reachable (source index, target index) pair.
     """
-    flat, shape = _prep(cost)
+    flat, shape = prep_costs(cost)
     src = np.asarray(sources, dtype=np.int64)
     tgt = np.asarray(targets, dtype=np.int64)
     out = np.empty((len(src), len(tgt)), dtype=np.float64)
@@ -268,7 +268,7 @@ def astar_pairs(
     threads: int | None = None,
 ) -> tuple[NDArray[np.float64], list[NDArray[np.int64]], int]:
     """A* for each pair: (costs, voxel-id paths source..target (empty if none), expanded)."""
-    flat, shape = _prep(cost)
+    flat, shape = prep_costs(cost)
     src = np.asarray(sources, dtype=np.int64)
     tgt = np.asarray(targets, dtype=np.int64)
     costs = np.empty(len(src), dtype=np.float64)

@@ -65,7 +65,7 @@ def _sift_down(hf, hg, hn, pos, i, size):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, nogil=True)
-def _octile2(i, j, k, ti, tj, tk):  # type: ignore[no-untyped-def]
+def octile2(i, j, k, ti, tj, tk):  # type: ignore[no-untyped-def]
     a, b, c = abs(i - ti), abs(j - tj), abs(k - tk)
     if a < b:
         a, b = b, a
@@ -100,12 +100,12 @@ def _h(a, b, c, v, tc, alive, balls):  # type: ignore[no-untyped-def]
     for t in range(len(alive)):
         if not alive[t]:
             continue
-        d = _octile2(a, b, c, tc[t, 0], tc[t, 1], tc[t, 2])
+        d = octile2(a, b, c, tc[t, 0], tc[t, 1], tc[t, 2])
         x = bm[t]
         if x > 0.0:
             inside = box[t, 0] <= a <= box[t, 1] and box[t, 2] <= b <= box[t, 3]
             if inside and box[t, 4] <= c <= box[t, 5]:
-                q = _find(bid[bstart[t] : bstart[t + 1]], v)
+                q = find_sorted(bid[bstart[t] : bstart[t + 1]], v)
                 if q >= 0:
                     x = bx[bstart[t] + q]
         d += x
@@ -215,7 +215,7 @@ def _rekey(hf, hg, hn, pos, size, tc, alive, balls, nyz, ny, nz):  # type: ignor
 
 
 @numba.njit(cache=True, nogil=True)
-def _find(sorted_ids, v):  # type: ignore[no-untyped-def]
+def find_sorted(sorted_ids, v):  # type: ignore[no-untyped-def]
     """Index of v in a sorted array, or -1."""
     lo, hi = 0, len(sorted_ids)
     while lo < hi:
@@ -256,7 +256,7 @@ def _search(cost, shape, src, targets, use_h, balls, g, stamp, pos, gen, hf, hg,
             _sift_down(hf, hg, hn, pos, 0, size)
         pos[v] = _CLOSED
         expanded += 1
-        t = _find(targets, v)
+        t = find_sorted(targets, v)
         if t >= 0:
             remaining -= 1
             alive[t] = False

@@ -8,7 +8,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from gcs.planning.search_kernel import _find
+from gcs.planning.search_kernel import find_sorted
 
 
 @numba.njit(cache=True, nogil=True)
@@ -66,6 +66,6 @@ def _segment_ok(cost, clearance, a, b, floor, raw_ids):  # type: ignore[no-untyp
                     cv = cost[i, j, k]
                     if not cv < np.inf or clearance[i, j, k] < floor:
                         return False
-                    if cv > 1.0 and _find(raw_ids, (i * ny + j) * nz + k) < 0:
+                    if cv > 1.0 and find_sorted(raw_ids, (i * ny + j) * nz + k) < 0:
                         return False
     return True

@@ -113,7 +113,7 @@ def build_solver(config: AvoidConfig, out_dir: Path, name: str) -> None:
     """Generate and compile the avoiding solver into ``out_dir/<name>.so``."""
     _generate(config, out_dir, name)
     target_dir = cargo_target_dir()
-    open_backend._run_cargo(out_dir / name / f"python_bindings_{name}", target_dir)
+    open_backend.run_cargo(out_dir / name / f"python_bindings_{name}", target_dir)
     built = target_dir / "release" / f"lib{name}.so"
     if not built.is_file():
         raise SolverBuildError(f"cargo succeeded but {built} is missing")

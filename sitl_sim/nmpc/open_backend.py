@@ -105,7 +105,7 @@ def _cargo() -> str:
     raise SolverBuildError("cargo not found on PATH nor in ~/.cargo/bin: install Rust")
 
 
-def _run_cargo(crate_dir: Path, target_dir: Path) -> None:
+def run_cargo(crate_dir: Path, target_dir: Path) -> None:
     env = dict(os.environ)
     env["CARGO_TARGET_DIR"] = str(target_dir)
     env["PYO3_PYTHON"] = sys.executable
@@ -125,7 +125,7 @@ def build_solver(config: NmpcConfig, out_dir: Path, name: str) -> None:
     """Generate and compile the solver into ``out_dir/<name>.so``."""
     _generate(config, out_dir, name)
     target_dir = cargo_target_dir()
-    _run_cargo(out_dir / name / f"python_bindings_{name}", target_dir)
+    run_cargo(out_dir / name / f"python_bindings_{name}", target_dir)
     built = target_dir / "release" / f"lib{name}.so"
     if not built.is_file():
         raise SolverBuildError(f"cargo succeeded but {built} is missing")
