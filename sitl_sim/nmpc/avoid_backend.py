@@ -11,8 +11,6 @@ iterations.
 from __future__ import annotations
 
 import hashlib
-import importlib.util
-import shutil
 import sys
 from importlib.metadata import version
 from pathlib import Path
@@ -21,15 +19,12 @@ from typing import Any
 
 import numpy as np
 
-from sitl_sim.errors import SolverBuildError
 from sitl_sim.nmpc import avoid_model, model, open_backend
 from sitl_sim.nmpc.avoid_model import AvoidConfig
 from sitl_sim.nmpc.avoid_solver import AvoidingSolver
 from sitl_sim.nmpc.base import RawSolution
-from sitl_sim.nmpc.build_cache import cargo_target_dir, ensure_built
 from sitl_sim.nmpc.model import FloatArray
 
-_MODULES: dict[str, ModuleType] = {}
 ALM_MAX_MULTIPLIER = 1e8
 """Bound of the augmented Lagrangian's multipliers (OpEn needs a compact set Y)."""
 
@@ -112,31 +107,14 @@ def _generate(config: AvoidConfig, build_dir: Path, name: str) -> None:
 def build_solver(config: AvoidConfig, out_dir: Path, name: str) -> None:
     """Generate and compile the avoiding solver into ``out_dir/<name>.so``."""
     _generate(config, out_dir, name)
-    target_dir = cargo_target_dir()
-    open_backend.run_cargo(out_dir / name / f"python_bindings_{name}", target_dir)
-    built = target_dir / "release" / f"lib{name}.so"
-    if not built.is_file():
-        raise SolverBuildError(f"cargo succeeded but {built} is missing")
-    shutil.copyfile(built, out_dir / f"{name}.so")
+    open_backend.compile_generated(out_dir, name)
 
 
 def load_module(config: AvoidConfig) -> ModuleType:
     """The compiled avoiding solver module for ``config``, building it on first use."""
     key = problem_key(config)
     name = optimizer_name(key)
-    if name in _MODULES:
-        return _MODULES[name]
-    folder = ensure_built(key, lambda out: build_solver(config, out, name))
-    spec = importlib.util.spec_from_file_location(name, folder / f"{name}.so")
-    if spec is None or spec.loader is None:
-        raise SolverBuildError(f"cannot import the avoiding solver from {folder}")
-    module = importlib.util.module_from_spec(spec)
-    try:
-        spec.loader.exec_module(module)
-    except ImportError as exc:
-        raise SolverBuildError(f"cannot import the avoiding solver from {folder}: {exc}") from exc
-    _MODULES[name] = module
-    return module
+    return open_backend.load_built(key, name, lambda out: build_solver(config, out, name))
 
 
 class AvoidOpenSolver(AvoidingSolver):

@@ -15,6 +15,7 @@ import os
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from importlib.metadata import version
 from pathlib import Path
 from types import ModuleType
@@ -121,9 +122,9 @@ def run_cargo(crate_dir: Path, target_dir: Path) -> None:
         raise SolverBuildError(f"cargo build failed (exit {proc.returncode}):\n{tail}")
 
 
-def build_solver(config: NmpcConfig, out_dir: Path, name: str) -> None:
-    """Generate and compile the solver into ``out_dir/<name>.so``."""
-    _generate(config, out_dir, name)
+def compile_generated(out_dir: Path, name: str) -> None:
+    """cargo-build the Python bindings opengen generated in ``out_dir/<name>`` and copy the
+    library to ``out_dir/<name>.so`` (shared by every OpEn backend)."""
     target_dir = cargo_target_dir()
     run_cargo(out_dir / name / f"python_bindings_{name}", target_dir)
     built = target_dir / "release" / f"lib{name}.so"
@@ -132,23 +133,35 @@ def build_solver(config: NmpcConfig, out_dir: Path, name: str) -> None:
     shutil.copyfile(built, out_dir / f"{name}.so")
 
 
-def load_module(config: NmpcConfig) -> ModuleType:
-    """The compiled solver module for ``config``, building it on first use."""
-    key = problem_key(config)
-    name = optimizer_name(key)
+def load_built(key: str, name: str, build: Callable[[Path], None]) -> ModuleType:
+    """The compiled solver module ``name`` of problem ``key``, built by ``build(out_dir)``
+    into the cache on first use (shared by every OpEn backend)."""
     if name in _MODULES:
         return _MODULES[name]
-    folder = ensure_built(key, lambda out: build_solver(config, out, name))
+    folder = ensure_built(key, build)
     spec = importlib.util.spec_from_file_location(name, folder / f"{name}.so")
     if spec is None or spec.loader is None:
-        raise SolverBuildError(f"cannot import the solver from {folder}")
+        raise SolverBuildError(f"cannot import the solver {name} from {folder}")
     module = importlib.util.module_from_spec(spec)
     try:
         spec.loader.exec_module(module)
     except ImportError as exc:
-        raise SolverBuildError(f"cannot import the solver from {folder}: {exc}") from exc
+        raise SolverBuildError(f"cannot import the solver {name} from {folder}: {exc}") from exc
     _MODULES[name] = module
     return module
+
+
+def build_solver(config: NmpcConfig, out_dir: Path, name: str) -> None:
+    """Generate and compile the solver into ``out_dir/<name>.so``."""
+    _generate(config, out_dir, name)
+    compile_generated(out_dir, name)
+
+
+def load_module(config: NmpcConfig) -> ModuleType:
+    """The compiled solver module for ``config``, building it on first use."""
+    key = problem_key(config)
+    name = optimizer_name(key)
+    return load_built(key, name, lambda out: build_solver(config, out, name))
 
 
 class OpenSolver(NmpcSolver):
