@@ -160,7 +160,8 @@ def test_two_vehicles_swapping_places(tmp_path: Path) -> None:
     assert any(c.replanned for c in on.changes)  # timing alone cannot swap them
 
 
-def test_32_vehicles_deconflict_in_under_a_second(tmp_path: Path) -> None:
+def test_32_vehicles_through_four_doors_deconflict_completely(tmp_path: Path) -> None:
+    # how fast is bench/deconflict.py's job (a wall-clock bound here fails on a busy machine)
     # 32 vehicles in two rows cross a wall through four 2 m doors to goals on the other side
     doors_y = (-6.0, -2.0, 2.0, 6.0)
     edges = [-8.4, *(y + d for y in doors_y for d in (-1.0, 1.0)), 8.4]
@@ -174,8 +175,6 @@ def test_32_vehicles_deconflict_in_under_a_second(tmp_path: Path) -> None:
     mission = load_mission(path)
     dec = plan_mission(mission, full_matrix=False).deconfliction
     assert dec is not None and len(dec.conflicts_before) > 10
-    print(f"32 vehicles: {len(dec.conflicts_before)} conflicts, {dec.elapsed_s:.2f} s")
-    assert dec.elapsed_s < 1.0, dec.elapsed_s
     assert not dec.unresolved and dec.predicted_min_separation_m >= 1.0 - 1e-3
 
 
