@@ -12,12 +12,16 @@ its slowest worker. A worker that stops ticking (stuck, dying) is waited for at 
 
 from __future__ import annotations
 
+import time
 from typing import Any
 
 SLACK_TICKS = 2
 """How many ticks a worker may run ahead of the slowest one."""
 MAX_WAIT_S = 1.0
 """Longest wall time a worker waits for the others on one tick, s."""
+STALL_S = 1.0
+"""A worker whose tick has not moved for this long (stopped, stuck) is not waited for until
+it moves again: the others' vehicles fly and talk on, s."""
 
 
 def create(ctx: Any, n_workers: int) -> Any:
@@ -31,12 +35,21 @@ class Lockstep:
     def __init__(self, raw: Any, worker_id: int) -> None:
         self._raw = raw
         self._id = worker_id
+        self._seen = [int(v) for v in raw]
+        self._moved_s = [time.monotonic()] * len(raw)
 
     def publish(self, tick: int) -> None:
         """This worker has reached ``tick``."""
         self._raw[self._id] = tick
 
     def ahead(self, tick: int) -> bool:
-        """True while a worker at ``tick`` is more than SLACK_TICKS ahead of the slowest."""
-        slowest: int = min(self._raw)
-        return tick > slowest + SLACK_TICKS
+        """True while a worker at ``tick`` is more than SLACK_TICKS ahead of the slowest
+        worker that still ticks (one stalled for STALL_S is not waited for)."""
+        now = time.monotonic()
+        live = []
+        for i, value in enumerate(self._raw):
+            if value != self._seen[i]:
+                self._seen[i], self._moved_s[i] = int(value), now
+            if i == self._id or now - self._moved_s[i] <= STALL_S:
+                live.append(int(value))
+        return tick > min(live) + SLACK_TICKS
