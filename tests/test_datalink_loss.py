@@ -4,6 +4,7 @@ test_fly_kept_sim.py."""
 
 from __future__ import annotations
 
+import contextlib
 import fcntl
 import os
 import subprocess
@@ -109,6 +110,15 @@ def test_start_up_parameters_are_checked() -> None:
             parse_params([bad], flight)
 
 
+def _open_files(pid: int) -> set[str]:
+    """The files process ``pid`` has open now (a descriptor closed while listing is skipped)."""
+    names = set()
+    for n in os.listdir(f"/proc/{pid}/fd"):
+        with contextlib.suppress(FileNotFoundError):
+            names.add(os.readlink(f"/proc/{pid}/fd/{n}"))
+    return names
+
+
 def test_lock_ownership_cannot_be_faked_by_opening_the_file(tmp_path: Path) -> None:
     path = tmp_path / "100.lock"
     fd = os.open(path, os.O_RDWR | os.O_CREAT)
@@ -119,8 +129,7 @@ def test_lock_ownership_cannot_be_faked_by_opening_the_file(tmp_path: Path) -> N
     os.close(fd)
     try:
         deadline = time.monotonic() + 20.0
-        while not any(os.readlink(f"/proc/{decoy.pid}/fd/{n}") == str(path)
-                      for n in os.listdir(f"/proc/{decoy.pid}/fd")):  # fmt: skip
+        while str(path) not in _open_files(decoy.pid):
             assert time.monotonic() < deadline, "the decoy never opened the lock file"
             time.sleep(0.02)
         assert holds_lock(owner.pid, path)

@@ -117,7 +117,8 @@ def test_plan_go_abort_at_80x24() -> None:
 
 async def _plan_go_abort() -> None:
     mission = load_mission(PAPER)
-    backend = CoreBackend(mission, connect=None, speed=2.0)  # a free, locked port block
+    # speed 1: the flight (about 23 s) outlasts the quit and abort dialogs on a loaded machine
+    backend = CoreBackend(mission, connect=None, speed=1.0)  # a free, locked port block
     app = GcsApp(mission.path, backend)
     async with app.run_test(size=(80, 24)) as pilot:
         await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
