@@ -68,3 +68,37 @@ def test_nav_delay_waits_on_the_pad_then_flies() -> None:
     pred_lift_s = times[np.argmax(predicted.at(times)[:, 2] > 0.15)]
     assert abs(lift_s - pred_lift_s) < 0.3
     assert reached[2] - reached[0] < 6.0
+
+
+def test_a_take_off_item_found_low_in_the_air_climbs_first() -> None:
+    """MISSION_START again just after lift-off (PX4 restarts at item 0): the delay is held in
+    the air, then the take-off item climbs to its altitude before the first waypoint; it is
+    not skipped as "already flying" at a few centimetres above the pad."""
+    from sitl_sim.dynamics.plant import Plant
+    from sitl_sim.nmpc import make_solver
+
+    items = [_delay(1.0), _item(22, (0.0, 0.0, 1.5), 1), _item(16, (4.0, 0.0, 1.5), 2)]
+    store = ParamStore(default_definitions(1, FlightSpec()))
+    ap = Autopilot(store, ORIGIN, np.zeros(3), GroundModel(0.0, [(0.0, 0.0, 0.0)]))
+    ap.solver_ready = True
+    ap.set_mission(0.0, items)
+    assert ap.arm(0.0) == 0 and ap.start_mission(0.0, 0) == 0
+    solver, plant, rates = make_solver(), Plant(rate_hz=100.0), Rates()
+    x, u = np.zeros(8), np.zeros(3)
+    restarted_at_m = None
+    path: list[tuple[float, float]] = []
+    for k in range(int(12.0 / rates.tick_s)):
+        t = k * rates.tick_s
+        if restarted_at_m is None and x[2] > 0.2:
+            restarted_at_m = float(x[2])
+            assert ap.start_mission(t, 0) == 0
+        ref = ap.control(t, 0.0, x, 20, rates.tick_s)
+        u = solver.solve(x, u, ref) if ref is not None else np.zeros(3)
+        for _ in range(rates.substeps):
+            x = plant.step(x[None, :], u[None, :], 0.0)[0]
+        ap.after_step(t + rates.tick_s, x, 0.0)
+        path.append((float(x[0]), float(x[2])))
+    assert restarted_at_m is not None and restarted_at_m < 0.5
+    assert x[0] > 3.5  # it flew on to the waypoint
+    height_at_1m = next(z for px, z in path if px > 1.0)
+    assert height_at_1m > 1.0, height_at_1m  # climbed first, not a slant from the pad

@@ -43,6 +43,8 @@ from sitl_sim.dynamics.plant import FloatArray
 
 MAX_HOLD_S = 3600.0
 """Longest waypoint hold time honoured (NAV_WAYPOINT param1), s."""
+TAKEOFF_DONE_BELOW_M = 0.1
+"""A take-off item found in the air counts as done this close below its altitude, m."""
 
 
 class MissionHost(Protocol):
@@ -169,10 +171,11 @@ class AutoMission:
         if item.command == MAV_CMD_NAV_RETURN_TO_LAUNCH:
             return h.tasks.return_to_launch(h.position_m, h.home_m)
         if item.command == MAV_CMD_NAV_TAKEOFF:
-            if h.landed_state != LANDED_ON_GROUND:
-                return None  # already flying (e.g. a mission replaced in flight): done
             z = item_altitude_world_z(item, h.origin, h.home_m)
-            return [h.tasks.climb(z if math.isfinite(z) else h.default_takeoff_z())]
+            z = z if math.isfinite(z) else h.default_takeoff_z()
+            if h.landed_state != LANDED_ON_GROUND and h.position_m[2] >= z - TAKEOFF_DONE_BELOW_M:
+                return None  # already flying at its height (a mission replaced in flight): done
+            return [h.tasks.climb(z)]  # PX4: in the air but lower, it climbs to the item first
         point = item_world_point(item, h.origin, h.home_m, h.position_m)
         if item.command == MAV_CMD_NAV_LAND:
             return h.tasks.land_at((float(point[0]), float(point[1])))

@@ -29,6 +29,7 @@ from sitl_sim.dynamics.clock import Rates
 from sitl_sim.dynamics.ground import GroundModel
 from sitl_sim.dynamics.plant import NX, FloatArray
 from sitl_sim.mavlink import commands
+from sitl_sim.mavlink.command_dedupe import CommandDedupe
 from sitl_sim.mavlink.endpoint import Address, MavEndpoint, PacketFilter
 from sitl_sim.mavlink.failures import VehicleFaults
 from sitl_sim.mavlink.log_guard import write_log
@@ -103,6 +104,8 @@ class Vehicle:
         )
         self._dispatch = self._handlers()
         self._after_ack: list[Any] = []
+        self._dedupe = CommandDedupe()
+        """Retransmitted and duplicated commands are answered, not run again."""
         self.faults = VehicleFaults(self)
         """Injected failures, link mute and signing (sitl_sim.mavlink.failures)."""
         self.datalink = DatalinkLoss(self.autopilot, self.params)
@@ -260,9 +263,17 @@ class Vehicle:
         self._run_command(msg, commands.Command(int(msg.command), params, int(msg.frame)), t, wall)
 
     def _run_command(self, msg: Any, cmd: commands.Command, t: float, wall: float) -> None:
+        sender = (msg.get_srcSystem(), msg.get_srcComponent())
+        key = (cmd.command, repr(cmd.params), cmd.frame)  # repr: NaN params compare equal
+        confirmation = int(getattr(msg, "confirmation", 0))
+        repeat = self._dedupe.repeat_result(sender, key, confirmation, wall)
+        if repeat is not None:
+            self.send(self.mav.command_ack_encode(cmd.command, repeat, 0, 0, *sender))
+            return
         before = (self.autopilot.armed, self.autopilot.mode)
         self._after_ack.clear()
         result = commands.handle(self, cmd, t, wall)
+        self._dedupe.ran(sender, key, confirmation, wall, result)
         ack = self.mav.command_ack_encode(
             cmd.command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()
         )
