@@ -175,6 +175,9 @@ class FakeLink:
     def arm(self, sysid: int) -> None:
         self._answer(sysid, "arm").armed = True
 
+    def disarm(self, sysid: int) -> None:
+        self._answer(sysid, "disarm").armed = False
+
     def start_mission(self, sysid: int) -> None:
         v = self._answer(sysid, "start")
         v.mode, v.seq = "AUTO.MISSION", 0

@@ -69,6 +69,23 @@ def test_a_whole_flight_on_the_fake_fleet_succeeds() -> None:
     assert [w for s, w in link.sent if w == "arm"] == ["arm", "arm"]
 
 
+def test_a_vehicle_still_armed_on_its_pad_is_armed_afresh() -> None:
+    """Armed on the ground from an earlier flight, its auto-disarm timer runs from that
+    landing; go() disarms it first, so the new arming (and COM_DISARM_PRFLT) starts now."""
+    mission = load_mission(DATA / "fly_2v2g.toml")
+    core = FleetCore(mission, ev.EventBus(), separation_watch=False)
+    core.supervisor.period_s = 0.0
+    link = _fleet(mission)
+    link.vehicles[1].armed = True  # landed, not yet auto-disarmed
+    core.attach(link, 1.0)
+    core.plan()
+    core.upload()
+    core.go()
+    armed_afresh = [w for s, w in link.sent if s == 1 and w in ("disarm", "arm")]
+    assert armed_afresh == ["disarm", "arm"]
+    assert [w for s, w in link.sent if s == 2 and w in ("disarm", "arm")] == ["arm"]
+
+
 def test_a_lost_vehicle_s_goal_is_flown_by_the_spare() -> None:
     core, link, _seen = _core("fly_3v2g.toml")
     victim, sysid = _victim(core)

@@ -1,8 +1,9 @@
 """A second flight of the same vehicles (as bench/soak.py flies round after round): a vehicle
 that landed in AUTO.MISSION is put in AUTO.LOITER before its new mission is uploaded and before
 it is armed again, so it does not start (and, at a high --speed, finish) that mission before
-MISSION_START; each mission is flown exactly once and every goal is seen reached. Real
-sitl-sim, real MAVLink."""
+MISSION_START; each mission is flown exactly once and every goal is seen reached. A vehicle
+still armed from its landing (its COM_DISARM_LAND timer running) is disarmed and armed afresh,
+so it does not disarm during the second flight's pad delay. Real sitl-sim, real MAVLink."""
 
 from __future__ import annotations
 
@@ -22,11 +23,6 @@ from sitl_sim import Fleet
 pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
 
-@pytest.mark.xfail(
-    reason="the second flight back to the pads times out since this session's safety changes "
-    "(cause not found yet; see the closing note of the third session)",
-    strict=False,
-)
 def test_a_second_flight_starts_on_mission_start_and_flies_once(tmp_path: Path) -> None:
     first = load_mission(DATA / "fly_2v2g.toml")
     bus = ev.EventBus()

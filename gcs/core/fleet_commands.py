@@ -69,6 +69,12 @@ class FleetCommands:
         """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:
         the first start of sitl-sim builds its NMPC solver), and saying so once."""
         sysid = self.runs[agent].sysid
+        snap = link.snapshot(sysid)
+        if snap.armed and snap.on_ground:
+            # still armed from an earlier flight: its auto-disarm timer runs from that landing
+            # (COM_DISARM_LAND) and would disarm it during this flight's pad delay; armed
+            # afresh, the pre-flight timer (COM_DISARM_PRFLT, set below) starts now
+            link.disarm(sysid)
         delay_s = self.pad_delay_s(agent)
         if delay_s > 0.5 * PREFLIGHT_DISARM_S:
             link.set_param(sysid, "COM_DISARM_PRFLT", delay_s + PREFLIGHT_DISARM_S)

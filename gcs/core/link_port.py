@@ -57,6 +57,10 @@ class LinkPort(Protocol):
         """Arm the vehicle."""
         ...
 
+    def disarm(self, sysid: int) -> None:
+        """Disarm the vehicle (on the ground)."""
+        ...
+
     def start_mission(self, sysid: int) -> None:
         """Start the uploaded mission from item 0."""
         ...

@@ -41,6 +41,10 @@ class FleetLink(Link):
         """Arm the vehicle."""
         commands.arm(self, sysid)
 
+    def disarm(self, sysid: int) -> None:
+        """Disarm the vehicle."""
+        commands.disarm(self, sysid)
+
     def start_mission(self, sysid: int) -> None:
         """MISSION_START from item 0 (AUTO.MISSION where the command is unsupported)."""
         commands.start_mission(self, sysid)
