@@ -2,6 +2,10 @@
 # The README's test command: install into .venv, then lint, type-check and run the tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+# compiled modules are cached (__pycache__, git-ignored): the suite starts some hundred
+# gcs and sitl-sim processes and pytest rewrites every module of the package, each of
+# which would otherwise compile its sources again
+export PYTHONDONTWRITEBYTECODE=
 python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e '.[dev]'

@@ -47,18 +47,20 @@ def test_free_fall_matches_the_analytic_solution_with_drag() -> None:
     assert x[0, 2] == pytest.approx(z, abs=1e-8)
 
 
-def test_vertical_terminal_velocity_is_g_over_drag() -> None:
+def test_vertical_fall_approaches_g_over_drag() -> None:
     plant = Plant(PARAMS, 100.0)
-    x = plant.run(state(pz=1e5), np.zeros((1, NU)), 10_000)  # 100 s
-    assert x[0, 5] == pytest.approx(-G / PARAMS.drag_z_per_s, rel=1e-6)
+    x = plant.run(state(pz=1e5), np.zeros((1, NU)), 2_000)  # 20 s of v = v_inf (1 - e^-kt)
+    k = PARAMS.drag_z_per_s
+    assert x[0, 5] == pytest.approx(-G / k * (1.0 - np.exp(-k * 20.0)), rel=1e-6)
 
 
-def test_horizontal_terminal_velocity_with_a_held_pitch() -> None:
+def test_a_held_pitch_approaches_its_terminal_speed() -> None:
     pitch = 0.2
     plant = Plant(PARAMS, 100.0)
     u = np.array([[G / np.cos(pitch), 0.0, pitch]])
-    x = plant.run(state(pz=10.0, pitch=pitch), u, 15_000)  # 150 s
-    assert x[0, 3] == pytest.approx(G * np.tan(pitch) / PARAMS.drag_x_per_s, rel=1e-5)
+    x = plant.run(state(pz=10.0, pitch=pitch), u, 2_000)  # 20 s of v = v_inf (1 - e^-kt)
+    k = PARAMS.drag_x_per_s
+    assert x[0, 3] == pytest.approx(G * np.tan(pitch) / k * (1.0 - np.exp(-k * 20.0)), rel=1e-6)
     assert x[0, 5] == pytest.approx(0.0, abs=1e-9)
 
 
@@ -90,7 +92,7 @@ def _manoeuvre(rate_hz: float) -> np.ndarray:
 
 
 def test_rk4_converges_with_fourth_order() -> None:
-    fine = _manoeuvre(6400.0)
+    fine = _manoeuvre(1600.0)  # its error is (100/1600)^4 of the 100 Hz one
     err_100 = np.abs(_manoeuvre(100.0) - fine).max()
     err_200 = np.abs(_manoeuvre(200.0) - fine).max()
     assert err_100 < 1e-6

@@ -39,6 +39,12 @@ RANDOM_START_MAX_GOALS = 300
 PROGRESS_EVERY_S = 0.5
 """Progress is reported at least this often while the solver searches."""
 
+STALL_ITERATIONS = 1000
+"""On a small problem, stop after this many iterations in a row without a better solution
+(PyVRP's NoImprovement; about 0.1 s on ten goals, where the time limit would be idle)."""
+STALL_MAX_GOALS = 50
+"""Problems up to this many goals may stop on a stall; bigger ones use their time limit."""
+
 
 def _units(seconds: float, up: bool) -> int:
     """Seconds as integer units, rounded so that a route the solver accepts stays feasible."""
@@ -49,7 +55,9 @@ def _units(seconds: float, up: bool) -> int:
 
 
 class _Stop:
-    """PyVRP stopping criterion: the deadline (``time.perf_counter``), and progress calls.
+    """PyVRP stopping criterion: the deadline (``time.perf_counter``), STALL_ITERATIONS
+    without a better solution once every goal is placed (small problems converge long before
+    any deadline), and progress calls.
 
     ``progress`` gets the best objective so far, in seconds: flight time plus the prize of
     every goal not placed yet, on each improvement and at least every PROGRESS_EVERY_S.
@@ -61,6 +69,7 @@ class _Stop:
         time_limit_s: float,
         progress: Callable[[float], None] | None,
         empty_cost: int,
+        n_goals: int,
     ) -> None:
         self._deadline = deadline
         self._empty_cost = empty_cost
@@ -68,6 +77,9 @@ class _Stop:
         self._progress = progress
         self._best = math.inf
         self._last = time.perf_counter()
+        self._best_seen = math.inf
+        self._stalled = 0
+        self._stall_after = STALL_ITERATIONS if n_goals <= STALL_MAX_GOALS else None
         self._first: float | None = None
 
     def __call__(self, best_cost: int) -> bool:
@@ -79,6 +91,12 @@ class _Stop:
         ):
             self._best, self._last = min(self._best, best_cost), now
             self._progress(best_cost / TIME_UNITS_PER_S)
+        if best_cost < self._best_seen:
+            self._best_seen, self._stalled = best_cost, 0
+        else:
+            self._stalled += 1
+        if self._stall_after is not None and self._stalled >= self._stall_after:
+            return best_cost < self._empty_cost
         # past the deadline, but never with nothing placed yet while the search has had less
         # than the time limit itself (a big problem can use the whole limit on set-up)
         return now > self._deadline and (
@@ -216,7 +234,9 @@ def solve_orders(
     empty = len(goals) > RANDOM_START_MAX_GOALS
     result = pyvrp.solve(
         data,
-        stop=_Stop(deadline, time_limit_s, progress, sum(c.prize for c in data.clients())),
+        stop=_Stop(
+            deadline, time_limit_s, progress, sum(c.prize for c in data.clients()), len(goals)
+        ),
         seed=seed,
         collect_stats=False,
         display=False,
