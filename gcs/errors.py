@@ -37,8 +37,20 @@ class LinkError(GcsError):
     """A MAVLink link problem: a vehicle that never appears, no answer after retries."""
 
 
+MAV_RESULT_TEMPORARILY_REJECTED = 1
+"""MAV_RESULT values the core acts on, without pymavlink (tests/test_mavlink_ids.py checks
+them against pymavlink's)."""
+MAV_RESULT_DENIED = 2
+MAV_RESULT_UNSUPPORTED = 3
+
+
 class CommandDenied(LinkError):
     """A vehicle answered a command with a MAV_RESULT other than ACCEPTED."""
+
+    def __init__(self, message: str, result: int | None = None) -> None:
+        super().__init__(message)
+        self.result = result
+        """The COMMAND_ACK's MAV_RESULT (None: a parameter the vehicle did not take)."""
 
 
 class MissionRejected(LinkError):

@@ -18,6 +18,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
+from pymavlink.dialects.v20 import common as mavlink2
+
 from gcs.core.mission_build import mission_from_items
 from gcs.errors import CommandDenied, LinkError, MissionRejected
 from gcs.frames import GeoOrigin
@@ -169,7 +171,8 @@ class FakeLink:
         if v.silent:
             raise LinkError(f"system id {sysid} did not answer {what}")
         if what in self.deny:
-            raise CommandDenied(f"system id {sysid} denied {what}: {self.deny[what]}")
+            name = self.deny[what]
+            raise CommandDenied(f"system id {sysid} denied {what}: {name}", getattr(mavlink2, name))
         return v
 
     def arm(self, sysid: int) -> None:

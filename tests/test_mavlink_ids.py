@@ -6,6 +6,7 @@ from __future__ import annotations
 import pytest
 from pymavlink.dialects.v20 import common as mavlink2
 
+import gcs.errors as errors
 import gcs.mission.items as ids
 import sitl_sim.autopilot.mission_items as sim_ids
 
@@ -26,3 +27,8 @@ def test_each_id_is_pymavlinks(name: str) -> None:
 )
 def test_the_simulators_ids_are_pymavlinks(name: str) -> None:
     assert getattr(sim_ids, name) == getattr(mavlink2, name), name
+
+
+@pytest.mark.parametrize("name", [n for n in dir(errors) if n.startswith("MAV_RESULT_")])
+def test_the_cores_mav_results_are_pymavlinks(name: str) -> None:
+    assert getattr(errors, name) == getattr(mavlink2, name), name

@@ -13,7 +13,7 @@ from gcs.core import events as ev
 from gcs.core.link_port import VEHICLE_COMMANDS, LinkPort
 from gcs.core.monitor import VehicleRun
 from gcs.core.safe_landing import split_landings
-from gcs.errors import CommandDenied, GcsError, LinkError
+from gcs.errors import MAV_RESULT_TEMPORARILY_REJECTED, CommandDenied, GcsError, LinkError
 from gcs.mission.items import MAV_CMD_NAV_DELAY
 from gcs.mission.spec import Mission
 
@@ -85,7 +85,8 @@ class FleetCommands:
                 link.arm(sysid)
                 return
             except CommandDenied as exc:
-                if "TEMPORARILY_REJECTED" not in str(exc) or time.monotonic() > deadline:
+                rejected = exc.result == MAV_RESULT_TEMPORARILY_REJECTED
+                if not rejected or time.monotonic() > deadline:
                     raise
                 if not told:
                     told = True

@@ -65,7 +65,8 @@ def send_command(
                 if ack.result != MAV.MAV_RESULT_ACCEPTED:
                     raise CommandDenied(
                         f"system id {sysid} denied {command_name(command)}: "
-                        f"{result_name(ack.result)}"
+                        f"{result_name(ack.result)}",
+                        int(ack.result),
                     )
                 return
     raise LinkError(
@@ -101,7 +102,7 @@ def start_mission(link: Link, sysid: int) -> None:
     try:
         send_command(link, sysid, MAV.MAV_CMD_MISSION_START, (0.0, 0.0))
     except CommandDenied as exc:
-        if result_name(MAV.MAV_RESULT_UNSUPPORTED) not in str(exc):
+        if exc.result != MAV.MAV_RESULT_UNSUPPORTED:
             raise
         set_px4_mode(link, sysid, PX4_MAIN_AUTO, PX4_AUTO_MISSION)
 
