@@ -4,6 +4,7 @@ timeouts and resume, in-process in milliseconds (no simulator, no sockets)."""
 
 from __future__ import annotations
 
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -14,6 +15,7 @@ from gcs.core.checkpoint import restore, state_json
 from gcs.core.fleet import FleetCore
 from gcs.core.outcome import Ending, Outcome
 from gcs.core.resume_progress import recognise_unwatched_progress
+from gcs.mission.items import MAV_CMD_NAV_LAND
 from gcs.mission.spec import Mission, load_mission
 
 DATA = Path(__file__).parent / "data"
@@ -272,3 +274,53 @@ def test_a_hover_over_an_edge_is_not_landed(tmp_path: Path) -> None:
     assert (sysid, "land") not in link.sent and link.vehicles[sysid].in_air
     assert [s for s, w in link.sent if w == "land"] == [3 - sysid]
     assert any(isinstance(e, ev.Alert) and "stays hovering at T1" in e.message for e in seen)
+
+
+def test_a_held_vehicle_over_another_is_not_released_into_its_landing() -> None:
+    """Held at its goal with the landing next, a vehicle hovers 0.7 m above another held
+    one: released, it would descend onto it (a crash seen in a resume flight), so the watch
+    predicts the descent, not a vehicle standing still, and keeps it held."""
+    core = FleetCore(load_mission(DATA / "fly_2v2g.toml"), ev.EventBus(), separation_watch=True)
+    core.supervisor.period_s = 0.0
+    link = _fleet(core.mission)
+    core.attach(link, 1.0)
+    core.plan()
+    core.upload()
+    core.go()
+    (low, _), (high, _) = sorted(core.missions().items())
+    lower, upper = core.runs[low], core.runs[high]
+    mission = upper.mission
+    assert mission is not None and mission.items[-1].command == MAV_CMD_NAV_LAND
+    for run, z in ((lower, 0.3), (upper, 1.0)):
+        v = link.vehicles[run.sysid]
+        v.p_m, v.in_air, v.mode = (0.0, 0.0, z), True, "AUTO.LOITER"
+    link.vehicles[upper.sysid].seq = len(mission.items) - 1  # the landing is next
+    watch = core.separation.watch
+    watch.held[high] = (low, time.time() - 5.0)
+    watch.held[low] = (high, time.time() - 5.0)
+    core.poll()
+    assert high in watch.held, "released over another vehicle"
+
+
+def test_a_vehicle_back_past_its_goal_counts_it_and_nobody_is_sent_onto_it() -> None:
+    """Lost, it flew on unheard to its goal and is landing there when heard again: its goal
+    counts reached, it lands on (not held in the air over its goal), and the vehicle the
+    goal was re-assigned to is held instead of being sent onto it."""
+    core, link, seen = _core("fly_3v2g.toml", watch=True)
+    victim, sysid = _victim(core)
+    mission = core.runs[victim].mission
+    assert mission is not None
+    core.poll_checks.append(_once(lambda: link.vehicles[sysid].in_air, lambda: link.silence(sysid)))
+
+    def back_at_its_goal() -> None:
+        v = link.vehicles[sysid]
+        v.p_m, v.seq, v.mode = mission.goal_m, mission.land_seq, "AUTO.MISSION"
+        link.speak(sysid)
+
+    core.poll_checks.append(_once(lambda: bool(core.reassignments), back_at_its_goal))
+    result = core.fly_until_done(10.0, reassign=True)
+    taker = next(a for a, g in core.reassignments[0].new_assignment.items() if g == mission.goal)
+    assert core.runs[victim].goal_reached and core.runs[taker].held
+    assert (sysid, "hold") not in link.sent  # it landed on
+    assert any(isinstance(e, ev.GoalReached) and e.agent == victim for e in seen)
+    assert result.outcome is Outcome.SUCCESS, result.reason

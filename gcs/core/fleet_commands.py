@@ -4,6 +4,7 @@ send one command to many vehicles at once (a mixin of :class:`gcs.core.fleet.Fle
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
@@ -12,9 +13,9 @@ from typing import TYPE_CHECKING
 from gcs.core import events as ev
 from gcs.core.link_port import VEHICLE_COMMANDS, LinkPort
 from gcs.core.monitor import VehicleRun
-from gcs.core.safe_landing import split_landings
+from gcs.core.safe_landing import landing_blocker, split_landings
 from gcs.errors import MAV_RESULT_TEMPORARILY_REJECTED, CommandDenied, GcsError, LinkError
-from gcs.mission.items import MAV_CMD_NAV_DELAY
+from gcs.mission.items import MAV_CMD_NAV_DELAY, MAV_CMD_NAV_LAND
 from gcs.mission.spec import Mission
 
 PREFLIGHT_DISARM_S = 10.0
@@ -33,6 +34,7 @@ class FleetCommands:
     mission: Mission
     bus: ev.EventBus
     runs: dict[str, VehicleRun]
+    reached_goals: set[str]
     link: LinkPort | None
     separation: SeparationGuard
 
@@ -181,12 +183,62 @@ class FleetCommands:
             self.taken_over([agent]), lambda a: send(link, self.runs[a].sysid), action, True
         )
 
+    def count_goal_reached_unheard(self, aid: str) -> None:
+        """A vehicle heard again whose current item is past its goal's waypoint reached its
+        goal while nobody heard it (PX4 moves on only from a reached item): counted so."""
+        run, link = self.runs[aid], self.require_link()
+        mission, snap = run.mission, link.snapshot(run.sysid)
+        if mission is None or run.goal_reached or snap.mission_seq <= mission.goal_seq:
+            return
+        run.goal_reached = True
+        self.reached_goals.add(mission.goal)
+        d = math.dist(snap.p_world_m, mission.goal_m) if snap.p_world_m else math.nan
+        self.bus.emit(ev.Info(message=f"{aid}: past its goal {mission.goal} while unheard: "
+                              "the goal counts reached"))  # fmt: skip
+        self.bus.emit(ev.GoalReached(agent=aid, goal=mission.goal, distance_m=d))
+
+    def landing_now(self, aid: str) -> bool:
+        """The vehicle is in its landing: AUTO.LAND, or its mission's landing item current."""
+        run, link = self.runs[aid], self.require_link()
+        snap, mission = link.snapshot(run.sysid), run.mission
+        if snap.on_ground:
+            return False
+        if snap.mode == "AUTO.LAND":
+            return True
+        return (
+            snap.mode == "AUTO.MISSION"
+            and mission is not None
+            and 0 <= snap.mission_seq < len(mission.items)
+            and mission.items[snap.mission_seq].command == MAV_CMD_NAV_LAND
+        )
+
+    def vehicle_under(self, aid: str, within_m: float | None = None) -> tuple[str, float] | None:
+        """The vehicle (flying, landed or a wreck) a straight descent of ``aid`` would pass
+        closer than ``within_m`` to, horizontally (default: the separation)."""
+        link = self.require_link()
+        heard = set(link.sysids())
+        where = {
+            a: p for a, r in self.runs.items()
+            if r.sysid in heard and (p := link.snapshot(r.sysid).p_world_m) is not None
+        }  # fmt: skip
+        if aid not in where:
+            return None
+        limit_m = self.mission.flight.separation_m if within_m is None else within_m
+        return landing_blocker(aid, where, limit_m)
+
     def hold_for_good(self, aid: str, why: str) -> None:
         """Hold one vehicle (in the air: AUTO.LOITER) and never re-use it; a refused or
-        unanswered hold is an Alert naming the vehicle and the result, nothing more."""
+        unanswered hold is an Alert naming the vehicle and the result, nothing more. One
+        already landing with nothing under it lands on (the safest end for a vehicle that
+        is not re-used)."""
         run, link = self.runs[aid], self.require_link()
         self.taken_over([aid])
         run.held = True
+        if self.landing_now(aid) and self.vehicle_under(aid) is None:
+            self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) {why}; "
+                                   "it is landing: it lands"))  # fmt: skip
+            self.changed()
+            return
         self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) {why}"))
         try:
             if not link.snapshot(run.sysid).on_ground:

@@ -116,7 +116,17 @@ class FleetReassign(FleetCommands):
         """Hold vehicles heard again after being lost; give unserved goals to freed ones."""
         for aid, run in self.runs.items():
             if run.returned and not run.held:
+                self.count_goal_reached_unheard(aid)
                 self.hold_for_good(aid, "is back: holding it, not re-using it")
+        for aid, run in self.runs.items():
+            goal = run.goal.id if run.goal is not None else None
+            if (
+                run.assigned
+                and not (run.held or run.goal_reached or run.crashed or run.lost)
+                and (goal in self.reached_goals)
+            ):
+                why = f"flies to {goal}, which another vehicle reached: holding it"
+                self.hold_for_good(aid, why)  # not sent onto the vehicle standing there
         view = self.fleet_view()
         open_ = ra.unserved_goals(view)
         if not open_:

@@ -17,6 +17,11 @@ from typing import TYPE_CHECKING, Any
 from gcs.core import events as ev
 from gcs.core import separation as sep
 from gcs.errors import GcsError
+from gcs.mission.items import MAV_CMD_NAV_LAND
+from gcs.planning.deconflict.profile import VehicleProfile
+
+LANDING_PROFILE = VehicleProfile()
+"""PX4's landing speed (MPC_LAND_SPEED), as the deconfliction predicts it."""
 
 if TYPE_CHECKING:
     from gcs.core.fleet import FleetCore
@@ -54,6 +59,20 @@ class SeparationGuard:
         self._drop_overridden()
         for decision in self.watch.step(bodies, now_unix_s):
             self._act(decision)
+        if self.watch.enabled:
+            self._hold_blocked_landings()
+
+    def _hold_blocked_landings(self) -> None:
+        """A vehicle descending (its landing current) onto another one under it, flying,
+        landed or wrecked, closer than the contact distance, is held for good: the watch's
+        look-ahead ignores vehicles on the ground, and a landing never goes round them."""
+        core = self.core
+        for aid, run in core.runs.items():
+            if run.held or run.crashed or run.lost or not core.landing_now(aid):
+                continue
+            under = core.vehicle_under(aid, self.watch.contact_m)
+            if under is not None:
+                core.hold_for_good(aid, f"would land on {under[0]} ({under[1]:.2f} m under it)")
 
     def _drop_overridden(self) -> None:
         """A vehicle the watch held that was seen in AUTO.LOITER and is in another mode now
@@ -114,10 +133,17 @@ class SeparationGuard:
         return sep.schedule_lag_s(elapsed_s, run.distance_to_go, cruise, sched.waypoint_times_s[-1])
 
     def _resume_velocity(self, run: VehicleRun, snap: VehicleSnapshot) -> sep.Vec3 | None:
-        """Cruise speed towards the current mission item (what the vehicle flies when released)."""
+        """What the vehicle flies when released: straight down at the landing speed when its
+        current item is the landing at its goal (it descends from where it is, whatever the
+        item's altitude), else cruise speed towards the current mission item."""
         m, p = run.mission, snap.p_world_m
         if m is None or p is None or not 0 <= snap.mission_seq < len(m.route_m):
             return None
+        if (
+            snap.mission_seq < len(m.items)
+            and m.items[snap.mission_seq].command == MAV_CMD_NAV_LAND
+        ):
+            return (0.0, 0.0, -LANDING_PROFILE.land_speed_mps)
         target = m.route_m[snap.mission_seq]
         d = math.dist(p, target)
         if d < 1e-3:
