@@ -1,4 +1,4 @@
-"""missions/inspection_4uav.toml flown on a real sitl-sim (loopback UDP): each vehicle's
+"""missions/inspection_4uav.toml (at 3 m/s) flown on a real sitl-sim (loopback UDP): each vehicle's
 mission is its planned route (gcs.routing.route_legs, uploaded with gcs.link), every one of
 the 40 points is visited and held for its service_s by the vehicle the plan chose (so
 capabilities and payloads hold in flight too), and every vehicle lands."""
@@ -36,7 +36,12 @@ HOLD_TOL_S = 0.6
 
 
 def test_inspection_routes_fly_and_serve_every_point(tmp_path: Path) -> None:
-    mission = load_mission(INSPECTION)
+    # at 3 m/s instead of the file's 1 m/s: the same routes in half the simulated time
+    fast = tmp_path / "inspection_fast.toml"
+    text = INSPECTION.read_text()
+    assert "cruise_speed_mps = 1.0" in text
+    fast.write_text(text.replace("cruise_speed_mps = 1.0", "cruise_speed_mps = 3.0"))
+    mission = load_mission(fast)
     world = VoxelWorld.from_spec(mission.world)
     plan = plan_routes(mission, world=world)
     assert not plan.solution.unserved
@@ -51,7 +56,7 @@ def test_inspection_routes_fly_and_serve_every_point(tmp_path: Path) -> None:
         missions[v + 1] = list(mission_from_legs(rl.legs, last_goal, geo).items)
         served_by.update({g: v + 1 for g in rl.goal_waypoints})
     assert sorted(served_by) == sorted(g.id for g in mission.goals)
-    with Fleet(INSPECTION, speed=SPEED, log_dir=tmp_path) as fleet:
+    with Fleet(fast, speed=SPEED, log_dir=tmp_path) as fleet:
         link = Link([v.pymavlink_url for v in fleet.vehicles], geo)
         try:
             link.wait_for_vehicles(sorted(missions), 60.0)
