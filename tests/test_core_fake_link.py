@@ -324,3 +324,22 @@ def test_a_vehicle_back_past_its_goal_counts_it_and_nobody_is_sent_onto_it() -> 
     assert (sysid, "hold") not in link.sent  # it landed on
     assert any(isinstance(e, ev.GoalReached) and e.agent == victim for e in seen)
     assert result.outcome is Outcome.SUCCESS, result.reason
+
+
+def test_the_taker_of_a_lost_vehicle_s_goal_does_not_land_where_it_may_stand() -> None:
+    """PX4 flies a mission on when its link is lost: the lost vehicle may have landed at its
+    goal unheard. The vehicle that takes the goal reaches it, then is held there instead of
+    descending onto it, and is left hovering at the end (said in an alert)."""
+    core, link, seen = _core("fly_3v2g.toml", watch=True)
+    victim, sysid = _victim(core)
+    goal = core.runs[victim].goal
+    assert goal is not None
+    core.poll_checks.append(_once(lambda: link.vehicles[sysid].in_air, lambda: link.silence(sysid)))
+    result = core.fly_until_done(10.0, reassign=True)
+    taker = next(a for a, g in core.reassignments[0].new_assignment.items() if g == goal.id)
+    run = core.runs[taker]
+    assert run.goal_reached and run.held and not run.landed
+    assert link.vehicles[run.sysid].in_air and (run.sysid, "hold") in link.sent
+    alerts = [e.message for e in seen if isinstance(e, ev.Alert)]
+    assert any(m.startswith(f"{taker} left hovering: {victim} (lost") for m in alerts), alerts
+    assert result.outcome is Outcome.SERVED_WITH_LOSSES, result.reason

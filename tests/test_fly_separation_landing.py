@@ -72,5 +72,5 @@ def test_the_core_lands_only_held_vehicles_with_nothing_under_them(tmp_path: Pat
     core.runs["A2"].held = core.runs["A3"].held = True
     still_up = core.land_held(1.0)
     assert link.landed == [3]
-    assert "A2" in still_up
+    assert "A2" not in still_up and "A2" in core.left_hovering  # safe where it hovers
     assert any(m.startswith("A2 not landed: A1 is 0.28 m under it") for m in alerts), alerts

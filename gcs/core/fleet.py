@@ -54,6 +54,8 @@ class FleetCore(FleetPlanning, FleetReassign):
         self.lost_after_s = lost_after_s
         """A vehicle silent for longer than this (no heartbeat) is declared lost, s."""
         self.reached_goals: set[str] = set()
+        self.left_hovering: set[str] = set()
+        """Held at goals a lost vehicle may stand at: not landed there, safe hovering."""
         self.reassignments: list[ra.Reassignment] = []
         self.on_change: list[Callable[[], None]] = []
         """Called after every change of assignment, missions or reached goals (checkpoint)."""
@@ -185,6 +187,7 @@ class FleetCore(FleetPlanning, FleetReassign):
             fresh.track_len, fresh.crashed = run.track_len, run.crashed
             self.runs[aid] = fresh
         self.reached_goals.clear()
+        self.left_hovering.clear()
         self.failed_replans.clear()
 
     def wait(
@@ -235,12 +238,15 @@ class FleetCore(FleetPlanning, FleetReassign):
         )
 
     def hovering_at_goals(self) -> list[str]:
-        """With ``at_goal = "hover"``: the assigned vehicles still in the air at their goals."""
-        if self.mission.flight.at_goal != "hover" or self.link is None:
+        """The assigned vehicles still in the air at their goals: with ``at_goal = "hover"``
+        any, else those left hovering where a lost vehicle may stand under them."""
+        if self.link is None:
             return []
+        hover = self.mission.flight.at_goal == "hover"
         return [
             a for a, r in self.runs.items()
             if r.assigned and r.goal_reached and not (r.landed or r.crashed or r.lost)
+            and (hover or a in self.left_hovering)
             and not self.link.snapshot(r.sysid).on_ground
         ]  # fmt: skip
 

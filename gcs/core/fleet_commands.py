@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 from gcs.core import events as ev
 from gcs.core.link_port import VEHICLE_COMMANDS, LinkPort
 from gcs.core.monitor import VehicleRun
-from gcs.core.safe_landing import landing_blocker, split_landings
+from gcs.core.safe_landing import Vec3, landing_blocker, split_landings
 from gcs.errors import MAV_RESULT_TEMPORARILY_REJECTED, CommandDenied, GcsError, LinkError
 from gcs.mission.items import MAV_CMD_NAV_DELAY, MAV_CMD_NAV_LAND
 from gcs.mission.spec import Mission
@@ -35,6 +35,7 @@ class FleetCommands:
     bus: ev.EventBus
     runs: dict[str, VehicleRun]
     reached_goals: set[str]
+    left_hovering: set[str]
     link: LinkPort | None
     separation: SeparationGuard
 
@@ -183,23 +184,29 @@ class FleetCommands:
             self.taken_over([agent]), lambda a: send(link, self.runs[a].sysid), action, True
         )
 
-    def count_goal_reached_unheard(self, aid: str) -> None:
-        """A vehicle heard again whose current item is past its goal's waypoint reached its
-        goal while nobody heard it (PX4 moves on only from a reached item): counted so."""
+    def count_goal_passed(self, aid: str, how: str) -> None:
+        """A vehicle whose current item is past its goal's waypoint reached its goal (PX4
+        moves on only from a reached item), even if no sample showed it (heard again after
+        a loss, or stopped at once by a hold): counted so; ``how`` says when."""
         run, link = self.runs[aid], self.require_link()
+        if run.sysid not in link.sysids():
+            return
         mission, snap = run.mission, link.snapshot(run.sysid)
         if mission is None or run.goal_reached or snap.mission_seq <= mission.goal_seq:
             return
         run.goal_reached = True
         self.reached_goals.add(mission.goal)
         d = math.dist(snap.p_world_m, mission.goal_m) if snap.p_world_m else math.nan
-        self.bus.emit(ev.Info(message=f"{aid}: past its goal {mission.goal} while unheard: "
+        self.bus.emit(ev.Info(message=f"{aid}: past its goal {mission.goal} {how}: "
                               "the goal counts reached"))  # fmt: skip
         self.bus.emit(ev.GoalReached(agent=aid, goal=mission.goal, distance_m=d))
 
     def landing_now(self, aid: str) -> bool:
-        """The vehicle is in its landing: AUTO.LAND, or its mission's landing item current."""
+        """The vehicle is in its landing: AUTO.LAND, or its mission's landing item current
+        (False for one never heard)."""
         run, link = self.runs[aid], self.require_link()
+        if run.sysid not in link.sysids():
+            return False
         snap, mission = link.snapshot(run.sysid), run.mission
         if snap.on_ground:
             return False
@@ -214,17 +221,34 @@ class FleetCommands:
 
     def vehicle_under(self, aid: str, within_m: float | None = None) -> tuple[str, float] | None:
         """The vehicle (flying, landed or a wreck) a straight descent of ``aid`` would pass
-        closer than ``within_m`` to, horizontally (default: the separation)."""
-        link = self.require_link()
-        heard = set(link.sysids())
-        where = {
-            a: p for a, r in self.runs.items()
-            if r.sysid in heard and (p := link.snapshot(r.sysid).p_world_m) is not None
-        }  # fmt: skip
+        closer than ``within_m`` to, horizontally (default: the separation); or a lost one
+        that may stand at its goal under it (within the separation: its place is a guess)."""
+        where = self._known_positions()
         if aid not in where:
             return None
         limit_m = self.mission.flight.separation_m if within_m is None else within_m
-        return landing_blocker(aid, where, limit_m)
+        under = landing_blocker(aid, where, limit_m)
+        if under is not None:
+            return under
+        maybe = {aid: where[aid], **self.lost_goal_places()}
+        return landing_blocker(aid, maybe, self.mission.flight.separation_m)
+
+    def _known_positions(self) -> dict[str, Vec3]:
+        link = self.require_link()
+        heard = set(link.sysids())
+        return {
+            a: p for a, r in self.runs.items()
+            if r.sysid in heard and (p := link.snapshot(r.sysid).p_world_m) is not None
+        }  # fmt: skip
+
+    def lost_goal_places(self) -> dict[str, Vec3]:
+        """Where each lost vehicle may have landed unheard: its goal (PX4 flies a mission on
+        when the link is lost), as a place under any height."""
+        return {
+            f"{a} (lost; it may have landed at {r.mission.goal})": (*r.mission.goal_m[:2], -1e9)
+            for a, r in self.runs.items()
+            if r.lost and not r.returned and r.mission is not None and not r.landed
+        }
 
     def hold_for_good(self, aid: str, why: str) -> None:
         """Hold one vehicle (in the air: AUTO.LOITER) and never re-use it; a refused or
@@ -251,7 +275,9 @@ class FleetCommands:
 
     def land_held(self, patience_s: float) -> list[str]:
         """Land the held vehicles still in the air (said in an Alert) and wait for them;
-        returns the ones not on the ground within ``patience_s``. With ``at_goal = "hover"``
+        returns the ones told to land and not on the ground within ``patience_s``. One with
+        a vehicle under it (or a lost one's goal) is not landed: it is left hovering
+        (``left_hovering``, said in an Alert). With ``at_goal = "hover"``
         the vehicles hovering at their goals are landed too, but only where a straight
         descent meets flat ground; the others stay hovering (said in an Alert)."""
         link = self.require_link()
@@ -268,15 +294,19 @@ class FleetCommands:
         if not up:
             return []
         # never onto another vehicle: one with a vehicle under it holds where it is
-        known = {
-            a: link.snapshot(r.sysid).p_world_m for a, r in self.runs.items() if r.sysid in heard
-        }
-        where = {a: p for a, p in known.items() if p is not None}
+        where = self._known_positions()
         placed = [a for a in up if a in where]  # no position known: nothing known under it
         _clear, blocked = split_landings(placed, where, self.mission.flight.separation_m)
-        up = [a for a in up if a not in blocked]
+        maybe = {**{a: where[a] for a in placed}, **self.lost_goal_places()}
+        _clear, guessed = split_landings(
+            [a for a in placed if a not in blocked], maybe, self.mission.flight.separation_m
+        )
+        up = [a for a in up if a not in blocked and a not in guessed]
         for a, (under, h_m) in blocked.items():
             self.bus.emit(ev.Alert(message=f"{a} not landed: {under} is {h_m:.2f} m under it"))
+        for a, (under, _h_m) in guessed.items():  # safe where it hovers: the operator lands it
+            self.left_hovering.add(a)
+            self.bus.emit(ev.Alert(message=f"{a} left hovering: {under}"))
         if up:
             self.bus.emit(ev.Alert(message=f"the flight is over: landing held {', '.join(up)}"))
             self.land_all(up)
@@ -286,7 +316,39 @@ class FleetCommands:
 
         if up:
             self.wait(lambda: not airborne(), patience_s)
-        return airborne() + list(blocked)
+        # a second look once those are down: a vehicle with only landed ones near its way
+        # down, none closer than the contact distance, lands beside them
+        beside = [a for a in blocked if self._lands_beside_landed(a)]
+        if beside:
+            self.bus.emit(ev.Alert(message=f"landing {', '.join(beside)} beside landed vehicles"))
+            self.land_all(beside)
+            up += beside
+            self.wait(lambda: not airborne(), patience_s)
+        # the ones still blocked hover where they are, safe: the operator lands them
+        self.left_hovering.update(a for a in blocked if a not in beside)
+        return airborne()
+
+    def _lands_beside_landed(self, aid: str) -> bool:
+        """Nothing in the air under ``aid`` within the separation, and nothing at all (on
+        the ground included) within the contact distance of its way down."""
+        link = self.require_link()
+        where = self._known_positions()
+        if aid not in where:
+            return False
+        flying = {
+            a: p for a, p in where.items()
+            if a == aid or not link.snapshot(self.runs[a].sysid).on_ground
+        }  # fmt: skip
+        flight = self.mission.flight
+        contact_m = 2.0 * flight.body_radius_m + 0.1
+        return (
+            landing_blocker(aid, flying, flight.separation_m) is None
+            and landing_blocker(aid, where, contact_m) is None
+            and landing_blocker(
+                aid, {aid: where[aid], **self.lost_goal_places()}, flight.separation_m
+            )
+            is None
+        )
 
     def _without_unsafe_hover_landings(self, up: list[str]) -> list[str]:
         """``up`` less the vehicles hovering at their goals over an edge or an overhang."""

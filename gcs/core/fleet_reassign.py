@@ -116,7 +116,7 @@ class FleetReassign(FleetCommands):
         """Hold vehicles heard again after being lost; give unserved goals to freed ones."""
         for aid, run in self.runs.items():
             if run.returned and not run.held:
-                self.count_goal_reached_unheard(aid)
+                self.count_goal_passed(aid, "while unheard")
                 self.hold_for_good(aid, "is back: holding it, not re-using it")
         for aid, run in self.runs.items():
             goal = run.goal.id if run.goal is not None else None

@@ -153,6 +153,8 @@ def judge(
     elif losses:
         reason = "goals served, with losses: " + "; ".join(x.describe() for x in losses)
         outcome = Outcome.SERVED_WITH_LOSSES
+        if hovering:
+            reason = f"{reason}; {', '.join(hovering)} left hovering (no safe landing)"
     elif reassign_reasons:
         reason = f"every goal reached after re-assignment ({'; '.join(reassign_reasons)})"
         outcome = Outcome.SUCCESS

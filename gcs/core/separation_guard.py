@@ -12,6 +12,7 @@ farther from its goal yields, then the later agent.
 from __future__ import annotations
 
 import math
+import time
 from typing import TYPE_CHECKING, Any
 
 from gcs.core import events as ev
@@ -72,6 +73,7 @@ class SeparationGuard:
                 continue
             under = core.vehicle_under(aid, self.watch.contact_m)
             if under is not None:
+                core.count_goal_passed(aid, "before its landing")
                 core.hold_for_good(aid, f"would land on {under[0]} ({under[1]:.2f} m under it)")
 
     def _drop_overridden(self) -> None:
@@ -132,6 +134,27 @@ class SeparationGuard:
         elapsed_s = run.last_boot_s - go_s
         return sep.schedule_lag_s(elapsed_s, run.distance_to_go, cruise, sched.waypoint_times_s[-1])
 
+    def _land_held_blocker(self, decision: sep.Stalemate) -> bool:
+        """A vehicle held for good (never re-used) that stands in another's way is landed
+        where it is, when nothing is under it, and the other stays held until its way is
+        clear, instead of giving up the other's goal."""
+        core = self.core
+        blocker = core.runs[decision.blocked_by]
+        link = core.require_link()
+        if not blocker.held or blocker.crashed or link.snapshot(blocker.sysid).on_ground:
+            return False
+        if core.vehicle_under(decision.blocked_by) is not None:
+            return False
+        try:
+            link.land(blocker.sysid)
+        except GcsError as exc:
+            core.bus.emit(ev.Alert(message=f"{decision.blocked_by} not landed: {exc}"))
+            return False
+        core.bus.emit(ev.Alert(message=f"{decision.blocked_by} (held) stands in "
+                               f"{decision.agent}'s way: landing it there"))  # fmt: skip
+        self.watch.held[decision.agent] = (decision.blocked_by, time.time())
+        return True
+
     def _resume_velocity(self, run: VehicleRun, snap: VehicleSnapshot) -> sep.Vec3 | None:
         """What the vehicle flies when released: straight down at the landing speed when its
         current item is the landing at its goal (it descends from where it is, whatever the
@@ -162,6 +185,8 @@ class SeparationGuard:
         if isinstance(decision, sep.Stalemate):
             bus.emit(ev.SeparationStalemate(agent=decision.agent, sysid=runs[decision.agent].sysid,
                      blocked_by=decision.blocked_by, held_s=decision.held_s))  # fmt: skip
+            if self._land_held_blocker(decision):
+                return
             why = (
                 f"blocked by {decision.blocked_by} standing in its way for {decision.held_s:.0f} s"
             )
