@@ -78,7 +78,7 @@ def test_a_vehicle_still_armed_on_its_pad_is_armed_afresh() -> None:
     core = FleetCore(mission, ev.EventBus(), separation_watch=False)
     core.supervisor.period_s = 0.0
     link = _fleet(mission)
-    link.vehicles[1].armed = True  # landed, not yet auto-disarmed
+    link.vehicles[1].armed = True  # landed (ON_GROUND), not yet auto-disarmed
     core.attach(link, 1.0)
     core.plan()
     core.upload()

@@ -4,6 +4,7 @@ send one command to many vehicles at once (a mixin of :class:`gcs.core.fleet.Fle
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 from collections.abc import Callable, Sequence
@@ -73,11 +74,13 @@ class FleetCommands:
         the first start of sitl-sim builds its NMPC solver), and saying so once."""
         sysid = self.runs[agent].sysid
         snap = link.snapshot(sysid)
-        if snap.armed and snap.on_ground:
+        if snap.armed and snap.landed_state == "ON_GROUND":
             # still armed from an earlier flight: its auto-disarm timer runs from that landing
             # (COM_DISARM_LAND) and would disarm it during this flight's pad delay; armed
-            # afresh, the pre-flight timer (COM_DISARM_PRFLT, set below) starts now
-            link.disarm(sysid)
+            # afresh, the pre-flight timer (COM_DISARM_PRFLT, set below) starts now. A vehicle
+            # that refuses (it has just lifted off: the snapshot was older) is armed already.
+            with contextlib.suppress(CommandDenied):
+                link.disarm(sysid)
         delay_s = self.pad_delay_s(agent)
         if delay_s > 0.5 * PREFLIGHT_DISARM_S:
             link.set_param(sysid, "COM_DISARM_PRFLT", delay_s + PREFLIGHT_DISARM_S)
@@ -265,7 +268,8 @@ class FleetCommands:
             return
         self.bus.emit(ev.Alert(message=f"{aid} (system id {run.sysid}) {why}"))
         try:
-            if not link.snapshot(run.sysid).on_ground:
+            snap = link.snapshot(run.sysid)
+            if snap.armed or not snap.on_ground:  # armed on a pad it may lift off any moment
                 link.hold(run.sysid)
         except GcsError as exc:
             self.bus.emit(ev.CommandResult(
