@@ -19,6 +19,7 @@ from pathlib import Path
 import pytest
 from fly_support import DATA, ROOT, wait_for
 
+from sitl_sim.process.ports import reserve_block
 from sitl_sim.process.procgroup import child_pids, group_pids, kill_group
 
 pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
@@ -105,6 +106,8 @@ def test_sitl_sim_exit_with_parent_ends_when_its_parent_is_killed(
     that would break) and is SIGKILLed; with --exit-with-parent the simulator notices and
     stops, without it it runs on (its resume window is 10 minutes)."""
     pid_file = tmp_path / "sim.pid"
+    block = reserve_block(1)  # a free block (a fixed offset collided with other tests')
+    block.release()  # the simulator locks it itself
     args = [
         sys.executable,
         "-m",
@@ -112,7 +115,7 @@ def test_sitl_sim_exit_with_parent_ends_when_its_parent_is_killed(
         "--vehicles",
         "1",
         "--port-offset",
-        "3700",
+        str(block.offset),
     ]
     args += ["--exit-with-parent"] if flag else []
     parent = subprocess.Popen(

@@ -12,6 +12,7 @@ wait. No answer at all raises :class:`LinkError`: "denied" and "no answer" never
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
@@ -23,6 +24,8 @@ MAV = mavlink2
 """MAVLink ids are pymavlink's (``MAV.MAV_CMD_NAV_LAND``, ...); PX4's modes are mavutil's."""
 MAV_CMD_COMPONENT_ARM_DISARM = MAV.MAV_CMD_COMPONENT_ARM_DISARM
 COMMAND_RETRIES = 8
+START_TRY_S = 1.2
+"""How long one MISSION_START try waits for its ACK (a heartbeat comes every second), s."""
 PX4_MAIN_AUTO = mavutil.PX4_CUSTOM_MAIN_MODE_AUTO
 PX4_AUTO_LOITER = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_LOITER
 PX4_AUTO_MISSION = mavutil.PX4_CUSTOM_SUB_MODE_AUTO_MISSION
@@ -48,11 +51,17 @@ def send_command(
     *,
     timeout_s: float = 0.5,
     retries: int = COMMAND_RETRIES,
+    took_effect: Callable[[], bool] | None = None,
 ) -> None:
-    """Send COMMAND_LONG to component 1 of a vehicle and wait for an ACCEPTED ack."""
+    """Send COMMAND_LONG to component 1 of a vehicle and wait for an ACCEPTED ack.
+
+    ``took_effect``: for a command that is not idempotent, True once the vehicle's state
+    shows it was executed; it is then not re-sent even if its ACK was lost."""
     p = [float(v) for v in params] + [0.0] * (7 - len(params))
     with link.subscribe(sysid, ["COMMAND_ACK"]) as sub:
         for attempt in range(retries + 1):
+            if attempt > 0 and took_effect is not None and took_effect():
+                return
             link.send(sysid, link.mav.command_long_encode(sysid, 1, command, attempt, *p))
             deadline = time.monotonic() + timeout_s
             while (left := deadline - time.monotonic()) > 0:
@@ -98,9 +107,22 @@ def set_px4_mode(link: Link, sysid: int, main: int, sub: int = 0) -> None:
 
 
 def start_mission(link: Link, sysid: int) -> None:
-    """MISSION_START from item 0; AUTO.MISSION mode if the vehicle lacks the command."""
+    """MISSION_START from item 0; AUTO.MISSION mode if the vehicle lacks the command.
+
+    PX4 runs a repeated MISSION_START again (back to item 0), so a try whose ACK was lost is
+    not repeated once a heartbeat sent after it shows the vehicle armed in AUTO.MISSION; a
+    try waits START_TRY_S, longer than the heartbeat period, so that one can come."""
+    sent_s = time.monotonic()
+
+    def started() -> bool:
+        snap = link.snapshot(sysid)
+        return snap.last_heartbeat_s > sent_s and snap.armed and snap.mode == "AUTO.MISSION"
+
     try:
-        send_command(link, sysid, MAV.MAV_CMD_MISSION_START, (0.0, 0.0))
+        send_command(
+            link, sysid, MAV.MAV_CMD_MISSION_START, (0.0, 0.0), timeout_s=START_TRY_S,
+            took_effect=started,
+        )  # fmt: skip
     except CommandDenied as exc:
         if exc.result != MAV.MAV_RESULT_UNSUPPORTED:
             raise
