@@ -34,7 +34,7 @@ from gcs.link.mission_upload import download_mission
 from gcs.link.rejects import OTHER_ADDRESS
 from gcs.link.tlog import read_track
 from gcs.mission.spec import load_mission
-from gcs.signing.check import BAD_SIGNATURE, FUTURE, MAVLINK1, UNSIGNED
+from gcs.signing.check import BAD_SIGNATURE, FUTURE, MAVLINK1, REPLAYED, STALE, UNSIGNED
 from gcs.signing.key import SigningKey, load_signing_key
 from sitl_sim import Fleet
 
@@ -223,10 +223,17 @@ def test_signed_link_drops_forgeries_from_another_socket(
                         encoder(9), encoder(9, key=WRONG_KEY)):  # fmt: skip
                 for packet in forgeries(mav, GEO):
                     forger.sendto(packet, ("127.0.0.1", v.api_port))
-        want = {UNSIGNED: 3 * ROUNDS, BAD_SIGNATURE: 3 * ROUNDS, OTHER_ADDRESS: 3 * ROUNDS}
-        _wait_handled(link, 2, want)
+        # the correctly signed ones from the forger's socket are dropped as from another
+        # address, or, when a packet of the vehicle's stream with a later timestamp came
+        # first (a loaded machine), as replayed or stale: dropped either way
+        wait_for(lambda: sum(link.rejected_counts(2).values()) >= 9 * ROUNDS
+                 or link.snapshot(2).crashed, 10.0, "the forgeries to be handled")  # fmt: skip
         _assert_untouched(link, 2)
-        assert link.rejected_counts(2) == want
+        got = link.rejected_counts(2)
+        signed_elsewhere = sum(got.get(r, 0) for r in (OTHER_ADDRESS, REPLAYED, STALE))
+        assert got.get(UNSIGNED) == got.get(BAD_SIGNATURE) == 3 * ROUNDS, got
+        assert signed_elsewhere == 3 * ROUNDS and sum(got.values()) == 9 * ROUNDS, got
+        want = got
         assert link.rejected_by_vehicle()[9] == {UNSIGNED: 3 * ROUNDS, BAD_SIGNATURE: 3 * ROUNDS}
         assert link.sysids() == [2]  # a forged vehicle is never discovered
         assert download_mission(link, 2) == []
