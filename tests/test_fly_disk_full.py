@@ -63,7 +63,7 @@ def test_full_disk_mid_flight_holds_lands_and_exits_1(tmp_path: Path) -> None:
     with small_disk(tmp_path / "disk") as disk, contextlib.closing(TruthListener()) as truth:
         out = disk / "run"
         proc = subprocess.Popen(
-            [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
+            [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "1",
              "--out", str(out)],
             cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
             env={**os.environ, ENV_PORT: str(truth.port)},

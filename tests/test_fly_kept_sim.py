@@ -35,12 +35,32 @@ def _under_way(out: Path) -> bool:
     )
 
 
+def _in_the_air(out: Path) -> bool:
+    """Every vehicle took off and none landed yet (reached goals do not matter)."""
+    runs = read_state(out).get("runs", {})
+    return bool(runs) and all(r["airborne"] and not r["landed"] for r in runs.values())
+
+
+def _hover_mission(tmp_path: Path) -> Path:
+    """fly_2v2g with ``at_goal = "hover"``: a vehicle at its goal stays in the air until its
+    ground station lands it, so both are in the air together for as long as a loaded machine
+    needs to see it (A2 starts 2 s after A1, which reaches its goal 1.4 s later)."""
+    text = (DATA / "fly_2v2g.toml").read_text()
+    path = tmp_path / "fly_2v2g_hover.toml"
+    path.write_text(text.replace("[flight]\n", '[flight]\nat_goal = "hover"\n', 1))
+    return path
+
+
 def _kill_in_flight(
-    out: Path, speed: str, sim_args: str, when: Callable[[Path], bool] = all_airborne
+    out: Path,
+    speed: str,
+    sim_args: str,
+    when: Callable[[Path], bool] = all_airborne,
+    mission: Path = DATA / "fly_2v2g.toml",
 ) -> tuple[int, int]:
-    """Fly fly_2v2g, SIGKILL the ground station once ``when(out)`` (default: both vehicles
+    """Fly ``mission``, SIGKILL the ground station once ``when(out)`` (default: both vehicles
     in the air, short of their goals); returns the simulator's pid and port offset."""
-    proc = start_fly(DATA / "fly_2v2g.toml", out, "--speed", speed, sim_args=sim_args)
+    proc = start_fly(mission, out, "--speed", speed, sim_args=sim_args)
     try:
         wait_for(lambda: when(out), 150.0, "the flight under way")
     finally:
@@ -58,7 +78,10 @@ def test_killed_gcs_vehicles_land_on_datalink_loss_and_sim_exits_after_window(
     tmp_path: Path,
 ) -> None:
     out = tmp_path / "run"
-    sim_pid, offset = _kill_in_flight(out, "0.5", "--param COM_DL_LOSS_T=5 --resume-window-s 20")
+    sim_pid, offset = _kill_in_flight(
+        out, "0.5", "--param COM_DL_LOSS_T=5 --resume-window-s 20", _in_the_air,
+        _hover_mission(tmp_path),
+    )  # fmt: skip
     try:
         assert group_pids(sim_pid) and sim_pid in lock_holders(offset, 2, out), "kept, locked"
         for sysid in (1, 2):  # both vehicles: failsafe, landed, disarmed, while it runs

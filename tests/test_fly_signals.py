@@ -21,7 +21,7 @@ def test_signal_in_flight_lands_writes_every_output_and_leaves_nothing(
     tmp_path: Path, sig: signal.Signals
 ) -> None:
     out = tmp_path / "run"
-    proc = start_fly(DATA / "fly_2v3g.toml", out, "--speed", "2")
+    proc = start_fly(DATA / "fly_2v3g.toml", out, "--speed", "1")
     try:
         wait_for(lambda: all_airborne(out), 150.0, "every vehicle in the air")
         sim_pid, before = sim_group(out)
@@ -56,7 +56,7 @@ def test_signal_while_the_simulator_comes_up_is_honoured_at_once(
     once, stops the simulator it started and ends the run (stage ended, no vehicles: no
     report)."""
     out = tmp_path / "run"
-    proc = start_fly(DATA / "fly_2v3g.toml", out, "--speed", "2")
+    proc = start_fly(DATA / "fly_2v3g.toml", out, "--speed", "1")
     try:
         wait_for(
             lambda: read_state(out).get("stage") == "connect" and read_state(out).get("sim"),
@@ -87,7 +87,7 @@ def test_closed_terminal_lands_and_writes_every_output(tmp_path: Path) -> None:
     out = tmp_path / "run"
     master, slave = pty.openpty()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "2",
+        [sys.executable, "-m", "gcs", "fly", str(DATA / "fly_2v3g.toml"), "--speed", "1",
          "--out", str(out)],
         stdin=slave, stdout=slave, stderr=slave, cwd=ROOT, start_new_session=True,
     )  # fmt: skip

@@ -650,7 +650,8 @@ def modes(app: GcsApp) -> dict[int, str]:
 
 async def _replan_and_one_vehicle(path: Path) -> None:
     mission = load_mission(path)
-    backend = CoreBackend(mission, connect=None, speed=2.0)
+    # real time: about 45 s of wall time to A2's goal, for the steps below on a loaded machine
+    backend = CoreBackend(mission, connect=None, speed=1.0)
     app = GcsApp(mission.path, backend)
     async with app.run_test(size=(100, 30)) as pilot:
         await wait_until(pilot, lambda: finished(app, "connect") is not None, CONNECT_S, "connect")
