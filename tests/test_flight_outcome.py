@@ -119,3 +119,31 @@ def test_body_clearance_agrees_with_the_simulators_crash_check() -> None:
     assert clear[-2] > 0 and clear[-1] > 0  # the roof under a vehicle is ground
     # next to the block's side, 0.1 m off its face: 0.1 - 0.15 < 0 (a side contact)
     assert body_clearance_m(world, np.array([[1.5, 2.0, 0.6]]), radius)[0] == pytest.approx(-0.05)
+
+
+@pytest.mark.parametrize("k", [16, 1])
+def test_centre_clearance_equals_the_nearest_non_ground_cube_over_a_city(
+    k: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The grouped K-nearest search against every cube's exact distance (ground cubes under
+    each point left out), over points in streets, over roofs and beside walls; with K = 1
+    most points need the growing ball search."""
+    from gcs.planning import body_clearance
+    from gcs.planning.body_clearance import centre_clearance_m
+
+    monkeypatch.setattr(body_clearance, "_NEAREST_K", k)
+    from gcs.planning.citymap import generate_city
+
+    world = generate_city((24, 24, 8), 1.0, seed=3, n_agents=2, n_goals=2).world
+    occupied = np.argwhere(world.occupancy == 1)
+    lo = np.asarray(world.origin_m) + occupied * world.resolution_m
+    rng = np.random.default_rng(11)
+    top = np.asarray(world.origin_m) + np.array(world.occupancy.shape) * world.resolution_m
+    points = rng.uniform(world.origin_m, top, size=(1500, 3))
+    got = centre_clearance_m(world, points)
+    ground = ground_z_m(world, points)
+    for p, g, c in zip(points, ground, got, strict=True):
+        keep = lo[:, 2] + world.resolution_m > g + 1e-6
+        gap = np.maximum(np.maximum(lo[keep] - p, 0.0), p - (lo[keep] + world.resolution_m))
+        want = float(np.sqrt((gap * gap).sum(axis=1)).min()) if keep.any() else np.inf
+        assert c == pytest.approx(want, abs=1e-12)

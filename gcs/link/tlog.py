@@ -20,9 +20,9 @@ import contextlib
 import struct
 import threading
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Iterator
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 
 from gcs.errors import LinkError
 from gcs.frames import GeoOrigin, from_degE7
@@ -77,31 +77,70 @@ class TlogWriter:
                     self._fh.close()
 
 
+_V1, _V2 = 0xFE, 0xFD
+_SIGNED = 0x01  # MAVLINK_IFLAG_SIGNED: a 13-byte signature follows the checksum
+
+
+def iter_tlog(path: Path, msg_ids: Collection[int]) -> Iterator[tuple[float, Any]]:
+    """(Unix time, decoded message) of every packet of a .tlog whose message id is one of
+    ``msg_ids``, in order; the other packets are skipped by their framing alone, never
+    decoded (a flight's log is mostly heartbeats and attitudes). A record cut off at the
+    end (a crash while writing) or a byte that starts no packet ends the read."""
+    from pymavlink.dialects.v20 import common
+
+    data = path.read_bytes()
+    mav = common.MAVLink(None)
+    wanted = frozenset(msg_ids)
+    pos, end = 0, len(data)
+    while pos + 9 <= end:
+        t_us = int.from_bytes(data[pos : pos + 8], "big")
+        start = pos + 8
+        stx = data[start]
+        if stx == _V2:
+            if start + 10 > end:
+                break
+            size = 12 + data[start + 1] + (13 if data[start + 2] & _SIGNED else 0)
+            msg_id = int.from_bytes(data[start + 7 : start + 10], "little")
+        elif stx == _V1:
+            if start + 6 > end:
+                break
+            size, msg_id = 8 + data[start + 1], data[start + 5]
+        else:
+            break
+        pos = start + size
+        if pos > end:
+            break
+        if msg_id in wanted:
+            yield t_us / 1e6, mav.decode(bytearray(data[start:pos]))
+
+
 def read_track(path: Path, geo: GeoOrigin) -> list[TrackSample]:
     """Every GLOBAL_POSITION_INT a .tlog recorded, as track samples on this process's
     monotonic clock (from the tlog's Unix timestamps): a resumed flight's whole track."""
-    from pymavlink import mavutil
+    from pymavlink.dialects.v20 import common
 
     if not path.is_file():
         return []
     offset_s = time.time() - time.monotonic()
-    log = mavutil.mavlogfile(str(path))
     out: list[TrackSample] = []
     seq = -1
-    try:
-        while (msg := log.recv_match(type=["GLOBAL_POSITION_INT", "MISSION_CURRENT"])) is not None:
-            if msg.get_srcComponent() != 1:
-                continue
-            if msg.get_type() == "MISSION_CURRENT":
-                seq = int(msg.seq)
-                continue
-            p = geo.global_to_world(from_degE7(msg.lat), from_degE7(msg.lon), msg.alt / 1000.0)
-            t = float(getattr(msg, "_timestamp", 0.0)) - offset_s
-            out.append(
-                TrackSample(
-                    t, msg.time_boot_ms / 1000.0, (float(p[0]), float(p[1]), float(p[2])), seq
-                )
+    position, current = (
+        common.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+        common.MAVLINK_MSG_ID_MISSION_CURRENT,
+    )
+    for t_unix_s, msg in iter_tlog(path, (position, current)):
+        if msg.get_srcComponent() != 1:
+            continue
+        if msg.get_msgId() == current:
+            seq = int(msg.seq)
+            continue
+        p = geo.global_to_world(from_degE7(msg.lat), from_degE7(msg.lon), msg.alt / 1000.0)
+        out.append(
+            TrackSample(
+                t_unix_s - offset_s,
+                msg.time_boot_ms / 1000.0,
+                (float(p[0]), float(p[1]), float(p[2])),
+                seq,
             )
-    finally:
-        log.close()
+        )
     return out
