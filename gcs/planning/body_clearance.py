@@ -78,7 +78,7 @@ def _clearance_one_layer(
     k = min(_NEAREST_K, len(lo))
     d_centre, nearest = tree.query(pts, k=k)
     d_centre, nearest = d_centre.reshape(len(pts), k), nearest.reshape(len(pts), k)
-    best = _box_distance_m(pts[:, None, :], lo[nearest], res).min(axis=1)
+    best: NDArray[np.float64] = _box_distance_m(pts[:, None, :], lo[nearest], res).min(axis=1)
     settled = (k == len(lo)) | (best + half_diag <= d_centre[:, -1])
     for n in np.flatnonzero(~settled):
         cand = np.asarray(tree.query_ball_point(pts[n], r=best[n] + half_diag + 1e-9))
