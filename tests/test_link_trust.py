@@ -223,11 +223,16 @@ def test_signed_link_drops_forgeries_from_another_socket(
                         encoder(9), encoder(9, key=WRONG_KEY)):  # fmt: skip
                 for packet in forgeries(mav, GEO):
                     forger.sendto(packet, ("127.0.0.1", v.api_port))
+
         # the correctly signed ones from the forger's socket are dropped as from another
         # address, or, when a packet of the vehicle's stream with a later timestamp came
         # first (a loaded machine), as replayed or stale: dropped either way
-        wait_for(lambda: sum(link.rejected_counts(2).values()) >= 9 * ROUNDS
-                 or link.snapshot(2).crashed, 10.0, "the forgeries to be handled")  # fmt: skip
+        def handled() -> bool:  # sysid 9's forgeries follow sysid 2's in every round
+            by_vehicle = link.rejected_by_vehicle()
+            return (sum(by_vehicle.get(2, {}).values()) >= 9 * ROUNDS
+                    and sum(by_vehicle.get(9, {}).values()) >= 6 * ROUNDS)  # fmt: skip
+
+        wait_for(lambda: handled() or link.snapshot(2).crashed, 10.0, "the forgeries handled")
         _assert_untouched(link, 2)
         got = link.rejected_counts(2)
         signed_elsewhere = sum(got.get(r, 0) for r in (OTHER_ADDRESS, REPLAYED, STALE))
