@@ -36,11 +36,14 @@ HOLD_TOL_S = 0.6
 
 
 def test_inspection_routes_fly_and_serve_every_point(tmp_path: Path) -> None:
-    # at 3 m/s instead of the file's 1 m/s: the same routes in half the simulated time
+    # at 3 m/s instead of the file's 1 m/s, with holds of 2 and 4 s instead of 5 and 10 s:
+    # the same routes in less than half the simulated time
     fast = tmp_path / "inspection_fast.toml"
     text = INSPECTION.read_text()
-    assert "cruise_speed_mps = 1.0" in text
-    fast.write_text(text.replace("cruise_speed_mps = 1.0", "cruise_speed_mps = 3.0"))
+    assert "cruise_speed_mps = 1.0" in text and "service_s = 10.0" in text
+    text = text.replace("cruise_speed_mps = 1.0", "cruise_speed_mps = 3.0")
+    fast.write_text(text.replace("service_s = 10.0", "service_s = 4.0").replace(
+        "service_s = 5.0", "service_s = 2.0"))  # fmt: skip
     mission = load_mission(fast)
     world = VoxelWorld.from_spec(mission.world)
     plan = plan_routes(mission, world=world)
