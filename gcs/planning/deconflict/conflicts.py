@@ -115,13 +115,41 @@ FAR_M = 1e6
 """Where a vehicle is put when a check does not apply to it then (each at its own point)."""
 
 
-def _close_pairs(points_m: FloatArray, separation_m: float, w: int) -> list[tuple[int, int]]:
-    """Every pair (i < j) of tracks closer than the separation within the shift window."""
+CHUNK_SAMPLES = 20
+"""Samples per time chunk of the pair prefilter (:func:`near_pairs`)."""
+
+
+def near_pairs(points_m: FloatArray, limit_m: float, w: int) -> NDArray[np.bool_]:
+    """(n, n) upper triangle: the pairs (i < j) that may come closer than ``limit_m``, each
+    within the shift window of ``w`` samples. Per chunk of :data:`CHUNK_SAMPLES` samples,
+    each track's box over the chunk widened by ``w`` samples on both sides; two boxes
+    farther apart than ``limit_m`` clear the pair for that chunk. Conservative: a pair left
+    out cannot conflict, so the exact checks run only on the pairs kept."""
+    n, steps = points_m.shape[0], points_m.shape[1]
+    near = np.zeros((n, n), dtype=bool)
+    for start in range(0, steps, CHUNK_SAMPLES):
+        lo_k, hi_k = max(0, start - w), min(steps, start + CHUNK_SAMPLES + w)
+        box_lo = points_m[:, lo_k:hi_k].min(axis=1)
+        box_hi = points_m[:, lo_k:hi_k].max(axis=1)
+        gap = np.maximum(box_lo[None, :, :] - box_hi[:, None, :], 0.0)
+        gap = np.maximum(gap, box_lo[:, None, :] - box_hi[None, :, :])
+        near |= np.einsum("ijk,ijk->ij", gap, gap) < limit_m * limit_m
+    return np.triu(near, k=1)
+
+
+def _close_pairs(
+    points_m: FloatArray, separation_m: float, w: int, near: NDArray[np.bool_]
+) -> list[tuple[int, int]]:
+    """Every pair (i < j) of tracks closer than the separation within the shift window
+    (``near``: the pairs that may be, from :func:`near_pairs`)."""
     reach = reach_m(points_m, w)
     out: list[tuple[int, int]] = []
     for i in range(points_m.shape[0] - 1):
-        bad = too_close(points_m[i], reach[i], points_m[i + 1 :], separation_m, w)
-        out += [(i, i + 1 + int(k)) for k in np.flatnonzero(bad)]
+        js = np.flatnonzero(near[i])
+        if js.size == 0:
+            continue
+        bad = too_close(points_m[i], reach[i], points_m[js], separation_m, w)
+        out += [(i, int(js[k])) for k in np.flatnonzero(bad)]
     return out
 
 
@@ -131,6 +159,7 @@ def _rest_pairs(
     resting: NDArray[np.bool_],
     limit_m: float,
     w: int,
+    near: NDArray[np.bool_],
 ) -> list[tuple[int, int]]:
     """Every pair (i < j) where one, moving (shifted within the window), comes closer than
     ``limit_m`` to the other resting at its final point. The bound of :func:`too_close` on
@@ -142,21 +171,24 @@ def _rest_pairs(
     lim = limit_m - TOL_M
     out: list[tuple[int, int]] = []
     for i in range(points_m.shape[0] - 1):
-        others = points_m[i + 1 :]
+        js = np.flatnonzero(near[i])
+        if js.size == 0:
+            continue
+        others = points_m[js]
         d = np.linalg.norm(others - points_m[i][None], axis=-1)
         bad = np.zeros(others.shape[0], dtype=bool)
-        rows, cols = np.nonzero((d - reach[i][None] < lim) & resting[i + 1 :])  # i moves
+        rows, cols = np.nonzero((d - reach[i][None] < lim) & resting[js])  # i moves
         if rows.size:
             exact = shifted_min_m(only_moving[i], others[rows, cols], cols.astype(np.int64), w)
             bad[rows[exact < lim]] = True
-        rows, cols = np.nonzero((d - reach[i + 1 :] < lim) & resting[i][None])  # j moves
+        rows, cols = np.nonzero((d - reach[js] < lim) & resting[i][None])  # j moves
         for r in np.unique(rows):
             if bad[r]:
                 continue
             t_idx = cols[rows == r].astype(np.int64)
-            exact = shifted_min_m(only_moving[i + 1 + r], points_m[i][t_idx], t_idx, w)
+            exact = shifted_min_m(only_moving[js[r]], points_m[i][t_idx], t_idx, w)
             bad[r] = bool((exact < lim).any())
-        out += [(i, i + 1 + int(k)) for k in np.flatnonzero(bad)]
+        out += [(i, int(js[k])) for k in np.flatnonzero(bad)]
     return out
 
 
@@ -169,13 +201,16 @@ def find_conflicts(
     its final point (a landing or a hover ends off its point; a pad or a parked vehicle is
     where it was measured)."""
     w = window_samples(margin_s, s.dt_s)
-    pairs = _close_pairs(s.points_m, separation_m, w)
+    resting = rest_margin_m > 0 and s.moving is not None and s.points_m.shape[0] > 1
+    near = near_pairs(s.points_m, separation_m + (rest_margin_m if resting else 0.0), w)
+    pairs = _close_pairs(s.points_m, separation_m, w, near)
     both: dict[tuple[int, int], NDArray[np.bool_]] = {}
-    if rest_margin_m > 0 and s.moving is not None and s.points_m.shape[0] > 1:
+    if resting and s.moving is not None:
         moving = s.moving
         placed = s.resting if s.resting is not None else np.zeros_like(moving)
         seen = set(pairs)
-        for i, j in _rest_pairs(s.points_m, moving, placed, separation_m + rest_margin_m, w):
+        limit_m = separation_m + rest_margin_m
+        for i, j in _rest_pairs(s.points_m, moving, placed, limit_m, w, near):
             if (i, j) not in seen:
                 pairs.append((i, j))
                 both[(i, j)] = (moving[i] & placed[j]) | (placed[i] & moving[j])
@@ -198,10 +233,24 @@ def find_conflicts(
     return out
 
 
-def min_separation_m(s: Samples) -> float:
-    """Smallest predicted distance between any two centres at any time (inf: < 2 vehicles)."""
+def min_separation_m(s: Samples, near_m: float = 5.0) -> float:
+    """Smallest predicted distance between any two centres at any time (inf: < 2 vehicles).
+    The pairs that may come within ``near_m`` (:func:`near_pairs`) are measured first; every
+    pair only when none of them does (the others stay farther than ``near_m``)."""
+    n = len(s.agents)
+    if n < 2:
+        return float("inf")
+    best = _min_distance_m(s.points_m, near_pairs(s.points_m, near_m, 0))
+    if best >= near_m:
+        best = _min_distance_m(s.points_m, np.triu(np.ones((n, n), dtype=bool), k=1))
+    return best
+
+
+def _min_distance_m(points_m: FloatArray, pairs: NDArray[np.bool_]) -> float:
     best = float("inf")
-    for i in range(len(s.agents) - 1):
-        d = np.linalg.norm(s.points_m[i + 1 :] - s.points_m[i][None], axis=-1)
-        best = min(best, float(d.min()))
+    for i in range(points_m.shape[0] - 1):
+        js = np.flatnonzero(pairs[i])
+        if js.size:
+            d = np.linalg.norm(points_m[js] - points_m[i][None], axis=-1)
+            best = min(best, float(d.min()))
     return best
