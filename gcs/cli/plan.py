@@ -120,7 +120,11 @@ def run(args: argparse.Namespace) -> int:
         width = (
             None if sys.stdout.isatty() else max(100, 18 + 13 * min(len(result.goals), MAX_COLS))
         )
-        _print_tables(result, mission.planner.objective, mode, pairs, Console(width=width))
+        con = Console(width=width)
+        _print_tables(result, mission.planner.objective, mode, pairs, con)
+        pins = [f"{g.id} to {g.assigned_to}" for g in mission.goals if g.assigned_to]
+        if pins:
+            con.print("pinned by assigned_to: " + names_line(pins))
     return 0
 
 

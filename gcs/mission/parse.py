@@ -139,6 +139,7 @@ def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
     agents = _agents(ctx, data.get("agents", []), world, routes)
     goals = _goals(ctx, data.get("goals", []), world, routes)
     route_fields.check_requirements(ctx, agents, goals)
+    _check_pins(ctx, agents, goals)
     if not agents:
         raise ctx.fail("agents", "at least one agent is needed")
     if not goals:
@@ -311,13 +312,38 @@ def _goals(ctx: ParseContext, raw: Any, world: WorldSpec, routes: bool) -> tuple
     goals: list[Goal] = []
     for i, t in enumerate(items):
         fld = f"goals[{i}]"
-        ctx.table(t, fld, {"id", "position_m"} | route_fields.GOAL_KEYS)
+        ctx.table(t, fld, {"id", "position_m", "assigned_to"} | route_fields.GOAL_KEYS)
         gid = ctx.ident(ctx.required(t, "id", fld), f"{fld}.id")
         pos = ctx.vec3(ctx.required(t, "position_m", fld), f"{fld}.position_m")
         _check_point(ctx, world, pos, f"{fld}.position_m", gid)
-        goals.append(Goal(gid, pos, **route_fields.goal_fields(ctx, t, fld, routes)))
+        pin = t.get("assigned_to")
+        if pin is not None:
+            if routes:
+                why = 'is for "one-to-one" missions; on routes give the goal a requires = [...]'
+                raise ctx.fail(f"{fld}.assigned_to", f"{why} that only that agent has")
+            pin = ctx.ident(pin, f"{fld}.assigned_to")
+        route = route_fields.goal_fields(ctx, t, fld, routes)
+        goals.append(Goal(gid, pos, **route, assigned_to=pin))
     _unique(ctx, [g.id for g in goals], "goals", "id")
     return tuple(goals)
+
+
+def _check_pins(ctx: ParseContext, agents: tuple[Agent, ...], goals: tuple[Goal, ...]) -> None:
+    """Every ``assigned_to`` names an agent, and no agent is given two goals (one-to-one)."""
+    names = [a.id for a in agents]
+    pinned: dict[str, int] = {}
+    for i, g in enumerate(goals):
+        if g.assigned_to is None:
+            continue
+        fld = f"goals[{i}].assigned_to"
+        if g.assigned_to not in names:
+            shown = ", ".join(names[:8]) + (", ..." if len(names) > 8 else "")
+            raise ctx.fail(fld, f"{g.assigned_to!r} is not an agent of this mission ({shown})")
+        if g.assigned_to in pinned:
+            other = goals[pinned[g.assigned_to]].id
+            raise ctx.fail(fld, f"{g.assigned_to} is already assigned {other} "
+                           "(one-to-one: one goal per agent)")  # fmt: skip
+        pinned[g.assigned_to] = i
 
 
 def _array_of_tables(ctx: ParseContext, raw: Any, fld: str) -> list[Any]:

@@ -226,6 +226,8 @@ class Goal:
     """Routes: service may not start before this, seconds after the fleet's start."""
     latest_s: float = math.inf
     """Routes: service must start by this, seconds after the fleet's start (inf: any time)."""
+    assigned_to: str | None = None
+    """One-to-one: only this agent may serve the goal (a labelled task), e.g. "A3"."""
 
 
 @dataclass(frozen=True)

@@ -132,6 +132,28 @@ def _paths(
     return plans
 
 
+def pin_mask(
+    mission: Mission, agent_ids: list[str], goal_ids: list[str]
+) -> NDArray[np.bool_] | None:
+    """(agents, goals): the pairs the goals' ``assigned_to`` allow (None: no goal pinned).
+    A pinned goal may go to its agent only (to nobody when that agent is not planned for,
+    e.g. lost in flight), and that agent to its pinned goal only while the goal is planned."""
+    pinned = {g.id: g.assigned_to for g in mission.goals if g.assigned_to is not None}
+    if not pinned:
+        return None
+    allowed = np.ones((len(agent_ids), len(goal_ids)), dtype=bool)
+    for j, gid in enumerate(goal_ids):
+        owner = pinned.get(gid)
+        if owner is None:
+            continue
+        allowed[:, j] = False
+        if owner in agent_ids:
+            i = agent_ids.index(owner)
+            allowed[i, :] = False
+            allowed[i, j] = True
+    return allowed
+
+
 def plan_mission(
     mission: Mission,
     *,
@@ -173,10 +195,12 @@ def plan_mission(
         cost = world.cell_costs(mission.planner)
         starts, goals = _endpoints(world, mission, ai, gi, starts_m)
 
+    pins = pin_mask(mission, a_names, g_names)
+
     def solve(m: NDArray[np.float64]) -> Assignment:
         with _timed(timings, "assignment"):
             return solve_assignment(
-                m,
+                m if pins is None else np.where(pins, m, np.inf),
                 mission.planner.objective,
                 allow_partial=allow_partial,
                 goal_names=g_names,
