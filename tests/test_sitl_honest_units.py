@@ -15,7 +15,7 @@ import pytest
 from gcs.mission.spec import Box, WorldSpec
 from gcs.planning.world import VoxelWorld
 from sitl_sim.dynamics.contact import ABSENT, IN_AIR, ON_GROUND, contacts
-from sitl_sim.dynamics.contact_board import ContactBoard
+from sitl_sim.dynamics.contact_board import COLUMNS, ContactBoard
 from sitl_sim.dynamics.crash_check import CrashChecker
 from sitl_sim.dynamics.disturbance import GPS_NOISE_TAU_S, DisturbanceConfig, Disturbances
 from sitl_sim.dynamics.ground import GroundModel, HeightMap
@@ -96,6 +96,23 @@ def test_board_marks_the_other_workers_vehicle() -> None:
     assert worker_b.resolve(np.array([1]), RADIUS_M) == [(1, 0)]  # a's mark: b crashes too
     worker_b.write(1, np.array([0.0, 3.0, 1.0]), ABSENT)  # crashed: no second crash
     assert worker_b.resolve(np.array([1]), RADIUS_M) == []
+
+
+def test_board_measures_other_workers_rows_at_the_readers_time() -> None:
+    """Worker b lags 4 ticks (0.2 s): its vehicle, flying at 1.5 m/s towards a's, is where
+    its row says 0.2 s ago. At a's time the two touch (0.29 m < 2 r); the stale row alone
+    would say 0.59 m apart, and a contact between workers would be missed."""
+    shared = bytearray(2 * COLUMNS * 8)
+    worker_a, worker_b = ContactBoard(shared, 2), ContactBoard(shared, 2)
+    worker_b.write(1, np.array([0.0, 0.59, 1.0, 0.0, -1.5, 0.0]), IN_AIR, t_s=9.8)
+    worker_a.write(0, np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0]), IN_AIR, t_s=10.0)
+    np.testing.assert_allclose(worker_a.positions_m(at_t_s=10.0)[1], [0.0, 0.29, 1.0])
+    np.testing.assert_allclose(worker_a.positions_m()[1], [0.0, 0.59, 1.0])  # as written
+    assert worker_a.resolve(np.array([0]), RADIUS_M) == []  # without the time: missed
+    assert worker_a.resolve(np.array([0]), RADIUS_M, at_t_s=10.0) == [(0, 1)]
+    # a stalled worker's row is moved MAX_EXTRAPOLATION_S at most
+    worker_b.write(1, np.array([0.0, 5.0, 1.0, 0.0, -1.5, 0.0]), IN_AIR, t_s=0.0)
+    assert worker_a.positions_m(at_t_s=10.0)[1][1] == pytest.approx(5.0 - 1.5 * 0.5)
 
 
 # -- disturbances ------------------------------------------------------------------------

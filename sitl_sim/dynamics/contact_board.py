@@ -3,16 +3,17 @@ simulator, in shared memory, so that vehicles stepped by different worker proces
 
 The Supervisor creates one board (:func:`create`, a lock-free ``multiprocessing`` RawArray of
 the spawn context) and hands it to every worker. Row i belongs to vehicle i (fleet index):
-``[x, y, z, state, hit_by]``. Every tick each worker writes x, y, z and state
-(:mod:`sitl_sim.dynamics.contact`: absent, on the ground, in the air) of its own vehicles, then
-looks
-for contacts of its vehicles with every vehicle. A worker that finds a contact of its vehicle
-i with another worker's vehicle j crashes i and writes ``hit_by = i + 1`` into row j; the
-owner of j crashes j when it sees the mark (both crash even if only one worker saw the
-contact, e.g. because the other had not stepped yet). Each 8-byte field has one writer at a
-time (the owner writes columns 0..3, others column 4), so no lock is needed; another
-worker's row is at most one of its ticks old. The rest of a row is the vehicle's radio
-broadcast (its predicted trajectory), written and read by :mod:`sitl_sim.dynamics.radio`.
+``[x, y, z, state, hit_by, t, vx, vy, vz]``. Every tick each worker writes x, y, z, state
+(:mod:`sitl_sim.dynamics.contact`: absent, on the ground, in the air), its simulated time and
+the velocity of its own vehicles, then looks for contacts of its vehicles with every vehicle.
+A worker that finds a contact of its vehicle i with another worker's vehicle j crashes i and
+writes ``hit_by = i + 1`` into row j; the owner of j crashes j when it sees the mark (both
+crash even if only one worker saw the contact, e.g. because the other had not stepped yet).
+Each 8-byte field has one writer at a time (the owner writes columns 0..3 and 5..8, others
+column 4), so no lock is needed. Another worker's row may be a few ticks old or new (workers
+keep in step within a slack): readers move it to their own time with its velocity before
+they measure distances. The rest of a row is the vehicle's radio broadcast (its predicted
+trajectory), written and read by :mod:`sitl_sim.dynamics.radio`.
 """
 
 from __future__ import annotations
@@ -24,9 +25,17 @@ import numpy as np
 from sitl_sim.dynamics.contact import ABSENT, IntArray, contacts
 from sitl_sim.dynamics.plant import FloatArray
 
-CONTACT_COLUMNS = 5
+CONTACT_COLUMNS = 9
 IX_STATE = 3
 IX_HIT_BY = 4
+IX_T = 5
+"""Simulated time the row's position is of (its worker's tick), s."""
+IX_V = 6
+"""Velocity (3 columns): other workers' rows are moved to the reader's time with it."""
+MIN_COLUMNS = 5
+"""Position, state and contact mark: a buffer this wide has no time (no extrapolation)."""
+MAX_EXTRAPOLATION_S = 0.5
+"""A row older (or newer) than this is moved this far at most (a stalled worker), s."""
 RADIO_STAGES = 20
 """Predicted stages a row's radio part carries (the NMPC's horizon N)."""
 RADIO_COLUMNS = 4 + 3 * (RADIO_STAGES + 1)
@@ -48,6 +57,7 @@ class ContactBoard:
         flat = np.frombuffer(raw, dtype=np.float64)
         columns = len(flat) // max(1, n_vehicles)
         self.table: FloatArray = flat.reshape(n_vehicles, columns)
+        self._timed = columns >= CONTACT_COLUMNS
         # a buffer of contact columns only (an older caller) gets a radio of this process
         self._radio: FloatArray = (
             self.table[:, CONTACT_COLUMNS:COLUMNS]
@@ -65,20 +75,33 @@ class ContactBoard:
         """The radio part of every row (n, RADIO_COLUMNS), a view over the shared buffer."""
         return self._radio
 
-    def write(self, index: int, position_m: FloatArray, state: float) -> None:
-        """Publish vehicle ``index``'s position and state."""
-        row = self.table[index]
-        row[0:3] = position_m[0:3]
-        row[IX_STATE] = state
+    def write(self, index: int, x: FloatArray, state: float, t_s: float = 0.0) -> None:
+        """Publish vehicle ``index``'s position (``x[0:3]``; ``x[3:6]``, if there, is its
+        velocity) and state at simulated time ``t_s``."""
+        self.write_many(np.array([index]), np.asarray(x, dtype=np.float64)[None], np.array([state]),
+                        t_s)  # fmt: skip
 
-    def write_many(self, indices: IntArray, positions_m: FloatArray, states: FloatArray) -> None:
-        """Publish the positions (n, 3) and states (n,) of vehicles ``indices``."""
-        self.table[indices, 0:3] = positions_m[:, 0:3]
+    def write_many(
+        self, indices: IntArray, x: FloatArray, states: FloatArray, t_s: float = 0.0
+    ) -> None:
+        """Publish the positions (``x[:, 0:3]``, velocities ``x[:, 3:6]`` if there) and
+        states (n,) of vehicles ``indices`` at simulated time ``t_s``."""
+        self.table[indices, 0:3] = x[:, 0:3]
         self.table[indices, IX_STATE] = states
+        if self._timed:
+            self.table[indices, IX_T] = t_s
+            self.table[indices, IX_V : IX_V + 3] = x[:, 3:6] if x.shape[1] >= 6 else 0.0
 
-    def positions_m(self) -> FloatArray:
-        """A snapshot of every vehicle's position (n, 3)."""
-        snapshot: FloatArray = self.table[:, 0:3].copy()
+    def positions_m(self, at_t_s: float | None = None) -> FloatArray:
+        """A snapshot of every vehicle's position (n, 3); with ``at_t_s``, each row moved
+        with its velocity from its own time to ``at_t_s``: another worker's row may be a few
+        ticks old or new, and positions of different times would put two vehicles closer or
+        farther than they ever were (by up to the closing speed times the skew)."""
+        rows = self.table.copy()
+        snapshot: FloatArray = rows[:, 0:3]
+        if at_t_s is not None and self._timed:
+            dt = np.clip(at_t_s - rows[:, IX_T], -MAX_EXTRAPOLATION_S, MAX_EXTRAPOLATION_S)
+            snapshot = snapshot + rows[:, IX_V : IX_V + 3] * dt[:, None]
         return snapshot
 
     def states(self) -> FloatArray:
@@ -95,12 +118,15 @@ class ContactBoard:
         mark = int(self.table[index, IX_HIT_BY])
         return mark - 1 if mark > 0 else None
 
-    def resolve(self, own: IntArray, body_radius_m: float) -> list[tuple[int, int]]:
+    def resolve(
+        self, own: IntArray, body_radius_m: float, at_t_s: float | None = None
+    ) -> list[tuple[int, int]]:
         """Every (mine, other) such that vehicle ``mine`` (one of ``own``) must crash
-        because it touches ``other``: contacts seen now (the other vehicle, if it is not
-        ours, is marked so that its worker crashes it too) and marks left by other workers.
-        Call after writing every own vehicle."""
-        found = contacts(own, self.positions_m(), self.states(), body_radius_m)
+        because it touches ``other``: contacts seen now (at ``at_t_s``, see
+        :meth:`positions_m`; the other vehicle, if it is not ours, is marked so that its
+        worker crashes it too) and marks left by other workers. Call after writing every
+        own vehicle."""
+        found = contacts(own, self.positions_m(at_t_s), self.states(), body_radius_m)
         if found:
             mine = {int(i) for i in own}
             for a, b in found:

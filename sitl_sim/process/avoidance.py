@@ -98,7 +98,7 @@ class WorkerAvoidance:
         airborne = states == IN_AIR
         if len(own) == 0 or int(airborne.sum()) < 2:
             return
-        p = self.board.positions_m()
+        p = self.board.positions_m(at_t_s=t_s)
         dist = np.linalg.norm(p[own][:, None, :] - p[None, :, :], axis=2)
         dist[np.arange(len(own)), own] = np.inf
         dist[~airborne[own], :] = np.inf

@@ -242,9 +242,10 @@ class Worker:
                 for v in self.vehicles
             ]
         )
-        self.board.write_many(self.indices, np.stack([v.x for v in self.vehicles]), states)
+        self.board.write_many(self.indices, np.stack([v.x for v in self.vehicles]), states, t)
         self.avoidance.watch(t)
-        for mine, other in self.board.resolve(self.indices, self.config.flight.body_radius_m):
+        radius_m = self.config.flight.body_radius_m
+        for mine, other in self.board.resolve(self.indices, radius_m, at_t_s=t):
             self._collide(t, mine, other)
 
     def _collide(self, t: float, index: int, other: int) -> None:
@@ -253,7 +254,7 @@ class Worker:
             return
         other_sysid = self._sysid_of[other]
         v.crash(t, collision_text(other, other_sysid), other_sysid=other_sysid)
-        self.board.write(index, v.x, ABSENT)
+        self.board.write(index, v.x, ABSENT, t)
 
     def close(self) -> None:
         """Close every vehicle and write the worker's stats."""
