@@ -231,9 +231,12 @@ class FleetCommands:
             return None
         limit_m = self.mission.flight.separation_m if within_m is None else within_m
         under = landing_blocker(aid, where, limit_m)
-        if under is not None:
-            return under
-        maybe = {aid: where[aid], **self.lost_goal_places()}
+        return under if under is not None else self._lost_one_under(aid, where[aid])
+
+    def _lost_one_under(self, aid: str, p_m: Vec3) -> tuple[str, float] | None:
+        """A lost vehicle that may stand at its goal within the separation of a straight
+        descent of ``aid`` from ``p_m`` (its place is a guess, so the whole separation)."""
+        maybe = {aid: p_m, **self.lost_goal_places()}
         return landing_blocker(aid, maybe, self.mission.flight.separation_m)
 
     def _known_positions(self) -> dict[str, Vec3]:
@@ -348,10 +351,7 @@ class FleetCommands:
         return (
             landing_blocker(aid, flying, flight.separation_m) is None
             and landing_blocker(aid, where, contact_m) is None
-            and landing_blocker(
-                aid, {aid: where[aid], **self.lost_goal_places()}, flight.separation_m
-            )
-            is None
+            and self._lost_one_under(aid, where[aid]) is None
         )
 
     def _without_unsafe_hover_landings(self, up: list[str]) -> list[str]:
