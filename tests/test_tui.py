@@ -672,6 +672,15 @@ async def _replan_and_one_vehicle(path: Path) -> None:
 
         await wait_until(pilot, climbed, 30, "both vehicles 0.5 m up")
 
+        def predicted() -> bool:  # the vehicles' own predictions, from where they are
+            vs = app.controller.latest
+            return len(vs) == 2 and all(
+                v.predicted_m and v.p_world_m and math.dist(v.predicted_m[0], v.p_world_m) < 1.0
+                for v in vs
+            )
+
+        await wait_until(pilot, predicted, 10, "both vehicles' predicted trajectories")
+
         # R: the core's re-assignment from where they are, recorded as the operator's
         await run_action(pilot, "R", "re-plan", 60)
         core = backend.core

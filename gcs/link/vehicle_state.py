@@ -19,6 +19,7 @@ from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import common as mavlink2
 
@@ -87,6 +88,17 @@ class VehicleSnapshot:
     """Monotonic time of the last message from this vehicle."""
     last_heartbeat_s: float = 0.0
     """Monotonic time of the last heartbeat."""
+    predicted_world_m: tuple[Vec3, ...] = ()
+    """The vehicle's own predicted positions over its controller's horizon (its latest
+    TRAJECTORY_REPRESENTATION_WAYPOINTS), world metres; () before one with a known home."""
+    predicted_heard_s: float = 0.0
+    """Monotonic time the predicted positions were received."""
+
+    def prediction_age_s(self, now_s: float | None = None) -> float:
+        """Seconds since the predicted positions were received (inf if never)."""
+        if not self.predicted_world_m:
+            return float("inf")
+        return (time.monotonic() if now_s is None else now_s) - self.predicted_heard_s
 
     def age_s(self, now_s: float | None = None) -> float:
         """Seconds since the last heartbeat (inf if none yet)."""
@@ -113,6 +125,9 @@ class VehicleState:
         self._track_end = 0
         """Samples ever recorded: the index one past the newest."""
         self.statustexts: deque[tuple[float, int, str]] = deque(maxlen=statustext_maxlen)
+        self._local_offset_m: NDArray[np.float64] | None = None
+        """World position of the vehicle's local NED origin (from HOME_POSITION, which has
+        the home both ways), for messages given in its local frame."""
 
     def snapshot(self) -> VehicleSnapshot:
         """A frozen copy of the current state."""
@@ -204,6 +219,25 @@ class VehicleState:
 
     def _on_mission_item_reached(self, msg: Any, now: float) -> None:
         self._set(last_reached_seq=msg.seq)
+
+    def _on_home_position(self, msg: Any, now: float) -> None:
+        if msg.get_srcComponent() != 1:
+            return
+        home = self._geo.global_to_world(
+            from_degE7(msg.latitude), from_degE7(msg.longitude), msg.altitude / 1000.0
+        )
+        local = ned_to_world(np.array([msg.x, msg.y, msg.z], dtype=np.float64))
+        self._local_offset_m = np.asarray(home, dtype=np.float64) - local
+
+    def _on_trajectory_representation_waypoints(self, msg: Any, now: float) -> None:
+        if msg.get_srcComponent() != 1 or self._local_offset_m is None:
+            return
+        n = max(0, min(int(msg.valid_points), len(msg.pos_x)))
+        ned = np.array([msg.pos_x[:n], msg.pos_y[:n], msg.pos_z[:n]], dtype=np.float64).T
+        ned = ned[np.isfinite(ned).all(axis=1)]
+        world = ned_to_world(ned.reshape(-1, 3)) + self._local_offset_m
+        points = tuple((float(p[0]), float(p[1]), float(p[2])) for p in world)
+        self._set(predicted_world_m=points, predicted_heard_s=now)
 
     def _on_statustext(self, msg: Any, now: float) -> None:
         self.statustexts.append((now, msg.severity, str(msg.text)))

@@ -22,7 +22,7 @@ from gcs.planning.plan_types import PlanResult
 from gcs.signing.key import SigningKey
 from gcs.tui.backend import LogSink, VehicleAction
 from gcs.tui.core_events import entry_of, outcome_entry
-from gcs.tui.view_models import LogEntry, VehicleView
+from gcs.tui.view_models import PREDICTION_FRESH_S, LogEntry, VehicleView
 
 if TYPE_CHECKING:
     from gcs.core.link_port import LinkPort
@@ -177,6 +177,11 @@ class CoreBackend:
                     landed=snap.on_ground,
                     crashed=run.crashed or snap.crashed,
                     goal_reached=run.goal_reached,
+                    predicted_m=(
+                        snap.predicted_world_m
+                        if snap.prediction_age_s() <= PREDICTION_FRESH_S
+                        else ()
+                    ),
                 )
             )
         return out

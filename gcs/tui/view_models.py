@@ -16,6 +16,8 @@ LogLevel = Literal["info", "ok", "warn", "error", "status"]
 
 LINK_QUIET_S = 2.0
 """A vehicle whose last message is older than this is shown as quiet (red row)."""
+PREDICTION_FRESH_S = 1.5
+"""Predicted positions older than this are not shown (the vehicle sends them at 2 Hz)."""
 
 
 @dataclass(frozen=True)
@@ -47,6 +49,9 @@ class VehicleView:
     goal_reached: bool = False
     """The vehicle came within the acceptance radius of its goal (dist_to_go_m is then the
     closest approach)."""
+    predicted_m: tuple[Vec3, ...] = ()
+    """The vehicle's own predicted positions over its controller's horizon, world metres (a
+    vehicle that avoids others onboard sends them); () when none is fresh."""
 
     @property
     def quiet(self) -> bool:

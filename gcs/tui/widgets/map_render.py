@@ -32,6 +32,7 @@ CLASS_COLOURS = {
 GOAL_COLOUR = "#ff5f5f"
 GOAL_GLYPH = "★"
 START_GLYPH = "○"
+PREDICTED_GLYPH = "·"
 
 
 @dataclass(frozen=True)

@@ -24,6 +24,7 @@ from gcs.tui.widgets.map_render import (
     FREE,
     GOAL_COLOUR,
     GOAL_GLYPH,
+    PREDICTED_GLYPH,
     START_GLYPH,
     Marker,
     Viewport,
@@ -219,6 +220,11 @@ class MapView(Widget, can_focus=True):
     def _markers(self) -> list[Marker]:
         assert self.model is not None
         out: list[Marker] = []
+        for v in self._vehicles:  # first: starts, goals and vehicles win a shared cell
+            if v.quiet or v.crashed:
+                continue
+            dots = Style(color=agent_colour(self._agents, v.agent), bold=True)
+            out += [Marker(p, PREDICTED_GLYPH, dots) for p in v.predicted_m[1:]]
         for aid, p in self.model.starts_m.items():
             colour = agent_colour(self._agents, aid)
             out.append(Marker(p, START_GLYPH, Style(color=colour, bold=True)))
