@@ -5,17 +5,14 @@ agent is not planned for stays unserved), and a bad pin is a one-line error (exi
 from __future__ import annotations
 
 import math
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
 
+from gcs.cli.main import main
 from gcs.errors import AssignmentError, MissionError
 from gcs.mission.spec import load_mission
 from gcs.planning.plan import plan_mission
-
-ROOT = Path(__file__).resolve().parent.parent
 
 TWO = """name = "pins"
 [world]
@@ -102,24 +99,28 @@ def test_a_replan_without_the_pinned_agent_leaves_its_goal_unserved(tmp_path: Pa
     ids=["unknown", "twice", "not-a-name", "routes"],
 )  # fmt: skip
 def test_a_bad_pin_is_refused_naming_file_and_field(
-    tmp_path: Path, pin1: str, pin2: str, extra: str, field: str, needle: str
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    pin1: str,
+    pin2: str,
+    extra: str,
+    field: str,
+    needle: str,
 ) -> None:
     path = _mission(tmp_path, pin1, pin2, extra)
     with pytest.raises(MissionError) as exc:
         load_mission(path)
     assert field in str(exc.value) and needle in str(exc.value), str(exc.value)
-    proc = subprocess.run(
-        [sys.executable, "-m", "gcs", "plan", str(path)], capture_output=True, text=True, cwd=ROOT
-    )
-    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    (line,) = proc.stderr.strip().splitlines()
-    assert str(path) in line and field in line, line
+    assert main(["plan", str(path)]) == 2  # the command line, in this process
+    err = capsys.readouterr().err
+    (line,) = err.strip().splitlines()
+    assert str(path) in line and field in line and "Traceback" not in err, line
 
 
-def test_gcs_plan_says_which_goals_are_pinned(tmp_path: Path) -> None:
+def test_gcs_plan_says_which_goals_are_pinned(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     path = _mission(tmp_path, 'assigned_to = "A2"')
-    proc = subprocess.run(
-        [sys.executable, "-m", "gcs", "plan", str(path)], capture_output=True, text=True, cwd=ROOT
-    )
-    assert proc.returncode == 0, proc.stderr
-    assert "pinned by assigned_to: T1 to A2" in proc.stdout, proc.stdout
+    assert main(["plan", str(path)]) == 0
+    out = capsys.readouterr().out
+    assert "pinned by assigned_to: T1 to A2" in out, out
