@@ -124,3 +124,18 @@ def test_gcs_plan_says_which_goals_are_pinned(
     assert main(["plan", str(path)]) == 0
     out = capsys.readouterr().out
     assert "pinned by assigned_to: T1 to A2" in out, out
+
+
+def test_the_ring_mission_swaps_every_vehicle_with_the_antipodal_one() -> None:
+    """missions/ring_8uav.toml: the pins ask for the swap the optimum never picks (every
+    path through the centre at once); the ground station's deconfliction then keeps every
+    pair apart with start delays and re-planned paths."""
+    ring = Path(__file__).resolve().parent.parent / "missions" / "ring_8uav.toml"
+    mission = load_mission(ring)
+    result = plan_mission(mission)
+    assert _assignment(result) == {f"A{k}": f"T{k}" for k in range(1, 9)}
+    for agent, goal in zip(mission.agents, mission.goals, strict=True):
+        assert math.dist(agent.start_m[:2], (-goal.position_m[0], -goal.position_m[1])) < 1e-6
+    dec = result.deconfliction
+    assert dec is not None and len(dec.conflicts_before) >= 20 and not dec.unresolved
+    assert dec.predicted_min_separation_m >= mission.flight.separation_m
