@@ -69,3 +69,21 @@ def test_a_crossing_within_the_shift_window_is_kept() -> None:
     assert _shifted_min(points[0], points[1], 25) == 0.0
     assert near_pairs(points, 1.0, 25)[0, 1]
     assert not near_pairs(points, 1.0, 0)[0, 1]
+
+
+def test_parked_tracks_pair_only_by_their_points_and_with_every_mover() -> None:
+    """Parked vehicles (one point for the whole horizon) are compared with each other by
+    their points only, and every moving track with all of them."""
+    steps = 90
+    parked = [(0.0, 0.0, 0.0), (0.5, 0.0, 0.0), (20.0, 0.0, 0.0), (40.0, 0.0, 0.0)]
+    tracks = [np.repeat(np.array([p]), steps, axis=0) for p in parked]
+    t = np.arange(steps)[:, None]
+    tracks.append(np.hstack([0.5 * t, 0 * t + 0.4, 0 * t]))  # flies past 0, 0.5, 20 and 40
+    near = near_pairs(np.stack(tracks).astype(np.float64), 1.0, 2)
+    assert {(int(i), int(j)) for i, j in zip(*np.nonzero(near), strict=True)} == {
+        (0, 1),
+        (0, 4),
+        (1, 4),
+        (2, 4),
+        (3, 4),
+    }

@@ -117,24 +117,73 @@ FAR_M = 1e6
 
 CHUNK_SAMPLES = 20
 """Samples per time chunk of the pair prefilter (:func:`near_pairs`)."""
+PREFILTER_ENTRIES = 1 << 20
+"""Pairs the prefilter compares at once (its working memory: 24 bytes each, three times)."""
+
+
+def moving_rows(points_m: FloatArray) -> IntArray:
+    """Indices of the tracks that move at all (a parked vehicle's track is one point)."""
+    if points_m.shape[1] == 0:
+        return np.zeros(0, dtype=np.int64)
+    spread = (points_m.max(axis=1) - points_m.min(axis=1)).max(axis=1)
+    rows: IntArray = np.flatnonzero(spread > 0.0).astype(np.int64)
+    return rows
 
 
 def near_pairs(points_m: FloatArray, limit_m: float, w: int) -> NDArray[np.bool_]:
     """(n, n) upper triangle: the pairs (i < j) that may come closer than ``limit_m``, each
     within the shift window of ``w`` samples. Per chunk of :data:`CHUNK_SAMPLES` samples,
     each track's box over the chunk widened by ``w`` samples on both sides; two boxes
-    farther apart than ``limit_m`` clear the pair for that chunk. Conservative: a pair left
+    farther apart than ``limit_m`` clear the pair for that chunk. Two parked tracks (one
+    point each) are a pair only if their points are that close. Conservative: a pair left
     out cannot conflict, so the exact checks run only on the pairs kept."""
     n, steps = points_m.shape[0], points_m.shape[1]
     near = np.zeros((n, n), dtype=bool)
+    if n < 2 or steps == 0:
+        return near
+    mov = moving_rows(points_m)
+    still = np.setdiff1d(np.arange(n), mov)
+    if len(still) > 1:  # parked pairs: distance of their single points
+        _mark_close(near, still, points_m[still, 0], points_m[still, 0], limit_m, still)
+    rows = max(1, PREFILTER_ENTRIES // n)  # pairs per block: bounded memory
+    box_lo, box_hi = points_m[:, 0].copy(), points_m[:, 0].copy()  # a parked one's point
     for start in range(0, steps, CHUNK_SAMPLES):
         lo_k, hi_k = max(0, start - w), min(steps, start + CHUNK_SAMPLES + w)
-        box_lo = points_m[:, lo_k:hi_k].min(axis=1)
-        box_hi = points_m[:, lo_k:hi_k].max(axis=1)
-        gap = np.maximum(box_lo[None, :, :] - box_hi[:, None, :], 0.0)
-        gap = np.maximum(gap, box_lo[:, None, :] - box_hi[None, :, :])
-        near |= np.einsum("ijk,ijk->ij", gap, gap) < limit_m * limit_m
+        box_lo[mov] = points_m[mov, lo_k:hi_k].min(axis=1)
+        box_hi[mov] = points_m[mov, lo_k:hi_k].max(axis=1)
+        for b in range(0, len(mov), rows):
+            block = mov[b : b + rows]
+            lo_i, hi_i = box_lo[block, None, :], box_hi[block, None, :]
+            gap = np.maximum(np.maximum(box_lo[None, :, :] - hi_i, lo_i - box_hi[None, :, :]), 0.0)
+            near[block] |= np.einsum("ijk,ijk->ij", gap, gap) < limit_m * limit_m
+    near |= near.T
     return np.triu(near, k=1)
+
+
+def _mark_close(
+    near: NDArray[np.bool_],
+    rows: IntArray,
+    a_m: FloatArray,
+    b_m: FloatArray,
+    limit_m: float,
+    cols: IntArray,
+) -> None:
+    """near[rows[i], cols[j]] for the points a_m[i], b_m[j] closer than limit_m (blocks)."""
+    step = max(1, PREFILTER_ENTRIES // max(1, len(cols)))
+    for b in range(0, len(rows), step):
+        d = a_m[b : b + step, None, :] - b_m[None, :, :]
+        close = np.einsum("ijk,ijk->ij", d, d) < limit_m * limit_m
+        r, c = np.nonzero(close)
+        near[rows[b + r], cols[c]] = True
+
+
+def reach_moving_m(points_m: FloatArray, w: int) -> FloatArray:
+    """:func:`reach_m` of every track, computed for the moving ones only (0 when parked)."""
+    out = np.zeros(points_m.shape[:-1])
+    mov = moving_rows(points_m)
+    if len(mov):
+        out[mov] = reach_m(points_m[mov], w)
+    return out
 
 
 def _close_pairs(
@@ -142,7 +191,7 @@ def _close_pairs(
 ) -> list[tuple[int, int]]:
     """Every pair (i < j) of tracks closer than the separation within the shift window
     (``near``: the pairs that may be, from :func:`near_pairs`)."""
-    reach = reach_m(points_m, w)
+    reach = reach_moving_m(points_m, w)
     out: list[tuple[int, int]] = []
     for i in range(points_m.shape[0] - 1):
         js = np.flatnonzero(near[i])
@@ -164,7 +213,7 @@ def _rest_pairs(
     """Every pair (i < j) where one, moving (shifted within the window), comes closer than
     ``limit_m`` to the other resting at its final point. The bound of :func:`too_close` on
     the whole tracks picks the (pair, time) entries worth the exact check."""
-    reach = reach_m(points_m, w)
+    reach = reach_moving_m(points_m, w)
     far = np.zeros_like(points_m)
     far[:, :, 0] = FAR_M * np.arange(1, points_m.shape[0] + 1)[:, None]
     only_moving = np.where(moving[:, :, None], points_m, far)
