@@ -47,17 +47,15 @@ def gcs(*args: str, timeout_s: float = 240.0) -> subprocess.CompletedProcess[str
 
 
 def tlog_messages(path: Path) -> list[Any]:
-    """Every message of a .tlog, read with pymavlink's mavlogfile. A tlog read while it is
-    being written can end in a partial record, which pymavlink returns as BAD_DATA (source
-    system 0): skipped, as the ground station's own readers do."""
-    from pymavlink import mavutil
+    """Every message of a .tlog (gcs.link.tlog.iter_tlog, checked against pymavlink's
+    mavlogfile in test_tlog_read), with pymavlink's ``_timestamp`` set. A tlog read while it
+    is being written ends in a partial record: the read stops before it."""
+    from gcs.link.tlog import iter_tlog
 
-    log = mavutil.mavlogfile(str(path))
     out = []
-    while (msg := log.recv_match()) is not None:
-        if msg.get_type() != "BAD_DATA":
-            out.append(msg)
-    log.close()
+    for t_unix_s, msg in iter_tlog(path, None):
+        msg._timestamp = t_unix_s
+        out.append(msg)
     return out
 
 

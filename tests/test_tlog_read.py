@@ -94,3 +94,15 @@ def test_read_track_gives_positions_and_the_current_item(tmp_path: Path) -> None
     north = [s.p_world_m[1] for s in track]
     assert north[0] < 0.01 and 3.2 < north[-1] - north[0] < 3.3  # 29e-6 deg of latitude
     assert read_track(tmp_path / "missing.tlog", GEO) == []
+
+
+def test_every_packet_with_no_ids_and_a_damaged_one_skipped(tmp_path: Path) -> None:
+    path = tmp_path / "v.tlog"
+    packets = _packets()
+    _write(path, packets)
+    assert len(list(iter_tlog(path, None))) == len(packets)
+    data = bytearray(path.read_bytes())
+    data[8 + 10] ^= 0xFF  # the first packet's payload: its checksum no longer matches
+    path.write_bytes(bytes(data))
+    got = list(iter_tlog(path, None))
+    assert len(got) == len(packets) - 1 and got[0][1].get_type() == "ATTITUDE"

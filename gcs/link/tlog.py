@@ -81,16 +81,17 @@ _V1, _V2 = 0xFE, 0xFD
 _SIGNED = 0x01  # MAVLINK_IFLAG_SIGNED: a 13-byte signature follows the checksum
 
 
-def iter_tlog(path: Path, msg_ids: Collection[int]) -> Iterator[tuple[float, Any]]:
+def iter_tlog(path: Path, msg_ids: Collection[int] | None) -> Iterator[tuple[float, Any]]:
     """(Unix time, decoded message) of every packet of a .tlog whose message id is one of
-    ``msg_ids``, in order; the other packets are skipped by their framing alone, never
-    decoded (a flight's log is mostly heartbeats and attitudes). A record cut off at the
-    end (a crash while writing) or a byte that starts no packet ends the read."""
+    ``msg_ids`` (None: every packet), in order; the other packets are skipped by their
+    framing alone, never decoded (a flight's log is mostly heartbeats and attitudes). A
+    record cut off at the end (a crash, or a log still being written) or a byte that starts
+    no packet ends the read; a packet that does not decode (a damaged file) is skipped."""
     from pymavlink.dialects.v20 import common
 
     data = path.read_bytes()
     mav = common.MAVLink(None)
-    wanted = frozenset(msg_ids)
+    wanted = None if msg_ids is None else frozenset(msg_ids)
     pos, end = 0, len(data)
     while pos + 9 <= end:
         t_us = int.from_bytes(data[pos : pos + 8], "big")
@@ -110,8 +111,12 @@ def iter_tlog(path: Path, msg_ids: Collection[int]) -> Iterator[tuple[float, Any
         pos = start + size
         if pos > end:
             break
-        if msg_id in wanted:
-            yield t_us / 1e6, mav.decode(bytearray(data[start:pos]))
+        if wanted is None or msg_id in wanted:
+            try:
+                msg = mav.decode(bytearray(data[start:pos]))
+            except common.MAVError:
+                continue
+            yield t_us / 1e6, msg
 
 
 def read_track(path: Path, geo: GeoOrigin) -> list[TrackSample]:
