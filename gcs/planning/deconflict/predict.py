@@ -11,6 +11,7 @@ from the vehicle's mission start (MISSION_START).
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -151,8 +152,11 @@ class _Reference:
             self.points.append(self.p.copy())
 
 
+@functools.lru_cache(maxsize=4096)
 def predict(legs: FlightLegs, profile: VehicleProfile) -> Trajectory:
-    """The predicted trajectory of one vehicle's mission."""
+    """The predicted trajectory of one vehicle's mission. A pure function of two frozen
+    values, so it is cached (deconfliction predicts the same legs several times: before,
+    in the ordering, in each resolution round, after); the arrays are read-only."""
     prof = profile
     start = np.asarray(legs.start_m, dtype=np.float64)
     ref = _Reference(legs.start_m, legs.start_delay_s, prof)
@@ -190,6 +194,8 @@ def predict(legs: FlightLegs, profile: VehicleProfile) -> Trajectory:
     times = np.concatenate([[0.0], times, [max(end, times[-1]) + 1e-3]])
     points = np.vstack([start, points, points[-1]])
     order = np.maximum.accumulate(times)  # strictly non-decreasing knot times
+    order.setflags(write=False)
+    points.setflags(write=False)
     return Trajectory(
         legs.agent, order, points, tuple(reached), float(end), float(legs.start_delay_s)
     )
