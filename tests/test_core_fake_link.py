@@ -177,6 +177,27 @@ def test_abort_holds_then_lands_every_flying_vehicle() -> None:
     assert core.wait(core.all_landed, 5.0)
 
 
+def test_a_landing_that_ends_a_wait_is_recorded() -> None:
+    """The wait's condition reads the link after the tick's poll: a vehicle that touches
+    down between the two ends the wait, and the runs must say it landed (else the report
+    of an interrupted flight calls it not landed, as on a loaded machine)."""
+    core, link, _seen = _core("fly_2v2g.toml")
+    core.poll_checks.remove(link.step)  # the vehicles move only when told
+    while not all(v.in_air for v in link.vehicles.values()):
+        link.step()
+    core.supervisor.poll()
+    assert all(r.airborne and not r.landed for r in core.runs.values())
+
+    def touched_down() -> bool:  # the landing arrives as the condition looks
+        for v in link.vehicles.values():
+            v.mode = "AUTO.LAND"
+            v.step(time.monotonic())
+        return core.all_landed()
+
+    assert core.wait(touched_down, 5.0)
+    assert all(r.landed for r in core.runs.values())
+
+
 def test_resume_counts_what_happened_unwatched_and_flies_on() -> None:
     core, link, _seen = _core("fly_2v2g.toml")
     first, sysid = _victim(core)

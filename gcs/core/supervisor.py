@@ -45,10 +45,14 @@ class Supervisor:
         self._last_gcs_heartbeat = 0.0
 
     def poll(self) -> None:
+        """Run the poll checks, then read every vehicle's new state once (:meth:`read`)."""
+        for check in list(self.core.poll_checks):
+            check()
+        self.read()
+
+    def read(self) -> None:
         """Read every vehicle's new state once and emit what it implies."""
         core = self.core
-        for check in list(core.poll_checks):
-            check()
         link = core.require_link()
         while self.warnings:
             core.bus.emit(ev.Alert(message=f"link: {self.warnings.popleft()}"))
@@ -106,6 +110,9 @@ class Supervisor:
             if on_tick is not None:
                 on_tick()
             if until():
+                # until() may read the link after this tick's poll (a landing seen there and
+                # not yet in the runs): read once more, so what ends the wait is recorded
+                self.read()
                 return True
             if time.monotonic() >= deadline:
                 return False
