@@ -144,7 +144,7 @@ def near_pairs(points_m: FloatArray, limit_m: float, w: int) -> NDArray[np.bool_
     mov = moving_rows(points_m)
     still = np.setdiff1d(np.arange(n), mov)
     if len(still) > 1:  # parked pairs: distance of their single points
-        _mark_close(near, still, points_m[still, 0], points_m[still, 0], limit_m, still)
+        _mark_close(near, still, points_m[still, 0], limit_m)
     rows = max(1, PREFILTER_ENTRIES // n)  # pairs per block: bounded memory
     box_lo, box_hi = points_m[:, 0].copy(), points_m[:, 0].copy()  # a parked one's point
     for start in range(0, steps, CHUNK_SAMPLES):
@@ -161,20 +161,15 @@ def near_pairs(points_m: FloatArray, limit_m: float, w: int) -> NDArray[np.bool_
 
 
 def _mark_close(
-    near: NDArray[np.bool_],
-    rows: IntArray,
-    a_m: FloatArray,
-    b_m: FloatArray,
-    limit_m: float,
-    cols: IntArray,
+    near: NDArray[np.bool_], idx: IntArray, points_m: FloatArray, limit_m: float
 ) -> None:
-    """near[rows[i], cols[j]] for the points a_m[i], b_m[j] closer than limit_m (blocks)."""
-    step = max(1, PREFILTER_ENTRIES // max(1, len(cols)))
-    for b in range(0, len(rows), step):
-        d = a_m[b : b + step, None, :] - b_m[None, :, :]
-        close = np.einsum("ijk,ijk->ij", d, d) < limit_m * limit_m
-        r, c = np.nonzero(close)
-        near[rows[b + r], cols[c]] = True
+    """near[idx[i], idx[j]] for every two of the points (k, 3) closer than limit_m (the
+    diagonal too: callers keep the upper triangle); in blocks of bounded memory."""
+    step = max(1, PREFILTER_ENTRIES // max(1, len(idx)))
+    for b in range(0, len(idx), step):
+        d = points_m[b : b + step, None, :] - points_m[None, :, :]
+        r, c = np.nonzero(np.einsum("ijk,ijk->ij", d, d) < limit_m * limit_m)
+        near[idx[b + r], idx[c]] = True
 
 
 def reach_moving_m(points_m: FloatArray, w: int) -> FloatArray:
