@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import signal
 import socket
@@ -42,6 +43,19 @@ def assert_nothing_left(pids: list[int], pgid: int) -> None:
 
 
 # -- ports ----------------------------------------------------------------------------------
+def lock_free(offset: int) -> bool:
+    """True if no process holds the lock of the block at ``offset`` (checked by taking it
+    and letting it go at once)."""
+    fd = os.open(lock_dir() / f"{offset}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
+    return True
+
+
 def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
     first = reserve_block(4)
     assert first.offset != 0 and first.offset % 100 == 0
@@ -52,21 +66,23 @@ def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
         f"sys.exit(0 if try_block({first.offset}, 4) is None else 1)"
     )
     assert subprocess.run([sys.executable, "-c", code], timeout=30).returncode == 0
-    # a port bound by someone else (PX4 SITL, a client) makes its block unusable
+    # a port bound by someone else (PX4 SITL, a client) makes its block unusable. The
+    # blocked block is one this test reserved first, so no other test's fleet binds it.
+    target = reserve_block(4, start=first.offset + 100)
     blocker = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    blocker.bind(("0.0.0.0", 14550 + first.offset + 100))
+    blocker.bind(("0.0.0.0", target.gcs_port))
+    target.release()
     try:
+        assert lock_free(target.offset)  # so only the bound port keeps it from being taken
+        assert try_block(target.offset, 4) is None
         second = reserve_block(4, start=first.offset)
-        assert second.offset not in (first.offset, first.offset + 100, 0)
-        assert try_block(first.offset + 100, 4) is None
+        assert second.offset not in (first.offset, target.offset, 0)
         with pytest.raises(PortsUnavailable):
-            reserve_block(4, offset=first.offset)
+            reserve_block(4, offset=target.offset)
     finally:
         blocker.close()
         first.release()
-    again = try_block(first.offset, 4)
-    assert again is not None  # released
-    again.release()
+    assert lock_free(first.offset)  # released
     second.release()
     assert first.api_port(1) == 14541 + first.offset
     assert first.listen_port(3) == 14583 + first.offset
@@ -76,9 +92,9 @@ def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
 def test_a_given_offset_leaves_the_api_ports_to_the_callers_clients() -> None:
     block = reserve_block(2)
     k = block.offset
-    block.release()
     client = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     client.bind(("127.0.0.1", 14541 + k))  # a client already listening for vehicle 2
+    block.release()  # the fleet locks it itself
     try:
         with sitl_sim.Fleet(vehicles=2, speed=5, port_offset=k, wait_armable=False) as fleet:
             assert fleet.port_offset == k
