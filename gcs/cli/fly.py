@@ -1,7 +1,8 @@
 """``gcs fly``: plan, assign, upload and fly a mission on simulated or real vehicles.
 
 Exit codes: 0 every assigned vehicle reached its goal and landed (after a re-assignment:
-every goal was reached by some vehicle), none crashed or stayed lost; 3 every goal was
+every goal was reached by some vehicle; a routes mission: every goal was served), none
+crashed or stayed lost; 3 every goal was
 served, but some vehicle crashed or was lost (report.json's outcome "served_with_losses");
 1 the flight failed (goals not served, a vehicle missing, refused a mission or command, a
 timeout, a resumed run whose vehicles hold other missions: the run is left as it was, to be
@@ -29,7 +30,8 @@ def add_parser(subparsers: Any) -> None:
         "fly",
         help="plan, upload and fly a mission on simulated or real vehicles",
         description=(
-            "Plan and assign the mission (D*+ and Hungarian), upload each vehicle's path, fly "
+            "Plan and assign the mission (D*+ and Hungarian; or, with [planner] assignment = "
+            "\"routes\", each vehicle's sequence of goals), upload each vehicle's path, fly "
             "them and write a run folder (plan.json, .tlog per vehicle, events.jsonl, "
             "report.json, report.png, .plan/.waypoints). Without --connect it starts sitl-sim."
         ),
@@ -59,7 +61,8 @@ def add_parser(subparsers: Any) -> None:
     p.add_argument(
         "--no-reassign",
         action="store_true",
-        help="do not re-assign open goals when a vehicle is lost or crashes (land the others)",
+        help="do not re-assign open goals when a vehicle is lost or crashes (land the others; "
+        "routes: the others finish their routes, the lost vehicle's goals stay unserved)",
     )
     p.add_argument(
         "--no-deconflict",

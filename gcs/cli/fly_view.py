@@ -55,6 +55,18 @@ def describe(event: ev.Event) -> str | None:
         if event.unassigned_agents:
             line += f"; agents without a goal: {', '.join(event.unassigned_agents)}"
         return line
+    if isinstance(event, ev.RoutesReady):
+        routes = "; ".join(f"{a}: {' '.join(g)}" for a, g in event.routes.items())
+        line = f"routes: {routes} (planned end {event.makespan_s:.0f} s)"
+        if event.unserved_goals:
+            line += f"; unserved goals: {', '.join(event.unserved_goals)}"
+        return line
+    if isinstance(event, ev.Rerouted):
+        routes = "; ".join(f"{a}: {' '.join(g)}" for a, g in event.routes.items())
+        left = f"; unserved {', '.join(event.unserved_goals)}" if event.unserved_goals else ""
+        return f"RE-ROUTED ({event.reason}): {routes}{left}"
+    if isinstance(event, ev.GoalServed):
+        return f"{event.agent}: served {event.goal} at {event.t_served_s:.1f} s"
     if isinstance(event, ev.MissionUploaded):
         return f"{event.agent}: mission of {event.items} items accepted ({event.retries} retries)"
     if isinstance(event, ev.CommandResult):

@@ -58,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.tui.app import GcsApp
 
     mission = load_mission(args.mission)
-    check_flyable(mission)
+    check_flyable(mission, tui=True)
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise GcsError(f"--speed must be a finite number > 0, got {args.speed:g}")
     if args.connect is not None:

@@ -121,6 +121,43 @@ class GoalReached(Event):
 
 
 @dataclass(frozen=True)
+class RoutesReady(Event):
+    """A routes mission is planned: every vehicle's goals in the order it serves them."""
+
+    kind: ClassVar[str] = "routes_ready"
+    routes: dict[str, tuple[str, ...]]
+    """Agent id -> its goals in order (vehicles without a route are left out)."""
+    makespan_s: float
+    """Planned end of the last route, s after go."""
+    unserved_goals: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class GoalServed(Event):
+    """A vehicle flying a route finished its hold (wait and service) at one of its goals."""
+
+    kind: ClassVar[str] = "goal_served"
+    agent: str
+    goal: str
+    t_served_s: float
+    """Vehicle time since go, s."""
+    distance_m: float
+    """Closest approach to the goal while flying to it, m."""
+
+
+@dataclass(frozen=True)
+class Rerouted(Event):
+    """The unserved goals of a routes mission were routed again after a loss."""
+
+    kind: ClassVar[str] = "rerouted"
+    reason: str
+    routes: dict[str, tuple[str, ...]]
+    """Agent id -> its new route's goals in order."""
+    unserved_goals: tuple[str, ...]
+    """Goals the new routes leave unserved."""
+
+
+@dataclass(frozen=True)
 class Landed(Event):
     """A vehicle is on the ground and disarmed after flying."""
 

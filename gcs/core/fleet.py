@@ -15,6 +15,7 @@ from gcs.core import outcome as oc
 from gcs.core import reassign as ra
 from gcs.core.fleet_plan import FleetPlanning, expected_sysids, unreachable_goals
 from gcs.core.fleet_reassign import FleetReassign
+from gcs.core.fleet_reroute import FleetReroute
 from gcs.core.link_port import VEHICLE_COMMANDS, LinkPort
 from gcs.core.monitor import VehicleRun
 from gcs.core.separation_guard import SeparationGuard
@@ -32,7 +33,7 @@ __all__ = [
 ]  # fmt: skip
 
 
-class FleetCore(FleetPlanning, FleetReassign):
+class FleetCore(FleetPlanning, FleetReassign, FleetReroute):
     """One mission flown by one fleet over one link port (operator commands in
     :mod:`gcs.core.fleet_commands`, the re-assignment flow in :mod:`gcs.core.fleet_reassign`,
     the poll loop in :mod:`gcs.core.supervisor`, the live separation watch in
@@ -57,6 +58,7 @@ class FleetCore(FleetPlanning, FleetReassign):
         self.left_hovering: set[str] = set()
         """Held at goals a lost vehicle may stand at: not landed there, safe hovering."""
         self.reassignments: list[ra.Reassignment] = []
+        self.reroutes: list[str] = []
         self.on_change: list[Callable[[], None]] = []
         """Called after every change of assignment, missions or reached goals (checkpoint)."""
         self.failed_replans: set[tuple[frozenset[str], frozenset[str]]] = set()
@@ -175,7 +177,15 @@ class FleetCore(FleetPlanning, FleetReassign):
         """Every assigned vehicle reached its goal and landed (with ``at_goal = "hover"``:
         reached its goal), dropped out or is held."""
         hover = self.mission.flight.at_goal == "hover"
-        return all(r.finished or r.held or (hover and r.goal_reached) for r in self.assigned_runs())
+        return all(
+            r.finished or r.held or (hover and r.goal_reached and self._route_served(r.agent.id))
+            for r in self.assigned_runs()
+        )
+
+    def _route_served(self, agent: str) -> bool:
+        """Every stop of the agent's route was served (True without routes)."""
+        routes = self.route_service
+        return routes is None or all(g in routes.served for g in routes.route(agent))
 
     # --- re-assignment --------------------------------------------------------------------
     def start_over(self) -> None:
@@ -230,11 +240,12 @@ class FleetCore(FleetPlanning, FleetReassign):
         return oc.judge(
             list(self.runs.values()),
             self.reached_goals,
-            [r.reason for r in self.reassignments],
+            [r.reason for r in self.reassignments] + self.reroutes,
             timed_out_s=timed_out_s,
             not_landed=not_landed,
             landing_patience_s=landing_patience_s,
             hovering=self.hovering_at_goals(),
+            unserved=self.route_service.unserved() if self.route_service is not None else None,
         )
 
     def hovering_at_goals(self) -> list[str]:

@@ -13,10 +13,14 @@ from gcs.core import events as ev
 from gcs.core import reassign as ra
 from gcs.core.mission_build import VehicleMission, build_vehicle_mission
 from gcs.core.monitor import VehicleRun
+from gcs.core.route_missions import planned_route_legs, route_mission
+from gcs.core.route_service import RouteService, Stop
 from gcs.errors import AssignmentError
 from gcs.mission.spec import Mission
 from gcs.planning.plan_types import PlanResult
 from gcs.planning.world import VoxelWorld
+from gcs.routing.mission_plan import RoutePlan
+from gcs.routing.route_deconflict import RouteDeconfliction, deconflict_routes
 
 
 def expected_sysids(mission: Mission) -> dict[str, int]:
@@ -39,6 +43,12 @@ class FleetPlanning:
     on_change: list[Callable[[], None]]
     plan_result: PlanResult | None = None
     """The plan adopted last (:meth:`set_plan`)."""
+    route_plan: RoutePlan | None = None
+    """A routes mission's plan (:meth:`plan_routes`; ``plan_result`` stays None)."""
+    route_schedule: RouteDeconfliction | None = None
+    """The routes as flown: start delays and predicted separation."""
+    route_service: RouteService | None = None
+    """Which goals of the routes were served (None: a one-to-one mission)."""
     _world: VoxelWorld | None = None
 
     if TYPE_CHECKING:
@@ -63,6 +73,48 @@ class FleetPlanning:
             raise AssignmentError(f"{exc} (--allow-partial flies the rest)") from None
         self.set_plan(plan)
         return plan
+
+    def plan_routes(
+        self,
+        *,
+        allow_partial: bool = False,
+        deconflict: bool = True,
+        progress: Callable[[float], None] | None = None,
+    ) -> RoutePlan:
+        """A routes mission: routes, their legs and start delays; goals no route serves
+        fail unless allow_partial."""
+        from gcs.routing.mission_plan import plan_routes
+
+        plan = plan_routes(self.mission, world=self.world(), progress=progress)
+        left = plan.solution.unserved
+        if left and not allow_partial:
+            why = "; ".join(f"{plan.goals[u.goal]}: {u.reason}" for u in left[:4])
+            raise AssignmentError(
+                f"no route serves {len(left)} goal(s) ({why}) (--allow-partial flies the rest)"
+            )
+        legs = planned_route_legs(plan, self.mission, self.world())
+        self.set_routes(plan, deconflict_routes(legs, self.mission, enabled=deconflict))
+        return plan
+
+    def set_routes(self, plan: RoutePlan, schedule: RouteDeconfliction) -> None:
+        """Adopt a route plan: every vehicle with a route flies it as one mission."""
+        self.route_plan, self.route_schedule = plan, schedule
+        stops: dict[str, tuple[Stop, ...]] = {}
+        for aid, run in self.runs.items():
+            run.path, run.goal, run.mission = None, None, None
+            rl = schedule.routes.get(aid)
+            if rl is not None:
+                rm = route_mission(rl, self.mission)
+                run.goal, run.mission, stops[aid] = rm.end, rm.mission, rm.stops
+        self.route_service = RouteService(stops)
+        self.bus.emit(
+            ev.RoutesReady(
+                routes={a: tuple(s.goal for s in st) for a, st in stops.items()},
+                makespan_s=schedule.predicted_end_s,
+                unserved_goals=tuple(plan.goals[u.goal] for u in plan.solution.unserved),
+            )
+        )
+        self.changed()
 
     def world(self) -> VoxelWorld:
         """The mission's voxel world (built once)."""

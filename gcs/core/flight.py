@@ -13,6 +13,7 @@ from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
 from gcs.core.outcome import FlightResult, Outcome, losses_of
+from gcs.core.route_flight import fly_routes, plan_routes_stage, routes_time_s
 from gcs.errors import GcsError, PlanningError
 from gcs.link.fleet_link import FleetLink
 from gcs.mission.spec import Goal, Mission
@@ -283,6 +284,13 @@ class Flight:
         if self.options.mission_file is not None:
             self._adopt_file()
             return
+        if self.mission.planner.assignment == "routes":
+            routes, dec_r = plan_routes_stage(self.core, self.options)
+            self.folder.write_json(
+                "plan.json", {**routes.to_json(), "deconfliction": dec_r.to_json()}
+            )
+            self._export_missions()
+            return
         plan = self.core.plan(
             allow_partial=self.options.allow_partial, deconflict=self.options.deconflict
         )
@@ -331,12 +339,18 @@ class Flight:
 
     def _monitor(self) -> FlightResult:
         opts = self.options
-        limit_s = opts.timeout_s or self.mission.flight.timeout_s / max(opts.speed, 1e-6)
-        result = self.core.fly_until_done(
-            limit_s,
-            land_others_on_fault=not opts.go_on_after_fault,
-            reassign=opts.reassign and opts.mission_file is None,
-        )
+        scale = 1.0 / max(opts.speed, 1e-6)
+        dec = self.core.route_schedule
+        if dec is not None:
+            limit_s = opts.timeout_s or routes_time_s(self.mission.flight.timeout_s, dec) * scale
+            result = fly_routes(self.core, opts, limit_s)
+        else:
+            limit_s = opts.timeout_s or self.mission.flight.timeout_s * scale
+            result = self.core.fly_until_done(
+                limit_s,
+                land_others_on_fault=not opts.go_on_after_fault,
+                reassign=opts.reassign and opts.mission_file is None,
+            )
         if result.timed_out:
             self._safe_abort()
         return result

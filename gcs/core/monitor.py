@@ -209,7 +209,7 @@ class VehicleRun:
         return f"flying to {self.mission.goal}"
 
     def take_mission(
-        self, goal: Goal, path: PathPlan, mission: VehicleMission, now_s: float
+        self, goal: Goal, path: PathPlan | None, mission: VehicleMission, now_s: float
     ) -> None:
         """Fly a new mission (re-assignment): the old one goes to the history."""
         if self.mission is not None and self.goal is not None:

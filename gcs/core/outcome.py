@@ -103,6 +103,11 @@ def losses_of(runs: Sequence[VehicleRun]) -> tuple[Loss, ...]:
     return tuple(out)
 
 
+def _down(r: VehicleRun, hovering: Sequence[str]) -> bool:
+    """Done with its mission: landed, crashed, lost, or left hovering at its goal."""
+    return r.landed or r.crashed or r.lost or r.agent.id in hovering
+
+
 def goals_served(
     assigned: Sequence[VehicleRun],
     reached_goals: set[str],
@@ -114,7 +119,7 @@ def goals_served(
     ``at_goal = "hover"``, was left hovering at its goal (``hovering``)."""
 
     def down(r: VehicleRun) -> bool:
-        return r.landed or r.crashed or r.lost or r.agent.id in hovering
+        return _down(r, hovering)
 
     if not reassigned:
         return all(r.goal_reached for r in assigned) and all(down(r) for r in assigned)
@@ -134,21 +139,26 @@ def judge(
     not_landed: Sequence[str] = (),
     landing_patience_s: float = 0.0,
     hovering: Sequence[str] = (),
+    unserved: Sequence[str] | None = None,
 ) -> FlightResult:
     """The outcome of a flight from the core's records (see the module's rules);
     ``hovering``: vehicles of an ``at_goal = "hover"`` mission left hovering at their goals
-    because no safe landing was under them."""
+    because no safe landing was under them; ``unserved``: a routes mission's goals not served
+    (None: a one-to-one mission, whose goals are the vehicles' goals)."""
     losses = losses_of(runs)
     if timed_out_s is not None:
         reason = f"timed out after {timed_out_s:g} s"
         return FlightResult(Outcome.FAILED, reason, losses, Ending.TIMED_OUT)
     assigned = [r for r in runs if r.assigned]
-    served = goals_served(assigned, reached_goals, bool(reassign_reasons), hovering)
+    if unserved is None:
+        served = goals_served(assigned, reached_goals, bool(reassign_reasons), hovering)
+    else:
+        served = not unserved and all(_down(r, hovering) for r in assigned)
     if not served:
         faulted = [r.agent.id for r in assigned if r.crashed or r.lost]
-        reason = "not every goal was reached"
-        if faulted:
-            reason = f"vehicle(s) {', '.join(faulted)} crashed or were lost"
+        parts = [f"vehicle(s) {', '.join(faulted)} crashed or were lost"] if faulted else []
+        parts += [f"goal(s) not served: {', '.join(unserved)}"] if unserved else []
+        reason = "; ".join(parts) or "not every goal was reached"
         outcome = Outcome.FAILED
     elif losses:
         reason = "goals served, with losses: " + "; ".join(x.describe() for x in losses)
@@ -156,10 +166,13 @@ def judge(
         if hovering:
             reason = f"{reason}; {', '.join(hovering)} left hovering (no safe landing)"
     elif reassign_reasons:
-        reason = f"every goal reached after re-assignment ({'; '.join(reassign_reasons)})"
+        again = "re-assignment" if unserved is None else "re-routing"
+        reason = f"every goal reached after {again} ({'; '.join(reassign_reasons)})"
         outcome = Outcome.SUCCESS
     else:
         reason, outcome = "every assigned vehicle reached its goal and landed", Outcome.SUCCESS
+        if unserved is not None:
+            reason = "every goal of the routes was served and every vehicle landed"
         if hovering:
             reason = f"every goal reached; {', '.join(hovering)} left hovering (no safe landing)"
     if not_landed:

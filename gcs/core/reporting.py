@@ -4,6 +4,7 @@ tracks read back from the run's .tlogs; and the verdict of a flight whose disk f
 from __future__ import annotations
 
 import contextlib
+import math
 from typing import Any
 
 from gcs.core.fleet import FleetCore
@@ -67,6 +68,8 @@ def write_report(
         run = core.runs[entry["agent"]]
         entry["earlier_goals"] = [goal for goal, _m in run.history]
         entry["returned"] = run.returned
+    if core.route_service is not None:
+        add_routes(report, core)
     folder.write_json("report.json", report)
     planned = {a: r.mission.route_m for a, r in core.runs.items() if r.mission is not None}
     earlier = {a: [m.route_m for _g, m in r.history] for a, r in core.runs.items() if r.history}
@@ -87,6 +90,28 @@ def write_report(
             png.unlink()
         raise DiskFullError(describe(png, exc)) from None
     return report
+
+
+def add_routes(report: dict[str, Any], core: FleetCore) -> None:
+    """A routes mission's report: per goal who served it and when (``goals``), per vehicle
+    its route and the flight time its battery had left (``endurance_left_s``)."""
+    routes = core.route_service
+    assert routes is not None
+    report["goals"] = {
+        g.id: {
+            "planned_for": routes.planned_for.get(g.id),
+            "served_by": routes.served[g.id].agent if g.id in routes.served else None,
+            "t_served_s": routes.served[g.id].t_served_s if g.id in routes.served else None,
+        }
+        for g in core.mission.goals
+    }
+    for entry in report["vehicles"]:
+        run = core.runs[entry["agent"]]
+        entry["route"] = list(routes.route(run.agent.id))
+        entry["served"] = [g for g in routes.route(run.agent.id) if g in routes.served]
+        endurance, flown = run.agent.endurance_s, run.flight_time_s
+        left = None if not math.isfinite(endurance) or flown is None else endurance - flown
+        entry["endurance_left_s"] = left
 
 
 def end_on_disk_fault(outcome: Any, fault: DiskFault) -> None:

@@ -92,6 +92,12 @@ def resumed_flight(
     folder = RunFolder.reopen(run_dir)
     where = folder.path / STATE_FILE
     state = validate_state(folder.read_state(), where)
+    mission = load_mission(Path(state["mission_path"]))
+    if mission.planner.assignment == "routes":
+        raise ResumeError(
+            f"{run_dir}: a routes mission cannot be resumed yet (its vehicles land when the "
+            "ground station is gone); fly the goals left from a new run"
+        )
     if state["stage"] == "ended":
         raise ResumeError(f"{run_dir}: this flight has ended, nothing to resume")
     if not any(rec["items"] for rec in state["runs"].values()):
@@ -102,7 +108,6 @@ def resumed_flight(
         raise ResumeError(
             f"--out {given.out}: a resumed flight writes into {run_dir}; leave --out out"
         )
-    mission = load_mission(Path(state["mission_path"]))
     key_file = rec["signing_key_file"]
     if signing_key is None and key_file:
         signing_key = load_signing_key(key_file)

@@ -73,6 +73,9 @@ class Supervisor:
             samples, run.track_len = link.track_from(run.sysid, run.track_len)
             was_airborne = run.airborne
             happened = run.update(snap, samples, acc, core.lost_after_s, now)
+            routes = core.route_service
+            if routes is not None and run.started_wall_s is not None:
+                happened += routes.update(aid, samples, run.started_wall_s, acc)
             for event in happened:
                 core.bus.emit(event)
             if any(isinstance(e, ev.GoalReached) for e in happened) and run.goal is not None:

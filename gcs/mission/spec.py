@@ -161,7 +161,8 @@ class FlightSpec:
     acceptance_radius_m: float = 0.4
     """A goal counts as reached within this distance (the paper's 0.4 m)."""
     timeout_s: float = 300.0
-    """Give up on the flight after this much simulated time, seconds."""
+    """Give up on the flight after this much simulated time (routes: at least twice their
+    predicted end plus 60 s), seconds."""
     reuse_vehicles: bool = False
     """Re-assignment may send vehicles that already reached their goal to unserved goals."""
     body_radius_m: float = 0.15

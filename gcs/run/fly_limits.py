@@ -50,14 +50,14 @@ def check_fleet_size(mission: Mission, *, embedded: bool) -> None:
     raise MissionError(str(mission.path), "agents", f"{n} agents: {why}")
 
 
-def check_flyable(mission: Mission) -> None:
-    """MissionError (exit 2) for a mission ``gcs fly`` and ``gcs tui`` cannot fly yet: a routes
-    mission (``[planner] assignment = "routes"``) plans with ``gcs plan`` only, and flying it
-    one goal per vehicle would silently leave most goals unserved."""
-    if mission.planner.assignment == "routes":
+def check_flyable(mission: Mission, *, tui: bool = False) -> None:
+    """MissionError (exit 2) for a mission the command cannot fly yet: ``gcs tui`` flies
+    one-to-one missions only (a routes mission, ``[planner] assignment = "routes"``, flies
+    with ``gcs fly``; flown one goal per vehicle it would silently leave most goals unserved)."""
+    if tui and mission.planner.assignment == "routes":
         raise MissionError(
             str(mission.path),
             "planner.assignment",
-            '"routes" missions are planned by gcs plan but not flown yet; gcs fly and gcs tui '
-            'fly "one-to-one" missions only',
+            '"routes" missions fly with gcs fly (gcs plan shows their routes); gcs tui flies '
+            '"one-to-one" missions only',
         )

@@ -17,6 +17,7 @@ from gcs.mission.spec import Mission, Vec3
 from gcs.planning.deconflict.conflicts import (
     SAMPLE_DT_S,
     Conflict,
+    Samples,
     find_conflicts,
     min_separation_m,
     sample,
@@ -167,7 +168,7 @@ def deconflict_paths(
     fixed_traj = {a: predict(lg, profile) for a, lg in (fixed or {}).items()}
     horizon = max([horizon, *(t.end_s + 1.0 for t in fixed_traj.values())])
     rest_m = profile.rest_margin_m
-    before_samples = _samples(before_traj, parked, horizon, fixed_traj)
+    before_samples = trajectory_samples(before_traj, parked, horizon, fixed_traj)
     before = find_conflicts(before_samples, sep, margin, rest_m)
     new_paths = dict(paths)
     changes: tuple[Change, ...] = ()
@@ -195,7 +196,7 @@ def deconflict_paths(
             if c.replanned:
                 new_paths[c.agent] = made[(c.agent, final_legs[c.agent].waypoints_m)]
     horizon = max([*(t.end_s for t in trajs.values()), *(t.end_s for t in fixed_traj.values())])
-    after_samples = _samples(trajs, parked, horizon + 1.0, fixed_traj)
+    after_samples = trajectory_samples(trajs, parked, horizon + 1.0, fixed_traj)
     unresolved = find_conflicts(after_samples, sep, margin, rest_m) if enabled else before
     replanned_agents = {c.agent for c in changes if c.replanned}
     for a, lg in final_legs.items():
@@ -226,12 +227,14 @@ def deconflict_paths(
     )
 
 
-def _samples(
+def trajectory_samples(
     trajs: Mapping[str, Trajectory],
     parked: Mapping[str, Vec3],
     horizon_s: float,
     fixed: Mapping[str, Trajectory] | None = None,
-) -> Any:
+) -> Samples:
+    """Flying, fixed and parked vehicles on one time grid up to ``horizon_s``, with when each
+    moves and when it rests at its final point (what :func:`find_conflicts` reads)."""
     still = [
         Trajectory(a, np.array([0.0, 1.0]), np.array([p, p], dtype=np.float64), (), 0.0)
         for a, p in parked.items()

@@ -1,0 +1,142 @@
+"""Which goals of a routes mission were served, by whom and when (no I/O here).
+
+A vehicle flying a route holds at each of its goals (the waypoint's hold: a wait for the goal's
+``earliest_s`` and its ``service_s``). A goal counts as served when the vehicle, having been
+within the acceptance radius of the goal while flying to (or holding at) its waypoint, moves
+on to a later item: the autopilot advances only when the hold is done. The last waypoint of a
+route that ends hovering is never left: it is served once the vehicle has stayed near it for
+its whole hold. ``t_served_s`` is vehicle time since the flight's go (what the route plan's
+``served_s`` predicts).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from gcs.core import events as ev
+from gcs.mission.spec import Vec3
+from gcs.track import TrackSample
+
+
+@dataclass(frozen=True)
+class Stop:
+    """One goal of a vehicle's route as its uploaded mission flies it."""
+
+    goal: str
+    seq: int
+    """Seq of the mission item (a waypoint) that holds at the goal."""
+    p_world_m: Vec3
+    hold_s: float
+    """How long the item holds there (wait and service), s."""
+    last: bool
+    """The route ends at this item (no later item to move on to)."""
+
+
+@dataclass(frozen=True)
+class Served:
+    """A goal served: by which vehicle, when, and how close it came."""
+
+    agent: str
+    t_served_s: float
+    """Vehicle time since go, s."""
+    distance_m: float
+
+
+@dataclass
+class _Watch:
+    stops: tuple[Stop, ...]
+    t0_boot_s: float | None = None
+    """Vehicle time of the flight's go (its first sample since then)."""
+    since_wall_s: float = -math.inf
+    """Samples before this (a new route's upload) are not read for these stops."""
+    near_since_boot_s: dict[str, float] = field(default_factory=dict)
+    closest_m: dict[str, float] = field(default_factory=dict)
+
+
+class RouteService:
+    """Served goals of every vehicle's route, fed with the vehicles' new track samples."""
+
+    def __init__(self, stops: dict[str, tuple[Stop, ...]]) -> None:
+        """``stops``: agent id -> the stops of its route, in flight order."""
+        self._watch = {agent: _Watch(s) for agent, s in stops.items()}
+        self.planned_for = {stop.goal: agent for agent, st in stops.items() for stop in st}
+        """Goal id -> the vehicle the first plan gave it to."""
+        self.served: dict[str, Served] = {}
+        """Goal id -> who served it and when."""
+
+    @property
+    def goals(self) -> tuple[str, ...]:
+        """Every goal of every route (once), agent by agent in route order."""
+        return tuple(dict.fromkeys(s.goal for w in self._watch.values() for s in w.stops))
+
+    def route(self, agent: str) -> tuple[str, ...]:
+        """The goals of ``agent``'s route in order (empty if it has none)."""
+        w = self._watch.get(agent)
+        return () if w is None else tuple(s.goal for s in w.stops)
+
+    def assign(self, agent: str, stops: tuple[Stop, ...], since_wall_s: float) -> None:
+        """A new route for ``agent`` (re-routing), watched from ``since_wall_s`` on; what was
+        served stays served, and times stay counted from the flight's go."""
+        old = self._watch.get(agent)
+        t0 = old.t0_boot_s if old is not None else None
+        self._watch[agent] = _Watch(stops, t0_boot_s=t0, since_wall_s=since_wall_s)
+
+    def mission_time_s(self, agent: str, t_boot_s: float) -> float | None:
+        """Vehicle time ``t_boot_s`` of ``agent`` as time since the flight's go (None: not
+        seen since the go)."""
+        w = self._watch.get(agent)
+        return None if w is None or w.t0_boot_s is None else t_boot_s - w.t0_boot_s
+
+    def unserved(self) -> tuple[str, ...]:
+        """Goals of the routes not served yet, in route order."""
+        return tuple(g for g in self.goals if g not in self.served)
+
+    def update(
+        self, agent: str, samples: list[TrackSample], since_wall_s: float, acceptance_m: float
+    ) -> list[ev.GoalServed]:
+        """Read ``agent``'s new samples (those from ``since_wall_s``, the go, on); return the
+        goals they show served."""
+        w = self._watch.get(agent)
+        if w is None:
+            return []
+        out: list[ev.GoalServed] = []
+        for s in samples:
+            if s.t_wall_s < max(since_wall_s, w.since_wall_s):
+                continue
+            if w.t0_boot_s is None:
+                w.t0_boot_s = s.t_boot_s
+            for stop in w.stops:
+                if stop.goal in self.served:
+                    continue
+                done = self._step(agent, w, stop, s, acceptance_m)
+                if done is not None:
+                    self.served[stop.goal] = done
+                    out.append(
+                        ev.GoalServed(
+                            agent=agent, goal=stop.goal, t_served_s=done.t_served_s,
+                            distance_m=done.distance_m,
+                        )
+                    )  # fmt: skip
+        return out
+
+    @staticmethod
+    def _step(
+        agent: str, w: _Watch, stop: Stop, s: TrackSample, acceptance_m: float
+    ) -> Served | None:
+        """The stop served by this sample, or None."""
+        assert w.t0_boot_s is not None
+        if s.mission_seq == stop.seq:
+            d = math.dist(s.p_world_m, stop.p_world_m)
+            w.closest_m[stop.goal] = min(w.closest_m.get(stop.goal, math.inf), d)
+            if d > acceptance_m:
+                if stop.last:  # a hover's hold counts only while it stays near
+                    w.near_since_boot_s.pop(stop.goal, None)
+                return None
+            since = w.near_since_boot_s.setdefault(stop.goal, s.t_boot_s)
+            if stop.last and s.t_boot_s - since >= stop.hold_s:
+                return Served(agent, s.t_boot_s - w.t0_boot_s, w.closest_m[stop.goal])
+            return None
+        if s.mission_seq > stop.seq and stop.goal in w.near_since_boot_s:
+            return Served(agent, s.t_boot_s - w.t0_boot_s, w.closest_m[stop.goal])
+        return None

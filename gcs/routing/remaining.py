@@ -1,0 +1,63 @@
+"""The part of a routes mission that is left to fly: the goals not served yet, for the vehicles
+still usable, from where they stand now (what re-routing plans).
+
+Each vehicle starts where it stands, with the flight time its battery has left (its
+``endurance_s`` minus the time flown), and goes back to its own pad at the end
+(``return = "start"``: the pad is where it stands, since re-routing plans vehicles on the
+ground) or stays. Time windows are shifted to the time now; a goal whose ``latest_s`` has
+passed is left out and named.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+from gcs.mission.spec import Mission, Vec3
+
+
+@dataclass(frozen=True)
+class Remaining:
+    """The mission left to fly, and the goals that can no longer be served in time."""
+
+    mission: Mission
+    too_late: tuple[str, ...]
+
+
+def remaining_mission(
+    mission: Mission,
+    starts_m: Mapping[str, Vec3],
+    goals: Sequence[str],
+    elapsed_s: float,
+    flown_s: Mapping[str, float],
+) -> Remaining:
+    """``starts_m``: agent id -> where it stands (the usable vehicles only); ``goals``: the
+    goals left; ``elapsed_s``: mission time now; ``flown_s``: agent id -> flight time so far."""
+    agents = tuple(
+        dataclasses.replace(
+            a,
+            start_m=starts_m[a.id],
+            endurance_s=max(0.0, a.endurance_s - flown_s.get(a.id, 0.0)),
+        )
+        for a in mission.agents
+        if a.id in starts_m
+    )
+    left, late = [], []
+    wanted = set(goals)
+    for g in mission.goals:
+        if g.id not in wanted:
+            continue
+        if math.isfinite(g.latest_s) and g.latest_s < elapsed_s:
+            late.append(g.id)
+            continue
+        left.append(
+            dataclasses.replace(
+                g,
+                earliest_s=max(0.0, g.earliest_s - elapsed_s),
+                latest_s=g.latest_s - elapsed_s,
+            )
+        )
+    rest = dataclasses.replace(mission, agents=agents, goals=tuple(left))
+    return Remaining(rest, tuple(late))

@@ -1,0 +1,97 @@
+"""A routes mission flown by ``gcs fly`` on real sitl-sim vehicles (loopback UDP), one of which
+loses its motors mid-route (MAV_CMD_INJECT_FAILURE) right after serving its first goal: the
+others fly their routes on, then the goals it left are routed again among them, from where
+they stand, and served. Exit 3 (goals served, with losses); report.json says who served what.
+With re-routing off (``--no-reassign``) the same loss leaves those goals unserved: exit 1."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import pytest
+from fly_support import DATA, ROOT, assert_no_traceback, gcs
+
+from sitl_sim import Fleet
+
+pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
+
+ROUTES = DATA / "routes_3v9g.toml"
+
+
+def _events(out: Path) -> list[dict[str, Any]]:
+    path = out / "events.jsonl"
+    if not path.exists():
+        return []
+    lines = path.read_text().splitlines()
+    return [json.loads(x) for x in lines[:-1]] if lines else []  # the last may be partial
+
+
+def _fly_losing_a1(tmp_path: Path, *extra: str) -> tuple[int, dict[str, Any], list[Any]]:
+    """``gcs fly --connect`` a Fleet of the mission; A1's motors fail once it served a goal."""
+    out = tmp_path / "run"
+    with Fleet(ROUTES, speed=4, log_dir=tmp_path / "sim") as fleet:
+        url = fleet.vehicles[0].gcs_pymavlink_url
+        args = [sys.executable, "-m", "gcs", "fly", str(ROUTES), "--connect", url,
+                "--out", str(out), "--json", *extra]  # fmt: skip
+        out_path, err_path = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+        with out_path.open("w") as out_f, err_path.open("w") as err_f:
+            proc = subprocess.Popen(args, cwd=ROOT, text=True, stdout=out_f, stderr=err_f)
+            try:
+                deadline = time.monotonic() + 200.0
+                while time.monotonic() < deadline and proc.poll() is None:
+                    served = [e for e in _events(out) if e["event"] == "goal_served"]
+                    if any(e["agent"] == "A1" for e in served):
+                        fleet.inject(1, "motor", "off")
+                        break
+                    time.sleep(0.02)
+                else:
+                    raise AssertionError("A1 served no goal (or gcs fly ended first)")
+                proc.wait(timeout=300)
+            finally:
+                if proc.poll() is None:
+                    proc.kill()
+                    proc.wait()
+        assert fleet.vehicle(1).crashed
+    done = subprocess.CompletedProcess(args, proc.returncode, out_path.read_text(),
+                                       err_path.read_text())  # fmt: skip
+    assert_no_traceback(done)
+    return proc.returncode, json.loads(done.stdout), _events(out)
+
+
+def test_a_vehicle_lost_mid_route_has_its_goals_rerouted_and_served(tmp_path: Path) -> None:
+    code, report, events = _fly_losing_a1(tmp_path)
+    assert code == 3, report["reason"]
+    assert report["outcome"] == "served_with_losses"
+    goals = report["goals"]
+    assert all(g["served_by"] is not None for g in goals.values()), goals
+    a1_planned = [g for g, v in goals.items() if v["planned_for"] == "A1"]
+    a1_served = [g for g, v in goals.items() if v["served_by"] == "A1"]
+    assert len(a1_served) >= 1 and len(a1_planned) > len(a1_served)
+    for g in set(a1_planned) - set(a1_served):  # served by another vehicle, later
+        assert goals[g]["served_by"] in ("A2", "A3")
+    (rerouted,) = [e for e in events if e["event"] == "rerouted"]
+    assert "A1 crashed" in rerouted["reason"]
+    assert set(rerouted["routes"]) <= {"A2", "A3"}
+    assert set(a1_planned) - set(a1_served) <= {g for r in rerouted["routes"].values() for g in r}
+    (loss,) = report["losses"]
+    assert loss["agent"] == "A1" and loss["what"] == "crashed"
+    vehicles = {v["agent"]: v for v in report["vehicles"]}
+    assert vehicles["A2"]["landed"] and vehicles["A3"]["landed"]
+
+
+def test_without_rerouting_the_lost_vehicles_goals_stay_unserved(tmp_path: Path) -> None:
+    code, report, events = _fly_losing_a1(tmp_path, "--no-reassign")
+    assert code == 1, report["reason"]
+    assert report["outcome"] == "failed"
+    unserved = sorted(g for g, v in report["goals"].items() if v["served_by"] is None)
+    assert unserved and all(report["goals"][g]["planned_for"] == "A1" for g in unserved)
+    assert "goal(s) not served: " in report["reason"] and "A1 crashed" in report["reason"]
+    assert not [e for e in events if e["event"] == "rerouted"]
+    # a routes flight is not resumed (exit 2, said why), not even an ended one
+    resumed = gcs("fly", "--resume", str(tmp_path / "run"), timeout_s=60.0)
+    assert resumed.returncode == 2 and "routes mission cannot be resumed" in resumed.stderr

@@ -1,0 +1,148 @@
+"""The pure pieces of flying routes, in-process: which goals a vehicle's samples show served
+(gcs.core.route_service), the routes' deconfliction by start delays on a head-on case
+(gcs.routing.route_deconflict), the mission left after a loss (gcs.routing.remaining), the
+uploadable mission of a route and the seqs of its stops (gcs.core.route_missions), and the
+outcome rules of routes missions (gcs.core.outcome.judge)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from gcs.core.outcome import Outcome, judge
+from gcs.core.route_missions import planned_route_legs, route_mission
+from gcs.core.route_service import RouteService, Stop
+from gcs.mission.items import MAV_CMD_NAV_LAND, MAV_CMD_NAV_WAYPOINT
+from gcs.mission.spec import Mission, load_mission
+from gcs.planning.deconflict.predict import FlightLegs
+from gcs.planning.world import VoxelWorld
+from gcs.routing.mission_plan import plan_routes
+from gcs.routing.remaining import remaining_mission
+from gcs.routing.route_deconflict import deconflict_routes
+from gcs.routing.route_legs import RouteLegs
+from gcs.track import TrackSample
+
+ROUTES = Path(__file__).resolve().parent / "data" / "routes_3v9g.toml"
+
+
+def sample(t_s: float, p: tuple[float, float, float], seq: int) -> TrackSample:
+    return TrackSample(t_wall_s=100.0 + t_s, t_boot_s=50.0 + t_s, p_world_m=p, mission_seq=seq)
+
+
+def test_a_goal_is_served_when_the_vehicle_was_near_it_and_moved_on() -> None:
+    stops = (
+        Stop("P1", seq=2, p_world_m=(0.0, 0.0, 1.0), hold_s=1.0, last=False),
+        Stop("P2", seq=3, p_world_m=(5.0, 0.0, 1.0), hold_s=2.0, last=True),
+    )
+    rs = RouteService({"A1": stops})
+    assert rs.unserved() == ("P1", "P2")
+    # before the go: not read; far from P1 at its seq, then on to seq 3: not served
+    assert rs.update("A1", [sample(-1.0, (0.0, 0.0, 1.0), 3)], 100.0, 0.4) == []
+    assert rs.update("A1", [sample(0.0, (3.0, 0.0, 1.0), 2)], 100.0, 0.4) == []
+    assert rs.update("A1", [sample(0.5, (3.0, 0.0, 1.0), 3)], 100.0, 0.4) == []
+    assert "P1" not in rs.served
+    rs = RouteService({"A1": stops})
+    rs.update("A1", [sample(0.0, (3.0, 0.0, 1.0), 2), sample(2.0, (0.1, 0.0, 1.0), 2)], 100, 0.4)
+    assert rs.served == {}
+    (ev1,) = rs.update("A1", [sample(3.5, (0.5, 0.0, 1.0), 3)], 100.0, 0.4)
+    assert (ev1.goal, ev1.agent, ev1.t_served_s) == ("P1", "A1", 3.5)
+    assert ev1.distance_m == pytest.approx(0.1)
+    # the last stop (a hover) is served after its hold near it, not before
+    assert rs.update("A1", [sample(6.0, (5.0, 0.0, 1.0), 3)], 100.0, 0.4) == []
+    assert rs.update("A1", [sample(7.0, (5.0, 0.2, 1.0), 3)], 100.0, 0.4) == []
+    (ev2,) = rs.update("A1", [sample(8.0, (5.0, 0.1, 1.0), 3)], 100.0, 0.4)
+    assert (ev2.goal, ev2.t_served_s) == ("P2", 8.0) and rs.unserved() == ()
+
+
+def test_a_new_route_keeps_what_was_served_and_counts_from_the_go() -> None:
+    rs = RouteService({"A1": (Stop("P1", 1, (0.0, 0.0, 1.0), 0.0, False),)})
+    rs.update("A1", [sample(0.0, (9.0, 9.0, 1.0), 0)], 100.0, 0.4)
+    rs.assign("A1", (Stop("P7", 1, (1.0, 0.0, 1.0), 0.0, False),), since_wall_s=110.0)
+    old = [sample(9.0, (1.0, 0.0, 1.0), 1), sample(9.5, (1.0, 0.0, 1.0), 2)]  # before upload
+    assert rs.update("A1", old, 100.0, 0.4) == []
+    new = [sample(12.0, (1.0, 0.0, 1.0), 1), sample(13.0, (1.0, 0.0, 1.0), 2)]
+    (ev,) = rs.update("A1", new, 100.0, 0.4)
+    assert (ev.goal, ev.t_served_s) == ("P7", 13.0)
+    assert rs.planned_for == {"P1": "A1"} and rs.mission_time_s("A1", 60.0) == 10.0
+
+
+def head_on(mission: Mission) -> dict[str, RouteLegs]:
+    """A1 and A2 fly the same street (y = -4) in opposite directions at the same time."""
+    west, east = (-6.0, -4.0, 1.5), (0.0, -4.0, 1.5)
+    a1, a2 = mission.agents[0], mission.agents[1]
+
+    def legs(agent: str, start: tuple[float, float, float], points: tuple) -> RouteLegs:
+        fl = FlightLegs(agent, start, points, 1.0, 0.0, True, 0.0, (1.0, 1.0), 2.0)
+        return RouteLegs(fl, {f"{agent}-a": 0, f"{agent}-b": 1})
+
+    return {"A1": legs("A1", a1.start_m, (west, east)), "A2": legs("A2", a2.start_m, (east, west))}
+
+
+def test_head_on_routes_are_separated_by_a_start_delay() -> None:
+    mission = load_mission(ROUTES)
+    routes = head_on(mission)
+    dec = deconflict_routes(routes, mission)
+    assert {(c.a, c.b) for c in dec.conflicts_before} == {("A1", "A2")}
+    assert dec.unresolved == () and dec.predicted_min_separation_m >= mission.flight.separation_m
+    assert max(dec.added_delay_s.values()) > 0 and min(dec.added_delay_s.values()) == 0
+    delayed = max(dec.added_delay_s, key=lambda a: dec.added_delay_s[a])
+    assert dec.routes[delayed].legs.start_delay_s == dec.added_delay_s[delayed]
+    off = deconflict_routes(routes, mission, enabled=False)  # the feature off: left as is
+    assert off.unresolved == off.conflicts_before != () and set(off.added_delay_s.values()) == {0}
+    assert off.predicted_min_separation_m < mission.flight.separation_m
+    # a wreck standing in the street is an obstacle for both
+    wreck = deconflict_routes(routes, mission, parked_m={"W": (-3.0, -4.0, 1.5)})
+    assert {"W"} <= {c.a for c in wreck.unresolved} | {c.b for c in wreck.unresolved}
+
+
+def test_the_remaining_mission_starts_where_the_vehicles_stand_with_their_battery() -> None:
+    mission = load_mission(ROUTES)
+    goals = tuple(
+        dataclasses.replace(g, earliest_s=40.0, latest_s=90.0) if g.id == "P2" else
+        dataclasses.replace(g, latest_s=20.0) if g.id == "P3" else g
+        for g in mission.goals
+    )  # fmt: skip
+    agents = tuple(dataclasses.replace(a, endurance_s=300.0) for a in mission.agents)
+    mission = dataclasses.replace(mission, goals=goals, agents=agents)
+    rest = remaining_mission(
+        mission, {"A2": (1.0, -6.0, 0.0)}, ["P1", "P2", "P3"], elapsed_s=30.0,
+        flown_s={"A2": 25.0},
+    )  # fmt: skip
+    assert [a.id for a in rest.mission.agents] == ["A2"]
+    assert rest.mission.agents[0].start_m == (1.0, -6.0, 0.0)
+    assert rest.mission.agents[0].endurance_s == 275.0
+    assert [g.id for g in rest.mission.goals] == ["P1", "P2"] and rest.too_late == ("P3",)
+    p2 = rest.mission.goals[1]
+    assert (p2.earliest_s, p2.latest_s) == (10.0, 60.0)
+    plan = plan_routes(rest.mission, world=VoxelWorld.from_spec(rest.mission.world))
+    assert not plan.solution.unserved and len(plan.solution.routes[0].stops) == 2
+
+
+def test_a_route_mission_holds_at_each_stop_and_lands_home() -> None:
+    mission = load_mission(ROUTES)
+    world = VoxelWorld.from_spec(mission.world)
+    plan = plan_routes(mission, world=world)
+    legs = planned_route_legs(plan, mission, world)
+    seen = set()
+    for rl in legs.values():
+        rm = route_mission(rl, mission)
+        items = rm.mission.items
+        assert rm.end.id == "home" and items[-1].command == MAV_CMD_NAV_LAND
+        for stop in rm.stops:
+            it = items[stop.seq]
+            assert it.command == MAV_CMD_NAV_WAYPOINT and it.params[0] == stop.hold_s > 0
+            assert not stop.last
+            seen.add(stop.goal)
+    assert seen == {g.id for g in mission.goals}
+
+
+def test_routes_outcomes_are_judged_by_the_goals_served() -> None:
+    from gcs.core.monitor import VehicleRun
+
+    mission = load_mission(ROUTES)
+    runs = [VehicleRun(a, i + 1) for i, a in enumerate(mission.agents)]
+    assert judge(runs, set(), [], unserved=()).outcome is Outcome.SUCCESS
+    failed = judge(runs, set(), [], unserved=("P3",))
+    assert failed.outcome is Outcome.FAILED and failed.reason == "goal(s) not served: P3"
