@@ -325,6 +325,7 @@ def test_gcs_plan_prints_each_route_with_times() -> None:
     )
     assert "Routes" in out.stdout
     assert "served 40 of 40 goals" in out.stdout
+    assert "deconfliction: predicted least separation" in out.stdout  # the routes in time
     for aid in ("A1", "A2", "A3", "A4"):
         assert aid in out.stdout
     assert "routing:" in out.stderr

@@ -15,12 +15,14 @@ import time
 
 from rich.console import Console
 
+from gcs.core.route_missions import planned_route_legs
 from gcs.errors import MissionError
 from gcs.mission.spec import Mission
 from gcs.planning.costmodel import cell_costs
 from gcs.planning.world import VoxelWorld
 from gcs.report.route_text import print_routes
 from gcs.routing.mission_plan import plan_routes
+from gcs.routing.route_deconflict import deconflict_routes
 
 PROGRESS_EVERY_S = 0.5
 """Least time between two progress lines."""
@@ -57,8 +59,10 @@ def run_routes(args: argparse.Namespace, mission: Mission, load_s: float) -> int
         from gcs.planning.octomap_io import write_bt_grid
 
         write_bt_grid(args.export_octomap, world.occupancy, world.origin_m, world.resolution_m)
+    legs = planned_route_legs(plan, mission, world)
+    schedule = deconflict_routes(legs, mission)
     if args.json:
-        print(json.dumps(plan.to_json()))
+        print(json.dumps({**plan.to_json(), "deconfliction": schedule.to_json()}))
     else:
-        print_routes(plan, Console(width=None if sys.stdout.isatty() else 120))
+        print_routes(plan, Console(width=None if sys.stdout.isatty() else 120), schedule)
     return 0

@@ -14,13 +14,16 @@ from rich.table import Table
 
 from gcs.report.plan_text import MAX_LINES, MAX_ROWS, left_out
 from gcs.routing.mission_plan import RoutePlan
+from gcs.routing.route_deconflict import RouteDeconfliction
 
 MAX_STOPS = 12
 """Stops of one route printed as text."""
 
 
-def print_routes(plan: RoutePlan, con: Console) -> None:
-    """Routes table, unserved goals, totals and timings."""
+def print_routes(
+    plan: RoutePlan, con: Console, schedule: RouteDeconfliction | None = None
+) -> None:
+    """Routes table, unserved goals, totals, the routes' deconfliction and timings."""
     sol = plan.solution
     what = "minimum total flight time" if sol.objective == "sum" else "earliest end (makespan)"
     table = Table(title=f"Routes ({what}; times in s from the common start)")
@@ -57,4 +60,23 @@ def print_routes(plan: RoutePlan, con: Console) -> None:
         f"served [bold]{served}[/bold] of {len(plan.goals)} goals   total flight "
         f"{sol.sum_flight_s:.1f} s   makespan {sol.makespan_s:.1f} s"
     )
+    if schedule is not None:
+        print_schedule(schedule, con)
     con.print("timings: " + "  ".join(f"{k} {v * 1000:.1f} ms" for k, v in plan.timings_s.items()))
+
+
+def print_schedule(schedule: RouteDeconfliction, con: Console) -> None:
+    """The routes in time: predicted least separation, start delays, conflicts left."""
+    sep = schedule.predicted_min_separation_m
+    delays = [f"{a} +{d:.1f} s" for a, d in schedule.added_delay_s.items() if d > 0]
+    con.print(
+        f"deconfliction: predicted least separation {sep:.2f} m; start delays: "
+        + (", ".join(delays) if delays else "none")
+    )
+    for c in schedule.unresolved[:MAX_LINES]:
+        con.print(
+            f"[bold red]conflict[/bold red] {c.a}-{c.b} {c.distance_m:.2f} m at {c.time_s:.1f} s "
+            "(gcs fly refuses these routes; --no-deconflict flies them)"
+        )
+    if schedule.late_goals:
+        con.print(f"[yellow]late[/yellow] with the delays: {', '.join(schedule.late_goals)}")
