@@ -20,9 +20,7 @@ MAX_STOPS = 12
 """Stops of one route printed as text."""
 
 
-def print_routes(
-    plan: RoutePlan, con: Console, schedule: RouteDeconfliction | None = None
-) -> None:
+def print_routes(plan: RoutePlan, con: Console, schedule: RouteDeconfliction | None = None) -> None:
     """Routes table, unserved goals, totals, the routes' deconfliction and timings."""
     sol = plan.solution
     what = "minimum total flight time" if sol.objective == "sum" else "earliest end (makespan)"
