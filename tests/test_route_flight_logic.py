@@ -108,11 +108,15 @@ def test_the_remaining_mission_starts_where_the_vehicles_stand_with_their_batter
     mission = dataclasses.replace(mission, goals=goals, agents=agents)
     rest = remaining_mission(
         mission, {"A2": (1.0, -6.0, 0.0)}, ["P1", "P2", "P3"], elapsed_s=30.0,
-        flown_s={"A2": 25.0},
+        endurance_left_s={"A2": 275.0},
     )  # fmt: skip
     assert [a.id for a in rest.mission.agents] == ["A2"]
     assert rest.mission.agents[0].start_m == (1.0, -6.0, 0.0)
-    assert rest.mission.agents[0].endurance_s == 275.0
+    # the reserve (0.2 of a full 300 s) is kept from what is left, once
+    assert rest.mission.agents[0].endurance_s == 275.0 - 60.0
+    assert rest.mission.flight.battery_reserve == 0.0
+    endless = remaining_mission(load_mission(ROUTES), {"A1": (0.0, 0.0, 0.0)}, ["P1"], 0.0, {})
+    assert endless.mission.agents[0].endurance_s == float("inf")  # no endurance_s: no limit
     assert [g.id for g in rest.mission.goals] == ["P1", "P2"] and rest.too_late == ("P3",)
     p2 = rest.mission.goals[1]
     assert (p2.earliest_s, p2.latest_s) == (10.0, 60.0)

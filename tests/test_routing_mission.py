@@ -164,6 +164,13 @@ CASES = [
         ["no agent", "camera"],
     ),
     (
+        "battery reserve",
+        'assignment = "routes"',
+        'assignment = "routes"\n[flight]\nbattery_reserve = 1.0',
+        "flight.battery_reserve",
+        ["fraction in [0, 1)"],
+    ),
+    (
         "unknown goal key",
         'id = "T2"',
         'id = "T2"\nduration_s = 3',

@@ -14,9 +14,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.frames import GeoOrigin
 from gcs.mission.spec import FlightSpec
+from sitl_sim.autopilot.battery_failsafe import BatteryFailsafe
 from sitl_sim.autopilot.codes import LANDED_IN_AIR, LANDED_ON_GROUND
 from sitl_sim.autopilot.modes import FlightMode
 from sitl_sim.autopilot.params import ParamStore, default_definitions
+from sitl_sim.dynamics.battery import Battery
 from sitl_sim.dynamics.clock import Rates
 from sitl_sim.mavlink import commands, telemetry
 from sitl_sim.mavlink.failures import FAILURE_TYPE_OFF, FAILURE_UNIT_SYSTEM_MOTOR, VehicleFaults
@@ -111,6 +113,8 @@ class FakeVehicle:
         self.position_error_m = np.zeros(3)
         self.time_boot_ms = 1000
         self.armed_time_s = 0.0
+        self.battery = Battery()
+        self.battery_failsafe = BatteryFailsafe(self.autopilot, self.params)  # type: ignore[arg-type]
         self.sysid = 3
         self.scheduler = telemetry.StreamScheduler(Rates())
         self.faults = VehicleFaults(self)
@@ -160,8 +164,11 @@ def test_telemetry_is_built_from_its_view() -> None:
     v.x[0:3] = (10.0, 20.0, 5.0)  # world ENU: east, north, up
     local = telemetry.BUILDERS[mavlink2.MAVLINK_MSG_ID_LOCAL_POSITION_NED](v)
     assert (local.x, local.y, local.z) == (20.0, 10.0, -5.0)
-    v.armed_time_s = v.params.get("BAT_ENDURANCE_S") / 2
+    v.battery.drain(v.params.get("BAT_ENDURANCE_S") / 2, v.params.get("BAT_ENDURANCE_S"), 1.0)
     assert telemetry.BUILDERS[mavlink2.MAVLINK_MSG_ID_SYS_STATUS](v).battery_remaining == 50
+    status = telemetry.BUILDERS[mavlink2.MAVLINK_MSG_ID_BATTERY_STATUS](v)
+    assert status.battery_remaining == 50 and status.current_battery == 1000  # 10 A in a hover
+    assert status.charge_state == mavlink2.MAV_BATTERY_CHARGE_STATE_OK
     v.autopilot.mission, v.autopilot.armed = [object(), object()], True
     current = telemetry.BUILDERS[telemetry.MSG_MISSION_CURRENT](v)
     assert (current.total, current.mission_state) == (2, mavlink2.MISSION_STATE_ACTIVE)

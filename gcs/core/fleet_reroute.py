@@ -11,6 +11,7 @@ air, while the others are still on their routes.
 
 from __future__ import annotations
 
+import math
 import time
 from typing import TYPE_CHECKING
 
@@ -23,8 +24,18 @@ from gcs.routing.remaining import remaining_mission
 from gcs.routing.route_deconflict import RouteDeconfliction, deconflict_routes
 
 if TYPE_CHECKING:
+    from gcs.core.monitor import VehicleRun
     from gcs.core.route_service import RouteService
     from gcs.planning.world import VoxelWorld
+
+
+def endurance_left_s(run: VehicleRun, battery_pct: int) -> float:
+    """The hover time a vehicle's battery has left: its endurance_s times the charge it
+    reports (BATTERY_STATUS / SYS_STATUS), else its endurance_s less the time it flew."""
+    full = run.agent.endurance_s
+    if battery_pct >= 0 and math.isfinite(full):
+        return full * battery_pct / 100.0
+    return max(0.0, full - (run.flight_time_s or 0.0))
 
 
 class FleetReroute(FleetCommands):
@@ -51,9 +62,12 @@ class FleetReroute(FleetCommands):
             return None
         starts: dict[str, Vec3] = {}
         parked: dict[str, Vec3] = {}
-        flown: dict[str, float] = {}
+        left_s: dict[str, float] = {}
         elapsed_s = 0.0
+        heard = set(link.sysids())
         for aid, run in self.runs.items():
+            if run.sysid not in heard:
+                continue
             snap = link.snapshot(run.sysid)
             if snap.p_world_m is None:
                 continue
@@ -61,13 +75,13 @@ class FleetReroute(FleetCommands):
                 parked[aid] = snap.p_world_m
                 continue
             starts[aid] = snap.p_world_m
-            flown[aid] = run.flight_time_s or 0.0
+            left_s[aid] = endurance_left_s(run, snap.battery_remaining_pct)
             t = routes.mission_time_s(aid, run.last_boot_s) if run.last_boot_s else None
             elapsed_s = max(elapsed_s, t or 0.0)
         if not starts:
             self.bus.emit(ev.Alert(message=f"{reason}: no usable vehicle to re-route"))
             return None
-        rest = remaining_mission(self.mission, starts, open_, elapsed_s, flown)
+        rest = remaining_mission(self.mission, starts, open_, elapsed_s, left_s)
         if rest.too_late:
             late = ", ".join(rest.too_late)
             self.bus.emit(ev.Alert(message=f"{reason}: too late for {late} (latest_s passed)"))

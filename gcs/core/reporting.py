@@ -8,6 +8,7 @@ import math
 from typing import Any
 
 from gcs.core.fleet import FleetCore
+from gcs.core.fleet_reroute import endurance_left_s
 from gcs.core.outcome import FlightResult, Outcome
 from gcs.report.flight import FlownTrack, build_report
 from gcs.run.disk_fault import DiskFault, DiskFullError, describe
@@ -64,10 +65,14 @@ def write_report(
     report["run_dir"] = str(folder.path)
     report["reassignments"] = [r.to_json() for r in core.reassignments]
     report["reached_goals"] = sorted(core.reached_goals)
+    link = core.link
+    heard = set(link.sysids()) if link is not None else set()
     for entry in report["vehicles"]:
         run = core.runs[entry["agent"]]
         entry["earlier_goals"] = [goal for goal, _m in run.history]
         entry["returned"] = run.returned
+        pct = link.snapshot(run.sysid).battery_remaining_pct if link and run.sysid in heard else -1
+        entry["battery_remaining_pct"] = pct if pct >= 0 else None
     if core.route_service is not None:
         add_routes(report, core)
     folder.write_json("report.json", report)
@@ -109,9 +114,9 @@ def add_routes(report: dict[str, Any], core: FleetCore) -> None:
         run = core.runs[entry["agent"]]
         entry["route"] = list(routes.route(run.agent.id))
         entry["served"] = [g for g in routes.route(run.agent.id) if g in routes.served]
-        endurance, flown = run.agent.endurance_s, run.flight_time_s
-        left = None if not math.isfinite(endurance) or flown is None else endurance - flown
-        entry["endurance_left_s"] = left
+        pct = entry.get("battery_remaining_pct")
+        left = endurance_left_s(run, pct if pct is not None else -1)
+        entry["endurance_left_s"] = left if math.isfinite(left) else None
 
 
 def end_on_disk_fault(outcome: Any, fault: DiskFault) -> None:

@@ -62,6 +62,7 @@ _FLIGHT_KEYS = {
     "body_radius_m",
     "separation_m",
     "at_goal",
+    "battery_reserve",
 }
 
 
@@ -263,7 +264,15 @@ def _flight(ctx: ParseContext, raw: Any) -> FlightSpec:
         body_radius_m=ctx.positive(t.get("body_radius_m", d.body_radius_m), "flight.body_radius_m"),
         separation_m=ctx.positive(t.get("separation_m", d.separation_m), "flight.separation_m"),
         at_goal=_at_goal(ctx, t.get("at_goal", d.at_goal)),
+        battery_reserve=_reserve(ctx, t.get("battery_reserve", d.battery_reserve)),
     )
+
+
+def _reserve(ctx: ParseContext, raw: Any) -> float:
+    value = ctx.number(raw, "flight.battery_reserve")
+    if not 0.0 <= value < 1.0:
+        raise ctx.fail("flight.battery_reserve", f"must be a fraction in [0, 1), got {value:g}")
+    return value
 
 
 def _at_goal(ctx: ParseContext, raw: Any) -> Any:

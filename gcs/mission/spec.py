@@ -171,6 +171,8 @@ class FlightSpec:
     """Least distance kept between two vehicles' centres (planned and watched), metres."""
     at_goal: AtGoal = "land"
     """"land" at each goal (default) or "hover" there (then landed only where it is safe)."""
+    battery_reserve: float = 0.2
+    """Routes: fraction of each vehicle's endurance_s kept in reserve (never planned), 0..<1."""
 
 
 @dataclass(frozen=True)

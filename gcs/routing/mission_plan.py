@@ -103,14 +103,15 @@ class RoutePlan:
 
 
 def routing_problem(mission: Mission, cost_m: NDArray[np.float64]) -> RoutingProblem:
-    """The mission's fleet and goals as a routing problem on the all-points costs."""
+    """The mission's fleet and goals as a routing problem on the all-points costs; each
+    vehicle's endurance less the mission's battery reserve."""
     vehicles = tuple(
         RouteVehicle(
             name=a.id,
             speed_mps=a.cruise_speed_mps or mission.flight.cruise_speed_mps,
             capabilities=frozenset(a.capabilities),
             payload_kg=a.payload_kg,
-            endurance_s=a.endurance_s,
+            endurance_s=a.endurance_s * (1.0 - mission.flight.battery_reserve),
             return_to=a.return_to,
         )
         for a in mission.agents

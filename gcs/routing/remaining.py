@@ -1,8 +1,9 @@
 """The part of a routes mission that is left to fly: the goals not served yet, for the vehicles
 still usable, from where they stand now (what re-routing plans).
 
-Each vehicle starts where it stands, with the flight time its battery has left (its
-``endurance_s`` minus the time flown), and goes back to its own pad at the end
+Each vehicle starts where it stands, with the flight time its battery has left less the
+mission's reserve (a fraction of a full battery, so the derived mission keeps no reserve of
+its own), and goes back to its own pad at the end
 (``return = "start"``: the pad is where it stands, since re-routing plans vehicles on the
 ground) or stays. Time windows are shifted to the time now; a goal whose ``latest_s`` has
 passed is left out and named.
@@ -31,15 +32,22 @@ def remaining_mission(
     starts_m: Mapping[str, Vec3],
     goals: Sequence[str],
     elapsed_s: float,
-    flown_s: Mapping[str, float],
+    endurance_left_s: Mapping[str, float],
 ) -> Remaining:
     """``starts_m``: agent id -> where it stands (the usable vehicles only); ``goals``: the
-    goals left; ``elapsed_s``: mission time now; ``flown_s``: agent id -> flight time so far."""
+    goals left; ``elapsed_s``: mission time now; ``endurance_left_s``: agent id -> the hover
+    time its battery has left (missing: a full ``endurance_s``)."""
+    reserve = mission.flight.battery_reserve
+
+    def usable_s(full_s: float, left_s: float) -> float:
+        """Flight time left less the reserve (an endless battery stays endless)."""
+        return left_s if not math.isfinite(full_s) else max(0.0, left_s - reserve * full_s)
+
     agents = tuple(
         dataclasses.replace(
             a,
             start_m=starts_m[a.id],
-            endurance_s=max(0.0, a.endurance_s - flown_s.get(a.id, 0.0)),
+            endurance_s=usable_s(a.endurance_s, endurance_left_s.get(a.id, a.endurance_s)),
         )
         for a in mission.agents
         if a.id in starts_m
@@ -59,5 +67,6 @@ def remaining_mission(
                 latest_s=g.latest_s - elapsed_s,
             )
         )
-    rest = dataclasses.replace(mission, agents=agents, goals=tuple(left))
+    flight = dataclasses.replace(mission.flight, battery_reserve=0.0)
+    rest = dataclasses.replace(mission, agents=agents, goals=tuple(left), flight=flight)
     return Remaining(rest, tuple(late))

@@ -50,8 +50,15 @@ def decode_value(raw: float, param_type: int) -> float:
     return float(raw)
 
 
-def default_definitions(sysid: int, flight: FlightSpec) -> list[ParamDef]:
-    """The parameter table: PX4 names where PX4 has one, NMPC_* for the paper's weights."""
+DEFAULT_ENDURANCE_S = 3600.0
+"""BAT_ENDURANCE_S of a vehicle whose mission gives no endurance_s, s."""
+
+
+def default_definitions(
+    sysid: int, flight: FlightSpec, endurance_s: float = DEFAULT_ENDURANCE_S
+) -> list[ParamDef]:
+    """The parameter table: PX4 names where PX4 has one, NMPC_* for the paper's weights;
+    ``endurance_s``: hover time of a full battery (BAT_ENDURANCE_S)."""
     defs = [
         ParamDef("MAV_SYS_ID", sysid, 1, 255, is_int=True, read_only=True),
         ParamDef("MAV_TYPE", 2, 0, 255, is_int=True, read_only=True),
@@ -67,7 +74,13 @@ def default_definitions(sysid: int, flight: FlightSpec) -> list[ParamDef]:
         ParamDef("COM_DISARM_LAND", 2.0, -1.0, 20.0),
         ParamDef("COM_DISARM_PRFLT", 10.0, -1.0, 1000.0),
         ParamDef("SIM_BODY_RAD", flight.body_radius_m, 0.01, 5.0),
-        ParamDef("BAT_ENDURANCE_S", 3600.0, 10.0, 1e6),
+        ParamDef("BAT_ENDURANCE_S", endurance_s, 10.0, 1e6),
+        # low-battery failsafe (sitl_sim.autopilot.battery_failsafe): PX4's thresholds;
+        # COM_LOW_BAT_ACT 0 warn, 1 return, 2 land, 3 return then land (PX4's default is 0)
+        ParamDef("BAT_LOW_THR", 0.15, 0.12, 0.5),
+        ParamDef("BAT_CRIT_THR", 0.07, 0.05, 0.5),
+        ParamDef("BAT_EMERGEN_THR", 0.05, 0.03, 0.5),
+        ParamDef("COM_LOW_BAT_ACT", 3, 0, 3, is_int=True),
         ParamDef("SYS_FAILURE_EN", 0, 0, 1, is_int=True),  # MAV_CMD_INJECT_FAILURE allowed
         # data-link-loss failsafe (sitl_sim.autopilot.datalink_loss): PX4's defaults, 0 = disabled;
         # 1 hold, 2 return, 3 land (PX4's 5 terminate and 6 lockdown are not simulated)

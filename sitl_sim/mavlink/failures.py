@@ -97,6 +97,8 @@ class VehicleFaults:
     def __init__(self, vehicle: FaultTarget) -> None:
         self.v = vehicle
         self.motors_off = False
+        self.thrust_lost_why = "motor failure"
+        """Why the motors are off (a crash says so)."""
         self.link_lost = False
         self._mute_pending = False
         self._pending: list[ScheduledFailure] = []
@@ -150,7 +152,15 @@ class VehicleFaults:
             return
         if not self.motors_off:
             self.v.statustext(SEV_CRITICAL, "Failure injected: motor failure, thrust lost")
-        self.motors_off = True
+        self.motors_off, self.thrust_lost_why = True, "motor failure"
+        self._disarm_if_landed(t)
+
+    def lose_thrust(self, t: float, why: str) -> None:
+        """Thrust gone for good (an empty battery): the vehicle falls as with a motor
+        failure, and a crash names ``why``."""
+        if not self.motors_off:
+            self.v.statustext(SEV_CRITICAL, f"{why}: thrust lost")
+        self.motors_off, self.thrust_lost_why = True, why
         self._disarm_if_landed(t)
 
     def _disarm_if_landed(self, t: float) -> None:
@@ -183,7 +193,8 @@ class VehicleFaults:
             return
         height = float(x[2]) - ap.ground_here_m()
         if height <= GROUND_CONTACT_M and falling_mps > FALLING_MPS:
-            self.v.crash(t, f"hit the ground at {falling_mps:.1f} m/s (motor failure)")
+            why = self.thrust_lost_why.lower()
+            self.v.crash(t, f"hit the ground at {falling_mps:.1f} m/s ({why})")
 
 
 def inject_failure_command(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:

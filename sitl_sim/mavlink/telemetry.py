@@ -25,7 +25,9 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from gcs.frames import degE7, world_attitude_to_ned, world_rates_to_ned, world_to_ned
+from sitl_sim.autopilot.battery_failsafe import BatteryLevel
 from sitl_sim.autopilot.modes import FlightMode, base_mode
+from sitl_sim.dynamics.battery import CAPACITY_MAH, CELLS
 from sitl_sim.dynamics.clock import Rates
 from sitl_sim.dynamics.plant import FloatArray
 from sitl_sim.mavlink.views import TelemetrySource
@@ -70,9 +72,13 @@ SENSORS: int = (
 """Gyro, accel, mag, baro, GPS, angular rate / attitude / yaw position control, motors, AHRS."""
 PREARM_CHECK: int = mavlink2.MAV_SYS_STATUS_PREARM_CHECK
 """Set in health when arming checks pass."""
-BATTERY_FULL_V = 16.8
-BATTERY_EMPTY_V = 13.2
-"""4S pack: full and empty voltage, V."""
+CHARGE_STATE: dict[BatteryLevel, int] = {
+    BatteryLevel.NONE: mavlink2.MAV_BATTERY_CHARGE_STATE_OK,
+    BatteryLevel.LOW: mavlink2.MAV_BATTERY_CHARGE_STATE_LOW,
+    BatteryLevel.CRITICAL: mavlink2.MAV_BATTERY_CHARGE_STATE_CRITICAL,
+    BatteryLevel.EMERGENCY: mavlink2.MAV_BATTERY_CHARGE_STATE_EMERGENCY,
+}
+"""BATTERY_STATUS.charge_state of each warning level."""
 MISSION_STATE_NO_MISSION: int = mavlink2.MISSION_STATE_NO_MISSION
 MISSION_STATE_NOT_STARTED: int = mavlink2.MISSION_STATE_NOT_STARTED
 MISSION_STATE_ACTIVE: int = mavlink2.MISSION_STATE_ACTIVE
@@ -129,22 +135,20 @@ def heartbeat(v: TelemetrySource) -> Any:
 
 
 def battery_fraction(v: TelemetrySource) -> float:
-    """Remaining charge in [0, 1]: linear in armed time over BAT_ENDURANCE_S."""
-    return max(0.0, 1.0 - v.armed_time_s / v.params.get("BAT_ENDURANCE_S"))
+    """Remaining charge in [0, 1] (sitl_sim.dynamics.battery)."""
+    return float(v.battery.charge_frac)
 
 
 def sys_status(v: TelemetrySource) -> Any:
     frac = battery_fraction(v)
     health = SENSORS | (PREARM_CHECK if v.autopilot.prearm_ok else 0)
-    volts = BATTERY_EMPTY_V + frac * (BATTERY_FULL_V - BATTERY_EMPTY_V)
-    current_ca = 1000 if v.autopilot.flying else 50
     return v.mav.sys_status_encode(
         SENSORS | PREARM_CHECK,
         SENSORS | PREARM_CHECK,
         health,
         200,
-        round(volts * 1000),
-        current_ca,
+        round(v.battery.voltage_v * 1000),
+        round(v.battery.current_a * 100),
         round(frac * 100),
         0,
         0,
@@ -156,12 +160,16 @@ def sys_status(v: TelemetrySource) -> Any:
 
 
 def battery_status(v: TelemetrySource) -> Any:
+    """BATTERY_STATUS as PX4 sends it: cell voltages, current, charge left, warning level."""
     frac = battery_fraction(v)
-    volts = BATTERY_EMPTY_V + frac * (BATTERY_FULL_V - BATTERY_EMPTY_V)
-    cell_mv = round(volts * 1000 / 4)
-    cells = [cell_mv] * 4 + [65535] * 6
-    current_ca = 1000 if v.autopilot.flying else 50
-    return v.mav.battery_status_encode(0, 1, 1, 2500, cells, current_ca, -1, -1, round(frac * 100))
+    cell_mv = round(v.battery.voltage_v * 1000 / CELLS)
+    cells = [cell_mv] * CELLS + [65535] * (10 - CELLS)
+    current_ca = round(v.battery.current_a * 100)
+    consumed_mah = round((1.0 - frac) * CAPACITY_MAH)
+    return v.mav.battery_status_encode(
+        0, 1, 1, 2500, cells, current_ca, consumed_mah, -1, round(frac * 100),
+        charge_state=CHARGE_STATE[v.battery_failsafe.level],
+    )  # fmt: skip
 
 
 def attitude(v: TelemetrySource) -> Any:

@@ -20,14 +20,16 @@ import numpy as np
 
 from gcs.frames import GeoOrigin
 from gcs.mission.spec import FlightSpec
+from sitl_sim.autopilot.battery_failsafe import BatteryFailsafe
 from sitl_sim.autopilot.codes import SEV_WARNING
 from sitl_sim.autopilot.commander import Autopilot
 from sitl_sim.autopilot.datalink_loss import DatalinkLoss
 from sitl_sim.autopilot.mission_items import MISSION_TYPE_FENCE, MISSION_TYPE_MISSION, MissionItem
-from sitl_sim.autopilot.params import ParamStore, default_definitions
+from sitl_sim.autopilot.params import DEFAULT_ENDURANCE_S, ParamStore, default_definitions
+from sitl_sim.dynamics.battery import Battery, power_frac
 from sitl_sim.dynamics.clock import Rates
 from sitl_sim.dynamics.ground import GroundModel
-from sitl_sim.dynamics.plant import NX, FloatArray
+from sitl_sim.dynamics.plant import GRAVITY_MPS2, NX, FloatArray
 from sitl_sim.mavlink import commands
 from sitl_sim.mavlink.command_dedupe import CommandDedupe
 from sitl_sim.mavlink.endpoint import Address, MavEndpoint, PacketFilter
@@ -54,6 +56,8 @@ class VehicleSpec:
     listen: Address
     destinations: tuple[Address, ...]
     log_dir: str | None = None
+    endurance_s: float = DEFAULT_ENDURANCE_S
+    """Hover time of a full battery (the mission agent's endurance_s), s."""
 
 
 class Vehicle:
@@ -78,7 +82,7 @@ class Vehicle:
             spec.sysid, spec.listen, spec.destinations, packet_filter=packet_filter, tlog_path=tlog
         )
         self.mav = self.endpoint.mav
-        self.params = ParamStore(default_definitions(spec.sysid, flight))
+        self.params = ParamStore(default_definitions(spec.sysid, flight, spec.endurance_s))
         self.autopilot = Autopilot(self.params, origin, np.array(spec.start_m), ground)
         self.scheduler = StreamScheduler(rates)
         self.x = np.zeros(NX)
@@ -110,6 +114,10 @@ class Vehicle:
         """Injected failures, link mute and signing (sitl_sim.mavlink.failures)."""
         self.datalink = DatalinkLoss(self.autopilot, self.params)
         """The data-link-loss failsafe: NAV_DLL_ACT after COM_DL_LOSS_T without a GCS."""
+        self.battery = Battery()
+        """The pack (sitl_sim.dynamics.battery): drained by the thrust flown."""
+        self.battery_failsafe = BatteryFailsafe(self.autopilot, self.params)
+        """Low, critical, emergency levels and COM_LOW_BAT_ACT."""
         self.record("start", start_m=list(spec.start_m), listen=list(spec.listen))
 
     @property
@@ -193,12 +201,21 @@ class Vehicle:
         self.flush_events()
         return None if self.faults.motors_off else ref
 
-    def after_step(self, t: float, x_new: FloatArray, dt_s: float) -> None:
-        """Store the new state, derive attitude rates, run detections."""
+    def after_step(
+        self, t: float, x_new: FloatArray, dt_s: float, thrust_mps2: float = GRAVITY_MPS2
+    ) -> None:
+        """Store the new state, derive attitude rates, drain the battery by the thrust
+        flown, run detections and failsafes."""
         self.rates_rps = (x_new[6:8] - self.x[6:8]) / dt_s
         self.x = x_new.copy()
-        if self.autopilot.armed:
+        ap = self.autopilot
+        if ap.armed:
             self.armed_time_s += dt_s
+        power = power_frac(thrust_mps2, ap.in_air and not self.faults.motors_off, ap.armed)
+        self.battery.drain(dt_s, self.params.get("BAT_ENDURANCE_S"), power)
+        self.battery_failsafe.check(t, self.battery.charge_frac)
+        if self.battery.charge_frac <= 0.0 and ap.armed:
+            self.faults.lose_thrust(t, "Battery empty")
         was_armed = self.autopilot.armed
         self.autopilot.after_step(t, self.x, time.monotonic())
         if was_armed != self.autopilot.armed:

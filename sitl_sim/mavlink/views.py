@@ -13,8 +13,10 @@ from collections.abc import Sequence
 from typing import Any, Protocol
 
 from gcs.frames import GeoOrigin
+from sitl_sim.autopilot.battery_failsafe import BatteryFailsafe
 from sitl_sim.autopilot.mission_items import MissionItem
 from sitl_sim.autopilot.modes import FlightMode
+from sitl_sim.dynamics.battery import Battery
 from sitl_sim.dynamics.plant import FloatArray
 
 
@@ -93,6 +95,14 @@ class TelemetrySource(Protocol):
     @property
     def params(self) -> ParamReader:
         """The vehicle's parameters (BAT_ENDURANCE_S)."""
+
+    @property
+    def battery(self) -> Battery:
+        """The pack: charge, voltage, current."""
+
+    @property
+    def battery_failsafe(self) -> BatteryFailsafe:
+        """The battery warning level reached."""
 
 
 class AutopilotCommands(FlightStatus, Protocol):

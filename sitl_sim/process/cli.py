@@ -13,6 +13,7 @@ Bad arguments print one line and exit 2.
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -20,6 +21,7 @@ from pathlib import Path
 from gcs.arg_parser import OneLineArgumentParser
 from gcs.errors import GcsError
 from gcs.mission.spec import DEFAULT_ORIGIN_LLA, FlightSpec, load_mission
+from sitl_sim.autopilot.params import DEFAULT_ENDURANCE_S
 from sitl_sim.dynamics.clock import Rates
 from sitl_sim.errors import ConfigError, SimError
 from sitl_sim.mavlink import fault_config
@@ -108,6 +110,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
         if args.start_m:
             raise ConfigError("--start-m cannot be combined with --mission")
         starts = [a.start_m for a in mission.agents]
+        endurances = [a.endurance_s for a in mission.agents]
         sysids = [a.sysid if a.sysid is not None else i + 1 for i, a in enumerate(mission.agents)]
         origin, flight, floor = (
             mission.world.origin_lla,
@@ -124,6 +127,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
         if starts and len(starts) != n:
             raise ConfigError(f"--start-m given {len(starts)} times for {n} vehicles")
         starts = starts or [(DEFAULT_SPACING_M * i, 0.0, 0.0) for i in range(n)]
+        endurances = [math.inf] * n
         sysids = [i + 1 for i in range(n)]
     n = len(starts)
     offset = args.port_offset
@@ -137,6 +141,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
             listen=(HOST, BASE_LISTEN_PORT + offset + i),
             destinations=((HOST, BASE_API_PORT + offset + i), (HOST, gcs_port)),
             log_dir=str(args.log_dir) if args.log_dir else None,
+            endurance_s=endurances[i] if math.isfinite(endurances[i]) else DEFAULT_ENDURANCE_S,
         )
         for i in range(n)
     )

@@ -225,7 +225,7 @@ class Worker:
             if v.autopilot.crashed:  # a wreck falls without thrust until it rests
                 v.x = x[i].copy()
                 continue
-            v.after_step(t, x[i], self.rates.tick_s)
+            v.after_step(t, x[i], self.rates.tick_s, float(self.u[i, 0]))
             if self.crash is not None and v.autopilot.in_air:
                 voxel = self.crash.touched_voxel(v.x[0:3], float(ground[i]))
                 if voxel is not None:
