@@ -116,3 +116,39 @@ def relay_fleet(
     ]  # fmt: skip
     urls = [f"udpin:127.0.0.1:{v.api_port + RELAY_PORT_SHIFT}" for v in fleet.vehicles]
     return relays, urls
+
+
+def fly_and_act(
+    tmp_path: Path,
+    args: list[str],
+    when: Any,
+    act: Any,
+    what: str,
+    *,
+    timeout_s: float = 200.0,
+) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m gcs`` with ``args`` in a child process (stdout and stderr to files in
+    ``tmp_path``); as soon as ``when()`` holds, ``act()`` once (AssertionError naming ``what``
+    if the flight ends first); the finished process, checked for a traceback."""
+    cmd = [sys.executable, "-m", "gcs", *args]
+    out_path, err_path = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
+    with out_path.open("w") as out_f, err_path.open("w") as err_f:
+        proc = subprocess.Popen(cmd, cwd=ROOT, text=True, stdout=out_f, stderr=err_f)
+        try:
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline and proc.poll() is None:
+                if when():
+                    act()
+                    break
+                time.sleep(0.02)
+            else:
+                raise AssertionError(f"{what} never happened (or gcs fly ended first)")
+            proc.wait(timeout=timeout_s + 100.0)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+    done = subprocess.CompletedProcess(cmd, proc.returncode, out_path.read_text(),
+                                       err_path.read_text())  # fmt: skip
+    assert_no_traceback(done)
+    return done

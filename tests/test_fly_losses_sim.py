@@ -10,13 +10,11 @@ from __future__ import annotations
 
 import json
 import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
-from fly_support import DATA, PAPER, ROOT, assert_no_traceback
+from fly_support import DATA, PAPER, fly_and_act
 
 from sitl_sim import Fleet
 
@@ -33,33 +31,20 @@ def _fly_with_motor_failure(
     with Fleet(mission, speed=5, log_dir=tmp_path / "sim") as fleet:
         a1 = fleet.vehicle(1)
         start_z = a1.position_world_m[2]
-        args = [sys.executable, "-m", "gcs", "fly", str(mission), "--connect",
-                fleet.vehicles[0].gcs_pymavlink_url, "--timeout", "150", "--out", str(out),
-                "--json", *extra]  # fmt: skip
-        out_path, err_path = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
-        with out_path.open("w") as out_f, err_path.open("w") as err_f:
-            proc = subprocess.Popen(args, cwd=ROOT, text=True, stdout=out_f, stderr=err_f)
-            try:
-                deadline = time.monotonic() + 150.0
-                while time.monotonic() < deadline and proc.poll() is None:
-                    truth = a1.truth()
-                    if truth.in_air and truth.position_world_m[2] > start_z + 0.6:
-                        fleet.inject(1, "motor", "off")
-                        break
-                    time.sleep(0.02)
-                else:
-                    raise AssertionError("A1 never climbed (or gcs fly ended first)")
-                proc.wait(timeout=200)
-            finally:
-                if proc.poll() is None:
-                    proc.kill()
-                    proc.wait()
+
+        def climbing() -> bool:
+            truth = a1.truth()
+            return truth.in_air and truth.position_world_m[2] > start_z + 0.6
+
+        args = ["fly", str(mission), "--connect", fleet.vehicles[0].gcs_pymavlink_url,
+                "--timeout", "150", "--out", str(out), "--json", *extra]  # fmt: skip
+        done = fly_and_act(
+            tmp_path, args, climbing, lambda: fleet.inject(1, "motor", "off"), "A1 climbing",
+            timeout_s=150.0,
+        )  # fmt: skip
         assert a1.crashed
-    stdout, stderr = out_path.read_text(), err_path.read_text()
-    done = subprocess.CompletedProcess(args, proc.returncode, stdout, stderr)
-    assert_no_traceback(done)
     events = [json.loads(x) for x in (out / "events.jsonl").read_text().splitlines()]
-    return done, json.loads(stdout), events
+    return done, json.loads(done.stdout), events
 
 
 def test_a_crash_whose_goal_a_spare_serves_exits_3_served_with_losses(tmp_path: Path) -> None:

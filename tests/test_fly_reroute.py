@@ -7,14 +7,11 @@ With re-routing off (``--no-reassign``) the same loss leaves those goals unserve
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
 import pytest
-from fly_support import DATA, ROOT, assert_no_traceback, gcs
+from fly_support import DATA, fly_and_act, gcs
 
 from sitl_sim import Fleet
 
@@ -34,33 +31,18 @@ def _events(out: Path) -> list[dict[str, Any]]:
 def _fly_losing_a1(tmp_path: Path, *extra: str) -> tuple[int, dict[str, Any], list[Any]]:
     """``gcs fly --connect`` a Fleet of the mission; A1's motors fail once it served a goal."""
     out = tmp_path / "run"
-    with Fleet(ROUTES, speed=4, log_dir=tmp_path / "sim") as fleet:
+
+    def a1_served() -> bool:
+        return any(e["event"] == "goal_served" and e["agent"] == "A1" for e in _events(out))
+
+    with Fleet(ROUTES, speed=8, log_dir=tmp_path / "sim") as fleet:
         url = fleet.vehicles[0].gcs_pymavlink_url
-        args = [sys.executable, "-m", "gcs", "fly", str(ROUTES), "--connect", url,
-                "--out", str(out), "--json", *extra]  # fmt: skip
-        out_path, err_path = tmp_path / "stdout.txt", tmp_path / "stderr.txt"
-        with out_path.open("w") as out_f, err_path.open("w") as err_f:
-            proc = subprocess.Popen(args, cwd=ROOT, text=True, stdout=out_f, stderr=err_f)
-            try:
-                deadline = time.monotonic() + 200.0
-                while time.monotonic() < deadline and proc.poll() is None:
-                    served = [e for e in _events(out) if e["event"] == "goal_served"]
-                    if any(e["agent"] == "A1" for e in served):
-                        fleet.inject(1, "motor", "off")
-                        break
-                    time.sleep(0.02)
-                else:
-                    raise AssertionError("A1 served no goal (or gcs fly ended first)")
-                proc.wait(timeout=300)
-            finally:
-                if proc.poll() is None:
-                    proc.kill()
-                    proc.wait()
+        args = ["fly", str(ROUTES), "--connect", url, "--out", str(out), "--json", *extra]
+        done = fly_and_act(
+            tmp_path, args, a1_served, lambda: fleet.inject(1, "motor", "off"), "A1 serving a goal"
+        )
         assert fleet.vehicle(1).crashed
-    done = subprocess.CompletedProcess(args, proc.returncode, out_path.read_text(),
-                                       err_path.read_text())  # fmt: skip
-    assert_no_traceback(done)
-    return proc.returncode, json.loads(done.stdout), _events(out)
+    return done.returncode, json.loads(done.stdout), _events(out)
 
 
 def test_a_vehicle_lost_mid_route_has_its_goals_rerouted_and_served(tmp_path: Path) -> None:

@@ -150,3 +150,23 @@ def test_routes_outcomes_are_judged_by_the_goals_served() -> None:
     assert judge(runs, set(), [], unserved=()).outcome is Outcome.SUCCESS
     failed = judge(runs, set(), [], unserved=("P3",))
     assert failed.outcome is Outcome.FAILED and failed.reason == "goal(s) not served: P3"
+
+
+def test_a_hold_waits_for_earliest_s_from_the_earliest_possible_arrival() -> None:
+    from gcs.planning.deconflict.predict import predict
+    from gcs.planning.deconflict.profile import VehicleProfile
+    from gcs.routing.route_legs import timed_holds
+
+    mission = load_mission(ROUTES)
+    a1 = mission.agents[0]
+    points = ((-6.0, 0.0, 1.5), (-6.0, 6.0, 1.5))
+    legs = FlightLegs("A1", a1.start_m, points, 1.0, 0.0, True, 0.0, (0.0, 0.0), 2.0)
+    timed = timed_holds(legs, [(0, 0.0, 1.0), (1, 30.0, 2.0)], mission.flight)
+    assert timed.holds_s[0] == 1.0  # no window: the service only
+    # the second stop: flown at once it would be reached long before 30 s; served from 30 s
+    prof = VehicleProfile.from_flight(mission.flight)
+    arrive = predict(dataclasses.replace(legs, holds_s=(1.0, 0.0)), prof).waypoint_times_s[2]
+    assert arrive < 20.0 and timed.holds_s[1] > 30.0 - arrive + 2.0  # waits more than predicted
+    late = predict(timed, prof).waypoint_times_s[2] + timed.holds_s[1] - 2.0
+    assert late >= 30.0  # even the predicted (slower) flight starts the service after 30 s
+    assert timed_holds(legs, [(0, 0.0, 1.0), (1, 0.0, 2.0)], mission.flight).holds_s == (1.0, 2.0)

@@ -27,14 +27,14 @@ HOLD_TOL_S = 0.6
 
 
 def test_inspection_routes_fly_and_serve_every_point(tmp_path: Path) -> None:
-    # at 3 m/s instead of the file's 1 m/s, with holds of 2 and 4 s instead of 5 and 10 s:
-    # the same kind of routes in less than half the simulated time
+    # at 4 m/s instead of the file's 1 m/s, with holds of 1 and 2 s instead of 5 and 10 s:
+    # the same kind of routes in a third of the simulated time
     fast = tmp_path / "inspection_fast.toml"
     text = INSPECTION.read_text()
     assert "cruise_speed_mps = 1.0" in text and "service_s = 10.0" in text
-    text = text.replace("cruise_speed_mps = 1.0", "cruise_speed_mps = 3.0")
-    fast.write_text(text.replace("service_s = 10.0", "service_s = 4.0").replace(
-        "service_s = 5.0", "service_s = 2.0"))  # fmt: skip
+    text = text.replace("cruise_speed_mps = 1.0", "cruise_speed_mps = 4.0")
+    fast.write_text(text.replace("service_s = 10.0", "service_s = 2.0").replace(
+        "service_s = 5.0", "service_s = 1.0"))  # fmt: skip
     mission = load_mission(fast)
     out = tmp_path / "run"
     # a loaded machine runs the simulator far below SPEED: a wall-clock limit of its own

@@ -5,6 +5,13 @@ last, a hold at each goal (its wait for ``earliest_s`` and its ``service_s``: th
 served when the hold is done), then back to the start and land there (``return = "start"``),
 or land at (or hover over) the last goal (``"stay"``, by ``[flight] at_goal``).
 
+A hold is relative to the vehicle's arrival, and a vehicle flies a leg faster than the routing's
+D*+ flight time (which counts risk as distance): the wait of each hold is therefore set from the
+earliest arrival the vehicle can make, the flight prediction
+(:func:`gcs.planning.deconflict.predict.predict`) with unbounded acceleration and no tracking
+lag (never later than the real arrival), so that no service starts before its goal's
+``earliest_s``; a vehicle that arrives later than that starts its service later.
+
 ``gcs.core.mission_build.mission_from_legs`` turns these legs into uploadable items, and
 ``gcs.planning.deconflict.predict.predict`` into predicted positions in time, the same way as
 for a one-to-one path.
@@ -12,11 +19,17 @@ for a one-to-one path.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 from gcs.mission.spec import FlightSpec, Mission, Vec3
-from gcs.planning.deconflict.predict import FlightLegs
+from gcs.planning.deconflict.predict import FlightLegs, predict
+from gcs.planning.deconflict.profile import VehicleProfile
 from gcs.routing.mission_plan import RoutePlan
+
+
+EARLIEST_ACCEL_MPS2 = 1e3
+"""Acceleration of the earliest-arrival prediction (as good as unbounded), m/s^2."""
 
 
 @dataclass(frozen=True)
@@ -70,4 +83,28 @@ def route_legs(
         holds_s=tuple(holds),
         speed_mps=a.cruise_speed_mps or flight.cruise_speed_mps,
     )
-    return RouteLegs(legs, served)
+    windows = [(served[g.id], g.earliest_s, g.service_s) for g in mission.goals if g.id in served]
+    return RouteLegs(timed_holds(legs, sorted(windows), flight), served)
+
+
+def timed_holds(
+    legs: FlightLegs, stops: list[tuple[int, float, float]], flight: FlightSpec
+) -> FlightLegs:
+    """The legs with each stop's hold (``stops``: waypoint index, earliest_s, service_s, in
+    flight order) set to the wait the earliest possible arrival needs before ``earliest_s``,
+    and the service."""
+    profile = dataclasses.replace(
+        VehicleProfile.from_flight(flight), accel_mps2=EARLIEST_ACCEL_MPS2, tracking_lag_s=0.0
+    )
+    holds = list(legs.holds_s)
+    for k, _earliest, service in stops:
+        holds[k] = service
+    first = 1 if legs.takeoff_z_m is not None else 0  # waypoint_times_s: take-off first
+    for k, earliest, service in stops:
+        if earliest <= 0.0:
+            continue
+        trajectory = predict(dataclasses.replace(legs, holds_s=tuple(holds)), profile)
+        arrive_s = trajectory.waypoint_times_s[first + k]
+        wait_s = max(0.0, earliest - arrive_s)
+        holds[k] = round(wait_s + service, 3)
+    return dataclasses.replace(legs, holds_s=tuple(holds))
