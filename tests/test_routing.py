@@ -209,3 +209,29 @@ def test_a_time_limit_shorter_than_the_set_up_still_gives_routes() -> None:
     goals = [RouteGoal(f"g{g}", service_s=10.0) for g in range(200)]
     sol = solve(_line_problem(vehicles, goals, xy), time_limit_s=0.001)  # type: ignore[arg-type]
     assert not sol.unserved
+
+
+def test_a_large_problem_starts_from_the_greedy_solution_and_keeps_capabilities() -> None:
+    """Above RANDOM_START_MAX_GOALS the search starts from nearest-start clusters in
+    nearest-neighbour order: within a short limit every goal is served, by a capable vehicle,
+    and no worse than that start."""
+    from gcs.routing.pyvrp_model import RANDOM_START_MAX_GOALS, build_data, greedy_start
+
+    rng = np.random.default_rng(3)
+    n_v, n_g = 4, RANDOM_START_MAX_GOALS + 20
+    xy = [(float(x), float(y)) for x, y in rng.uniform(0.0, 200.0, size=(n_v + n_g, 2))]
+    vehicles = [
+        RouteVehicle(f"v{v}", speed_mps=5.0, capabilities=frozenset({"cam"} if v < 2 else ()))
+        for v in range(n_v)
+    ]
+    goals = [
+        RouteGoal(f"g{g}", requires=frozenset({"cam"} if g % 5 == 0 else ())) for g in range(n_g)
+    ]
+    pb = _line_problem(vehicles, goals, xy)
+    start = greedy_start(pb, list(range(n_g)), build_data(pb, list(range(n_g))))
+    assert sum(1 for r in start.routes() for a in r if a.is_client()) == n_g
+    sol = solve(pb, time_limit_s=1.5)
+    assert not sol.unserved
+    for r in sol.routes:
+        assert all(g % 5 != 0 or r.vehicle < 2 for g in r.goals)  # "cam" goals: v0, v1 only
+    assert sol.sum_flight_s <= start.distance() / 100.0 + 1e-6  # PyVRP's units: 0.01 s

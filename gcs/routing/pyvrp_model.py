@@ -210,6 +210,33 @@ def build_data(
     )
 
 
+def greedy_start(
+    problem: RoutingProblem, goals: list[int], data: pyvrp.ProblemData
+) -> pyvrp.Solution:
+    """A start for a large problem, built in milliseconds: each goal on the capable vehicle
+    whose start is nearest (in its flight time), each vehicle's goals in nearest-neighbour
+    order. Windows, payloads and endurance are left to PyVRP's penalties."""
+    matrices, profile_of = _profiles(problem, goals)
+    n_v, n_g = problem.n_vehicles, len(goals)
+    from_start = np.stack([matrices[profile_of[v]][v, n_v : n_v + n_g] for v in range(n_v)])
+    owner = np.argmin(from_start, axis=0)
+    usable = from_start[owner, np.arange(n_g)] < BIG
+    routes = []
+    for v in range(n_v):
+        left = {int(i) for i in np.flatnonzero((owner == v) & usable)}
+        if not left:
+            continue
+        mat, here, order = matrices[profile_of[v]], v, []
+        while left:
+            nxt = min(left, key=lambda i: int(mat[here, n_v + i]))
+            order.append(nxt)
+            left.discard(nxt)
+            here = n_v + nxt
+        visits = [pyvrp.Activity(pyvrp.ActivityType.CLIENT, i) for i in order]
+        routes.append(pyvrp.Route(data, visits, v))
+    return pyvrp.Solution(data, routes)
+
+
 def solve_orders(
     problem: RoutingProblem,
     goals: list[int],
@@ -230,8 +257,8 @@ def solve_orders(
     data = build_data(problem, goals, deadline_s)
     # PyVRP's default start, a local search from a random solution, is a little better on
     # small problems but is not bounded by the time limit (seconds on a thousand goals);
-    # every goal is optional, so the empty solution is a feasible start there
-    empty = len(goals) > RANDOM_START_MAX_GOALS
+    # large problems start from a greedy solution instead
+    big = len(goals) > RANDOM_START_MAX_GOALS
     result = pyvrp.solve(
         data,
         stop=_Stop(
@@ -240,7 +267,7 @@ def solve_orders(
         seed=seed,
         collect_stats=False,
         display=False,
-        initial_solution=pyvrp.Solution(data, []) if empty else None,
+        initial_solution=greedy_start(problem, goals, data) if big else None,
     )
     for route in result.best.routes():
         orders[route.vehicle_type()] = [goals[a.idx] for a in route if a.is_client()]

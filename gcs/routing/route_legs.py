@@ -27,7 +27,6 @@ from gcs.planning.deconflict.predict import FlightLegs, predict
 from gcs.planning.deconflict.profile import VehicleProfile
 from gcs.routing.mission_plan import RoutePlan
 
-
 EARLIEST_ACCEL_MPS2 = 1e3
 """Acceleration of the earliest-arrival prediction (as good as unbounded), m/s^2."""
 
