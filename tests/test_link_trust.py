@@ -31,7 +31,7 @@ from forge_support import (
 from gcs.link import Link, TlogWriter
 from gcs.link.connection import TlogFactory
 from gcs.link.mission_upload import download_mission
-from gcs.link.rejects import OTHER_ADDRESS
+from gcs.link.rejects import MAX_LINES, OTHER_ADDRESS
 from gcs.link.tlog import read_track
 from gcs.mission.spec import load_mission
 from gcs.signing.check import BAD_SIGNATURE, FUTURE, MAVLINK1, REPLAYED, STALE, UNSIGNED
@@ -245,6 +245,13 @@ def test_signed_link_drops_forgeries_from_another_socket(
         link.send_gcs_heartbeats()
         assert _nothing_received(forger)
         _heartbeats_go_on(link, 2)
+        # one line per (vehicle, reason), MAX_LINES at most in a period: on a loaded machine
+        # the signed forgeries split over more reasons (replayed, stale) and the pairs over
+        # the budget are summed up in one "also dropped" line
+        missing = [r for r in want if not any(f"system id 2: {r}" in w for w in warnings)]
         for reason in want:
-            assert len([w for w in warnings if f"system id 2: {reason}" in w]) == 1, warnings
+            assert len([w for w in warnings if f"system id 2: {reason}" in w]) <= 1, warnings
+        assert len(warnings) <= MAX_LINES, warnings
+        assert not missing or any("also dropped" in w for w in warnings), (missing, warnings)
+        assert [w for w in warnings if "system id 2: unsigned" in w], warnings  # the first
     _assert_tlog_clean(tmp_path / "sys2.tlog", 2)

@@ -180,6 +180,13 @@ CASES = [
     ),
     ("negative gust", "[[agents]]", "[sim]\ngust_mps = -1\n[[agents]]", "sim.gust_mps", [">= 0"]),
     ("bad seed", "[[agents]]", "[sim]\nseed = 1.5\n[[agents]]", "sim.seed", ["integer"]),
+    (
+        "bad avoidance",
+        "[[agents]]",
+        "[sim]\navoidance = 1\n[[agents]]",
+        "sim.avoidance",
+        ["true or false"],
+    ),
 ]
 
 
@@ -209,6 +216,7 @@ def test_sim_and_flight_safety_fields_are_read(tmp_path: Path) -> None:
         "[[agents]]",
         '[flight]\nseparation_m = 1.5\nat_goal = "hover"\n'
         "[sim]\nwind_mps = [1.0, -0.5, 0.0]\ngust_mps = 0.3\ngps_noise_m = 0.05\nseed = 7\n"
+        "avoidance = true\n"
         "[[agents]]",
         1,
     )
@@ -217,8 +225,9 @@ def test_sim_and_flight_safety_fields_are_read(tmp_path: Path) -> None:
     m = load_mission(path)
     assert (m.flight.separation_m, m.flight.at_goal) == (1.5, "hover")
     assert m.sim.wind_mps == (1.0, -0.5, 0.0)
-    assert (m.sim.gust_mps, m.sim.gps_noise_m, m.sim.seed) == (0.3, 0.05, 7)
+    assert (m.sim.gust_mps, m.sim.gps_noise_m, m.sim.seed, m.sim.avoidance) == (0.3, 0.05, 7, True)
     d = load_mission(_base(tmp_path))
+    assert not d.sim.avoidance
     assert (d.flight.separation_m, d.flight.at_goal, d.sim.gust_mps) == (1.0, "land", 0.0)
 
 

@@ -69,7 +69,9 @@ class FleetCore(FleetPlanning, FleetReassign, FleetReroute):
             a.id: VehicleRun(a, sysid_of[a.id]) for a in mission.agents
         }
         self.supervisor = Supervisor(self)
-        self.separation = SeparationGuard(self, enabled=separation_watch)
+        self.separation = SeparationGuard(
+            self, enabled=separation_watch, yields=not mission.sim.avoidance
+        )
         self.poll_checks: list[Callable[[], None]] = []
         """Called first at every poll; one may raise to end the flight (a full disk)."""
 

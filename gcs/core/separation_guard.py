@@ -33,9 +33,14 @@ if TYPE_CHECKING:
 class SeparationGuard:
     """Feeds a :class:`~gcs.core.separation.SeparationWatch` and acts on it for one core."""
 
-    def __init__(self, core: FleetCore, *, enabled: bool = True) -> None:
+    def __init__(self, core: FleetCore, *, enabled: bool = True, yields: bool = True) -> None:
+        """``yields``: False when the vehicles avoid each other onboard (the mission's
+        ``[sim] avoidance``): the watch then only warns and records, and never holds a
+        vehicle for another (keeping apart is then the vehicles' own job, and a ground hold
+        on a guess from constant velocities would fight their manoeuvres)."""
         flight = core.mission.flight
         self.core = core
+        self.yields = yields
         self.body_radius_m = flight.body_radius_m
         contact_m = 2.0 * flight.body_radius_m + 0.1
         self.watch = sep.SeparationWatch(flight.separation_m, contact_m=contact_m, enabled=enabled)
@@ -105,13 +110,15 @@ class SeparationGuard:
             p_m=snap.p_world_m,
             v_mps=snap.v_world_mps or (0.0, 0.0, 0.0),
             on_ground=snap.on_ground,
-            can_yield=flying_to_goal
+            can_yield=self.yields
+            and flying_to_goal
             and snap.mode == "AUTO.MISSION"
             and run.distance_to_go > self.watch.separation_m,
             to_go_m=run.distance_to_go,
             lag_s=self._lag_s(aid, run),
             resume_v_mps=resume,
-            finishing=run.assigned
+            finishing=self.yields
+            and run.assigned
             and not run.held
             and not run.crashed
             and snap.mode == "AUTO.MISSION"

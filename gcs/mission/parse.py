@@ -49,7 +49,7 @@ ID_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,31}")
 """Agent and goal ids: printable, safe as file names (they name .plan, .tlog files), <= 32."""
 
 _TOP_KEYS = {"name", "world", "planner", "flight", "agents", "goals", "sim"}
-_SIM_KEYS = {"wind_mps", "gust_mps", "gps_noise_m", "seed"}
+_SIM_KEYS = {"wind_mps", "gust_mps", "gps_noise_m", "seed", "avoidance"}
 _WORLD_KEYS = {"bounds_min_m", "bounds_max_m", "resolution_m", "origin_lla", "map", "obstacles"}
 _PLANNER_KEYS = {"risk_radius_vox", "unknown_cost", "objective", "occupied"}
 _PLANNER_KEYS |= route_fields.PLANNER_KEYS
@@ -293,7 +293,10 @@ def _sim(ctx: ParseContext, raw: Any) -> SimSpec:
     seed = t.get("seed", d.seed)
     if isinstance(seed, bool) or not isinstance(seed, int) or not 0 <= seed < 2**32:
         raise ctx.fail("sim.seed", "must be an integer in 0..2**32-1")
-    return SimSpec(wind, gust, noise, seed)
+    avoidance = t.get("avoidance", d.avoidance)
+    if not isinstance(avoidance, bool):
+        raise ctx.fail("sim.avoidance", "must be true or false")
+    return SimSpec(wind, gust, noise, seed, avoidance)
 
 
 def _agents(ctx: ParseContext, raw: Any, world: WorldSpec, routes: bool) -> tuple[Agent, ...]:

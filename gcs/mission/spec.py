@@ -187,6 +187,9 @@ class SimSpec:
     """Standard deviation of the noise on the reported position, metres (0: exact)."""
     seed: int = 0
     """Seed of the disturbances: the same seed flies the same gusts and noise."""
+    avoidance: bool = False
+    """The vehicles avoid each other onboard (their CA_ENABLE parameter): the simulator turns
+    it on, and the ground station's live watch warns instead of holding one for another."""
 
 
 @dataclass(frozen=True)

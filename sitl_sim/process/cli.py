@@ -161,7 +161,7 @@ def make_config(args: argparse.Namespace) -> SimConfig:
         log_dir=str(args.log_dir) if args.log_dir else None,
         faults=fault_config.config_from_args(args, sysids),
         disturbances=disturbance_args.config_from_args(args, sim, args.seed),
-        params=lifetime.parse_params(args.param, flight),
+        params=lifetime.mission_params(sim) + lifetime.parse_params(args.param, flight),
         resume_window_s=lifetime.resume_window_s(args.resume_window_s),
         exit_with_parent=args.exit_with_parent,
     )

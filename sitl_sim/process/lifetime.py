@@ -18,7 +18,7 @@ import time
 from collections.abc import Sequence
 from typing import Any
 
-from gcs.mission.spec import FlightSpec
+from gcs.mission.spec import FlightSpec, SimSpec
 from sitl_sim.autopilot.params import ParamStore, default_definitions
 from sitl_sim.errors import ConfigError
 
@@ -62,6 +62,12 @@ def parse_params(texts: Sequence[str], flight: FlightSpec) -> tuple[tuple[str, f
             raise ConfigError(f"--param {text!r}: {problem}")
         out.append((name, store.get(name)))
     return tuple(out)
+
+
+def mission_params(sim: SimSpec | None) -> tuple[tuple[str, float], ...]:
+    """Parameters a mission's ``[sim]`` table sets (``--param`` values come after them and
+    win): ``avoidance = true`` is CA_ENABLE = 1."""
+    return (("CA_ENABLE", 1.0),) if sim is not None and sim.avoidance else ()
 
 
 def resume_window_s(value: float) -> float:
