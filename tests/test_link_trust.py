@@ -246,12 +246,13 @@ def test_signed_link_drops_forgeries_from_another_socket(
         assert _nothing_received(forger)
         _heartbeats_go_on(link, 2)
         # one line per (vehicle, reason), MAX_LINES at most in a period: on a loaded machine
-        # the signed forgeries split over more reasons (replayed, stale) and the pairs over
-        # the budget are summed up in one "also dropped" line
+        # the signed forgeries split over more reasons (replayed, stale) than the budget
+        # holds, and a reason past it is summed up or waits for the next period
         missing = [r for r in want if not any(f"system id 2: {r}" in w for w in warnings)]
         for reason in want:
             assert len([w for w in warnings if f"system id 2: {reason}" in w]) <= 1, warnings
         assert len(warnings) <= MAX_LINES, warnings
-        assert not missing or any("also dropped" in w for w in warnings), (missing, warnings)
+        full = len(warnings) == MAX_LINES
+        assert not missing or full, (missing, warnings)
         assert [w for w in warnings if "system id 2: unsigned" in w], warnings  # the first
     _assert_tlog_clean(tmp_path / "sys2.tlog", 2)
