@@ -30,21 +30,28 @@ def set_param_real32(
     timeout_s: float = 0.5,
     retries: int = COMMAND_RETRIES,
 ) -> None:
-    """Set a REAL32 parameter of component 1 of a vehicle and wait until it echoes it."""
+    """Set a REAL32 parameter of component 1 of a vehicle and wait until it echoes it.
+
+    An echo of another value is a refusal only if no echo of the value asked for follows
+    within the attempt's time: a late echo of an earlier PARAM_SET (a retry answered after
+    its caller gave up, on a loaded link) is not this one's answer."""
     param_id = name.encode("ascii")
     kind = mavlink2.MAV_PARAM_TYPE_REAL32
     with link.subscribe(sysid, ["PARAM_VALUE"]) as sub:
         for _attempt in range(retries + 1):
             link.send(sysid, link.mav.param_set_encode(sysid, 1, param_id, float(value), kind))
             deadline = time.monotonic() + timeout_s
+            other: float | None = None
             while (left := deadline - time.monotonic()) > 0:
                 echo = sub.get(left)
                 if echo is None or _name(echo.param_id) != name:
                     continue
                 if math.isclose(float(echo.param_value), value, rel_tol=PARAM_TOLERANCE):
                     return
+                other = float(echo.param_value)
+            if other is not None:
                 raise CommandDenied(
-                    f"system id {sysid} refused {name} = {value:g} (still {echo.param_value:g})"
+                    f"system id {sysid} refused {name} = {value:g} (still {other:g})"
                 )
     raise LinkError(f"system id {sysid} did not answer PARAM_SET {name} ({retries + 1} tries)")
 
