@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import fcntl
 import json
+import os
 import subprocess
 import sys
 import time
@@ -11,7 +13,7 @@ from contextlib import ExitStack, contextmanager
 from pathlib import Path
 from typing import Any
 
-from sitl_sim.process.ports import reserve_block
+from sitl_sim.process.ports import lock_dir, reserve_block
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -27,6 +29,19 @@ def free_udp_port() -> Iterator[int]:
         yield block.api_port(0)
     finally:
         block.release()
+
+
+def block_locked(offset: int) -> bool:
+    """True if some process holds the lock of the port block at ``offset`` (checked by
+    taking it and letting it go at once)."""
+    fd = os.open(lock_dir() / f"{offset}.lock", os.O_RDWR | os.O_CREAT, 0o666)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except BlockingIOError:
+        return True
+    finally:
+        os.close(fd)
+    return False
 
 
 def port_offset_of(output: str) -> int:

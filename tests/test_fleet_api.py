@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import fcntl
 import os
 import signal
 import socket
@@ -13,6 +12,7 @@ import time
 from pathlib import Path
 
 import pytest
+from fly_support import block_locked
 from pymavlink import mavutil
 
 import sitl_sim
@@ -43,17 +43,6 @@ def assert_nothing_left(pids: list[int], pgid: int) -> None:
 
 
 # -- ports ----------------------------------------------------------------------------------
-def lock_free(offset: int) -> bool:
-    """True if no process holds the lock of the block at ``offset`` (checked by taking it
-    and letting it go at once)."""
-    fd = os.open(lock_dir() / f"{offset}.lock", os.O_RDWR | os.O_CREAT, 0o666)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        return False
-    finally:
-        os.close(fd)
-    return True
 
 
 def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
@@ -73,7 +62,7 @@ def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
     blocker.bind(("0.0.0.0", target.gcs_port))
     target.release()
     try:
-        assert lock_free(target.offset)  # so only the bound port keeps it from being taken
+        assert not block_locked(target.offset)  # so only the bound port keeps it from being taken
         assert try_block(target.offset, 4) is None
         second = reserve_block(4, start=first.offset)
         assert second.offset not in (first.offset, target.offset, 0)
@@ -82,7 +71,7 @@ def test_port_blocks_skip_locked_and_bound_ports_and_never_pick_px4s() -> None:
     finally:
         blocker.close()
         first.release()
-    assert lock_free(first.offset)  # released
+    assert not block_locked(first.offset)  # released
     second.release()
     assert first.api_port(1) == 14541 + first.offset
     assert first.listen_port(3) == 14583 + first.offset

@@ -5,7 +5,6 @@ the resume itself: test_fly_resume_faults.py.)"""
 
 from __future__ import annotations
 
-import fcntl
 import json
 import os
 import signal
@@ -15,24 +14,19 @@ import time
 from pathlib import Path
 
 import pytest
-from fly_support import DATA, assert_no_traceback, gcs, read_state, tlog_messages, wait_for
+from fly_support import (
+    DATA,
+    assert_no_traceback,
+    block_locked,
+    gcs,
+    read_state,
+    tlog_messages,
+    wait_for,
+)
 
-from sitl_sim.process.ports import lock_dir
 from sitl_sim.process.procgroup import pid_alive
 
 pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
-
-
-def _locked(offset: int) -> bool:
-    """True if some process holds the lock of the port block at ``offset``."""
-    fd = os.open(lock_dir() / f"{offset}.lock", os.O_RDWR)
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        return True
-    finally:
-        os.close(fd)
-    return False
 
 
 def _flown_m(data: bytes, started_unix_s: float | None, scratch: Path) -> float:
@@ -86,7 +80,7 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
         assert pid_alive(sim_pid), "the simulator must outlive the killed ground station"
         assert state["options"]["signing_key_file"] == str(tmp_path / "fleet.key")
         k = state["options"]["port_offset"]
-        assert k != 0 and _locked(k), "the simulator keeps its port block locked"
+        assert k != 0 and block_locked(k), "the simulator keeps its port block locked"
         journal_before = (out / "events.jsonl").read_text()
         tlog_sizes = {p.name: p.stat().st_size for p in out.glob("*.tlog")}
         tlog_of = {aid: out / f"{aid}_sys{r['sysid']}.tlog" for aid, r in state["runs"].items()}
