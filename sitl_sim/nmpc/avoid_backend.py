@@ -10,6 +10,7 @@ iterations.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import sys
 from importlib.metadata import version
@@ -67,6 +68,7 @@ def _generate(config: AvoidConfig, build_dir: Path, name: str) -> None:
 
     import opengen as og
 
+    build_dir = build_dir.resolve()
     u, p = avoid_model.symbols(config)
     cost, positions = avoid_model.rollout(u, p, config.base)
     lo, hi = config.base.bounds()
@@ -101,7 +103,9 @@ def _generate(config: AvoidConfig, build_dir: Path, name: str) -> None:
         .with_max_duration_micros(config.max_duration_us)
     )
     builder = og.builder.OpEnOptimizerBuilder(problem, meta, build_config, solver_config)
-    builder.with_verbosity_level(logging.WARNING).with_generate_not_build_flag(True).build()
+    # CasADi writes its generated C files into the working directory: keep them in the build.
+    with contextlib.chdir(build_dir):
+        builder.with_verbosity_level(logging.WARNING).with_generate_not_build_flag(True).build()
 
 
 def build_solver(config: AvoidConfig, out_dir: Path, name: str) -> None:

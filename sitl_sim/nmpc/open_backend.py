@@ -9,6 +9,7 @@ definition, the source of the model and of this module, and the tool versions.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import importlib.util
 import os
@@ -72,6 +73,7 @@ def _generate(config: NmpcConfig, build_dir: Path, name: str) -> None:
 
     import opengen as og
 
+    build_dir = build_dir.resolve()
     u, p = model.symbols(config)
     lo, hi = config.bounds()
     problem = og.builder.Problem(u, p, model.cost_expression(u, p, config)).with_constraints(
@@ -93,7 +95,9 @@ def _generate(config: NmpcConfig, build_dir: Path, name: str) -> None:
         .with_max_duration_micros(config.open_max_duration_us)
     )
     builder = og.builder.OpEnOptimizerBuilder(problem, meta, build_config, solver_config)
-    builder.with_verbosity_level(logging.WARNING).with_generate_not_build_flag(True).build()
+    # CasADi writes its generated C files into the working directory: keep them in the build.
+    with contextlib.chdir(build_dir):
+        builder.with_verbosity_level(logging.WARNING).with_generate_not_build_flag(True).build()
 
 
 def _cargo() -> str:
