@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     from gcs.link.connection import EndpointUrl
     from gcs.mission.interchange import read_mission_file
     from gcs.mission.spec import load_mission
-    from gcs.run.fly_limits import check_fleet_size, check_flyable
+    from gcs.run.fly_limits import check_fleet_size
     from gcs.signing.key import load_signing_key
 
     problem = _bad_numbers(args)
@@ -151,7 +151,6 @@ def run(args: argparse.Namespace) -> int:
         return _resume(args, key)
     mission = load_mission(args.mission)
     check_fleet_size(mission, embedded=args.connect is None)  # too large: exit 2, at once
-    check_flyable(mission)
     if args.mission_file is not None:
         read_mission_file(args.mission_file)  # bad input fails here, before anything starts
     try:

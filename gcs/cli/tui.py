@@ -16,7 +16,6 @@ import signal
 from typing import Any
 
 from gcs.mission.spec import load_mission
-from gcs.run.fly_limits import check_flyable
 
 
 def add_parser(subparsers: Any) -> None:
@@ -58,7 +57,6 @@ def run(args: argparse.Namespace) -> int:
     from gcs.tui.app import GcsApp
 
     mission = load_mission(args.mission)
-    check_flyable(mission, tui=True)
     if not (math.isfinite(args.speed) and args.speed > 0):
         raise GcsError(f"--speed must be a finite number > 0, got {args.speed:g}")
     if args.connect is not None:

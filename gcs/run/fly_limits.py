@@ -48,16 +48,3 @@ def check_fleet_size(mission: Mission, *, embedded: bool) -> None:
             f"{MAVLINK_SYSTEM_IDS} is the ground station's own)"
         )
     raise MissionError(str(mission.path), "agents", f"{n} agents: {why}")
-
-
-def check_flyable(mission: Mission, *, tui: bool = False) -> None:
-    """MissionError (exit 2) for a mission the command cannot fly yet: ``gcs tui`` flies
-    one-to-one missions only (a routes mission, ``[planner] assignment = "routes"``, flies
-    with ``gcs fly``; flown one goal per vehicle it would silently leave most goals unserved)."""
-    if tui and mission.planner.assignment == "routes":
-        raise MissionError(
-            str(mission.path),
-            "planner.assignment",
-            '"routes" missions fly with gcs fly (gcs plan shows their routes); gcs tui flies '
-            '"one-to-one" missions only',
-        )

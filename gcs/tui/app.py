@@ -19,7 +19,14 @@ from gcs.tui.backend import FleetBackend
 from gcs.tui.commands import FleetCommands
 from gcs.tui.confirm import ConfirmAbort, ConfirmAbortVehicle, ConfirmQuit, OpenMission
 from gcs.tui.controller import Controller
-from gcs.tui.messages import ActionFinished, LogLines, MissionLoaded, PlanReady, Telemetry
+from gcs.tui.messages import (
+    ActionFinished,
+    LogLines,
+    MissionLoaded,
+    PlanReady,
+    RoutesReady,
+    Telemetry,
+)
 from gcs.tui.view_models import LogEntry, VehicleView
 from gcs.tui.widgets.cost_matrix import CostMatrix
 from gcs.tui.widgets.event_log import EventLog
@@ -116,6 +123,12 @@ class GcsApp(App[int]):
             self.query_one(CostMatrix).show(message.plan, message.objective)
             self.query_one(MapView).set_plan(message.plan)
 
+    def on_routes_ready(self, message: RoutesReady) -> None:
+        with suppress(NoMatches):
+            agents = self.query_one(MapView).agents
+            self.query_one(CostMatrix).show_routes(message.routes, agents)
+            self.query_one(MapView).set_routes(message.routes)
+
     def on_telemetry(self, message: Telemetry) -> None:
         with suppress(NoMatches):
             self.query_one(FleetTable).update_vehicles(message.vehicles)
@@ -140,7 +153,8 @@ class GcsApp(App[int]):
         self.controller.plan_mission(objective)
 
     def action_replan(self) -> None:
-        """Re-assign the open goals in flight, from where the vehicles are now."""
+        """Re-assign the open goals in flight, from where the vehicles are now (a routes
+        mission: re-route the goals left among the vehicles on the ground)."""
         self.controller.replan()
 
     def action_upload(self) -> None:

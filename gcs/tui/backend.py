@@ -12,6 +12,8 @@ from typing import Literal, Protocol
 
 from gcs.mission.spec import Mission, Objective
 from gcs.planning.plan_types import PlanResult
+from gcs.routing.mission_plan import RoutePlan
+from gcs.routing.route_deconflict import RouteDeconfliction
 from gcs.tui.view_models import LogEntry, VehicleView
 
 LogSink = Callable[[LogEntry], None]
@@ -41,6 +43,14 @@ class FleetBackend(Protocol):
 
     def upload(self, plan: PlanResult, log: LogSink) -> str:
         """Upload each assigned agent's path to its vehicle; returns a one-line result."""
+
+    def upload_routes(self, plan: RoutePlan, schedule: RouteDeconfliction, log: LogSink) -> str:
+        """A routes mission: upload each vehicle's route (with its start delay) as one
+        mission; returns a one-line result."""
+
+    def reroute(self, log: LogSink) -> str:
+        """A routes mission: route the goals left unserved again among the vehicles that stand
+        usable on the ground, from where they stand, and fly them; returns a one-line result."""
 
     def replan(self, objective: Objective, log: LogSink) -> tuple[PlanResult, str]:
         """Re-assign the open goals in flight from where the vehicles are, with the given

@@ -23,7 +23,15 @@ from gcs.mission.spec import Mission, Objective, load_mission
 from gcs.planning.deconflict.schedule import Deconfliction
 from gcs.planning.plan_types import PlanResult
 from gcs.tui.backend import FleetBackend, VehicleAction
-from gcs.tui.messages import ActionFinished, LogLines, MissionLoaded, PlanReady, Telemetry
+from gcs.tui.messages import (
+    ActionFinished,
+    LogLines,
+    MissionLoaded,
+    PlanReady,
+    RoutesReady,
+    Telemetry,
+)
+from gcs.tui.route_plan import PlannedRoutes, plan_routes_for, routes_line, routes_model
 from gcs.tui.view_models import LogEntry, LogLevel, MapModel, VehicleView
 
 TELEMETRY_PERIOD_S = 0.2
@@ -46,6 +54,8 @@ VEHICLE_ACTIONS: dict[str, tuple[str, VehicleAction]] = {
     "abort": ("abort", "land"),
 }
 """Per-vehicle action -> (its name in the log, what the vehicle is sent)."""
+ROUTING_PROGRESS_S = 1.0
+"""Least time between two progress lines of the routing solver, s."""
 
 
 def map_model_of(mission: Mission) -> MapModel:
@@ -94,6 +104,8 @@ class Controller:
         self.backend = backend
         self.mission: Mission | None = None
         self.plan: PlanResult | None = None
+        self.routes: PlannedRoutes | None = None
+        """The plan of a routes mission (``plan`` stays None then)."""
         self.objective: Objective = "sum"
         self.plan_flying = False
         """The plan shown is an in-flight re-plan: the core uploaded and flies it already."""
@@ -151,7 +163,7 @@ class Controller:
             if self.backend is not None and self.mission is not None:
                 self.backend.adopt_mission(mission)
             model = map_model_of(mission)
-            self.mission, self.plan = mission, None
+            self.mission, self.plan, self.routes = mission, None, None
             self.objective = mission.planner.objective
             self.post(MissionLoaded(mission, model))
             nx, ny, nz = model.shape
@@ -166,6 +178,8 @@ class Controller:
 
         def job() -> str:
             mission = self._need_mission()
+            if mission.planner.assignment == "routes":
+                return self._plan_routes(mission, objective)
             obj: Objective = objective or self.objective
             self.log("info", f"{name}: D*+ costs and {obj} assignment ...")
             plan = plan_for(mission, obj)
@@ -175,9 +189,41 @@ class Controller:
 
         self._run(name, job)
 
+    def _plan_routes(self, mission: Mission, objective: Objective | None) -> str:
+        """Plan a routes mission (its objective is the file's: a and b do not apply)."""
+        from gcs.planning.world import VoxelWorld
+
+        if objective is not None:
+            raise GcsError(
+                f"a routes mission's objective is planner.objective in {mission.path} "
+                f"({mission.planner.objective}): p plans it"
+            )
+        limit_s = mission.planner.time_limit_s
+        self.log("info", f"plan: D*+ costs between all points, routes (limit {limit_s:g} s) ...")
+        last = [time.monotonic()]
+
+        def progress(cost_s: float) -> None:
+            if time.monotonic() - last[0] >= ROUTING_PROGRESS_S:
+                last[0] = time.monotonic()
+                self.log("info", f"routing: best objective {cost_s:.1f} s")
+
+        planned = plan_routes_for(mission, VoxelWorld.from_spec(mission.world), progress)
+        model = routes_model(planned, mission)
+        self.routes, self.plan, self.plan_flying = planned, None, False
+        self.post(RoutesReady(model))
+        for goal, why in model.unserved:
+            self.log("warn", f"plan: no route serves {goal} ({why})")
+        if model.conflicts_left:
+            self.log("error", "plan: the start delays leave conflicts: upload is refused")
+        return routes_line(model)
+
     def replan(self) -> None:
         """The core's in-flight re-assignment from where the vehicles are, with the objective
-        of the last plan (the core uploads and flies the new missions itself)."""
+        of the last plan (the core uploads and flies the new missions itself); for a routes
+        mission, the unserved goals re-routed among the vehicles on the ground."""
+        if self.routes is not None:
+            self._run("re-route", lambda: self._need_backend().reroute(self._sink))
+            return
 
         def job() -> str:
             backend, obj = self._need_backend(), self.objective
@@ -234,6 +280,10 @@ class Controller:
         def job() -> str:
             backend = self._need_backend()
             self.log("info", f"{label} ...")
+            if action == "upload" and self.routes is not None:
+                if self.routes.schedule.unresolved:
+                    raise GcsError("the routes' start delays leave conflicts: not uploaded")
+                return backend.upload_routes(self.routes.plan, self.routes.schedule, self._sink)
             if action == "upload":
                 if self.plan is None:
                     raise GcsError("nothing to upload: plan first (p)")

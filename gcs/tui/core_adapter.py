@@ -19,6 +19,8 @@ from gcs.errors import LinkError
 from gcs.link.fleet_link import FleetLink
 from gcs.mission.spec import Mission, Objective
 from gcs.planning.plan_types import PlanResult
+from gcs.routing.mission_plan import RoutePlan
+from gcs.routing.route_deconflict import RouteDeconfliction
 from gcs.signing.key import SigningKey
 from gcs.tui.backend import LogSink, VehicleAction
 from gcs.tui.core_events import entry_of, outcome_entry
@@ -158,11 +160,23 @@ class CoreBackend:
             finally:
                 self._lock.release()
         out = []
+        routes = self.core.route_service
+        goal_m = {g.id: g.position_m for g in self.mission.goals}
         for aid, run in self.core.runs.items():
             snap = link.snapshot(run.sysid)
             battery = snap.battery_remaining_pct
             d = run.goal_distance_m if run.goal_reached else run.distance_to_go
             dist = d if run.assigned and math.isfinite(d) else None
+            goal = run.goal.id if run.goal is not None else None
+            route = routes.route(aid) if routes is not None else ()
+            served = () if routes is None else tuple(
+                g for g, s in routes.served.items() if s.agent == aid
+            )  # fmt: skip
+            ahead = [g for g in route if g not in routes.served] if routes is not None else []
+            if ahead:  # a route under way: its next goal and the straight distance to it
+                goal = ahead[0]
+                p = snap.p_world_m
+                dist = math.dist(p, goal_m[goal]) if p is not None else None
             out.append(
                 VehicleView(
                     sysid=run.sysid,
@@ -171,7 +185,7 @@ class CoreBackend:
                     armed=snap.armed,
                     battery_pct=float(battery) if battery >= 0 else None,
                     p_world_m=snap.p_world_m,
-                    goal=run.goal.id if run.goal is not None else None,
+                    goal=goal,
                     dist_to_go_m=dist,
                     link_age_s=snap.age_s(),
                     landed=snap.on_ground,
@@ -182,6 +196,8 @@ class CoreBackend:
                         if snap.prediction_age_s() <= PREDICTION_FRESH_S
                         else ()
                     ),
+                    served=served,
+                    route_len=len(set(route) | set(served)),
                 )
             )
         return out
@@ -210,12 +226,7 @@ class CoreBackend:
         """Fresh flight watches, the plan adopted and every mission uploaded (on the ground:
         in flight, :meth:`replan` re-assigns the vehicles where they are)."""
         with self._lock:  # not while the telemetry thread polls the flight watches
-            link = self.core.link
-            up = [r.agent.id for r in self.core.runs.values() if link and _airborne(link, r.sysid)]
-            if up:
-                raise LinkError(
-                    f"{', '.join(up)} in the air: re-plan (R) re-assigns them in flight"
-                )
+            self._refuse_airborne()
             self.core.start_over()
             self.core.set_plan(plan)
         missions = self.core.missions()
@@ -225,6 +236,43 @@ class CoreBackend:
         self.core.upload()
         return f"{len(missions)} missions accepted"
 
+    def upload_routes(self, plan: RoutePlan, schedule: RouteDeconfliction, log: LogSink) -> str:
+        """Fresh flight watches, the routes adopted (:meth:`FleetCore.set_routes`) and every
+        route uploaded as one mission (on the ground only)."""
+        with self._lock:
+            self._refuse_airborne()
+            self.core.start_over()
+            self.core.set_routes(plan, schedule)
+        missions = self.core.missions()
+        if not missions:
+            raise LinkError("no vehicle has a route")
+        goals = sum(len(rl.goal_waypoints) for rl in schedule.routes.values())
+        log(LogEntry("info", f"uploading {len(missions)} routes ({goals} goals) ..."))
+        self.core.upload()
+        return f"{len(missions)} routes accepted"
+
+    def reroute(self, log: LogSink) -> str:
+        """The goals left unserved routed again among the usable vehicles on the ground
+        (:meth:`FleetCore.reroute`), uploaded and flown; LinkError when nothing was (the
+        log's alert says why)."""
+        routes = self.core.route_service
+        if routes is None:
+            raise LinkError("nothing to re-route: upload routes (u) and fly them (g) first")
+        if self.core.flying():
+            raise LinkError(
+                f"{', '.join(self.core.flying())} still on their routes: re-route once they landed"
+            )
+        left = routes.unserved()
+        if not left:
+            raise LinkError("every goal of the routes is served")
+        log(LogEntry("info", f"re-routing {len(left)} goals: {', '.join(left)} ..."))
+        with self._lock:
+            dec = self.core.reroute("operator re-route")
+        if dec is None:
+            raise LinkError("no new route (see the alert above)")
+        self._outcome_told = False
+        return f"{len(dec.routes)} vehicles fly the {len(left)} goals left"
+
     def replan(self, objective: Objective, log: LogSink) -> tuple[PlanResult, str]:
         """The core's in-flight re-assignment (:meth:`FleetCore.operator_replan`): open goals
         planned from where the vehicles are, new missions uploaded and flown on, recorded."""
@@ -233,6 +281,18 @@ class CoreBackend:
         assert re.plan is not None
         pairs = ", ".join(f"{a}-{g}" for a, g in re.new_assignment.items())
         return re.plan, f"{pairs}; total {re.total_cost:.4f}"
+
+    def _refuse_airborne(self) -> None:
+        """LinkError when a vehicle is in the air (a new upload is for the ground)."""
+        link = self.core.link
+        up = [r.agent.id for r in self.core.runs.values() if link and _airborne(link, r.sysid)]
+        if up:
+            again = (
+                "re-route (R) once they landed"
+                if self.core.route_service
+                else ("re-plan (R) re-assigns them in flight")
+            )
+            raise LinkError(f"{', '.join(up)} in the air: {again}")
 
     def go(self, log: LogSink) -> str:
         """Arm and start every uploaded mission together."""

@@ -6,7 +6,7 @@ from textual.message import Message
 
 from gcs.mission.spec import Mission
 from gcs.planning.plan_types import PlanResult
-from gcs.tui.view_models import LogEntry, MapModel, VehicleView
+from gcs.tui.view_models import LogEntry, MapModel, RoutesModel, VehicleView
 
 
 class MissionLoaded(Message):
@@ -25,6 +25,14 @@ class PlanReady(Message):
         super().__init__()
         self.plan = plan
         self.objective = objective
+
+
+class RoutesReady(Message):
+    """A routes mission was planned (or re-routed): every vehicle's route."""
+
+    def __init__(self, routes: RoutesModel) -> None:
+        super().__init__()
+        self.routes = routes
 
 
 class Telemetry(Message):

@@ -52,11 +52,55 @@ class VehicleView:
     predicted_m: tuple[Vec3, ...] = ()
     """The vehicle's own predicted positions over its controller's horizon, world metres (a
     vehicle that avoids others onboard sends them); () when none is fresh."""
+    served: tuple[str, ...] = ()
+    """Goals of the vehicle's route it served so far (a routes mission), in route order."""
+    route_len: int = 0
+    """Goals on the vehicle's route (0: a one-to-one mission or no route)."""
 
     @property
     def quiet(self) -> bool:
         """True when the link has gone quiet."""
         return self.link_age_s > LINK_QUIET_S
+
+
+@dataclass(frozen=True)
+class RouteView:
+    """One vehicle's planned route (a routes mission), as the map and the routes panel show it."""
+
+    agent: str
+    goals: tuple[str, ...]
+    """Its goals in flight order."""
+    served_s: tuple[float, ...]
+    """Predicted time each goal is served, s after go (the start delay included)."""
+    end_s: float
+    """Predicted end of the route (back above the pad, or at the last goal), s after go."""
+    delay_s: float
+    """Start delay the deconfliction added (waited on the pad), s."""
+    points_m: tuple[Vec3, ...]
+    """The flown polyline: start, then every waypoint, world metres."""
+
+
+@dataclass(frozen=True)
+class RoutesModel:
+    """A routes mission planned: every route, the goals left out and the schedule's check."""
+
+    routes: tuple[RouteView, ...]
+    objective: str
+    """The routes' objective (sum or makespan)."""
+    unserved: tuple[tuple[str, str], ...]
+    """(goal, why) of every goal no route serves."""
+    predicted_end_s: float
+    """When the last vehicle comes to rest, predicted, s after go."""
+    predicted_min_separation_m: float
+    """Least predicted distance between two vehicles' centres (inf: fewer than 2), m."""
+    separation_m: float
+    """The mission's separation_m."""
+    conflicts_left: int
+    """Predicted conflicts the start delays did not resolve (uploading is then refused)."""
+
+    def owner_of(self) -> dict[str, str]:
+        """Goal id -> the agent whose route serves it."""
+        return {g: r.agent for r in self.routes for g in r.goals}
 
 
 @dataclass(frozen=True)

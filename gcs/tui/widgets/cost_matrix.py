@@ -1,4 +1,5 @@
-"""The cost matrix (Table I) with the chosen cells highlighted and the total (Table II)."""
+"""The cost matrix (Table I) with the chosen cells highlighted and the total (Table II); for a
+routes mission, every vehicle's route with its predicted times instead."""
 
 from __future__ import annotations
 
@@ -12,6 +13,7 @@ from textual.widgets import Static
 
 from gcs.planning.plan_types import PlanResult
 from gcs.tui.palette import agent_colour
+from gcs.tui.view_models import RoutesModel
 
 CHOSEN_STYLE = "bold black on #87d75f"
 
@@ -70,6 +72,47 @@ def matrix_table(plan: PlanResult, objective: str) -> RenderableType:
     return Group(*lines)
 
 
+def routes_table(routes: RoutesModel, agents: tuple[str, ...]) -> RenderableType:
+    """The rich renderable of planned routes: per vehicle its goals in order (each with its
+    predicted served time), its pad wait and its end; then the schedule's check."""
+    table = Table(box=None, pad_edge=False, padding=(0, 1), show_edge=False)
+    for name, justify in (("", "left"), ("goals (served at s)", "left"), ("wait", "right"),
+                          ("end", "right")):  # fmt: skip
+        table.add_column(name, justify=justify, no_wrap=True)  # type: ignore[arg-type]
+    for r in routes.routes:
+        stops = " ".join(f"{g}@{t:.0f}" for g, t in zip(r.goals, r.served_s, strict=True))
+        table.add_row(
+            Text(r.agent, style=f"bold {agent_colour(agents, r.agent)}"),
+            stops,
+            f"{r.delay_s:.0f}s" if r.delay_s else "-",
+            f"{r.end_s:.0f}s",
+        )
+    served = sum(len(r.goals) for r in routes.routes)
+    summary = Text.assemble(
+        (f"{served} goals", "bold"),
+        f" on {len(routes.routes)} routes ({routes.objective}), end ",
+        (f"{routes.predicted_end_s:.0f} s", "bold green"),
+        f", min separation {routes.predicted_min_separation_m:.2f} m",
+    )
+    lines: list[RenderableType] = [table, summary]
+    if routes.conflicts_left:
+        lines.append(Text(f"{routes.conflicts_left} conflicts left", style="bold red"))
+    if routes.unserved:
+        left = ", ".join(g for g, _ in routes.unserved)
+        lines.append(Text(f"unserved: {left}", style="bold red"))
+    return Group(*lines)
+
+
+def routes_width(routes: RoutesModel) -> int:
+    """Cells the routes table needs (long routes scroll, never wrap)."""
+    longest = max(
+        (sum(len(g) + len(f"{t:.0f}") + 2 for g, t in zip(r.goals, r.served_s, strict=True))
+         for r in routes.routes),
+        default=0,
+    )  # fmt: skip
+    return max(longest + 22, 36)
+
+
 class CostMatrix(ScrollableContainer):
     """Scrollable panel holding the matrix (16 x 16 fits by scrolling)."""
 
@@ -92,3 +135,11 @@ class CostMatrix(ScrollableContainer):
         self._body.styles.width = max(matrix_width(plan), 36)
         self._body.update(matrix_table(plan, objective))
         self.border_title = f"Cost matrix {len(plan.agents)}x{len(plan.goals)}"
+
+    def show_routes(self, routes: RoutesModel, agents: tuple[str, ...]) -> None:
+        """Show a routes mission's plan: every vehicle's route (the panel has no matrix)."""
+        self.plan = None
+        self._body.styles.width = routes_width(routes)
+        self._body.update(routes_table(routes, agents))
+        n = sum(len(r.goals) for r in routes.routes)
+        self.border_title = f"Routes {len(routes.routes)} vehicles, {n} goals"

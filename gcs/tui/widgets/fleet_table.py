@@ -54,7 +54,7 @@ def vehicle_cells(v: VehicleView) -> list[str]:
         "yes" if v.armed else "no",
         _fmt_opt(v.battery_pct, ".0f") + ("%" if v.battery_pct is not None else ""),
         pos,
-        v.goal or "-",
+        (v.goal or "-") + (f" {len(v.served)}/{v.route_len}" if v.route_len else ""),
         to_go,
         _link_age(v.link_age_s),
     ]

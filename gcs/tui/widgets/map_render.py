@@ -33,6 +33,7 @@ GOAL_COLOUR = "#ff5f5f"
 GOAL_GLYPH = "★"
 START_GLYPH = "○"
 PREDICTED_GLYPH = "·"
+SERVED_GLYPH = "✓"
 
 
 @dataclass(frozen=True)

@@ -18,13 +18,14 @@ from textual.widget import Widget
 
 from gcs.planning.plan_types import PlanResult
 from gcs.tui.palette import QUIET_STYLE, agent_colour, blend, vehicle_label
-from gcs.tui.view_models import MapModel, Vec3, VehicleView
+from gcs.tui.view_models import MapModel, RoutesModel, Vec3, VehicleView
 from gcs.tui.widgets.map_render import (
     CLASS_COLOURS,
     FREE,
     GOAL_COLOUR,
     GOAL_GLYPH,
     PREDICTED_GLYPH,
+    SERVED_GLYPH,
     START_GLYPH,
     Marker,
     Viewport,
@@ -67,7 +68,8 @@ class MapView(Widget, can_focus=True):
         """None: fit the whole grid to the panel."""
         self._paths: list[tuple[str, Sequence[Vec3]]] = []
         self._agents: tuple[str, ...] = ()
-        self._goal_of: dict[str, str] = {}
+        self._owner: dict[str, str] = {}
+        """Goal id -> the agent planned to serve it."""
         self._vehicles: tuple[VehicleView, ...] = ()
         self._cache_key: object = None
         self._paths_version = 0
@@ -76,6 +78,11 @@ class MapView(Widget, can_focus=True):
         self._marker_rows: dict[int, Strip] = {}
         self._trails: dict[str, list[Vec3]] = {}
         self._trail_drawn_s = 0.0
+
+    @property
+    def agents(self) -> tuple[str, ...]:
+        """The mission's agent ids, in order (they pick the colours)."""
+        return self._agents
 
     # -- inputs -------------------------------------------------------------------------
     def set_model(self, model: MapModel, agents: Sequence[str], k: int | None = None) -> None:
@@ -86,18 +93,26 @@ class MapView(Widget, can_focus=True):
             z = sum(p[2] for p in starts) / len(starts) if starts else model.origin_m[2]
             k = model.slice_of(z)
         self.slice_k, self.view = k, None
-        self._paths, self._goal_of, self._vehicles = [], {}, ()
+        self._paths, self._owner, self._vehicles = [], {}, ()
         self._trails = {}
         self._changed()
 
     def set_plan(self, plan: PlanResult | None) -> None:
         """Draw every assigned agent's planned path in its colour."""
-        self._paths, self._goal_of = [], {}
+        self._paths, self._owner = [], {}
         if plan is not None:
             for aid, path in plan.paths.items():
                 colour = agent_colour(self._agents, aid)
                 self._paths.append((colour, self._path_points(path.voxels)))
-                self._goal_of[aid] = path.goal
+                self._owner[path.goal] = aid
+        self._paths_version += 1
+        self.refresh()
+
+    def set_routes(self, routes: RoutesModel) -> None:
+        """Draw every vehicle's route (a routes mission) in its colour; its goals take the
+        colour, and turn into a tick once served."""
+        self._paths = [(agent_colour(self._agents, r.agent), r.points_m) for r in routes.routes]
+        self._owner = routes.owner_of()
         self._paths_version += 1
         self.refresh()
 
@@ -228,10 +243,12 @@ class MapView(Widget, can_focus=True):
         for aid, p in self.model.starts_m.items():
             colour = agent_colour(self._agents, aid)
             out.append(Marker(p, START_GLYPH, Style(color=colour, bold=True)))
+        served = {g: v.agent for v in self._vehicles for g in v.served}
         for gid, p in self.model.goals_m.items():
-            served_by = [a for a, g in self._goal_of.items() if g == gid]
-            colour = agent_colour(self._agents, served_by[0]) if served_by else GOAL_COLOUR
-            out.append(Marker(p, GOAL_GLYPH, Style(color=colour, bold=True)))
+            owner = served.get(gid) or self._owner.get(gid)
+            colour = agent_colour(self._agents, owner) if owner else GOAL_COLOUR
+            glyph = SERVED_GLYPH if gid in served else GOAL_GLYPH
+            out.append(Marker(p, glyph, Style(color=colour, bold=True)))
         for v in self._vehicles:
             if v.p_world_m is None:
                 continue
@@ -270,7 +287,8 @@ class MapView(Widget, can_focus=True):
         view = self._current_view()
         scale = "" if view is None else f" {view.vox_per_px * self.model.resolution_m:.2g} m/col"
         self.border_title = f"Map z {z:+.1f} m [{self.slice_k + 1}/{nz}]{scale}"
-        self.border_subtitle = f"{GOAL_GLYPH} goal {START_GLYPH} start, dim: flown"
+        marks = f"{GOAL_GLYPH} goal {SERVED_GLYPH} served {START_GLYPH} start"
+        self.border_subtitle = f"{marks}, dim: flown"
 
     def on_resize(self) -> None:
         self._cache_key = None
