@@ -74,6 +74,6 @@ def test_without_rerouting_the_lost_vehicles_goals_stay_unserved(tmp_path: Path)
     assert unserved and all(report["goals"][g]["planned_for"] == "A1" for g in unserved)
     assert "goal(s) not served: " in report["reason"] and "A1 crashed" in report["reason"]
     assert not [e for e in events if e["event"] == "rerouted"]
-    # a routes flight is not resumed (exit 2, said why), not even an ended one
+    # an ended routes flight is not resumed (exit 2, said why)
     resumed = gcs("fly", "--resume", str(tmp_path / "run"), timeout_s=60.0)
-    assert resumed.returncode == 2 and "routes mission cannot be resumed" in resumed.stderr
+    assert resumed.returncode == 2 and "nothing to resume" in resumed.stderr

@@ -68,6 +68,41 @@ def test_a_new_route_keeps_what_was_served_and_counts_from_the_go() -> None:
     assert rs.planned_for == {"P1": "A1"} and rs.mission_time_s("A1", 60.0) == 10.0
 
 
+def test_the_route_watch_survives_a_checkpoint_and_counts_stops_passed_unwatched() -> None:
+    """What ``gcs fly --resume`` of a routes run rebuilds from state.json: the served goals,
+    the stops and the watch in progress; then a stop whose waypoint the vehicle left while
+    nobody watched counts served (the autopilot leaves a waypoint only after its hold)."""
+    import json
+
+    stops = (
+        Stop("P1", 2, (0.0, 0.0, 1.0), 1.0, False),
+        Stop("P2", 3, (5.0, 0.0, 1.0), 1.0, False),
+        Stop("P3", 4, (9.0, 0.0, 1.0), 1.0, True),
+    )
+    rs = RouteService({"A1": stops, "A2": ()})
+    rs.update("A1", [sample(0.0, (0.1, 0.0, 1.0), 2), sample(2.0, (0.5, 0.0, 1.0), 3)], 100, 0.4)
+    rs.update("A1", [sample(3.0, (4.9, 0.0, 1.0), 3)], 100.0, 0.4)
+    rs.assign("A2", (Stop("P9", 1, (1.0, 1.0, 1.0), 0.0, True),), since_wall_s=105.0)
+    assert list(rs.served) == ["P1"]
+    data = json.loads(json.dumps(rs.to_json(lambda t: t + 1000.0)))  # monotonic -> unix
+    back = RouteService.from_json(data, lambda t: t - 1000.0)
+    assert back.served == rs.served and back.planned_for == rs.planned_for
+    assert back.route("A1") == ("P1", "P2", "P3") and back.given("A2") == ("P9",)
+    assert back.unserved() == ("P2", "P3", "P9")
+    # the watch went on: P2 was near (seq 3) before the checkpoint; moving on serves it
+    (ev,) = back.update("A1", [sample(5.0, (6.0, 0.0, 1.0), 4)], 100.0, 0.4)
+    assert (ev.goal, ev.t_served_s, ev.distance_m) == ("P2", 5.0, pytest.approx(0.1))
+    # A2's new route is read from its upload on (105 + 1000 - 1000), not before
+    assert back.update("A2", [sample(4.0, (1.0, 1.0, 1.0), 1)], 100.0, 0.4) == []
+    # nobody watched while A1 went on to seq 5 (past P3, a hover's last stop: not past it)
+    assert back.passed_unwatched("A1", 4, 80.0) == []
+    rs2 = RouteService({"A1": stops})
+    rs2.update("A1", [sample(0.0, (9.0, 9.0, 1.0), 1)], 100.0, 0.4)
+    assert rs2.passed_unwatched("A1", 4, 70.0) == ["P1", "P2"]
+    assert rs2.served["P2"].t_served_s == 20.0 and rs2.served_by("A1") == ("P1", "P2")
+    assert rs2.unserved() == ("P3",)
+
+
 def head_on(mission: Mission) -> dict[str, RouteLegs]:
     """A1 and A2 fly the same street (y = -4) in opposite directions at the same time."""
     west, east = (-6.0, -4.0, 1.5), (0.0, -4.0, 1.5)

@@ -17,9 +17,11 @@ from gcs.core.fleet import FleetCore
 from gcs.core.mission_build import mission_from_items
 from gcs.core.monitor import VehicleRun
 from gcs.core.reassign import Reassignment
+from gcs.core.route_service import RouteService
 from gcs.core.run_state import Phase, Standing
 from gcs.errors import GcsError
 from gcs.mission.items import MissionItem
+from gcs.mission.spec import Goal
 from gcs.planning.plan_types import PathPlan
 
 STATE_VERSION = 1
@@ -83,12 +85,17 @@ def validate_state(state: Any, where: Path) -> dict[str, Any]:
 _JSON_NAME: dict[type, str] = {str: "string", list: "array", dict: "object"}
 
 
+def _offset() -> float:
+    """Unix time less monotonic time, s."""
+    return time.time() - time.monotonic()
+
+
 def _unix(t_monotonic: float | None) -> float | None:
-    return None if t_monotonic is None else t_monotonic + (time.time() - time.monotonic())
+    return None if t_monotonic is None else t_monotonic + _offset()
 
 
 def _monotonic(t_unix: float | None) -> float | None:
-    return None if t_unix is None else t_unix - (time.time() - time.monotonic())
+    return None if t_unix is None else t_unix - _offset()
 
 
 def _path_json(path: PathPlan | None) -> dict[str, Any] | None:
@@ -132,6 +139,20 @@ def state_json(core: FleetCore, stage: str, context: dict[str, Any]) -> dict[str
         "reached_goals": sorted(core.reached_goals),
         "runs": {aid: _run_json(run) for aid, run in core.runs.items()},
         "reassignments": [r.to_json() for r in core.reassignments],
+        **_routes_json(core),
+    }
+
+
+def _routes_json(core: FleetCore) -> dict[str, Any]:
+    """A routes mission's part: the served goals and every route's stops, the re-routings,
+    and the routes' predicted end (what the flight's time limit is made from)."""
+    routes = core.route_service
+    if routes is None:
+        return {}
+    return {
+        "routes": routes.to_json(lambda t: _unix(t) or 0.0),
+        "reroutes": list(core.reroutes),
+        "routes_end_s": core.routes_end_s,
     }
 
 
@@ -156,6 +177,10 @@ def restore(core: FleetCore, state: dict[str, Any], where: Path = Path("state.js
 def _restore(core: FleetCore, state: dict[str, Any]) -> None:
     geo = core.mission.world.geo_origin
     goals = {g.id: g for g in core.mission.goals}
+    if "routes" in state:
+        core.route_service = RouteService.from_json(state["routes"], lambda t: t - _offset())
+        core.reroutes = [str(r) for r in state["reroutes"]]
+        core.routes_end_s = float(state["routes_end_s"])
     for aid, rec in state["runs"].items():
         run = core.runs.get(aid)
         if run is None:
@@ -164,9 +189,10 @@ def _restore(core: FleetCore, state: dict[str, Any]) -> None:
         for goal, items in rec["history"]:
             run.history.append((goal, mission_from_items(aid, goal, items_of(items), geo, z0)))
         if rec["items"] is not None and rec["goal"] is not None:
-            run.goal = goals[rec["goal"]]
             m = mission_from_items(aid, rec["goal"], items_of(rec["items"]), geo, z0)
             run.mission = m
+            home = core.route_service is not None and rec["goal"] not in goals
+            run.goal = Goal(rec["goal"], m.goal_m) if home else goals[rec["goal"]]
             p = rec["path"]
             if p is not None:
                 way = tuple(tuple(w) for w in p["waypoints_m"])

@@ -49,6 +49,8 @@ class FleetPlanning:
     """The routes as flown: start delays and predicted separation."""
     route_service: RouteService | None = None
     """Which goals of the routes were served (None: a one-to-one mission)."""
+    routes_end_s: float = 0.0
+    """When the routes' last vehicle comes to rest, predicted, s after go."""
     _world: VoxelWorld | None = None
 
     if TYPE_CHECKING:
@@ -99,6 +101,7 @@ class FleetPlanning:
     def set_routes(self, plan: RoutePlan, schedule: RouteDeconfliction) -> None:
         """Adopt a route plan: every vehicle with a route flies it as one mission."""
         self.route_plan, self.route_schedule = plan, schedule
+        self.routes_end_s = schedule.predicted_end_s
         stops: dict[str, tuple[Stop, ...]] = {}
         for aid, run in self.runs.items():
             run.path, run.goal, run.mission = None, None, None

@@ -340,9 +340,9 @@ class Flight:
     def _monitor(self) -> FlightResult:
         opts = self.options
         scale = 1.0 / max(opts.speed, 1e-6)
-        dec = self.core.route_schedule
-        if dec is not None:
-            limit_s = opts.timeout_s or routes_time_s(self.mission.flight.timeout_s, dec) * scale
+        if self.core.route_service is not None:
+            end_s = self.core.routes_end_s
+            limit_s = opts.timeout_s or routes_time_s(self.mission.flight.timeout_s, end_s) * scale
             result = fly_routes(self.core, opts, limit_s)
         else:
             limit_s = opts.timeout_s or self.mission.flight.timeout_s * scale

@@ -99,7 +99,8 @@ def write_report(
 
 def add_routes(report: dict[str, Any], core: FleetCore) -> None:
     """A routes mission's report: per goal who served it and when (``goals``), per vehicle
-    its route and the flight time its battery had left (``endurance_left_s``)."""
+    the goals its routes gave it (``route``), those it served and the flight time its
+    battery had left (``endurance_left_s``)."""
     routes = core.route_service
     assert routes is not None
     report["goals"] = {
@@ -112,8 +113,8 @@ def add_routes(report: dict[str, Any], core: FleetCore) -> None:
     }
     for entry in report["vehicles"]:
         run = core.runs[entry["agent"]]
-        entry["route"] = list(routes.route(run.agent.id))
-        entry["served"] = [g for g in routes.route(run.agent.id) if g in routes.served]
+        entry["route"] = list(routes.given(run.agent.id))
+        entry["served"] = list(routes.served_by(run.agent.id))
         pct = entry.get("battery_remaining_pct")
         left = endurance_left_s(run, pct if pct is not None else -1)
         entry["endurance_left_s"] = left if math.isfinite(left) else None

@@ -93,11 +93,6 @@ def resumed_flight(
     where = folder.path / STATE_FILE
     state = validate_state(folder.read_state(), where)
     mission = load_mission(Path(state["mission_path"]))
-    if mission.planner.assignment == "routes":
-        raise ResumeError(
-            f"{run_dir}: a routes mission cannot be resumed yet (its vehicles land when the "
-            "ground station is gone); fly the goals left from a new run"
-        )
     if state["stage"] == "ended":
         raise ResumeError(f"{run_dir}: this flight has ended, nothing to resume")
     if not any(rec["items"] for rec in state["runs"].values()):

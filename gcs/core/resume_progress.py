@@ -15,6 +15,7 @@ import time
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore
+from gcs.core.monitor import VehicleRun
 
 SEQ_WAIT_S = 5.0
 """How long to wait for every vehicle's MISSION_CURRENT after the heartbeat (1 Hz), s."""
@@ -57,5 +58,22 @@ def recognise_unwatched_progress(core: FleetCore) -> list[str]:
         if landed and not run.landed:
             run.landed = True
             core.bus.emit(ev.Landed(agent=aid, sysid=run.sysid))
+    _count_unwatched_stops(core, runs)
     core.changed()
     return counted
+
+
+def _count_unwatched_stops(core: FleetCore, runs: dict[str, VehicleRun]) -> None:
+    """A routes mission: the goals whose waypoints a vehicle left behind while nobody
+    watched count served (the autopilot leaves a waypoint only once its hold is done)."""
+    routes, link = core.route_service, core.require_link()
+    if routes is None:
+        return
+    for aid, run in runs.items():
+        snap = link.snapshot(run.sysid)
+        track, _ = link.track_from(run.sysid, 0)
+        if snap.mission_seq < 0 or not track:
+            continue
+        for goal in routes.passed_unwatched(aid, snap.mission_seq, track[-1].t_boot_s):
+            core.bus.emit(ev.Info(message=f"{aid}: past the waypoint of {goal} while no ground "
+                                  f"station ran: {goal} counts served"))  # fmt: skip

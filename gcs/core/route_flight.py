@@ -22,10 +22,10 @@ ROUTING_PROGRESS_S = 1.0
 """Least time between two progress lines of the routing solver, s."""
 
 
-def routes_time_s(timeout_s: float, schedule: RouteDeconfliction) -> float:
+def routes_time_s(timeout_s: float, predicted_end_s: float) -> float:
     """The time limit of flying routes, in mission time: the mission's ``timeout_s``, and at
-    least twice the routes' predicted end plus a minute."""
-    return max(timeout_s, 2.0 * schedule.predicted_end_s + 60.0)
+    least twice the routes' predicted end (``predicted_end_s``) plus a minute."""
+    return max(timeout_s, 2.0 * predicted_end_s + 60.0)
 
 
 def plan_routes_stage(core: FleetCore, options: FlyOptions) -> tuple[RoutePlan, RouteDeconfliction]:
@@ -81,7 +81,7 @@ def fly_routes(core: FleetCore, options: FlyOptions, limit_s: float) -> FlightRe
         dec = core.reroute(why, deconflict=options.deconflict)
         if dec is None:
             break
-        wave_s = routes_time_s(0.0, dec) / max(options.speed, 1e-6)
+        wave_s = routes_time_s(0.0, dec.predicted_end_s) / max(options.speed, 1e-6)
         result = core.fly_until_done(
             options.timeout_s or wave_s, land_others_on_fault=False, reassign=False
         )

@@ -12,7 +12,9 @@ its whole hold. ``t_served_s`` is vehicle time since the flight's go (what the r
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import asdict, dataclass, field
+from typing import Any
 
 from gcs.core import events as ev
 from gcs.mission.spec import Vec3
@@ -60,6 +62,7 @@ class RouteService:
     def __init__(self, stops: dict[str, tuple[Stop, ...]]) -> None:
         """``stops``: agent id -> the stops of its route, in flight order."""
         self._watch = {agent: _Watch(s) for agent, s in stops.items()}
+        self._given: dict[str, list[str]] = {a: [x.goal for x in s] for a, s in stops.items()}
         self.planned_for = {stop.goal: agent for agent, st in stops.items() for stop in st}
         """Goal id -> the vehicle the first plan gave it to."""
         self.served: dict[str, Served] = {}
@@ -75,12 +78,93 @@ class RouteService:
         w = self._watch.get(agent)
         return () if w is None else tuple(s.goal for s in w.stops)
 
+    def given(self, agent: str) -> tuple[str, ...]:
+        """Every goal ``agent``'s routes gave it (the first route, then each re-routing's),
+        in order: the route it flew."""
+        return tuple(self._given.get(agent, ()))
+
+    def served_by(self, agent: str) -> tuple[str, ...]:
+        """The goals ``agent`` served, in the order it served them."""
+        return tuple(g for g, s in self.served.items() if s.agent == agent)
+
     def assign(self, agent: str, stops: tuple[Stop, ...], since_wall_s: float) -> None:
         """A new route for ``agent`` (re-routing), watched from ``since_wall_s`` on; what was
         served stays served, and times stay counted from the flight's go."""
         old = self._watch.get(agent)
         t0 = old.t0_boot_s if old is not None else None
         self._watch[agent] = _Watch(stops, t0_boot_s=t0, since_wall_s=since_wall_s)
+        self._given.setdefault(agent, []).extend(x.goal for x in stops)
+
+    def to_json(self, unix_of: Callable[[float], float]) -> dict[str, Any]:
+        """The service's state for a checkpoint (``unix_of``: monotonic -> Unix seconds)."""
+        return {
+            "planned_for": self.planned_for,
+            "given": self._given,
+            "served": {
+                g: {**asdict(s), "distance_m": s.distance_m if math.isfinite(s.distance_m)
+                    else None}
+                for g, s in self.served.items()
+            },
+            "watch": {
+                agent: {
+                    "stops": [asdict(x) for x in w.stops],
+                    "t0_boot_s": w.t0_boot_s,
+                    "since_unix_s": unix_of(w.since_wall_s) if math.isfinite(w.since_wall_s)
+                    else None,
+                    "near_since_boot_s": w.near_since_boot_s,
+                    "closest_m": w.closest_m,
+                }
+                for agent, w in self._watch.items()
+            },
+        }  # fmt: skip
+
+    @classmethod
+    def from_json(
+        cls, data: dict[str, Any], monotonic_of: Callable[[float], float]
+    ) -> RouteService:
+        """The service a checkpoint recorded (:meth:`to_json`); KeyError, TypeError or
+        ValueError on a record of the wrong shape."""
+        out = cls({})
+        for agent, w in data["watch"].items():
+            stops = tuple(
+                Stop(str(x["goal"]), int(x["seq"]), tuple(float(c) for c in x["p_world_m"]),  # type: ignore[arg-type]
+                     float(x["hold_s"]), bool(x["last"]))
+                for x in w["stops"]
+            )  # fmt: skip
+            since = w["since_unix_s"]
+            out._watch[agent] = _Watch(
+                stops,
+                t0_boot_s=None if w["t0_boot_s"] is None else float(w["t0_boot_s"]),
+                since_wall_s=-math.inf if since is None else monotonic_of(float(since)),
+                near_since_boot_s={str(k): float(v) for k, v in w["near_since_boot_s"].items()},
+                closest_m={str(k): float(v) for k, v in w["closest_m"].items()},
+            )
+        out.planned_for = {str(g): str(a) for g, a in data["planned_for"].items()}
+        out._given = {str(a): [str(g) for g in gs] for a, gs in data["given"].items()}
+        out.served = {
+            str(g): Served(
+                str(s["agent"]),
+                float(s["t_served_s"]),
+                math.nan if s["distance_m"] is None else float(s["distance_m"]),
+            )
+            for g, s in data["served"].items()
+        }
+        return out
+
+    def passed_unwatched(self, agent: str, mission_seq: int, t_boot_s: float) -> list[str]:
+        """Goals of ``agent``'s route whose waypoint its mission is past (``mission_seq``)
+        but nobody saw served (the ground station was down): served, since the autopilot
+        leaves a waypoint only once its hold is done; timed at ``t_boot_s``."""
+        w = self._watch.get(agent)
+        if w is None or w.t0_boot_s is None:
+            return []
+        out = []
+        for stop in w.stops:
+            if stop.goal not in self.served and mission_seq > stop.seq:
+                d = w.closest_m.get(stop.goal, math.nan)
+                self.served[stop.goal] = Served(agent, t_boot_s - w.t0_boot_s, d)
+                out.append(stop.goal)
+        return out
 
     def mission_time_s(self, agent: str, t_boot_s: float) -> float | None:
         """Vehicle time ``t_boot_s`` of ``agent`` as time since the flight's go (None: not

@@ -169,9 +169,7 @@ class CoreBackend:
             dist = d if run.assigned and math.isfinite(d) else None
             goal = run.goal.id if run.goal is not None else None
             route = routes.route(aid) if routes is not None else ()
-            served = () if routes is None else tuple(
-                g for g, s in routes.served.items() if s.agent == aid
-            )  # fmt: skip
+            served = routes.served_by(aid) if routes is not None else ()
             ahead = [g for g in route if g not in routes.served] if routes is not None else []
             if ahead:  # a route under way: its next goal and the straight distance to it
                 goal = ahead[0]
