@@ -211,11 +211,11 @@ def test_a_time_limit_shorter_than_the_set_up_still_gives_routes() -> None:
     assert not sol.unserved
 
 
-def test_a_large_problem_starts_from_the_greedy_solution_and_keeps_capabilities() -> None:
-    """Above RANDOM_START_MAX_GOALS the search starts from nearest-start clusters in
-    nearest-neighbour order: within a short limit every goal is served, by a capable vehicle,
-    and no worse than that start."""
-    from gcs.routing.pyvrp_model import RANDOM_START_MAX_GOALS, build_data, greedy_start
+def test_a_large_problem_starts_from_regret_insertion_and_keeps_capabilities() -> None:
+    """Above RANDOM_START_MAX_GOALS the search starts from regret insertion: within a short
+    limit every goal is served, by a capable vehicle, and no worse than that start."""
+    from gcs.routing.insertion import regret_insertion
+    from gcs.routing.pyvrp_model import RANDOM_START_MAX_GOALS, build_data, solution_of
 
     rng = np.random.default_rng(3)
     n_v, n_g = 4, RANDOM_START_MAX_GOALS + 20
@@ -228,7 +228,8 @@ def test_a_large_problem_starts_from_the_greedy_solution_and_keeps_capabilities(
         RouteGoal(f"g{g}", requires=frozenset({"cam"} if g % 5 == 0 else ())) for g in range(n_g)
     ]
     pb = _line_problem(vehicles, goals, xy)
-    start = greedy_start(pb, list(range(n_g)), build_data(pb, list(range(n_g))))
+    goals = list(range(n_g))
+    start = solution_of(build_data(pb, goals), goals, regret_insertion(pb, goals))
     assert sum(1 for r in start.routes() for a in r if a.is_client()) == n_g
     sol = solve(pb, time_limit_s=1.5)
     assert not sol.unserved

@@ -25,7 +25,9 @@ import numpy as np
 import pyvrp
 from numpy.typing import NDArray
 
+from gcs.routing.insertion import regret_insertion
 from gcs.routing.problem import RoutingProblem
+from gcs.routing.pyvrp_search import search_large
 
 TIME_UNITS_PER_S = 100
 """Times and costs are integers in PyVRP: hundredths of a second."""
@@ -35,7 +37,10 @@ BIG = 1 << 40
 """An edge no route can take (a duration beyond every shift)."""
 NO_LIMIT = (1 << 62) - 1
 RANDOM_START_MAX_GOALS = 300
-"""Up to this many goals the search starts from PyVRP's own (random, improved) solution."""
+"""Up to this many goals the search starts from PyVRP's own (random, improved) solution;
+above, from regret insertion and with cheaper iterations (:mod:`gcs.routing.pyvrp_search`)."""
+POLISH_SHARE = 0.05
+"""Share of a large problem's time limit kept for the last local search of its best."""
 PROGRESS_EVERY_S = 0.5
 """Progress is reported at least this often while the solver searches."""
 
@@ -71,7 +76,7 @@ class _Stop:
         empty_cost: int,
         n_goals: int,
     ) -> None:
-        self._deadline = deadline
+        self.deadline = deadline
         self._empty_cost = empty_cost
         self._time_limit_s = time_limit_s
         self._progress = progress
@@ -99,29 +104,23 @@ class _Stop:
             return best_cost < self._empty_cost
         # past the deadline, but never with nothing placed yet while the search has had less
         # than the time limit itself (a big problem can use the whole limit on set-up)
-        return now > self._deadline and (
+        return now > self.deadline and (
             best_cost < self._empty_cost or now > self._first + self._time_limit_s
         )
 
 
-def _profile_matrix(
-    problem: RoutingProblem,
-    v: int,
-    goals: list[int],
-    capable: NDArray[np.bool_],
-    n_loc: int,
-    stay_loc: int | None,
+def _base_matrix(
+    problem: RoutingProblem, v: int, goals: list[int], n_loc: int, stay_loc: int | None
 ) -> NDArray[np.int64]:
-    """Integer duration matrix over the model's locations for vehicle v's profile."""
+    """Integer duration matrix over the model's locations for vehicle v, before capabilities."""
     n_v = problem.n_vehicles
     points = np.array(list(range(n_v)) + [n_v + g for g in goals])
-    flight = problem.flight_s(v)[np.ix_(points, points)] * TIME_UNITS_PER_S
+    cost = problem.vehicle_cost_m(v)[np.ix_(points, points)]
+    flight = cost / problem.vehicles[v].speed_mps * TIME_UNITS_PER_S
     mat = np.full((n_loc, n_loc), BIG, dtype=np.int64)
     k = len(points)
     finite = np.isfinite(flight)
     mat[:k, :k] = np.where(finite, np.ceil(np.where(finite, flight, 0.0)), BIG).astype(np.int64)
-    blocked = ~capable
-    mat[:, n_v:k][:, blocked] = BIG
     if stay_loc is not None:
         mat[:, stay_loc] = 0
     np.fill_diagonal(mat, 0)
@@ -138,16 +137,23 @@ def _profiles(
     n_loc = n_v + len(goals) + (1 if stays else 0)
     stay_loc = n_v + len(goals) if stays else None
     keys: dict[tuple[int, float, bytes], int] = {}
+    bases: dict[tuple[int, float], NDArray[np.int64]] = {}
     matrices: list[NDArray[np.int64]] = []
     profile_of = []
     for v, veh in enumerate(problem.vehicles):
         # only capabilities need the profile: reach, endurance, windows and payloads are
         # PyVRP's own constraints (BIG edges, shift duration, time windows, capacity)
         capable = np.array([problem.goals[g].requires <= veh.capabilities for g in goals])
-        key = (v if problem.cost_m.ndim == 3 else 0, veh.speed_mps, capable.tobytes())
+        base = (v if problem.cost_m.ndim == 3 else 0, veh.speed_mps)
+        key = (*base, capable.tobytes())
         if key not in keys:
+            if base not in bases:
+                bases[base] = _base_matrix(problem, v, goals, n_loc, stay_loc)
+            mat = bases[base].copy()
+            mat[:, n_v : n_v + len(goals)][:, ~capable] = BIG  # no route may enter them
+            np.fill_diagonal(mat, 0)
             keys[key] = len(matrices)
-            matrices.append(_profile_matrix(problem, v, goals, capable, n_loc, stay_loc))
+            matrices.append(mat)
         profile_of.append(keys[key])
     return matrices, profile_of
 
@@ -210,30 +216,16 @@ def build_data(
     )
 
 
-def greedy_start(
-    problem: RoutingProblem, goals: list[int], data: pyvrp.ProblemData
+def solution_of(
+    data: pyvrp.ProblemData, goals: list[int], orders: list[list[int]]
 ) -> pyvrp.Solution:
-    """A start for a large problem, built in milliseconds: each goal on the capable vehicle
-    whose start is nearest (in its flight time), each vehicle's goals in nearest-neighbour
-    order. Windows, payloads and endurance are left to PyVRP's penalties."""
-    matrices, profile_of = _profiles(problem, goals)
-    n_v, n_g = problem.n_vehicles, len(goals)
-    from_start = np.stack([matrices[profile_of[v]][v, n_v : n_v + n_g] for v in range(n_v)])
-    owner = np.argmin(from_start, axis=0)
-    usable = from_start[owner, np.arange(n_g)] < BIG
-    routes = []
-    for v in range(n_v):
-        left = {int(i) for i in np.flatnonzero((owner == v) & usable)}
-        if not left:
-            continue
-        mat, here, order = matrices[profile_of[v]], v, []
-        while left:
-            nxt = min(left, key=lambda i: int(mat[here, n_v + i]))
-            order.append(nxt)
-            left.discard(nxt)
-            here = n_v + nxt
-        visits = [pyvrp.Activity(pyvrp.ActivityType.CLIENT, i) for i in order]
-        routes.append(pyvrp.Route(data, visits, v))
+    """PyVRP's solution of goal orders per vehicle (goal numbers of the problem)."""
+    client = {g: i for i, g in enumerate(goals)}
+    routes = [
+        pyvrp.Route(data, [pyvrp.Activity(pyvrp.ActivityType.CLIENT, client[g]) for g in o], v)
+        for v, o in enumerate(orders)
+        if o
+    ]
     return pyvrp.Solution(data, routes)
 
 
@@ -255,20 +247,15 @@ def solve_orders(
         return orders
     deadline = time.perf_counter() + time_limit_s
     data = build_data(problem, goals, deadline_s)
-    # PyVRP's default start, a local search from a random solution, is a little better on
-    # small problems but is not bounded by the time limit (seconds on a thousand goals);
-    # large problems start from a greedy solution instead
-    big = len(goals) > RANDOM_START_MAX_GOALS
-    result = pyvrp.solve(
-        data,
-        stop=_Stop(
-            deadline, time_limit_s, progress, sum(c.prize for c in data.clients()), len(goals)
-        ),
-        seed=seed,
-        collect_stats=False,
-        display=False,
-        initial_solution=greedy_start(problem, goals, data) if big else None,
-    )
-    for route in result.best.routes():
+    stop = _Stop(deadline, time_limit_s, progress, sum(c.prize for c in data.clients()), len(goals))
+    if len(goals) <= RANDOM_START_MAX_GOALS:
+        # PyVRP's default start, a local search from a random solution: good on small
+        # problems, but not bounded by the time limit (seconds on a thousand goals)
+        best = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False).best
+    else:
+        start = solution_of(data, goals, regret_insertion(problem, goals, deadline, deadline_s))
+        stop.deadline -= POLISH_SHARE * time_limit_s  # time for search_large's last step
+        best = search_large(data, start, stop, seed, deadline, time_limit_s)
+    for route in best.routes():
         orders[route.vehicle_type()] = [goals[a.idx] for a in route if a.is_client()]
     return orders

@@ -1,0 +1,166 @@
+"""A feasible start for a large routing problem: regret insertion that keeps every constraint.
+
+PyVRP's iterated local search improves a solution a few goals at a time; on a thousand goals
+its time goes to repairing a poor start (late goals, overfull vehicles) rather than to
+shortening routes. This builds routes goal by goal instead: each step takes the goal whose best
+insertion (the least added flight time over every allowed vehicle and position) beats its
+second best by the most (regret-2: a goal few vehicles can take goes first) and puts it there.
+An insertion is taken only if it keeps the route feasible: the vehicle's capabilities (the
+allowed pairs), its payload, every time window on the route (by each stop's push-forward
+slack), its endurance and the deadline of a makespan search. Times are from a take-off at 0,
+which only overstates a route's duration (the schedule later takes off as late as helps), so
+a route built here is feasible.
+Goals that fit nowhere are left out: the solver may still place them.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gcs.routing.feasible import TIME_TOL_S, allowed_pairs
+from gcs.routing.problem import RoutingProblem
+
+NEAR_VEHICLES = 12
+"""Vehicles a goal may be inserted into: those with the nearest starts (in flight time)."""
+
+
+class _Route:
+    """One vehicle's route under construction: its points and the times of a take-off at 0."""
+
+    def __init__(self, problem: RoutingProblem, v: int, end_by_s: float) -> None:
+        veh = problem.vehicles[v]
+        self.v = v
+        self.cost = problem.vehicle_cost_m(v)
+        self.speed = veh.speed_mps
+        self.back = veh.return_to == "start"
+        self.end_by = min(veh.endurance_s, end_by_s)  # from a take-off at 0
+        self.capacity = veh.payload_kg
+        self.load = 0.0
+        self.points: list[int] = []
+
+    def times(
+        self, service: NDArray[np.float64], early: NDArray[np.float64], late: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], NDArray[np.int64]]:
+        """Per gap k (after stop k, stop 0 the start): departure from stop k, arrival at the
+        next stop (or the end), how much that arrival may be pushed later, and the next
+        point (-1 for the end of an open route)."""
+        pts = self.points
+        dep = np.zeros(len(pts) + 1)
+        arr_next = np.zeros(len(pts) + 1)
+        start = np.zeros(len(pts))
+        here, t = self.v, 0.0
+        for i, p in enumerate(pts):
+            a = t + float(self.cost[here, p]) / self.speed
+            arr_next[i] = a
+            start[i] = max(a, early[i])
+            t = start[i] + service[i]
+            dep[i + 1] = t
+            here = p
+        end = t + (float(self.cost[here, self.v]) / self.speed if self.back and pts else 0.0)
+        arr_next[len(pts)] = end
+        push = np.empty(len(pts) + 1)
+        push[len(pts)] = self.end_by - end
+        for i in range(len(pts) - 1, -1, -1):
+            wait = start[i] - arr_next[i]
+            push[i] = wait + min(late[i] - start[i], push[i + 1])
+        nxt = np.array([*pts, self.v if self.back else -1], dtype=np.int64)
+        return dep, arr_next, push, nxt
+
+
+def _near_vehicles(
+    problem: RoutingProblem, allowed: NDArray[np.bool_], gs: NDArray[np.int64]
+) -> NDArray[np.bool_]:
+    """(V, G) allowed pairs of the goals ``gs``, kept only for the NEAR_VEHICLES vehicles whose
+    start is the fewest seconds of flight from the goal: a far vehicle's route is rarely a
+    goal's best, and leaving it out keeps each step's work small."""
+    n_v = problem.n_vehicles
+    if n_v <= NEAR_VEHICLES:
+        return allowed
+    out = np.stack(
+        [problem.vehicle_cost_m(v)[v, n_v + gs] / problem.vehicles[v].speed_mps for v in range(n_v)]
+    )
+    rank = np.argsort(np.argsort(np.where(allowed, out, np.inf), axis=0), axis=0)
+    return allowed & (rank < NEAR_VEHICLES)
+
+
+def regret_insertion(
+    problem: RoutingProblem,
+    goals: list[int],
+    stop_at: float = math.inf,
+    end_by_s: float = math.inf,
+) -> list[list[int]]:
+    """Goal orders per vehicle (goal numbers of ``problem``) built by regret insertion, every
+    route ending by ``end_by_s``; goals of ``goals`` that fit in no route, or are still left
+    at ``stop_at`` (a ``time.perf_counter`` time), are in none."""
+    n_v = problem.n_vehicles
+    allowed, _ = allowed_pairs(problem)
+    gs = np.array(goals, dtype=np.int64)
+    near = _near_vehicles(problem, allowed[:, gs], gs)
+    service = np.array([problem.goals[g].service_s for g in goals])
+    early = np.array([problem.goals[g].earliest_s for g in goals])
+    late = np.array([problem.goals[g].latest_s for g in goals])
+    payload = np.array([problem.goals[g].payload_kg for g in goals])
+    routes = [_Route(problem, v, end_by_s) for v in range(n_v)]
+    members: list[list[int]] = [[] for _ in range(n_v)]  # indices into goals, in route order
+    n = len(goals)
+    best = np.full((n, n_v), np.inf)
+    pos = np.zeros((n, n_v), dtype=np.int64)
+    left = np.ones(n, dtype=bool)
+
+    def refresh(v: int) -> None:
+        r, idx = routes[v], np.flatnonzero(left & near[v])
+        best[:, v] = np.inf
+        if not len(idx):
+            return
+        m = members[v]
+        dep, arr_next, push, nxt = r.times(service[m], early[m], late[m])
+        ok_load = r.load + payload[idx] <= r.capacity + 1e-9
+        idx = idx[ok_load]
+        if not len(idx):
+            return
+        here = np.array([r.v, *r.points], dtype=np.int64)
+        gp = n_v + gs[idx]
+        to = np.where(nxt >= 0, nxt, r.v)  # an open route's end: no flight, zeroed below
+        t_in = r.cost[np.ix_(here, gp)] / r.speed  # (K, m): into the goal after stop k
+        t_out = np.ascontiguousarray(r.cost[np.ix_(gp, to)].T) / r.speed  # out to stop k+1
+        direct = r.cost[here, to] / r.speed
+        if not r.back:
+            t_out[-1] = 0.0
+            direct[-1] = 0.0
+        start = np.maximum(dep[:, None] + t_in, early[idx])
+        ok = start <= late[idx] + TIME_TOL_S
+        # the next stop is reached that much later: within its push-forward slack
+        ok &= start + t_out <= (push + arr_next + TIME_TOL_S)[:, None] - service[idx]
+        added = np.where(ok, t_in + t_out - direct[:, None], np.inf)
+        k = np.argmin(added, axis=0)
+        best[idx, v] = added[k, np.arange(len(idx))]
+        pos[idx, v] = k
+
+    for v in range(n_v):
+        refresh(v)
+    for _ in range(n):
+        live = np.flatnonzero(left)
+        if not len(live) or time.perf_counter() > stop_at:
+            break
+        b = best[live]
+        two = np.partition(b, 1, axis=1)[:, :2] if n_v > 1 else np.hstack([b, b + np.inf])
+        feasible = np.isfinite(two[:, 0])
+        if not feasible.any():
+            break
+        regret = np.subtract(two[:, 1], two[:, 0], out=np.full(len(live), -np.inf), where=feasible)
+        # the largest regret; among equal ones (e.g. one vehicle only) the cheapest
+        top = np.flatnonzero(regret == regret.max())
+        i = int(live[top[np.argmin(two[top, 0])]])
+        v = int(np.argmin(best[i]))
+        k = int(pos[i, v])
+        r = routes[v]
+        r.points.insert(k, n_v + int(gs[i]))
+        members[v].insert(k, i)
+        r.load += float(payload[i])
+        left[i] = False
+        refresh(v)
+    return [[goals[i] for i in m] for m in members]
