@@ -31,13 +31,14 @@ NEAR_VEHICLES = 12
 class _Route:
     """One vehicle's route under construction: its points and the times of a take-off at 0."""
 
-    def __init__(self, problem: RoutingProblem, v: int, end_by_s: float) -> None:
+    def __init__(self, problem: RoutingProblem, v: int, end_by_s: float, pad_s: float) -> None:
         veh = problem.vehicles[v]
         self.v = v
         self.cost = problem.vehicle_cost_m(v)
         self.speed = veh.speed_mps
         self.back = veh.return_to == "start"
-        self.end_by = min(veh.endurance_s, end_by_s)  # from a take-off at 0
+        self.end_by = min(veh.endurance_s, end_by_s) - pad_s  # from a take-off at 0
+        self.pad = pad_s
         self.capacity = veh.payload_kg
         self.load = 0.0
         self.points: list[int] = []
@@ -54,13 +55,14 @@ class _Route:
         start = np.zeros(len(pts))
         here, t = self.v, 0.0
         for i, p in enumerate(pts):
-            a = t + float(self.cost[here, p]) / self.speed
+            a = t + float(self.cost[here, p]) / self.speed + self.pad
             arr_next[i] = a
             start[i] = max(a, early[i])
             t = start[i] + service[i]
             dep[i + 1] = t
             here = p
-        end = t + (float(self.cost[here, self.v]) / self.speed if self.back and pts else 0.0)
+        back = float(self.cost[here, self.v]) / self.speed + self.pad
+        end = t + (back if self.back and pts else 0.0)
         arr_next[len(pts)] = end
         push = np.empty(len(pts) + 1)
         push[len(pts)] = self.end_by - end
@@ -92,19 +94,22 @@ def regret_insertion(
     goals: list[int],
     stop_at: float = math.inf,
     end_by_s: float = math.inf,
+    pad_s: float = 0.0,
 ) -> list[list[int]]:
     """Goal orders per vehicle (goal numbers of ``problem``) built by regret insertion, every
     route ending by ``end_by_s``; goals of ``goals`` that fit in no route, or are still left
-    at ``stop_at`` (a ``time.perf_counter`` time), are in none."""
+    at ``stop_at`` (a ``time.perf_counter`` time), are in none. ``pad_s`` is added to every
+    leg and service and taken off every limit: the routes stay feasible once a solver has
+    rounded each of those times up by as much."""
     n_v = problem.n_vehicles
     allowed, _ = allowed_pairs(problem)
     gs = np.array(goals, dtype=np.int64)
     near = _near_vehicles(problem, allowed[:, gs], gs)
-    service = np.array([problem.goals[g].service_s for g in goals])
+    service = np.array([problem.goals[g].service_s for g in goals]) + pad_s
     early = np.array([problem.goals[g].earliest_s for g in goals])
-    late = np.array([problem.goals[g].latest_s for g in goals])
+    late = np.array([problem.goals[g].latest_s for g in goals]) - pad_s
     payload = np.array([problem.goals[g].payload_kg for g in goals])
-    routes = [_Route(problem, v, end_by_s) for v in range(n_v)]
+    routes = [_Route(problem, v, end_by_s, pad_s) for v in range(n_v)]
     members: list[list[int]] = [[] for _ in range(n_v)]  # indices into goals, in route order
     n = len(goals)
     best = np.full((n, n_v), np.inf)
@@ -131,10 +136,13 @@ def regret_insertion(
         if not r.back:
             t_out[-1] = 0.0
             direct[-1] = 0.0
-        start = np.maximum(dep[:, None] + t_in, early[idx])
+        pad = np.full(len(here), pad_s)
+        if not r.back:
+            pad[-1] = 0.0
+        start = np.maximum(dep[:, None] + t_in + pad_s, early[idx])
         ok = start <= late[idx] + TIME_TOL_S
         # the next stop is reached that much later: within its push-forward slack
-        ok &= start + t_out <= (push + arr_next + TIME_TOL_S)[:, None] - service[idx]
+        ok &= start + t_out + pad[:, None] <= (push + arr_next + TIME_TOL_S)[:, None] - service[idx]
         added = np.where(ok, t_in + t_out - direct[:, None], np.inf)
         k = np.argmin(added, axis=0)
         best[idx, v] = added[k, np.arange(len(idx))]

@@ -253,7 +253,11 @@ def solve_orders(
         # problems, but not bounded by the time limit (seconds on a thousand goals)
         best = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False).best
     else:
-        start = solution_of(data, goals, regret_insertion(problem, goals, deadline, deadline_s))
+        start = solution_of(
+            data,
+            goals,
+            regret_insertion(problem, goals, deadline, deadline_s, 1.0 / TIME_UNITS_PER_S),
+        )
         stop.deadline -= POLISH_SHARE * time_limit_s  # time for search_large's last step
         best = search_large(data, start, stop, seed, deadline, time_limit_s)
     for route in best.routes():
