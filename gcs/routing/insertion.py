@@ -75,18 +75,23 @@ class _Route:
 
 def _near_vehicles(
     problem: RoutingProblem, allowed: NDArray[np.bool_], gs: NDArray[np.int64]
-) -> NDArray[np.bool_]:
-    """(V, G) allowed pairs of the goals ``gs``, kept only for the NEAR_VEHICLES vehicles whose
-    start is the fewest seconds of flight from the goal: a far vehicle's route is rarely a
-    goal's best, and leaving it out keeps each step's work small."""
-    n_v = problem.n_vehicles
-    if n_v <= NEAR_VEHICLES:
-        return allowed
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Per goal of ``gs``, the NEAR_VEHICLES allowed vehicles whose start is the fewest seconds
+    of flight away: (G, K) vehicle numbers (-1: none), and (V, G) each pair's place in that
+    row (-1: not near). A far vehicle's route is rarely a goal's best, and leaving it out
+    keeps each step's work small."""
+    n_v, n = allowed.shape
     out = np.stack(
         [problem.vehicle_cost_m(v)[v, n_v + gs] / problem.vehicles[v].speed_mps for v in range(n_v)]
     )
-    rank = np.argsort(np.argsort(np.where(allowed, out, np.inf), axis=0), axis=0)
-    return allowed & (rank < NEAR_VEHICLES)
+    order = np.argsort(np.where(allowed, out, np.inf), axis=0, kind="stable")
+    order = order[: min(NEAR_VEHICLES, n_v)].T
+    valid = np.take_along_axis(allowed.T, order, axis=1)
+    vehicles = np.where(valid, order, -1)
+    slot = np.full((n_v, n), -1, dtype=np.int64)
+    g_idx, s_idx = np.nonzero(valid)
+    slot[vehicles[g_idx, s_idx], g_idx] = s_idx
+    return vehicles, slot
 
 
 def regret_insertion(
@@ -104,7 +109,7 @@ def regret_insertion(
     n_v = problem.n_vehicles
     allowed, _ = allowed_pairs(problem)
     gs = np.array(goals, dtype=np.int64)
-    near = _near_vehicles(problem, allowed[:, gs], gs)
+    vehicles, slot = _near_vehicles(problem, allowed[:, gs], gs)
     service = np.array([problem.goals[g].service_s for g in goals]) + pad_s
     early = np.array([problem.goals[g].earliest_s for g in goals])
     late = np.array([problem.goals[g].latest_s for g in goals]) - pad_s
@@ -112,13 +117,15 @@ def regret_insertion(
     routes = [_Route(problem, v, end_by_s, pad_s) for v in range(n_v)]
     members: list[list[int]] = [[] for _ in range(n_v)]  # indices into goals, in route order
     n = len(goals)
-    best = np.full((n, n_v), np.inf)
-    pos = np.zeros((n, n_v), dtype=np.int64)
+    width = vehicles.shape[1]
+    best = np.full((n, width), np.inf)  # least added flight time per near vehicle
+    pos = np.zeros((n, width), dtype=np.int64)  # and the stop it goes after
     left = np.ones(n, dtype=bool)
 
     def refresh(v: int) -> None:
-        r, idx = routes[v], np.flatnonzero(left & near[v])
-        best[:, v] = np.inf
+        mine = np.flatnonzero(slot[v] >= 0)
+        best[mine, slot[v, mine]] = np.inf
+        r, idx = routes[v], mine[left[mine]]
         if not len(idx):
             return
         m = members[v]
@@ -145,8 +152,8 @@ def regret_insertion(
         ok &= start + t_out + pad[:, None] <= (push + arr_next + TIME_TOL_S)[:, None] - service[idx]
         added = np.where(ok, t_in + t_out - direct[:, None], np.inf)
         k = np.argmin(added, axis=0)
-        best[idx, v] = added[k, np.arange(len(idx))]
-        pos[idx, v] = k
+        best[idx, slot[v, idx]] = added[k, np.arange(len(idx))]
+        pos[idx, slot[v, idx]] = k
 
     for v in range(n_v):
         refresh(v)
@@ -155,7 +162,7 @@ def regret_insertion(
         if not len(live) or time.perf_counter() > stop_at:
             break
         b = best[live]
-        two = np.partition(b, 1, axis=1)[:, :2] if n_v > 1 else np.hstack([b, b + np.inf])
+        two = np.partition(b, 1, axis=1)[:, :2] if width > 1 else np.hstack([b, b + np.inf])
         feasible = np.isfinite(two[:, 0])
         if not feasible.any():
             break
@@ -163,8 +170,8 @@ def regret_insertion(
         # the largest regret; among equal ones (e.g. one vehicle only) the cheapest
         top = np.flatnonzero(regret == regret.max())
         i = int(live[top[np.argmin(two[top, 0])]])
-        v = int(np.argmin(best[i]))
-        k = int(pos[i, v])
+        j = int(np.argmin(best[i]))
+        v, k = int(vehicles[i, j]), int(pos[i, j])
         r = routes[v]
         r.points.insert(k, n_v + int(gs[i]))
         members[v].insert(k, i)
