@@ -3,14 +3,15 @@
 PyVRP's iterated local search improves a solution a few goals at a time; on a thousand goals
 its time goes to repairing a poor start (late goals, overfull vehicles) rather than to
 shortening routes. This builds routes goal by goal instead: each step takes the goal whose best
-insertion (the least added flight time over every allowed vehicle and position) beats its
-second best by the most (regret-2: a goal few vehicles can take goes first) and puts it there.
+insertion (the least added flight time, over the allowed vehicles whose starts are nearest and
+every position) beats its second best by the most (regret-2: a goal few vehicles can take goes
+first) and puts it there.
 An insertion is taken only if it keeps the route feasible: the vehicle's capabilities (the
 allowed pairs), its payload, every time window on the route (by each stop's push-forward
 slack), its endurance and the deadline of a makespan search. Times are from a take-off at 0,
 which only overstates a route's duration (the schedule later takes off as late as helps), so
-a route built here is feasible.
-Goals that fit nowhere are left out: the solver may still place them.
+a route built here is feasible. Goals that fit nowhere are left out: the solver may still
+place them.
 """
 
 from __future__ import annotations

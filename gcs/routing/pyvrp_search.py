@@ -1,8 +1,8 @@
 """PyVRP's iterated local search set for a large problem, from a given feasible start.
 
-PyVRP's defaults suit a search that has time for many thousands of iterations. Within a few
-seconds on a thousand goals it gets a few hundred, and most go to wide perturbations and to an
-exhaustive local search of the whole solution on every new best. Here the start (already
+PyVRP's defaults suit a search that has time for many thousands of iterations. On a large
+problem within a few seconds it gets far fewer, and their time goes to wide perturbations and
+to an exhaustive local search of the whole solution on every new best. Here the start (already
 feasible, see :mod:`gcs.routing.insertion`) gets one exhaustive local search, then the
 iterations are made small and cheap: fewer neighbours per goal, few perturbed goals, no
 exhaustive search on each new best. A last exhaustive search of the best solution puts back
