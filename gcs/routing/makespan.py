@@ -11,6 +11,7 @@ the runs. The result is the complete solution with the smallest makespan seen.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import numpy as np
@@ -62,6 +63,7 @@ def solve_makespan(
 ) -> list[list[int]]:
     """Goal orders per vehicle that serve the most goals and, among those, end earliest."""
     share_s = time_limit_s / (PROBES + 2)
+    end = time.perf_counter() + time_limit_s
     best = pyvrp_model.solve_orders(problem, goals, 2 * share_s, None, seed)
     n_best, hi, _ = _score(problem, best)
     if progress is not None and math.isfinite(hi):
@@ -69,6 +71,8 @@ def solve_makespan(
     lo = _lower_bound_s(problem, allowed, goals)
     for _ in range(PROBES):
         if not math.isfinite(hi) or hi - lo <= GAP_REL * hi:
+            break
+        if time.perf_counter() + 0.5 * share_s > end:  # the runs so far overran their shares
             break
         mid = 0.5 * (lo + hi)
         orders = pyvrp_model.solve_orders(problem, goals, share_s, None, seed, mid)

@@ -39,6 +39,8 @@ NO_LIMIT = (1 << 62) - 1
 RANDOM_START_MAX_GOALS = 300
 """Up to this many goals the search starts from PyVRP's own (random, improved) solution;
 above, from regret insertion and with cheaper iterations (:mod:`gcs.routing.pyvrp_search`)."""
+SEARCH_SHARE = 0.3
+"""Share of a large problem's time limit kept for the search: the insertion stops before."""
 POLISH_SHARE = 0.05
 """Share of a large problem's time limit kept for the last local search of its best."""
 PROGRESS_EVERY_S = 0.5
@@ -253,13 +255,16 @@ def solve_orders(
         # problems, but not bounded by the time limit (seconds on a thousand goals)
         best = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False).best
     else:
+        insert_by = deadline - SEARCH_SHARE * time_limit_s
+        pad_s = 1.0 / TIME_UNITS_PER_S
         start = solution_of(
-            data,
-            goals,
-            regret_insertion(problem, goals, deadline, deadline_s, 1.0 / TIME_UNITS_PER_S),
+            data, goals, regret_insertion(problem, goals, insert_by, deadline_s, pad_s)
         )
         stop.deadline -= POLISH_SHARE * time_limit_s  # time for search_large's last step
-        best = search_large(data, start, stop, seed, deadline, time_limit_s)
+        if time.perf_counter() < stop.deadline:
+            best = search_large(data, start, stop, seed, deadline, time_limit_s)
+        else:  # no time left to search (a makespan probe on a busy machine)
+            best = start
     for route in best.routes():
         orders[route.vehicle_type()] = [goals[a.idx] for a in route if a.is_client()]
     return orders
