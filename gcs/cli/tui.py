@@ -26,7 +26,9 @@ def add_parser(subparsers: Any) -> None:
         description=(
             "Operator console: map, fleet table, cost matrix and event log; plan, assign, "
             "upload, go, hold, land, return to launch and abort by key or command palette "
-            "(ctrl+p). Without --connect it starts sitl-sim for the mission's agents."
+            '(ctrl+p). A routes mission ([planner] assignment = "routes") shows each '
+            "vehicle's route and the goals served; R re-routes the goals left after a loss. "
+            "Without --connect it starts sitl-sim for the mission's agents."
         ),
     )
     p.add_argument("mission", help="mission file (TOML)")
