@@ -1,6 +1,7 @@
 """The start of large routing problems (gcs.routing.insertion), in-process: the routes regret
 insertion builds keep every constraint (capabilities, payloads, time windows, endurance,
-a makespan deadline), and a goal only one vehicle can serve goes to that vehicle."""
+a makespan deadline), and a goal only one vehicle can serve goes to that vehicle; the large
+search's neighbourhoods are the nearest goals."""
 
 from __future__ import annotations
 
@@ -89,3 +90,23 @@ def test_insertion_keeps_a_deadline_and_stops_at_its_time() -> None:
         assert route.end_s - route.depart_s <= 150.0 + 1e-6 or not order
         assert route.end_s <= 150.0 + 1e-6
     assert regret_insertion(problem, list(range(20)), stop_at=0.0) == [[], [], []]
+
+
+def test_the_large_search_neighbours_are_the_nearest_goals_nearest_first() -> None:
+    """Each goal's neighbours: the NEIGHBOURS other goals nearest it, never itself."""
+    from gcs.routing.pyvrp_model import build_data
+    from gcs.routing.pyvrp_search import NEIGHBOURS, neighbours
+
+    goals = [RouteGoal(f"g{g}") for g in range(NEIGHBOURS + 10)]
+    problem = _problem(_fleet(), goals, 2)
+    n_v = problem.n_vehicles
+    near = neighbours(build_data(problem, list(range(len(goals)))))
+    cost = problem.cost_m[n_v:, n_v:]
+    for act, found in near.items():
+        got = [a.idx for a in found]
+        assert act.idx not in got and len(got) == NEIGHBOURS
+        # nearest first, up to PyVRP's rounding of the times to 0.01 s (0.05 m at 5 m/s)
+        d = cost[act.idx, got]
+        assert (np.diff(d) >= -0.1).all()
+        rest = np.setdiff1d(np.arange(len(goals)), [*got, act.idx])
+        assert d.max() <= cost[act.idx, rest].min() + 0.1

@@ -4,25 +4,25 @@ PyVRP's defaults suit a search that has time for many thousands of iterations. O
 problem within a few seconds it gets far fewer, and their time goes to wide perturbations and
 to an exhaustive local search of the whole solution on every new best. Here the start (already
 feasible, see :mod:`gcs.routing.insertion`) gets one exhaustive local search, then the
-iterations are made small and cheap: fewer neighbours per goal, few perturbed goals, no
-exhaustive search on each new best. A last exhaustive search of the best solution puts back
-goals a cheap iteration may have left out, and is kept only if it is feasible and better.
+iterations are made small and cheap: fewer neighbours per goal (by distance only), few
+perturbed goals, no exhaustive search on each new best. A last exhaustive search of the best
+solution puts back goals a cheap iteration may have left out, kept only if feasible and
+better.
 """
 
 from __future__ import annotations
 
 import time
 
+import numpy as np
 import pyvrp
 from pyvrp.IteratedLocalSearch import IteratedLocalSearch, IteratedLocalSearchParams
 from pyvrp.PenaltyManager import PenaltyManager, PenaltyParams
 from pyvrp.search import (
     OPERATORS,
     LocalSearch,
-    NeighbourhoodParams,
     PerturbationManager,
     PerturbationParams,
-    compute_neighbours,
 )
 from pyvrp.stop import StoppingCriterion
 
@@ -32,6 +32,32 @@ MAX_PERTURBED = 5
 """Goals an iteration perturbs at most (PyVRP's default: 25)."""
 START_SEARCH_SHARE = 0.4
 """The start's exhaustive search runs only if this share of the time limit is left."""
+
+
+def neighbours(data: pyvrp.ProblemData) -> dict[pyvrp.Activity, list[pyvrp.Activity]]:
+    """The NEIGHBOURS goals nearest each goal, nearest first (the shorter way between them, on
+    the matrix of any profile). PyVRP's own neighbourhood also weighs waits and lateness, and
+    takes several times as long to build; its search is no better for it within seconds."""
+    locs = np.array([c.location for c in data.clients()], dtype=np.int64)
+    n = len(locs)
+    near = np.full((n, n), np.iinfo(np.int64).max)
+    block = n > 0 and bool((locs == np.arange(locs[0], locs[0] + n)).all())
+    for profile in range(data.num_profiles):
+        full = data.distance_matrix(profile)
+        m = (
+            full[locs[0] : locs[0] + n, locs[0] : locs[0] + n]
+            if block
+            else full[np.ix_(locs, locs)]
+        )
+        near = np.minimum(near, np.minimum(m, m.T))
+    np.fill_diagonal(near, np.iinfo(np.int64).max)
+    k = min(NEIGHBOURS, n - 1)
+    acts = [pyvrp.Activity(pyvrp.ActivityType.CLIENT, i) for i in range(n)]
+    if k <= 0:
+        return {a: [] for a in acts}
+    idx = np.argpartition(near, k - 1, axis=1)[:, :k]
+    idx = np.take_along_axis(idx, np.argsort(np.take_along_axis(near, idx, axis=1)), axis=1)
+    return {acts[i]: [acts[int(j)] for j in row] for i, row in enumerate(idx)}
 
 
 def search_large(
@@ -47,9 +73,8 @@ def search_large(
     less than START_SEARCH_SHARE of the limit is left, the last one after ``deadline``
     (``time.perf_counter``)."""
     rng = pyvrp.RandomNumberGenerator(seed=seed)
-    neighbours = compute_neighbours(data, NeighbourhoodParams(num_neighbours=NEIGHBOURS))
     perturb = PerturbationManager(PerturbationParams(1, MAX_PERTURBED))
-    ls = LocalSearch(data, rng, neighbours, perturb)
+    ls = LocalSearch(data, rng, neighbours(data), perturb)
     for op in OPERATORS:
         if op.supports(data):
             ls.add_operator(op(data))
