@@ -236,3 +236,33 @@ def test_a_large_problem_starts_from_regret_insertion_and_keeps_capabilities() -
     for r in sol.routes:
         assert all(g % 5 != 0 or r.vehicle < 2 for g in r.goals)  # "cam" goals: v0, v1 only
     assert sol.sum_flight_s <= start.distance() / 100.0 + 1e-6  # PyVRP's units: 0.01 s
+
+
+@pytest.mark.parametrize("n_g", [20, 320])
+def test_makespan_gives_a_large_problems_first_run_half_the_limit(
+    n_g: int, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The makespan bisection's first (unbounded) run must serve every goal, and every probe
+    as many: above RANDOM_START_MAX_GOALS it gets half the limit (a 1000-goal run with an
+    eighth of 3 s left goals unserved), the probes share the rest."""
+    from gcs.routing import makespan, pyvrp_model
+
+    limits: list[float] = []
+    real = pyvrp_model.solve_orders
+
+    def recording(problem: RoutingProblem, goals: list[int], limit_s: float, *a: object):  # type: ignore[no-untyped-def]
+        limits.append(limit_s)
+        return real(problem, goals, min(limit_s, 0.2), *a)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(pyvrp_model, "solve_orders", recording)
+    rng = np.random.default_rng(1)
+    xy = [(float(x), float(y)) for x, y in rng.uniform(0.0, 100.0, size=(2 + n_g, 2))]
+    vehicles = [RouteVehicle("a"), RouteVehicle("b")]
+    pb = _line_problem(vehicles, [RouteGoal(f"g{g}") for g in range(n_g)], xy,
+                       objective="makespan")  # fmt: skip
+    allowed = np.ones((2, n_g), dtype=bool)
+    makespan.solve_makespan(pb, allowed, list(range(n_g)), 4.0)
+    large = n_g > pyvrp_model.RANDOM_START_MAX_GOALS
+    assert limits[0] == pytest.approx(2.0 if large else 1.0)
+    assert 2 <= len(limits) <= 1 + (makespan.PROBES_LARGE if large else makespan.PROBES)
+    assert all(s == pytest.approx(1.0 if large else 0.5) for s in limits[1:])

@@ -5,7 +5,8 @@ every goal be served with every route ending by T?" is a PyVRP run with T as the
 vehicle's shift (the flight-time sum still ordering the routes within it). The first run has no
 deadline and gives an upper bound; the lower bound is the longest single-goal route the best
 vehicle flies for any goal; each probe halves the gap, and the time limit is shared between
-the runs. The result is the complete solution with the smallest makespan seen.
+the runs (a large problem's first run gets half of it, since every probe must serve as
+many goals as it did). The result is the complete solution with the smallest makespan seen.
 """
 
 from __future__ import annotations
@@ -23,6 +24,11 @@ from gcs.routing.schedule import route_times, route_violations
 
 PROBES = 6
 """Bisection runs after the first (unbounded) one."""
+FIRST_SHARE_LARGE = 0.5
+"""Share of the limit the first (unbounded) run of a large problem gets: its search starts
+from an insertion and needs time to serve every goal, and each probe must serve as many."""
+PROBES_LARGE = 2
+"""Bisection runs of a large problem (each must serve every goal in its share)."""
 GAP_REL = 0.005
 """Stop when the bounds are this close (relative to the upper bound)."""
 
@@ -63,13 +69,18 @@ def solve_makespan(
 ) -> list[list[int]]:
     """Goal orders per vehicle that serve the most goals and, among those, end earliest."""
     share_s = time_limit_s / (PROBES + 2)
+    first_s = 2 * share_s
+    if len(goals) > pyvrp_model.RANDOM_START_MAX_GOALS:  # a complete first solution first
+        first_s = FIRST_SHARE_LARGE * time_limit_s
+        share_s = (time_limit_s - first_s) / PROBES_LARGE
     end = time.perf_counter() + time_limit_s
-    best = pyvrp_model.solve_orders(problem, goals, 2 * share_s, None, seed)
+    best = pyvrp_model.solve_orders(problem, goals, first_s, None, seed)
     n_best, hi, _ = _score(problem, best)
     if progress is not None and math.isfinite(hi):
         progress(hi)
     lo = _lower_bound_s(problem, allowed, goals)
-    for _ in range(PROBES):
+    probes = PROBES if len(goals) <= pyvrp_model.RANDOM_START_MAX_GOALS else PROBES_LARGE
+    for _ in range(probes):
         if not math.isfinite(hi) or hi - lo <= GAP_REL * hi:
             break
         if time.perf_counter() + 0.5 * share_s > end:  # the runs so far overran their shares
