@@ -58,3 +58,10 @@ def test_a_routes_flight_killed_mid_route_is_resumed_and_every_goal_served(
     assert "matches the run" in proc.stderr
     assert all(v["landed"] for v in report["vehicles"]), report["vehicles"]
     assert read_state(out)["stage"] == "ended"
+    # a routes checkpoint without its routes (an older gcs wrote it) is refused in one line
+    old = {**read_state(out), "stage": "fly"}
+    del old["routes"]
+    (out / "state.json").write_text(json.dumps(old))
+    refused = gcs("fly", "--resume", str(out))
+    assert_no_traceback(refused)
+    assert refused.returncode == 2 and "missing key 'routes'" in refused.stderr, refused.stderr

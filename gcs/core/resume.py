@@ -97,6 +97,11 @@ def resumed_flight(
         raise ResumeError(f"{run_dir}: this flight has ended, nothing to resume")
     if not any(rec["items"] for rec in state["runs"].values()):
         raise ResumeError(f"{run_dir}: stopped before a plan was recorded: fly it from a new run")
+    if mission.planner.assignment == "routes" and "routes" not in state:
+        raise ResumeError(
+            f"{where}: a routes run without its routes (missing key 'routes': written by an "
+            "older gcs?): fly the goals left from a new run"
+        )
     rec = state["options"]
     check_given(given, rec, where)
     if given.out is not None and given.out.resolve() != folder.path.resolve():
