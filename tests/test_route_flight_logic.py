@@ -9,8 +9,10 @@ from __future__ import annotations
 import dataclasses
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from gcs.core.mission_build import mission_from_items
 from gcs.core.outcome import Outcome, judge
 from gcs.core.route_missions import planned_route_legs, route_mission
 from gcs.core.route_service import RouteService, Stop
@@ -169,6 +171,13 @@ def test_a_route_mission_holds_at_each_stop_and_lands_home() -> None:
         rm = route_mission(rl, mission)
         items = rm.mission.items
         assert rm.end.id == "home" and items[-1].command == MAV_CMD_NAV_LAND
+        # read back from its items (a resume does): every item where the built one is, the
+        # ones without a position (DO_CHANGE_SPEED, a pad wait) where the vehicle is then
+        agent = next(a for a in mission.agents if a.id == rl.legs.agent)
+        back = mission_from_items(agent.id, "home", items, mission.world.geo_origin,
+                                  agent.start_m[2])  # fmt: skip
+        assert np.allclose(back.route_m, rm.mission.route_m, atol=0.02), back.route_m  # 1e-7 deg
+        assert back.goal_seq == rm.mission.goal_seq
         for stop in rm.stops:
             it = items[stop.seq]
             assert it.command == MAV_CMD_NAV_WAYPOINT and it.params[0] == stop.hold_s > 0

@@ -134,12 +134,22 @@ def mission_from_items(
     """
     from gcs.frames import from_degE7
 
-    route: list[Vec3] = []
+    placed: list[Vec3 | None] = []
     for it in items:
+        if it.frame == MAV_FRAME_MISSION:  # NAV_DELAY, DO_CHANGE_SPEED: no position
+            placed.append(None)
+            continue
         relative = it.frame in (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT)
         z_m = geo.mavlink_alt_to_world_z(it.alt_m, relative, home_z_m)
         p = geo.global_to_world(from_degE7(it.lat_e7), from_degE7(it.lon_e7), geo.alt_m + z_m)
-        route.append((float(p[0]), float(p[1]), float(p[2])))
+        placed.append((float(p[0]), float(p[1]), float(p[2])))
+    # an item without a position is where the vehicle is then: the point before it, or on the
+    # pad under the first point (a wait before take-off)
+    first = next((p for p in placed if p is not None), (0.0, 0.0, home_z_m))
+    route: list[Vec3] = []
+    for p in placed:
+        here = p if p is not None else (route[-1] if route else (first[0], first[1], home_z_m))
+        route.append(here)
     goal_seq = len(items) - 1
     if items[-1].command == MAV_CMD_NAV_LAND and len(items) > 1:
         goal_seq -= 1
