@@ -214,3 +214,24 @@ def test_a_hold_waits_for_earliest_s_from_the_earliest_possible_arrival() -> Non
     late = predict(timed, prof).waypoint_times_s[2] + timed.holds_s[1] - 2.0
     assert late >= 30.0  # even the predicted (slower) flight starts the service after 30 s
     assert timed_holds(legs, [(0, 0.0, 1.0), (1, 0.0, 2.0)], mission.flight).holds_s == (1.0, 2.0)
+
+
+def test_a_one_to_one_plan_after_routes_forgets_the_routes() -> None:
+    """The console may plan routes, then open a one-to-one mission of the same fleet: its
+    flight must not be watched nor judged as the old routes."""
+    from gcs.core.fleet import FleetCore
+    from gcs.planning.plan import plan_mission
+    from gcs.tui.route_plan import plan_routes_for
+
+    mission = load_mission(ROUTES)
+    core = FleetCore(mission)
+    planned = plan_routes_for(mission, core.world())
+    core.set_routes(planned.plan, planned.schedule)
+    assert core.route_service is not None and core.routes_end_s > 0
+    one = dataclasses.replace(
+        mission, planner=dataclasses.replace(mission.planner, assignment="one-to-one")
+    )
+    core.mission = one
+    core.set_plan(plan_mission(one, allow_partial=True))
+    assert core.route_service is None and core.route_plan is None and core.routes_end_s == 0
+    assert {r.goal.id for r in core.runs.values() if r.goal} <= {g.id for g in one.goals}

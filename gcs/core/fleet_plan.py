@@ -119,6 +119,11 @@ class FleetPlanning:
         )
         self.changed()
 
+    def clear_routes(self) -> None:
+        """Forget a routes plan (a one-to-one plan or another mission follows it)."""
+        self.route_plan = self.route_schedule = self.route_service = None
+        self.routes_end_s = 0.0
+
     def world(self) -> VoxelWorld:
         """The mission's voxel world (built once)."""
         if self._world is None:
@@ -127,6 +132,7 @@ class FleetPlanning:
 
     def set_plan(self, plan: PlanResult) -> None:
         """Adopt a plan: build every assigned vehicle's mission."""
+        self.clear_routes()
         self.plan_result = plan
         goals = {g.id: g for g in self.mission.goals}
         for run in self.runs.values():

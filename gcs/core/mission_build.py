@@ -147,8 +147,8 @@ def mission_from_items(
     # pad under the first point (a wait before take-off)
     first = next((p for p in placed if p is not None), (0.0, 0.0, home_z_m))
     route: list[Vec3] = []
-    for p in placed:
-        here = p if p is not None else (route[-1] if route else (first[0], first[1], home_z_m))
+    for at in placed:
+        here = at if at is not None else (route[-1] if route else (first[0], first[1], home_z_m))
         route.append(here)
     goal_seq = len(items) - 1
     if items[-1].command == MAV_CMD_NAV_LAND and len(items) > 1:

@@ -99,11 +99,11 @@ class RouteService:
         """The service's state for a checkpoint (``unix_of``: monotonic -> Unix seconds)."""
         return {
             "planned_for": self.planned_for,
-            "given": self._given,
+            "given": {a: list(gs) for a, gs in list(self._given.items())},
             "served": {
                 g: {**asdict(s), "distance_m": s.distance_m if math.isfinite(s.distance_m)
                     else None}
-                for g, s in self.served.items()
+                for g, s in list(self.served.items())
             },
             "watch": {
                 agent: {
@@ -114,7 +114,7 @@ class RouteService:
                     "near_since_boot_s": w.near_since_boot_s,
                     "closest_m": w.closest_m,
                 }
-                for agent, w in self._watch.items()
+                for agent, w in list(self._watch.items())  # a re-routing thread may add one
             },
         }  # fmt: skip
 

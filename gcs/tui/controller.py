@@ -221,7 +221,7 @@ class Controller:
         """The core's in-flight re-assignment from where the vehicles are, with the objective
         of the last plan (the core uploads and flies the new missions itself); for a routes
         mission, the unserved goals re-routed among the vehicles on the ground."""
-        if self.routes is not None:
+        if self.mission is not None and self.mission.planner.assignment == "routes":
             self._run("re-route", lambda: self._need_backend().reroute(self._sink))
             return
 

@@ -141,6 +141,7 @@ class CoreBackend:
                 f"restart gcs tui with {mission.path}"
             )
         agents = {a.id: a for a in mission.agents}
+        self.core.clear_routes()
         self.mission = self.core.mission = mission
         for aid, run in self.core.runs.items():
             run.agent = agents[aid]
@@ -274,6 +275,8 @@ class CoreBackend:
     def replan(self, objective: Objective, log: LogSink) -> tuple[PlanResult, str]:
         """The core's in-flight re-assignment (:meth:`FleetCore.operator_replan`): open goals
         planned from where the vehicles are, new missions uploaded and flown on, recorded."""
+        if self.core.route_service is not None:
+            raise LinkError("the vehicles fly routes: R re-routes them once they landed")
         with self._lock:  # the flight watches do not move while they are re-assigned
             re = self.core.operator_replan(objective)
         assert re.plan is not None
