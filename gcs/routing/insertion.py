@@ -113,6 +113,8 @@ def regret_insertion(
     vehicles, slot = _near_vehicles(problem, allowed[:, gs], gs)
     service = np.array([problem.goals[g].service_s for g in goals]) + pad_s
     early = np.array([problem.goals[g].earliest_s for g in goals])
+    if pad_s > 0:  # the solver rounds a window's opening up to its unit too
+        early = np.ceil(early / pad_s - 1e-9) * pad_s
     late = np.array([problem.goals[g].latest_s for g in goals]) - pad_s
     payload = np.array([problem.goals[g].payload_kg for g in goals])
     routes = [_Route(problem, v, end_by_s, pad_s) for v in range(n_v)]
