@@ -235,3 +235,26 @@ def test_a_one_to_one_plan_after_routes_forgets_the_routes() -> None:
     core.set_plan(plan_mission(one, allow_partial=True))
     assert core.route_service is None and core.route_plan is None and core.routes_end_s == 0
     assert {r.goal.id for r in core.runs.values() if r.goal} <= {g.id for g in one.goals}
+
+
+def test_a_spare_without_a_route_counts_its_times_from_the_go() -> None:
+    """A vehicle with an empty first route is watched from the go too: goals a re-routing
+    gives it are timed from the flight's go, like everyone's."""
+    from gcs.core.fleet import FleetCore
+    from gcs.tui.route_plan import plan_routes_for
+
+    mission = load_mission(ROUTES)
+    core = FleetCore(mission)
+    planned = plan_routes_for(mission, core.world())
+    spare = dataclasses.replace(
+        planned.schedule, routes={a: r for a, r in planned.schedule.routes.items() if a != "A3"}
+    )
+    core.set_routes(planned.plan, spare)
+    rs = core.route_service
+    assert rs is not None and rs.route("A3") == ()
+    rs.update("A3", [sample(0.0, (0.0, -6.5, 0.0), 0)], 100.0, 0.4)  # on its pad at the go
+    assert rs.mission_time_s("A3", 80.0) == 30.0
+    rs.assign("A3", (Stop("P1", 2, (-6.0, 6.0, 1.5), 0.0, False),), since_wall_s=130.0)
+    flown = [sample(31.0, (-6.0, 6.0, 1.5), 2), sample(32.0, (-6.0, 6.0, 1.5), 3)]
+    (ev,) = rs.update("A3", flown, 100.0, 0.4)
+    assert (ev.agent, ev.goal, ev.t_served_s) == ("A3", "P1", 32.0)  # not 1 s (from the upload)

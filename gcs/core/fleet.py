@@ -171,6 +171,11 @@ class FleetCore(FleetPlanning, FleetReassign, FleetReroute):
         """Read every vehicle's new state once and emit what it implies."""
         self.supervisor.poll()
 
+    @property
+    def go_wall_s(self) -> float | None:
+        """When the flight's first vehicle was started (monotonic s; None before the go)."""
+        return min((r.started_wall_s for r in self.runs.values() if r.started_wall_s), default=None)
+
     def assigned_runs(self) -> list[VehicleRun]:
         """Runs of the vehicles that fly to a goal."""
         return [r for r in self.runs.values() if r.assigned]

@@ -109,7 +109,9 @@ class FleetPlanning:
             if rl is not None:
                 rm = route_mission(rl, self.mission)
                 run.goal, run.mission, stops[aid] = rm.end, rm.mission, rm.stops
-        self.route_service = RouteService(stops)
+        # every vehicle is watched from the go, a spare without a route too: its times then
+        # count from the go should a re-routing give it goals
+        self.route_service = RouteService({aid: stops.get(aid, ()) for aid in self.runs})
         self.bus.emit(
             ev.RoutesReady(
                 routes={a: tuple(s.goal for s in st) for a, st in stops.items()},

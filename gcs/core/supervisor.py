@@ -74,8 +74,9 @@ class Supervisor:
             was_airborne = run.airborne
             happened = run.update(snap, samples, acc, core.lost_after_s, now)
             routes = core.route_service
-            if routes is not None and run.started_wall_s is not None:
-                happened += routes.update(aid, samples, run.started_wall_s, acc)
+            since = run.started_wall_s if run.started_wall_s is not None else core.go_wall_s
+            if routes is not None and since is not None:  # a spare: its clock from the go
+                happened += routes.update(aid, samples, since, acc)
             for event in happened:
                 core.bus.emit(event)
             if any(isinstance(e, ev.GoalReached) for e in happened) and run.goal is not None:
