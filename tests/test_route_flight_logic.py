@@ -68,6 +68,10 @@ def test_a_new_route_keeps_what_was_served_and_counts_from_the_go() -> None:
     (ev,) = rs.update("A1", new, 100.0, 0.4)
     assert (ev.goal, ev.t_served_s) == ("P7", 13.0)
     assert rs.planned_for == {"P1": "A1"} and rs.mission_time_s("A1", 60.0) == 10.0
+    # another vehicle takes P1 (A1 was lost): it leaves A1's route, stays unserved
+    rs.assign("A2", (Stop("P1", 1, (0.0, 0.0, 1.0), 0.0, False),), since_wall_s=120.0)
+    assert rs.route("A1") == ("P7",) and rs.route("A2") == ("P1",)
+    assert rs.unserved() == ("P1",) and rs.given("A1") == ("P1", "P7")
 
 
 def test_the_route_watch_survives_a_checkpoint_and_counts_stops_passed_unwatched() -> None:

@@ -119,7 +119,11 @@ async def _fly_lose_and_reroute(tmp_path: Path) -> None:
                 return all(v.landed and not v.armed for v in vs)
 
             await wait_until(pilot, others_down, 60, "A2 and A3 landed and disarmed")
+            left = GOALS - {g for v in app.controller.latest for g in v.served}
             await run_action(pilot, "R", "re-route", 60)
+            view = app.query_one(MapView)  # the map and the panel show the new routes
+            await wait_until(pilot, lambda: set(view._owner) == left, 10, "the new routes shown")
+            assert "A1" not in view._owner.values()
             await wait_until(
                 pilot,
                 lambda: log_has(app, "flight over (served_with_losses)"),

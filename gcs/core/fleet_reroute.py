@@ -19,7 +19,8 @@ from gcs.core import events as ev
 from gcs.core.fleet_commands import FleetCommands
 from gcs.core.route_missions import RouteMission, planned_route_legs, route_mission
 from gcs.errors import GcsError
-from gcs.mission.spec import Vec3
+from gcs.mission.spec import Mission, Vec3
+from gcs.routing.mission_plan import RoutePlan
 from gcs.routing.remaining import remaining_mission
 from gcs.routing.route_deconflict import RouteDeconfliction, deconflict_routes
 
@@ -43,6 +44,9 @@ class FleetReroute(FleetCommands):
 
     reroutes: list[str]
     """Why each re-routing was made (in order)."""
+    last_reroute: tuple[RoutePlan, RouteDeconfliction, Mission] | None = None
+    """The latest re-routing's plan, its routes as flown and the mission it planned (the
+    goals left, the vehicles where they stood)."""
     route_service: RouteService | None
 
     if TYPE_CHECKING:
@@ -104,6 +108,7 @@ class FleetReroute(FleetCommands):
             return None
         self.for_each(list(new), lambda aid: self._fly_route(aid, new[aid]), "reroute")
         self.reroutes.append(reason)
+        self.last_reroute = (plan, dec, rest.mission)
         self.bus.emit(
             ev.Rerouted(
                 reason=reason,

@@ -89,11 +89,16 @@ class RouteService:
 
     def assign(self, agent: str, stops: tuple[Stop, ...], since_wall_s: float) -> None:
         """A new route for ``agent`` (re-routing), watched from ``since_wall_s`` on; what was
-        served stays served, and times stay counted from the flight's go."""
+        served stays served, and times stay counted from the flight's go; its goals leave
+        the route of the vehicle that had them (a lost one)."""
         old = self._watch.get(agent)
         t0 = old.t0_boot_s if old is not None else None
         self._watch[agent] = _Watch(stops, t0_boot_s=t0, since_wall_s=since_wall_s)
         self._given.setdefault(agent, []).extend(x.goal for x in stops)
+        moved = {x.goal for x in stops}
+        for other, w in self._watch.items():  # a goal is on one route at a time
+            if other != agent and any(x.goal in moved for x in w.stops):
+                w.stops = tuple(x for x in w.stops if x.goal not in moved)
 
     def to_json(self, unix_of: Callable[[float], float]) -> dict[str, Any]:
         """The service's state for a checkpoint (``unix_of``: monotonic -> Unix seconds)."""

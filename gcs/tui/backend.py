@@ -14,7 +14,7 @@ from gcs.mission.spec import Mission, Objective
 from gcs.planning.plan_types import PlanResult
 from gcs.routing.mission_plan import RoutePlan
 from gcs.routing.route_deconflict import RouteDeconfliction
-from gcs.tui.view_models import LogEntry, VehicleView
+from gcs.tui.view_models import LogEntry, RoutesModel, VehicleView
 
 LogSink = Callable[[LogEntry], None]
 """Thread-safe callback for progress lines and vehicle events."""
@@ -48,9 +48,10 @@ class FleetBackend(Protocol):
         """A routes mission: upload each vehicle's route (with its start delay) as one
         mission; returns a one-line result."""
 
-    def reroute(self, log: LogSink) -> str:
+    def reroute(self, log: LogSink) -> tuple[RoutesModel, str]:
         """A routes mission: route the goals left unserved again among the vehicles that stand
-        usable on the ground, from where they stand, and fly them; returns a one-line result."""
+        usable on the ground, from where they stand, and fly them; returns the new routes and
+        a one-line result."""
 
     def replan(self, objective: Objective, log: LogSink) -> tuple[PlanResult, str]:
         """Re-assign the open goals in flight from where the vehicles are, with the given

@@ -222,7 +222,13 @@ class Controller:
         of the last plan (the core uploads and flies the new missions itself); for a routes
         mission, the unserved goals re-routed among the vehicles on the ground."""
         if self.mission is not None and self.mission.planner.assignment == "routes":
-            self._run("re-route", lambda: self._need_backend().reroute(self._sink))
+
+            def reroute() -> str:
+                model, detail = self._need_backend().reroute(self._sink)
+                self.post(RoutesReady(model))
+                return detail
+
+            self._run("re-route", reroute)
             return
 
         def job() -> str:

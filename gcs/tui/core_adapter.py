@@ -24,7 +24,8 @@ from gcs.routing.route_deconflict import RouteDeconfliction
 from gcs.signing.key import SigningKey
 from gcs.tui.backend import LogSink, VehicleAction
 from gcs.tui.core_events import entry_of, outcome_entry
-from gcs.tui.view_models import PREDICTION_FRESH_S, LogEntry, VehicleView
+from gcs.tui.route_plan import PlannedRoutes, routes_model
+from gcs.tui.view_models import PREDICTION_FRESH_S, LogEntry, RoutesModel, VehicleView
 
 if TYPE_CHECKING:
     from gcs.core.link_port import LinkPort
@@ -250,7 +251,7 @@ class CoreBackend:
         self.core.upload()
         return f"{len(missions)} routes accepted"
 
-    def reroute(self, log: LogSink) -> str:
+    def reroute(self, log: LogSink) -> tuple[RoutesModel, str]:
         """The goals left unserved routed again among the usable vehicles on the ground
         (:meth:`FleetCore.reroute`), uploaded and flown; LinkError when nothing was (the
         log's alert says why)."""
@@ -267,10 +268,12 @@ class CoreBackend:
         log(LogEntry("info", f"re-routing {len(left)} goals: {', '.join(left)} ..."))
         with self._lock:
             dec = self.core.reroute("operator re-route")
-        if dec is None:
+        if dec is None or self.core.last_reroute is None:
             raise LinkError("no new route (see the alert above)")
         self._outcome_told = False
-        return f"{len(dec.routes)} vehicles fly the {len(left)} goals left"
+        plan, flown, rest = self.core.last_reroute
+        model = routes_model(PlannedRoutes(plan, flown), rest)
+        return model, f"{len(dec.routes)} vehicles fly the {len(left)} goals left"
 
     def replan(self, objective: Objective, log: LogSink) -> tuple[PlanResult, str]:
         """The core's in-flight re-assignment (:meth:`FleetCore.operator_replan`): open goals
