@@ -33,6 +33,7 @@ from sitl_sim.nmpc.avoid_backend import AvoidOpenSolver
 from sitl_sim.nmpc.avoid_ipopt import AvoidIpoptSolver
 from sitl_sim.nmpc.avoid_model import AvoidConfig
 from sitl_sim.nmpc.avoid_solver import AvoidingSolver
+from sitl_sim.nmpc.model import NmpcConfig
 
 FloatArray = np.ndarray[Any, np.dtype[np.float64]]
 
@@ -122,11 +123,24 @@ def fly(
     return np.array(states), np.array(times), gap
 
 
-def measure(count: int, repeats: int) -> dict[str, float]:
-    """Figures of one neighbour count."""
+def tight_config() -> AvoidConfig:
+    """The vehicles' solver with tighter tolerances (``--tight``): PANOC to 1e-6 from the
+    first outer iteration, F2 to 1e-4 m^2 with up to 8 outer iterations. It measures what
+    the accuracy target costs; the vehicles fly the default."""
+    return AvoidConfig(
+        base=NmpcConfig(open_tolerance=1e-6),
+        initial_tolerance=1e-6,
+        delta_tolerance=1e-4,
+        max_outer_iterations=8,
+        max_duration_us=BENCH_BUDGET_US,
+    )
+
+
+def measure(count: int, repeats: int, config: AvoidConfig | None = None) -> dict[str, float]:
+    """Figures of one neighbour count (``config``: the vehicles' solver by default)."""
     reference = PathReference(np.vstack([START_M, END_M]), CRUISE_SPEED_MPS)
     others = crossers(count, reference)
-    config = AvoidConfig(max_duration_us=BENCH_BUDGET_US)
+    config = config or AvoidConfig(max_duration_us=BENCH_BUDGET_US)
     oracle, _, oracle_gap = fly(AvoidIpoptSolver(config), reference, others)
     solver = AvoidOpenSolver(config)
     fly(solver, reference, others)  # warm-up
@@ -163,6 +177,11 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--all-cores", action="store_true", help="do not pin to one core")
     parser.add_argument("--repeats", type=int, default=3, help="closed-loop runs per count")
+    parser.add_argument(
+        "--tight", action="store_true",
+        help="also measure tighter solver tolerances (JSON key avoidance_tight; builds a "
+        "second solver, about a minute the first time)",
+    )  # fmt: skip
     args = parser.parse_args(argv)
     if not args.all_cores:
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
@@ -183,6 +202,11 @@ def main(argv: list[str] | None = None) -> int:
         "load_average_1min": os.getloadavg()[0],
         "cpu_affinity": sorted(os.sched_getaffinity(0)),
     }
+    if args.tight:
+        tight = {str(n): measure(n, args.repeats, tight_config()) for n in COUNTS}
+        print("tighter tolerances (--tight):")
+        print_table(tight)
+        summary["avoidance_tight"] = tight
     print(json.dumps(summary))
     return 0
 
