@@ -224,12 +224,12 @@ def test_a_one_to_one_plan_after_routes_forgets_the_routes() -> None:
     """The console may plan routes, then open a one-to-one mission of the same fleet: its
     flight must not be watched nor judged as the old routes."""
     from gcs.core.fleet import FleetCore
+    from gcs.core.route_missions import plan_flown_routes
     from gcs.planning.plan import plan_mission
-    from gcs.tui.route_plan import plan_routes_for
 
     mission = load_mission(ROUTES)
     core = FleetCore(mission)
-    planned = plan_routes_for(mission, core.world())
+    planned = plan_flown_routes(mission, core.world())
     core.set_routes(planned.plan, planned.schedule)
     assert core.route_service is not None and core.routes_end_s > 0
     one = dataclasses.replace(
@@ -245,11 +245,11 @@ def test_a_spare_without_a_route_counts_its_times_from_the_go() -> None:
     """A vehicle with an empty first route is watched from the go too: goals a re-routing
     gives it are timed from the flight's go, like everyone's."""
     from gcs.core.fleet import FleetCore
-    from gcs.tui.route_plan import plan_routes_for
+    from gcs.core.route_missions import plan_flown_routes
 
     mission = load_mission(ROUTES)
     core = FleetCore(mission)
-    planned = plan_routes_for(mission, core.world())
+    planned = plan_flown_routes(mission, core.world())
     spare = dataclasses.replace(
         planned.schedule, routes={a: r for a, r in planned.schedule.routes.items() if a != "A3"}
     )

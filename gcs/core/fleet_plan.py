@@ -13,14 +13,14 @@ from gcs.core import events as ev
 from gcs.core import reassign as ra
 from gcs.core.mission_build import VehicleMission, build_vehicle_mission
 from gcs.core.monitor import VehicleRun
-from gcs.core.route_missions import planned_route_legs, route_mission
+from gcs.core.route_missions import plan_flown_routes, route_mission
 from gcs.core.route_service import RouteService, Stop
 from gcs.errors import AssignmentError
 from gcs.mission.spec import Mission
 from gcs.planning.plan_types import PlanResult
 from gcs.planning.world import VoxelWorld
 from gcs.routing.mission_plan import RoutePlan
-from gcs.routing.route_deconflict import RouteDeconfliction, deconflict_routes
+from gcs.routing.route_deconflict import RouteDeconfliction
 
 
 def expected_sysids(mission: Mission) -> dict[str, int]:
@@ -85,17 +85,14 @@ class FleetPlanning:
     ) -> RoutePlan:
         """A routes mission: routes, their legs and start delays; goals no route serves
         fail unless allow_partial."""
-        from gcs.routing.mission_plan import plan_routes
-
-        plan = plan_routes(self.mission, world=self.world(), progress=progress)
-        left = plan.solution.unserved
+        planned = plan_flown_routes(self.mission, self.world(), progress, deconflict=deconflict)
+        plan, left = planned.plan, planned.plan.solution.unserved
         if left and not allow_partial:
             why = "; ".join(f"{plan.goals[u.goal]}: {u.reason}" for u in left[:4])
             raise AssignmentError(
                 f"no route serves {len(left)} goal(s) ({why}) (--allow-partial flies the rest)"
             )
-        legs = planned_route_legs(plan, self.mission, self.world())
-        self.set_routes(plan, deconflict_routes(legs, self.mission, enabled=deconflict))
+        self.set_routes(plan, planned.schedule)
         return plan
 
     def set_routes(self, plan: RoutePlan, schedule: RouteDeconfliction) -> None:

@@ -17,12 +17,12 @@ from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
 from gcs.core.fleet_commands import FleetCommands
-from gcs.core.route_missions import RouteMission, planned_route_legs, route_mission
+from gcs.core.route_missions import RouteMission, plan_flown_routes, route_mission
 from gcs.errors import GcsError
 from gcs.mission.spec import Mission, Vec3
 from gcs.routing.mission_plan import RoutePlan
 from gcs.routing.remaining import remaining_mission
-from gcs.routing.route_deconflict import RouteDeconfliction, deconflict_routes
+from gcs.routing.route_deconflict import RouteDeconfliction
 
 if TYPE_CHECKING:
     from gcs.core.monitor import VehicleRun
@@ -57,8 +57,6 @@ class FleetReroute(FleetCommands):
         """Route the unserved goals again among the usable vehicles on the ground and fly
         them; the new routes as flown, or None (an Alert says why) when there is nothing to
         fly."""
-        from gcs.routing.mission_plan import plan_routes
-
         routes, link = self.route_service, self.require_link()
         assert routes is not None
         open_ = routes.unserved()
@@ -92,9 +90,10 @@ class FleetReroute(FleetCommands):
         if not rest.mission.goals:
             return None
         try:
-            plan = plan_routes(rest.mission, world=self.world())
-            legs = planned_route_legs(plan, rest.mission, self.world())
-            dec = deconflict_routes(legs, rest.mission, enabled=deconflict, parked_m=parked)
+            planned = plan_flown_routes(
+                rest.mission, self.world(), deconflict=deconflict, parked_m=parked
+            )
+            plan, dec = planned.plan, planned.schedule
         except GcsError as exc:
             self.bus.emit(ev.Alert(message=f"{reason}: re-routing failed: {exc}"))
             return None

@@ -9,14 +9,16 @@ and :class:`gcs.core.route_service.RouteService` watches the stops on the way.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from gcs.core.mission_build import VehicleMission, mission_from_legs
 from gcs.core.route_service import Stop
-from gcs.mission.spec import Goal, Mission
+from gcs.mission.spec import Goal, Mission, Vec3
 from gcs.planning.deconflict.schedule import land_z_m
 from gcs.planning.world import VoxelWorld
 from gcs.routing.mission_plan import RoutePlan
+from gcs.routing.route_deconflict import RouteDeconfliction, deconflict_routes
 from gcs.routing.route_legs import RouteLegs, route_legs
 
 HOME = "home"
@@ -31,6 +33,34 @@ class RouteMission:
     end: Goal
     """Where the route ends: the monitor's goal (``home``, or the last goal with ``stay``)."""
     stops: tuple[Stop, ...]
+
+
+@dataclass(frozen=True)
+class PlannedRoutes:
+    """A routes mission planned for flight: the routes and their legs as flown (delays)."""
+
+    plan: RoutePlan
+    schedule: RouteDeconfliction
+
+
+def plan_flown_routes(
+    mission: Mission,
+    world: VoxelWorld,
+    progress: Callable[[float], None] | None = None,
+    *,
+    deconflict: bool = True,
+    parked_m: Mapping[str, Vec3] | None = None,
+) -> PlannedRoutes:
+    """Routes, their legs and the start delays that keep them apart (``deconflict=False``:
+    predicted and checked only); ``parked_m``: vehicles that stay where they are. What
+    ``gcs fly``, the console and re-routing all fly."""
+    from gcs.routing.mission_plan import plan_routes
+
+    plan = plan_routes(mission, world=world, progress=progress)
+    legs = planned_route_legs(plan, mission, world)
+    return PlannedRoutes(
+        plan, deconflict_routes(legs, mission, enabled=deconflict, parked_m=parked_m)
+    )
 
 
 def planned_route_legs(

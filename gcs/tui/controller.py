@@ -18,6 +18,7 @@ from typing import Any
 from textual.app import App
 from textual.message import Message
 
+from gcs.core.route_missions import PlannedRoutes, plan_flown_routes
 from gcs.errors import GcsError
 from gcs.mission.spec import Mission, Objective, load_mission
 from gcs.planning.deconflict.schedule import Deconfliction
@@ -31,7 +32,7 @@ from gcs.tui.messages import (
     RoutesReady,
     Telemetry,
 )
-from gcs.tui.route_plan import PlannedRoutes, plan_routes_for, routes_line, routes_model
+from gcs.tui.route_plan import routes_line, routes_model
 from gcs.tui.view_models import LogEntry, LogLevel, MapModel, VehicleView
 
 TELEMETRY_PERIOD_S = 0.2
@@ -207,7 +208,7 @@ class Controller:
                 last[0] = time.monotonic()
                 self.log("info", f"routing: best objective {cost_s:.1f} s")
 
-        planned = plan_routes_for(mission, VoxelWorld.from_spec(mission.world), progress)
+        planned = plan_flown_routes(mission, VoxelWorld.from_spec(mission.world), progress)
         model = routes_model(planned, mission)
         self.routes, self.plan, self.plan_flying = planned, None, False
         self.post(RoutesReady(model))

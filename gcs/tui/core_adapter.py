@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any
 
 from gcs.core import events as ev
 from gcs.core.fleet import FleetCore, expected_sysids
+from gcs.core.route_missions import PlannedRoutes
 from gcs.errors import LinkError
 from gcs.link.fleet_link import FleetLink
 from gcs.mission.spec import Mission, Objective
@@ -24,7 +25,7 @@ from gcs.routing.route_deconflict import RouteDeconfliction
 from gcs.signing.key import SigningKey
 from gcs.tui.backend import LogSink, VehicleAction
 from gcs.tui.core_events import entry_of, outcome_entry
-from gcs.tui.route_plan import PlannedRoutes, routes_model
+from gcs.tui.route_plan import routes_model
 from gcs.tui.view_models import PREDICTION_FRESH_S, LogEntry, RoutesModel, VehicleView
 
 if TYPE_CHECKING:
@@ -258,10 +259,9 @@ class CoreBackend:
         routes = self.core.route_service
         if routes is None:
             raise LinkError("nothing to re-route: upload routes (u) and fly them (g) first")
-        if self.core.flying():
-            raise LinkError(
-                f"{', '.join(self.core.flying())} still on their routes: re-route once they landed"
-            )
+        flying = self.core.flying()
+        if flying:
+            raise LinkError(f"{', '.join(flying)} still on their routes: re-route once they landed")
         left = routes.unserved()
         if not left:
             raise LinkError("every goal of the routes is served")

@@ -1,36 +1,12 @@
-"""Routes missions in the console (``[planner] assignment = "routes"``): the plan ``p``
-makes (routes, their flight legs, start delays checked for separation, as ``gcs fly`` plans
-them) and the view model the map and the routes panel draw from it."""
+"""Routes missions in the console (``[planner] assignment = "routes"``): the view model the
+map and the routes panel draw from planned routes
+(:func:`gcs.core.route_missions.plan_flown_routes`, as ``gcs fly`` plans them)."""
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from dataclasses import dataclass
-
-from gcs.core.route_missions import planned_route_legs
+from gcs.core.route_missions import PlannedRoutes
 from gcs.mission.spec import Mission
-from gcs.planning.world import VoxelWorld
-from gcs.routing.mission_plan import RoutePlan, plan_routes
-from gcs.routing.route_deconflict import RouteDeconfliction, deconflict_routes
 from gcs.tui.view_models import RoutesModel, RouteView, Vec3
-
-
-@dataclass(frozen=True)
-class PlannedRoutes:
-    """What the console uploads for a routes mission: the plan and the routes as flown."""
-
-    plan: RoutePlan
-    schedule: RouteDeconfliction
-
-
-def plan_routes_for(
-    mission: Mission, world: VoxelWorld, progress: Callable[[float], None] | None = None
-) -> PlannedRoutes:
-    """Routes, legs and start delays of a routes mission (goals nobody can serve are left
-    out and shown; conflicts the delays leave are shown and refused at upload)."""
-    plan = plan_routes(mission, world=world, progress=progress)
-    legs = planned_route_legs(plan, mission, world)
-    return PlannedRoutes(plan, deconflict_routes(legs, mission, enabled=True))
 
 
 def routes_model(planned: PlannedRoutes, mission: Mission) -> RoutesModel:
