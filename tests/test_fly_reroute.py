@@ -1,8 +1,9 @@
 """A routes mission flown by ``gcs fly`` on real sitl-sim vehicles (loopback UDP), one of which
 loses its motors mid-route (MAV_CMD_INJECT_FAILURE) right after serving its first goal: the
-others fly their routes on, then the goals it left are routed again among them, from where
-they stand, and served. Exit 3 (goals served, with losses); report.json says who served what.
-With re-routing off (``--no-reassign``) the same loss leaves those goals unserved: exit 1."""
+others hold in the air at once, the goals left are routed again among them from where they
+hold, and they fly on, serve them and land on their own pads. Exit 3 (goals served, with
+losses); report.json says who served what. With re-routing off (``--no-reassign``) the same
+loss leaves those goals unserved: exit 1."""
 
 from __future__ import annotations
 
@@ -63,7 +64,15 @@ def test_a_vehicle_lost_mid_route_has_its_goals_rerouted_and_served(tmp_path: Pa
     (loss,) = report["losses"]
     assert loss["agent"] == "A1" and loss["what"] == "crashed"
     vehicles = {v["agent"]: v for v in report["vehicles"]}
-    assert vehicles["A2"]["landed"] and vehicles["A3"]["landed"]
+    # re-routed in the air: A2 and A3 held at the loss, and landed only after the re-routing
+    (held,) = [e for e in events if e["event"] == "info" and "hold to re-route" in e["message"]]
+    assert held["message"] == "A1 crashed: A2, A3 hold to re-route"
+    landed = {e["agent"]: e["t"] for e in events if e["event"] == "landed"}
+    assert set(landed) == {"A2", "A3"} and min(landed.values()) > rerouted["t"]
+    for aid in ("A2", "A3"):  # on their own pads, not where they held
+        v = vehicles[aid]
+        assert v["landed"] and v["landed_offset_m"] < 0.5, v
+        assert v["route"] == v["served"]  # what each served is the route it flew
 
 
 def test_without_rerouting_the_lost_vehicles_goals_stay_unserved(tmp_path: Path) -> None:

@@ -71,7 +71,11 @@ def test_a_new_route_keeps_what_was_served_and_counts_from_the_go() -> None:
     # another vehicle takes P1 (A1 was lost): it leaves A1's route, stays unserved
     rs.assign("A2", (Stop("P1", 1, (0.0, 0.0, 1.0), 0.0, False),), since_wall_s=120.0)
     assert rs.route("A1") == ("P7",) and rs.route("A2") == ("P1",)
-    assert rs.unserved() == ("P1",) and rs.given("A1") == ("P1", "P7")
+    assert rs.unserved() == ("P1",)
+    # the route each flew: what it served, then its latest route (P1 left A1 unserved)
+    assert rs.given("A1") == ("P7",) and rs.given("A2") == ("P1",)
+    rs.assign("A1", (Stop("P8", 1, (2.0, 0.0, 1.0), 0.0, False),), since_wall_s=130.0)
+    assert rs.given("A1") == ("P7", "P8")
 
 
 def test_the_route_watch_survives_a_checkpoint_and_counts_stops_passed_unwatched() -> None:

@@ -228,12 +228,13 @@ class FleetCore(FleetPlanning, FleetReassign, FleetReroute):
         land_others_on_fault: bool = True,
         reassign: bool = False,
         land_patience_s: float | None = None,
+        on_loss: Callable[[str], None] | None = None,
     ) -> oc.FlightResult:
         """Monitor the flight until done or the timeout; the typed result
         (:meth:`Supervisor.fly_until_done`)."""
         return self.supervisor.fly_until_done(
             timeout_s, land_others_on_fault=land_others_on_fault, reassign=reassign,
-            land_patience_s=land_patience_s,
+            land_patience_s=land_patience_s, on_loss=on_loss,
         )  # fmt: skip
 
     def outcome(

@@ -1,18 +1,22 @@
 """Re-routing a routes mission after a loss (a mixin of :class:`gcs.core.fleet.FleetCore`).
 
-When a vehicle is lost or crashes, the others fly their routes to the end. Then the goals
-left unserved (the lost vehicle's, and any other) are routed again among the vehicles that
-stand usable on the ground, from where they stand, with the flight time their batteries
-have left and the time windows shifted to now (:func:`gcs.routing.remaining
-.remaining_mission`); the new routes are deconflicted (wrecks and held vehicles are
-obstacles), uploaded and flown, and watched like the first ones. Not yet: re-routing in the
-air, while the others are still on their routes.
+When a vehicle is lost or crashes, the goals left unserved (the lost vehicle's, and any
+other) are routed again among the usable vehicles, from where they are, with the flight time
+their batteries have left and the time windows shifted to now (:func:`gcs.routing.remaining
+.remaining_mission`). In the air (``gcs fly`` does this at the loss), the flying vehicles are
+paused first (AUTO.LOITER, as PX4's Hold): they re-plan from where they hold, without a
+take-off, and their routes end back on their pads. Vehicles landing now and vehicles standing
+still (wrecks, held vehicles) are obstacles. The new routes are deconflicted, uploaded and
+flown, and watched like the first ones. When re-routing fails, the paused vehicles resume the
+routes they had.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
+from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
@@ -23,6 +27,13 @@ from gcs.mission.spec import Mission, Vec3
 from gcs.routing.mission_plan import RoutePlan
 from gcs.routing.remaining import remaining_mission
 from gcs.routing.route_deconflict import RouteDeconfliction
+
+REROUTE_SETTLE_S = 4.0
+"""Longest wait for the paused vehicles to stand still before re-routing them, s."""
+SETTLED_MPS = 0.3
+"""Speed under which a paused vehicle counts as standing still, m/s."""
+IN_AIR_LIMIT_S = 2.0
+"""Longest routing search while vehicles hover for it, s (the mission's limit if lower)."""
 
 if TYPE_CHECKING:
     from gcs.core.monitor import VehicleRun
@@ -53,15 +64,62 @@ class FleetReroute(FleetCommands):
 
         def world(self) -> VoxelWorld: ...
 
-    def reroute(self, reason: str, *, deconflict: bool = True) -> RouteDeconfliction | None:
-        """Route the unserved goals again among the usable vehicles on the ground and fly
-        them; the new routes as flown, or None (an Alert says why) when there is nothing to
-        fly."""
-        routes, link = self.route_service, self.require_link()
+    def reroute(
+        self, reason: str, *, deconflict: bool = True, in_air: bool = True
+    ) -> RouteDeconfliction | None:
+        """Route the unserved goals again among the usable vehicles (``in_air``: those flying
+        too, paused first; else those on the ground) and fly them; the new routes as flown,
+        or None (an Alert says why) when there is nothing to fly."""
+        routes = self.route_service
         assert routes is not None
         open_ = routes.unserved()
         if not open_:
             return None
+        paused = self._pause_for_reroute(reason) if in_air else []
+        try:
+            dec = self._reroute(reason, open_, paused, deconflict=deconflict)
+        except BaseException:
+            self._resume_paused(paused, "")
+            raise
+        if dec is None:
+            self._resume_paused(paused, f"{reason}: ")
+        return dec
+
+    def _pause_for_reroute(self, reason: str) -> list[str]:
+        """Hold every usable vehicle flying its route (not those landing), and wait until
+        they stand still (REROUTE_SETTLE_S at most); the agents paused."""
+        link = self.require_link()
+        heard = set(link.sysids())
+        chosen = [
+            aid for aid, run in self.runs.items()
+            if run.sysid in heard and not (run.crashed or run.lost or run.held)
+            and not link.snapshot(run.sysid).on_ground and not self.landing_now(aid)
+        ]  # fmt: skip
+        if not chosen:
+            return []
+        self.bus.emit(ev.Info(message=f"{reason}: {', '.join(chosen)} hold to re-route"))
+        self.for_each(chosen, lambda a: link.hold(self.runs[a].sysid), "hold")
+        deadline = time.monotonic() + REROUTE_SETTLE_S
+        while time.monotonic() < deadline:
+            speeds = [link.snapshot(self.runs[a].sysid).v_world_mps for a in chosen]
+            if all(v is not None and math.hypot(*v) < SETTLED_MPS for v in speeds):
+                break
+            time.sleep(0.1)
+        return chosen
+
+    def _resume_paused(self, paused: list[str], why: str) -> None:
+        """The paused vehicles without a new route fly on with the mission they had."""
+        link = self.require_link()
+        again = [a for a in paused if link.snapshot(self.runs[a].sysid).mode == "AUTO.LOITER"]
+        if again:
+            self.bus.emit(ev.Info(message=f"{why}{', '.join(again)} fly on their routes"))
+            self.for_each(again, lambda a: link.resume_mission(self.runs[a].sysid), "resume")
+
+    def _reroute(
+        self, reason: str, open_: Sequence[str], paused: list[str], *, deconflict: bool
+    ) -> RouteDeconfliction | None:
+        routes, link = self.route_service, self.require_link()
+        assert routes is not None
         starts: dict[str, Vec3] = {}
         parked: dict[str, Vec3] = {}
         left_s: dict[str, float] = {}
@@ -73,7 +131,8 @@ class FleetReroute(FleetCommands):
             snap = link.snapshot(run.sysid)
             if snap.p_world_m is None:
                 continue
-            if run.crashed or run.lost or run.held or not snap.on_ground:
+            usable = not (run.crashed or run.lost or run.held)
+            if not usable or not (snap.on_ground or aid in paused):
                 parked[aid] = snap.p_world_m
                 continue
             starts[aid] = snap.p_world_m
@@ -83,16 +142,23 @@ class FleetReroute(FleetCommands):
         if not starts:
             self.bus.emit(ev.Alert(message=f"{reason}: no usable vehicle to re-route"))
             return None
-        rest = remaining_mission(self.mission, starts, open_, elapsed_s, left_s)
+        rest = remaining_mission(self.mission, starts, open_, elapsed_s, left_s, paused)
         if rest.too_late:
             late = ", ".join(rest.too_late)
             self.bus.emit(ev.Alert(message=f"{reason}: too late for {late} (latest_s passed)"))
         if not rest.mission.goals:
             return None
+        mission = rest.mission
+        if rest.airborne:  # they hover meanwhile: a shorter search
+            limit_s = min(mission.planner.time_limit_s, IN_AIR_LIMIT_S)
+            mission = dataclasses.replace(
+                mission, planner=dataclasses.replace(mission.planner, time_limit_s=limit_s)
+            )
         try:
             planned = plan_flown_routes(
-                rest.mission, self.world(), deconflict=deconflict, parked_m=parked
-            )
+                mission, self.world(), deconflict=deconflict, parked_m=parked,
+                ends_m=rest.ends_m, airborne=rest.airborne,
+            )  # fmt: skip
             plan, dec = planned.plan, planned.schedule
         except GcsError as exc:
             self.bus.emit(ev.Alert(message=f"{reason}: re-routing failed: {exc}"))
@@ -101,13 +167,19 @@ class FleetReroute(FleetCommands):
             pairs = ", ".join(f"{c.a}-{c.b}" for c in dec.unresolved[:4])
             self.bus.emit(ev.Alert(message=f"{reason}: the new routes conflict ({pairs})"))
             return None
-        new = {aid: route_mission(rl, rest.mission) for aid, rl in dec.routes.items()}
-        if not new:
+        new = {aid: route_mission(rl, mission) for aid, rl in dec.routes.items()}
+        if not any(rm.stops for rm in new.values()):
             self.bus.emit(ev.Alert(message=f"{reason}: no vehicle can serve {', '.join(open_)}"))
             return None
-        self.for_each(list(new), lambda aid: self._fly_route(aid, new[aid]), "reroute")
+        idle = [a for a in paused if a not in new]  # in the air, no goal, no way home: lands
+        self.for_each(
+            list(new), lambda aid: self._fly_route(aid, new[aid], aid in paused), "reroute"
+        )
+        if idle:
+            self.bus.emit(ev.Info(message=f"{reason}: no goal left for {', '.join(idle)}: landing"))
+            self.land_all(idle)
         self.reroutes.append(reason)
-        self.last_reroute = (plan, dec, rest.mission)
+        self.last_reroute = (plan, dec, mission)
         self.bus.emit(
             ev.Rerouted(
                 reason=reason,
@@ -119,9 +191,9 @@ class FleetReroute(FleetCommands):
         self.changed()
         return dec
 
-    def _fly_route(self, aid: str, rm: RouteMission) -> None:
-        """Upload one vehicle's new route, watch it, arm and start it; a vehicle that then
-        fails to start is held (the flight does not wait for it)."""
+    def _fly_route(self, aid: str, rm: RouteMission, airborne: bool) -> None:
+        """Upload one vehicle's new route, watch it, arm (on the ground) and start it; a
+        vehicle that then fails to start is held (the flight does not wait for it)."""
         routes, link, run = self.route_service, self.require_link(), self.runs[aid]
         assert routes is not None
         retries = link.upload_mission(run.sysid, rm.mission.items)
@@ -131,7 +203,8 @@ class FleetReroute(FleetCommands):
         run.take_mission(rm.end, None, rm.mission, now)
         routes.assign(aid, rm.stops, now)
         try:
-            self.arm_vehicle(link, aid)
+            if not airborne:
+                self.arm_vehicle(link, aid)
             link.start_mission(run.sysid)
         except Exception:
             self.hold_for_good(aid, "did not start its new route: holding it")

@@ -1,7 +1,8 @@
 """The stages of ``gcs fly`` that differ for a routes mission (``[planner] assignment =
 "routes"``), used by :class:`gcs.core.flight.Flight`: plan the routes (progress shown, a
 schedule with conflicts left refused), and fly them, re-routing the goals a lost vehicle left
-once the others have finished (:mod:`gcs.core.fleet_reroute`)."""
+at once, in the air, and what is still left once the others have landed
+(:mod:`gcs.core.fleet_reroute`)."""
 
 from __future__ import annotations
 
@@ -69,16 +70,24 @@ def plan_routes_stage(core: FleetCore, options: FlyOptions) -> tuple[RoutePlan, 
 
 
 def fly_routes(core: FleetCore, options: FlyOptions, limit_s: float) -> FlightResult:
-    """Monitor the routes; after a loss the others fly their routes on, then (unless
-    re-assignment is off) the goals left are re-routed and flown, at most once per vehicle."""
-    result = core.fly_until_done(limit_s, land_others_on_fault=False, reassign=False)
+    """Monitor the routes; at a loss (unless re-assignment is off) the goals left are
+    re-routed among the others in the air and flown; what is still left once every vehicle
+    has finished is re-routed from the ground, at most once per vehicle."""
+
+    def on_loss(why: str) -> None:
+        core.reroute(why, deconflict=options.deconflict, in_air=True)
+
+    result = core.fly_until_done(
+        limit_s, land_others_on_fault=False, reassign=False,
+        on_loss=on_loss if options.reassign else None,
+    )  # fmt: skip
     routes = core.route_service
     assert routes is not None
     for _ in core.mission.agents if options.reassign else ():
         if result.timed_out or not routes.unserved():
             break
         why = "; ".join(x.describe() for x in result.losses) or "goals left unserved"
-        dec = core.reroute(why, deconflict=options.deconflict)
+        dec = core.reroute(why, deconflict=options.deconflict, in_air=False)
         if dec is None:
             break
         wave_s = routes_time_s(0.0, dec.predicted_end_s) / max(options.speed, 1e-6)

@@ -9,7 +9,7 @@ and :class:`gcs.core.route_service.RouteService` watches the stops on the way.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass
 
 from gcs.core.mission_build import VehicleMission, mission_from_legs
@@ -50,13 +50,16 @@ def plan_flown_routes(
     *,
     deconflict: bool = True,
     parked_m: Mapping[str, Vec3] | None = None,
+    ends_m: Mapping[str, Vec3] | None = None,
+    airborne: Collection[str] = (),
 ) -> PlannedRoutes:
     """Routes, their legs and the start delays that keep them apart (``deconflict=False``:
-    predicted and checked only); ``parked_m``: vehicles that stay where they are. What
-    ``gcs fly``, the console and re-routing all fly."""
+    predicted and checked only); ``parked_m``: vehicles that stay where they are;
+    ``ends_m`` and ``airborne``: routes re-planned in the air (:func:`gcs.routing
+    .mission_plan.plan_routes`). What ``gcs fly``, the console and re-routing all fly."""
     from gcs.routing.mission_plan import plan_routes
 
-    plan = plan_routes(mission, world=world, progress=progress)
+    plan = plan_routes(mission, world=world, progress=progress, ends_m=ends_m, airborne=airborne)
     legs = planned_route_legs(plan, mission, world)
     return PlannedRoutes(
         plan, deconflict_routes(legs, mission, enabled=deconflict, parked_m=parked_m)
@@ -66,15 +69,14 @@ def plan_flown_routes(
 def planned_route_legs(
     plan: RoutePlan, mission: Mission, world: VoxelWorld
 ) -> dict[str, RouteLegs]:
-    """Agent id -> the legs of its route (agents with an empty route are left out); a route
-    that lands at its last goal lands on the ground under it."""
+    """Agent id -> the legs of its route (agents with an empty route on the ground are left
+    out); a route that lands at its last goal lands on the ground under it, one that returns
+    lands on its pad."""
     out: dict[str, RouteLegs] = {}
     for v, agent in enumerate(mission.agents):
         route = plan.solution.routes[v]
-        if not route.stops:
-            continue
-        land_z = agent.start_m[2]
-        if agent.return_to != "start":
+        land_z = plan.ends_m.get(agent.id, agent.start_m)[2]
+        if route.stops and agent.return_to != "start":
             last = mission.goals[route.goals[-1]].position_m
             land_z = land_z_m(world, mission, last, agent.start_m)
         rl = route_legs(plan, mission, agent.id, land_z_m=land_z)
@@ -88,9 +90,9 @@ def route_mission(rl: RouteLegs, mission: Mission) -> RouteMission:
     legs = rl.legs
     goals = {g.id: g for g in mission.goals}
     by_index = sorted(rl.goal_waypoints.items(), key=lambda kv: kv[1])
-    last_goal = by_index[-1][0]
     agent = next(a for a in mission.agents if a.id == legs.agent)
-    returns = agent.return_to == "start"
+    returns = agent.return_to == "start" or not by_index  # no goals: the way home
+    last_goal = by_index[-1][0] if by_index else HOME
     label = HOME if returns else last_goal
     vm = mission_from_legs(legs, label, mission.world.geo_origin)
     first_seq = vm.goal_seq - (len(legs.waypoints_m) - 1)

@@ -79,8 +79,8 @@ class RouteService:
         return () if w is None else tuple(s.goal for s in w.stops)
 
     def given(self, agent: str) -> tuple[str, ...]:
-        """Every goal ``agent``'s routes gave it (the first route, then each re-routing's),
-        in order: the route it flew."""
+        """The route ``agent`` flew: the goals it served, then the rest of its latest route
+        (a goal a re-routing moved to another vehicle before it served it is left out)."""
         return tuple(self._given.get(agent, ()))
 
     def served_by(self, agent: str) -> tuple[str, ...]:
@@ -94,11 +94,20 @@ class RouteService:
         old = self._watch.get(agent)
         t0 = old.t0_boot_s if old is not None else None
         self._watch[agent] = _Watch(stops, t0_boot_s=t0, since_wall_s=since_wall_s)
-        self._given.setdefault(agent, []).extend(x.goal for x in stops)
+        given = self._given.setdefault(agent, [])  # what it served, then its new route
+        given[:] = [g for g in given if self._served_by(g, agent)] + [x.goal for x in stops]
         moved = {x.goal for x in stops}
         for other, w in self._watch.items():  # a goal is on one route at a time
             if other != agent and any(x.goal in moved for x in w.stops):
                 w.stops = tuple(x for x in w.stops if x.goal not in moved)
+                self._given[other] = [
+                    g for g in self._given.get(other, ()) if g not in moved
+                    or self._served_by(g, other)
+                ]  # fmt: skip
+
+    def _served_by(self, goal: str, agent: str) -> bool:
+        s = self.served.get(goal)
+        return s is not None and s.agent == agent
 
     def to_json(self, unix_of: Callable[[float], float]) -> dict[str, Any]:
         """The service's state for a checkpoint (``unix_of``: monotonic -> Unix seconds)."""

@@ -129,14 +129,16 @@ class Supervisor:
         land_others_on_fault: bool = True,
         reassign: bool = False,
         land_patience_s: float | None = None,
+        on_loss: Callable[[str], None] | None = None,
     ) -> oc.FlightResult:
         """Monitor the flight until every assigned vehicle is done or the timeout.
 
         A vehicle that crashes or is lost is reported. With ``reassign`` the goals not yet
         reached are assigned again and the flight goes on (a vehicle heard again is held;
-        freed vehicles take unserved goals); otherwise, unless told to go on, every other
-        vehicle is landed. At the end, held vehicles still in the air are landed and waited
-        for (``land_patience_s``; default: what is left of the timeout, at least
+        freed vehicles take unserved goals); with ``on_loss`` that is called with what
+        happened (a routes mission re-routes in the air); otherwise, unless told to go on,
+        every other vehicle is landed. At the end, held vehicles still in the air are landed
+        and waited for (``land_patience_s``; default: what is left of the timeout, at least
         HELD_LANDING_PATIENCE_S); one that does not land fails the flight."""
         core = self.core
 
@@ -145,6 +147,8 @@ class Supervisor:
             core.bus.emit(ev.Alert(message=f"{run.agent.id} (system id {run.sysid}) {what}"))
             if reassign:
                 core.reassign(f"{run.agent.id} {what}")
+            elif on_loss is not None:
+                on_loss(f"{run.agent.id} {what}")
             elif land_others_on_fault:
                 core.bus.emit(ev.Alert(message="landing every other vehicle"))
                 core.land_all()

@@ -12,7 +12,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -52,6 +52,11 @@ class RoutePlan:
     solution: RoutingSolution
     legs: dict[str, tuple[RouteLeg, ...]]
     timings_s: dict[str, float]
+    ends_m: dict[str, Vec3] = field(default_factory=dict)
+    """Agent id -> where its route returns to when that is not its start (its pad, for a
+    vehicle re-routed in the air)."""
+    airborne: frozenset[str] = frozenset()
+    """Agents whose routes start in the air (no take-off): re-routed in flight."""
 
     def to_json(self) -> dict[str, Any]:
         """The ``gcs plan --json`` object of a routes mission (inf as null)."""
@@ -143,8 +148,17 @@ def plan_routes(
     mission: Mission,
     world: VoxelWorld | None = None,
     progress: Callable[[float], None] | None = None,
+    *,
+    ends_m: Mapping[str, Vec3] | None = None,
+    airborne: Collection[str] = (),
 ) -> RoutePlan:
-    """Costs, routes and leg paths of a routes mission (its [planner] time_limit_s)."""
+    """Costs, routes and leg paths of a routes mission (its [planner] time_limit_s).
+
+    ``ends_m``: agent id -> where its route returns to, when not its start (a vehicle
+    re-routed in the air returns to its pad); ``airborne``: the agents that start in the air.
+    An airborne agent that returns (``return = "start"``) but is left without goals still
+    gets its leg back to its end.
+    """
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     world = world if world is not None else VoxelWorld.from_spec(mission.world)
@@ -161,16 +175,28 @@ def plan_routes(
             for j, g in enumerate(mission.goals)
         ]
     )
+    ends = starts.copy()
+    for i, a in enumerate(mission.agents):
+        if ends_m is not None and a.id in ends_m:
+            ends[i] = _voxel(world, mission, ends_m[a.id], f"agents[{i}] end")
     timings["world"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     nearest = DEFAULT_NEAREST if len(goals) > 2 * DEFAULT_NEAREST else None
-    pc = point_costs(cost, starts, goals, world.resolution_m, nearest)
+    apart = [i for i in range(len(starts)) if not np.array_equal(ends[i], starts[i])]
+    pc = point_costs(
+        cost, np.concatenate([starts, ends[apart]]), goals, world.resolution_m, nearest
+    )
     timings["costs"] = time.perf_counter() - t0
-    problem = routing_problem(mission, pc.cost_m)
+    problem = routing_problem(mission, _with_ends(pc.cost_m, len(starts), apart))
     solution = solve(problem, mission.planner.time_limit_s, progress)
     timings["routes"] = solution.solve_s
     t0 = time.perf_counter()
-    legs, leg_costs = _legs(world, cost, problem, solution, np.concatenate([starts, goals]))
+    homing = {  # airborne, and home is where its route ends
+        i for i, a in enumerate(mission.agents) if a.id in airborne and a.return_to == "start"
+    }
+    legs, leg_costs = _legs(
+        world, cost, problem, solution, np.concatenate([starts, goals]), ends, homing
+    )
     problem, solution = _exact_legs(problem, solution, leg_costs)
     timings["paths"] = time.perf_counter() - t0
     timings["total"] = sum(timings.values())
@@ -181,7 +207,22 @@ def plan_routes(
         solution=solution,
         legs=legs,
         timings_s=timings,
+        ends_m={a.id: ends_m[a.id] for a in mission.agents if ends_m and a.id in ends_m},
+        airborne=frozenset(airborne),
     )
+
+
+def _with_ends(cost_m: NDArray[np.float64], n_v: int, apart: list[int]) -> NDArray[np.float64]:
+    """The (P, P) costs of starts and goals from costs whose points are the starts, the ends
+    of the vehicles ``apart`` (ends not at their starts), then the goals: a vehicle's row is
+    from its start, its column is to its end (the matrix is no longer symmetric)."""
+    n_e = len(apart)
+    idx = np.concatenate([np.arange(n_v), np.arange(n_v + n_e, len(cost_m))])
+    out: NDArray[np.float64] = cost_m[np.ix_(idx, idx)].copy()
+    for e, v in enumerate(apart):
+        out[:, v] = cost_m[idx, n_v + e]
+        out[v, v] = 0.0
+    return out
 
 
 def _exact_legs(
@@ -195,8 +236,13 @@ def _exact_legs(
     if problem.cost_m.ndim != 2:
         return problem, solution
     cost_m = problem.cost_m.copy()
+    n_v = problem.n_vehicles
     for (a, b), c in leg_costs.items():
-        cost_m[a, b] = cost_m[b, a] = min(c, cost_m[a, b])
+        if a == b:  # an airborne vehicle's way home without goals: no routing edge
+            continue
+        cost_m[a, b] = min(c, cost_m[a, b])
+        if a >= n_v and b >= n_v:  # between goals D*+ costs are symmetric
+            cost_m[b, a] = cost_m[a, b]
     exact = replace(problem, cost_m=cost_m)
     routes = tuple(route_times(exact, r.vehicle, list(r.goals)) for r in solution.routes)
     return exact, replace(solution, routes=routes)
@@ -208,21 +254,27 @@ def _legs(
     problem: RoutingProblem,
     solution: RoutingSolution,
     points: NDArray[np.int64],
+    ends: NDArray[np.int64],
+    homing: set[int],
 ) -> tuple[dict[str, tuple[RouteLeg, ...]], dict[tuple[int, int], float]]:
     """The voxel path and waypoints of every leg of every route (one A* per leg), and the
-    searched cost (metres) of each leg by (from point, to point)."""
+    searched cost (metres) of each leg by (from point, to point). A leg back to vehicle ``v``
+    ends at ``ends[v]``; a vehicle in ``homing`` without goals flies its leg to its end."""
     n_v = problem.n_vehicles
     pairs: list[tuple[int, int, int]] = []  # (vehicle, from point, to point)
     for r in solution.routes:
         chain = [r.vehicle] + [n_v + g for g in r.goals]
-        if r.stops and problem.vehicles[r.vehicle].return_to == "start":
+        back = problem.vehicles[r.vehicle].return_to == "start"
+        if (r.stops and back) or (not r.stops and r.vehicle in homing):
             chain.append(r.vehicle)
         pairs += [(r.vehicle, a, b) for a, b in itertools.pairwise(chain)]
     found: list[NDArray[np.int64]] = []
     searched = np.zeros(0)
     if pairs:
         src = voxel_ids(world.shape, points[[a for _, a, _ in pairs]])
-        dst = voxel_ids(world.shape, points[[b for _, _, b in pairs]])
+        dst = voxel_ids(
+            world.shape, np.array([ends[b] if b < n_v else points[b] for _, _, b in pairs])
+        )
         searched, found, _ = astar_pairs(cost, src, dst)
     clearance = world.clearance_m()
     legs: dict[str, list[RouteLeg]] = {v.name: [] for v in problem.vehicles}

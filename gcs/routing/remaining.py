@@ -1,20 +1,19 @@
 """The part of a routes mission that is left to fly: the goals not served yet, for the vehicles
 still usable, from where they stand now (what re-routing plans).
 
-Each vehicle starts where it stands, with the flight time its battery has left less the
-mission's reserve (a fraction of a full battery, so the derived mission keeps no reserve of
-its own), and goes back to its own pad at the end
-(``return = "start"``: the pad is where it stands, since re-routing plans vehicles on the
-ground) or stays. Time windows are shifted to the time now; a goal whose ``latest_s`` has
-passed is left out and named.
+Each vehicle starts where it is (on the ground, or holding in the air), with the flight time
+its battery has left less the mission's reserve (a fraction of a full battery, so the derived
+mission keeps no reserve of its own), and goes back to its own pad at the end (``return =
+"start"``; :attr:`Remaining.ends_m` when that is not where it starts) or stays. Time windows
+are shifted to the time now; a goal whose ``latest_s`` has passed is left out and named.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from collections.abc import Collection, Mapping, Sequence
+from dataclasses import dataclass, field
 
 from gcs.mission.spec import Mission, Vec3
 
@@ -25,6 +24,10 @@ class Remaining:
 
     mission: Mission
     too_late: tuple[str, ...]
+    ends_m: dict[str, Vec3] = field(default_factory=dict)
+    """Agent id -> its pad, where its route returns, when it starts elsewhere."""
+    airborne: frozenset[str] = frozenset()
+    """The agents that start in the air (no take-off)."""
 
 
 def remaining_mission(
@@ -33,10 +36,12 @@ def remaining_mission(
     goals: Sequence[str],
     elapsed_s: float,
     endurance_left_s: Mapping[str, float],
+    airborne: Collection[str] = (),
 ) -> Remaining:
-    """``starts_m``: agent id -> where it stands (the usable vehicles only); ``goals``: the
+    """``starts_m``: agent id -> where it is (the usable vehicles only); ``goals``: the
     goals left; ``elapsed_s``: mission time now; ``endurance_left_s``: agent id -> the hover
-    time its battery has left (missing: a full ``endurance_s``)."""
+    time its battery has left (missing: a full ``endurance_s``); ``airborne``: the agents
+    holding in the air."""
     reserve = mission.flight.battery_reserve
 
     def usable_s(full_s: float, left_s: float) -> float:
@@ -69,4 +74,9 @@ def remaining_mission(
         )
     flight = dataclasses.replace(mission.flight, battery_reserve=0.0)
     rest = dataclasses.replace(mission, agents=agents, goals=tuple(left), flight=flight)
-    return Remaining(rest, tuple(late))
+    ends = {
+        a.id: a.start_m
+        for a in mission.agents
+        if a.id in starts_m and a.return_to == "start" and starts_m[a.id] != a.start_m
+    }
+    return Remaining(rest, tuple(late), ends, frozenset(airborne) & set(starts_m))

@@ -5,6 +5,10 @@ last, a hold at each goal (its wait for ``earliest_s`` and its ``service_s``: th
 served when the hold is done), then back to the start and land there (``return = "start"``),
 or land at (or hover over) the last goal (``"stay"``, by ``[flight] at_goal``).
 
+A route re-planned in the air (:attr:`RoutePlan.airborne`) starts where the vehicle holds,
+without a take-off (its start delay is a hover there), and goes back to its pad
+(:attr:`RoutePlan.ends_m`); such a vehicle left without goals flies its leg home and lands.
+
 A hold is relative to the vehicle's arrival, and a vehicle flies a leg faster than the routing's
 D*+ flight time (which counts risk as distance): the wait of each hold is therefore set from the
 earliest arrival the vehicle can make, the flight prediction
@@ -43,17 +47,20 @@ class RouteLegs:
 def route_legs(
     plan: RoutePlan, mission: Mission, agent: str, land_z_m: float | None = None
 ) -> RouteLegs | None:
-    """The flight legs of ``agent``'s route (None when its route is empty).
+    """The flight legs of ``agent``'s route (None when its route is empty and it stands on
+    the ground).
 
     ``land_z_m``: ground z under the route's last point, when the mission lands there (the
     caller knows the ground; None: the prediction holds there).
     """
     v = plan.agents.index(agent)
     route = plan.solution.routes[v]
-    if not route.stops:
+    airborne = agent in plan.airborne
+    if not route.stops and not (airborne and plan.legs[agent]):
         return None
     a = mission.agents[v]
     flight: FlightSpec = mission.flight
+    end = plan.ends_m.get(agent, a.start_m)
     waypoints: list[Vec3] = []
     holds: list[float] = []
     served: dict[str, int] = {}
@@ -64,7 +71,7 @@ def route_legs(
         if is_goal:
             points[-1] = mission.goals[plan.goals.index(leg.to)].position_m
         else:  # back above the pad, then the landing
-            points[-1] = (a.start_m[0], a.start_m[1], a.start_m[2] + flight.takeoff_alt_m)
+            points[-1] = (end[0], end[1], end[2] + flight.takeoff_alt_m)
         waypoints += points
         holds += [0.0] * len(points)
         if is_goal:
@@ -75,9 +82,9 @@ def route_legs(
         agent=agent,
         start_m=a.start_m,
         waypoints_m=tuple(waypoints),
-        takeoff_z_m=a.start_m[2] + flight.takeoff_alt_m,
+        takeoff_z_m=None if airborne else a.start_m[2] + flight.takeoff_alt_m,
         land_z_m=land_z_m,
-        lands=flight.at_goal == "land" or a.return_to == "start",
+        lands=flight.at_goal == "land" or a.return_to == "start" or not route.stops,
         start_delay_s=route.depart_s,
         holds_s=tuple(holds),
         speed_mps=a.cruise_speed_mps or flight.cruise_speed_mps,

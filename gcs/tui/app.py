@@ -154,7 +154,7 @@ class GcsApp(App[int]):
 
     def action_replan(self) -> None:
         """Re-assign the open goals in flight, from where the vehicles are now (a routes
-        mission: re-route the goals left among the vehicles on the ground)."""
+        mission: re-route the goals left, the flying vehicles from where they hold)."""
         self.controller.replan()
 
     def action_upload(self) -> None:

@@ -49,9 +49,9 @@ class FleetBackend(Protocol):
         mission; returns a one-line result."""
 
     def reroute(self, log: LogSink) -> tuple[RoutesModel, str]:
-        """A routes mission: route the goals left unserved again among the vehicles that stand
-        usable on the ground, from where they stand, and fly them; returns the new routes and
-        a one-line result."""
+        """A routes mission: route the goals left unserved again among the usable vehicles,
+        from where they stand or hold (those in the air are paused first), and fly them;
+        returns the new routes and a one-line result."""
 
     def replan(self, objective: Objective, log: LogSink) -> tuple[PlanResult, str]:
         """Re-assign the open goals in flight from where the vehicles are, with the given

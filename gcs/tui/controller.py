@@ -221,7 +221,7 @@ class Controller:
     def replan(self) -> None:
         """The core's in-flight re-assignment from where the vehicles are, with the objective
         of the last plan (the core uploads and flies the new missions itself); for a routes
-        mission, the unserved goals re-routed among the vehicles on the ground."""
+        mission, the unserved goals re-routed (the flying vehicles from where they hold)."""
         if self.mission is not None and self.mission.planner.assignment == "routes":
 
             def reroute() -> str:

@@ -253,15 +253,12 @@ class CoreBackend:
         return f"{len(missions)} routes accepted"
 
     def reroute(self, log: LogSink) -> tuple[RoutesModel, str]:
-        """The goals left unserved routed again among the usable vehicles on the ground
-        (:meth:`FleetCore.reroute`), uploaded and flown; LinkError when nothing was (the
-        log's alert says why)."""
+        """The goals left unserved routed again among the usable vehicles, those in the air
+        paused and re-routed from where they hold (:meth:`FleetCore.reroute`), uploaded and
+        flown; LinkError when nothing was (the log's alert says why)."""
         routes = self.core.route_service
         if routes is None:
             raise LinkError("nothing to re-route: upload routes (u) and fly them (g) first")
-        flying = self.core.flying()
-        if flying:
-            raise LinkError(f"{', '.join(flying)} still on their routes: re-route once they landed")
         left = routes.unserved()
         if not left:
             raise LinkError("every goal of the routes is served")
@@ -279,7 +276,7 @@ class CoreBackend:
         """The core's in-flight re-assignment (:meth:`FleetCore.operator_replan`): open goals
         planned from where the vehicles are, new missions uploaded and flown on, recorded."""
         if self.core.route_service is not None:
-            raise LinkError("the vehicles fly routes: R re-routes them once they landed")
+            raise LinkError("the vehicles fly routes: R re-routes the goals left")
         with self._lock:  # the flight watches do not move while they are re-assigned
             re = self.core.operator_replan(objective)
         assert re.plan is not None
@@ -292,7 +289,7 @@ class CoreBackend:
         up = [r.agent.id for r in self.core.runs.values() if link and _airborne(link, r.sysid)]
         if up:
             again = (
-                "re-route (R) once they landed"
+                "R re-routes them in flight"
                 if self.core.route_service
                 else ("re-plan (R) re-assigns them in flight")
             )
