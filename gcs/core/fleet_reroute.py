@@ -13,6 +13,7 @@ routes they had.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import time
@@ -86,14 +87,19 @@ class FleetReroute(FleetCommands):
         return dec
 
     def _pause_for_reroute(self, reason: str) -> list[str]:
-        """Hold every usable vehicle flying its route (not those landing), and wait until
-        they stand still (REROUTE_SETTLE_S at most); the agents paused."""
+        """Hold every usable vehicle on its route, in the air or armed on its pad (not those
+        landing), and wait until they stand still (REROUTE_SETTLE_S at most); the agents
+        paused."""
         link = self.require_link()
         heard = set(link.sysids())
+
+        def on_route(aid: str) -> bool:
+            snap = link.snapshot(self.runs[aid].sysid)
+            return (snap.armed or not snap.on_ground) and not self.landing_now(aid)
+
         chosen = [
             aid for aid, run in self.runs.items()
-            if run.sysid in heard and not (run.crashed or run.lost or run.held)
-            and not link.snapshot(run.sysid).on_ground and not self.landing_now(aid)
+            if run.sysid in heard and not (run.crashed or run.lost or run.held) and on_route(aid)
         ]  # fmt: skip
         if not chosen:
             return []
@@ -142,7 +148,8 @@ class FleetReroute(FleetCommands):
         if not starts:
             self.bus.emit(ev.Alert(message=f"{reason}: no usable vehicle to re-route"))
             return None
-        rest = remaining_mission(self.mission, starts, open_, elapsed_s, left_s, paused)
+        airborne = [a for a in paused if not link.snapshot(self.runs[a].sysid).on_ground]
+        rest = remaining_mission(self.mission, starts, open_, elapsed_s, left_s, airborne)
         if rest.too_late:
             late = ", ".join(rest.too_late)
             self.bus.emit(ev.Alert(message=f"{reason}: too late for {late} (latest_s passed)"))
@@ -171,13 +178,18 @@ class FleetReroute(FleetCommands):
         if not any(rm.stops for rm in new.values()):
             self.bus.emit(ev.Alert(message=f"{reason}: no vehicle can serve {', '.join(open_)}"))
             return None
-        idle = [a for a in paused if a not in new]  # in the air, no goal, no way home: lands
+        idle = [a for a in airborne if a not in new]  # in the air, no goal, no way home: lands
         self.for_each(
-            list(new), lambda aid: self._fly_route(aid, new[aid], aid in paused), "reroute"
+            list(new), lambda aid: self._fly_route(aid, new[aid], aid in rest.airborne), "reroute"
         )
         if idle:
             self.bus.emit(ev.Info(message=f"{reason}: no goal left for {', '.join(idle)}: landing"))
             self.land_all(idle)
+        for aid in [a for a in paused if a not in new and a not in airborne]:  # armed on its pad
+            self.bus.emit(ev.Info(message=f"{reason}: no goal left for {aid}: it stays on its pad"))
+            self.runs[aid].stand_down()
+            with contextlib.suppress(GcsError):
+                link.disarm(self.runs[aid].sysid)
         self.reroutes.append(reason)
         self.last_reroute = (plan, dec, mission)
         self.bus.emit(

@@ -221,6 +221,13 @@ class VehicleRun:
             self.started_wall_s = now_s
         self.mission_since_wall_s = now_s
 
+    def stand_down(self) -> None:
+        """No mission any more (a re-routing left it on its pad without goals): the old one
+        goes to the history, and the flight no longer waits for it."""
+        if self.mission is not None and self.goal is not None:
+            self.history.append((self.goal.id, self.mission))
+        self.goal, self.path, self.mission = None, None, None
+
     def _watch_goal(
         self, samples: list[TrackSample], acceptance_m: float, out: list[ev.Event]
     ) -> None:
