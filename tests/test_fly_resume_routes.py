@@ -31,7 +31,9 @@ def test_a_routes_flight_killed_mid_route_is_resumed_and_every_goal_served(
     tmp_path: Path,
 ) -> None:
     out = tmp_path / "run"
-    args = [sys.executable, "-m", "gcs", "fly", str(ROUTES), "--speed", "1", "--out", str(out)]
+    # speed 2: the kill comes after two goals and the resumed process still sees its first
+    # stops passed unwatched and most goals served live (about 25 s; speed 1 took 47 s)
+    args = [sys.executable, "-m", "gcs", "fly", str(ROUTES), "--speed", "2", "--out", str(out)]
     first = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
         wait_for(lambda: len(_served(out)) >= 2, 150.0, "two goals served")
