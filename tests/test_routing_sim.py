@@ -19,7 +19,9 @@ from gcs.mission.spec import load_mission
 pytestmark = [pytest.mark.sitl, pytest.mark.slow]
 
 INSPECTION = ROOT / "missions" / "inspection_4uav.toml"
-SPEED = 10.0
+SPEED = 20.0
+"""Asked of the simulator; it runs as fast as it can below that (about 7x with 4 vehicles on
+2 cores), every check is in simulated time."""
 WALL_LIMIT_S = 600.0
 """Wall-clock limit of the flight (gcs fly --timeout)."""
 HOLD_TOL_S = 0.6
