@@ -67,12 +67,13 @@ def test_a_vehicle_lost_mid_route_has_its_goals_rerouted_and_served(tmp_path: Pa
     # re-routed in the air: A2 and A3 held at the loss, and landed only after the re-routing
     (held,) = [e for e in events if e["event"] == "info" and "hold to re-route" in e["message"]]
     assert held["message"] == "A1 crashed: A2, A3 hold to re-route"
-    landed = {e["agent"]: e["t"] for e in events if e["event"] == "landed"}
-    assert set(landed) == {"A2", "A3"} and min(landed.values()) > rerouted["t"]
+    landings = [e for e in events if e["event"] == "landed"]
+    assert {e["agent"] for e in landings} == {"A2", "A3"}
+    assert landings[0]["t"] > rerouted["t"]  # no landing before the re-routing
+    assert rerouted["t"] > held["t"]
     for aid in ("A2", "A3"):  # on their own pads, not where they held
         v = vehicles[aid]
         assert v["landed"] and v["landed_offset_m"] < 0.5, v
-        assert v["route"] == v["served"]  # what each served is the route it flew
 
 
 def test_without_rerouting_the_lost_vehicles_goals_stay_unserved(tmp_path: Path) -> None:

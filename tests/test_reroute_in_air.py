@@ -2,14 +2,17 @@
 that hold where a loss found them. Their routes start where they hold (no take-off), cost and
 end back on their own pads (not where they hold), and a vehicle left without goals still
 gets its way home. On a fake fleet: the flying vehicles are held before the planning, one armed
-on its pad is armed afresh (or stays there without goals), and they fly on with their old
-routes when re-routing fails. The flight itself is tested on sitl-sim in
-``test_fly_reroute.py``."""
+on its pad is armed afresh, a vehicle that does not hold stops the re-routing, a failed
+upload holds that vehicle and the goals are routed around it, and they fly on with their old
+routes when re-routing fails. In the air a wait is a hover the battery pays for. The flight
+itself is tested on sitl-sim in ``test_fly_reroute.py``."""
 
 from __future__ import annotations
 
 import math
+from typing import Any
 
+import numpy as np
 import pytest
 from fake_link import FakeLink
 from fly_support import DATA
@@ -18,11 +21,14 @@ from gcs.core import events as ev
 from gcs.core import fleet_reroute
 from gcs.core.fleet import FleetCore
 from gcs.core.route_missions import plan_flown_routes, route_mission
+from gcs.core.route_service import RouteService, Stop
 from gcs.errors import PlanningError
 from gcs.mission.items import MAV_CMD_NAV_LAND, MAV_CMD_NAV_TAKEOFF
 from gcs.mission.spec import Mission, Vec3, load_mission
 from gcs.planning.world import VoxelWorld
+from gcs.routing.problem import RouteGoal, RouteVehicle, RoutingProblem, RoutingSolution
 from gcs.routing.remaining import remaining_mission
+from gcs.routing.solve import solve
 
 ROUTES = DATA / "routes_3v9g.toml"
 HELD: dict[str, Vec3] = {"A2": (-3.0, 2.0, 1.5), "A3": (3.0, 3.0, 1.5)}
@@ -109,27 +115,106 @@ def _routes_core() -> tuple[FleetCore, FakeLink, list[ev.Event]]:
     return core, link, seen
 
 
-def test_at_a_loss_the_flying_hold_and_one_armed_on_its_pad_is_armed_afresh() -> None:
+def _modes_at_planning(
+    core: FleetCore, link: FakeLink, monkeypatch: pytest.MonkeyPatch
+) -> dict[int, str]:
+    """Record each vehicle's mode when the re-routing plans (a wrapped plan_flown_routes)."""
+    modes: dict[int, str] = {}
+    real = fleet_reroute.plan_flown_routes
+
+    def planning(*a: Any, **k: Any) -> Any:
+        modes.update({s: v.mode for s, v in link.vehicles.items()})
+        return real(*a, **k)
+
+    monkeypatch.setattr(fleet_reroute, "plan_flown_routes", planning)
+    return modes
+
+
+def test_at_a_crash_the_flying_hold_and_one_armed_on_its_pad_is_armed_afresh(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
     core, link, seen = _routes_core()
     link.crash(1)
     core.supervisor.poll()
     pad3 = link.vehicles[3]
     pad3.p_m, pad3.in_air = pad3.home_m, False  # A3 still waits on its pad, armed
+    modes = _modes_at_planning(core, link, monkeypatch)
     link.sent.clear()
     dec = core.reroute("A1 crashed")
-    assert dec is not None and set(dec.routes) <= {"A2", "A3"}
-    said = [(s, w) for s, w in link.sent if w in ("hold", "disarm", "arm", "upload", "start")]
-    assert said[:2] == [(2, "hold"), (3, "hold")]  # both paused before the planning
+    assert dec is not None and set(dec.routes) == {"A2", "A3"}
+    assert modes[2] == modes[3] == "AUTO.LOITER"  # both held while the routes were planned
     assert (1, "hold") not in link.sent  # the wreck is left alone
+    said = [(s, w) for s, w in link.sent if w in ("disarm", "arm", "upload", "start")]
     a2 = [it.command for it in link.vehicles[2].items]
-    assert "A2" in dec.routes and MAV_CMD_NAV_TAKEOFF not in a2 and (2, "arm") not in said
-    if "A3" in dec.routes:  # on the ground: disarmed and armed afresh, then a take-off
-        assert said.index((3, "disarm")) < said.index((3, "arm")) < said.index((3, "start"))
-        assert link.vehicles[3].items[0].command != MAV_CMD_NAV_LAND
-    else:  # no goal for it: it stays on its pad, disarmed, and the flight no longer waits
-        assert (3, "disarm") in said and not core.runs["A3"].assigned
+    assert MAV_CMD_NAV_TAKEOFF not in a2 and (2, "arm") not in said  # flies on from the air
+    # A3 on the ground: its upload, disarmed and armed afresh, then started with a take-off
+    assert said.index((3, "upload")) < said.index((3, "disarm")) < said.index((3, "arm"))
+    assert said.index((3, "arm")) < said.index((3, "start"))
+    assert max(said.index((s, "upload")) for s in (2, 3)) < min(
+        said.index((s, "start")) for s in (2, 3)
+    )  # every route uploaded before any starts
+    assert MAV_CMD_NAV_TAKEOFF in [it.command for it in link.vehicles[3].items]
     rerouted = [e for e in seen if isinstance(e, ev.Rerouted)]
     assert len(rerouted) == 1 and rerouted[0].reason == "A1 crashed"
+
+
+def test_a_vehicle_that_does_not_hold_stops_the_rerouting_in_the_air() -> None:
+    core, link, seen = _routes_core()
+    link.crash(1)
+    core.supervisor.poll()
+    link.deny["hold"] = "MAV_RESULT_DENIED"
+    link.sent.clear()
+    assert core.reroute("A1 crashed") is None
+    assert not [w for _s, w in link.sent if w == "upload"]  # nothing new flown
+    assert all(link.vehicles[s].mode == "AUTO.MISSION" for s in (2, 3))
+    alerts = [e.message for e in seen if isinstance(e, ev.Alert)]
+    assert "A1 crashed: A2, A3 did not hold: no re-routing in the air" in alerts
+
+
+def test_a_failed_upload_holds_that_vehicle_and_routes_the_goals_around_it() -> None:
+    core, link, seen = _routes_core()
+    link.crash(1)
+    core.supervisor.poll()
+    link.refuse_uploads.add(2)
+    dec = core.reroute("A1 crashed")
+    assert dec is not None and set(dec.routes) == {"A3"}
+    assert core.runs["A2"].held and link.vehicles[2].mode == "AUTO.LOITER"
+    open_ = set(core.route_service.unserved())  # type: ignore[union-attr]
+    assert open_ == set(dec.routes["A3"].goal_waypoints)  # A3 takes every goal left
+    (rerouted,) = [e for e in seen if isinstance(e, ev.Rerouted)]
+    assert rerouted.reason == "A1 crashed; upload to A2 failed"
+
+
+def test_in_the_air_a_wait_is_a_hover_that_the_battery_pays() -> None:
+    """On the ground a route waits for a late window on the pad; in the air it leaves at
+    once and its endurance counts the hover, so a window beyond the battery is not served."""
+    cost = np.array([[0.0, 10.0], [10.0, 0.0]])
+    goal = RouteGoal("G1", earliest_s=300.0)
+
+    def solved(airborne: bool) -> RoutingSolution:
+        vehicle = RouteVehicle("A1", speed_mps=1.0, endurance_s=30.0, airborne=airborne)
+        return solve(RoutingProblem((vehicle,), (goal,), cost), 0.5)
+
+    on_pad = solved(False)
+    (route,) = on_pad.routes
+    assert route.goals == (0,) and route.depart_s == pytest.approx(290.0)
+    in_air = solved(True)
+    assert [u.goal for u in in_air.unserved] == [0] and not in_air.routes[0].stops
+
+
+def test_goals_a_rerouting_left_out_stay_unserved() -> None:
+    """A goal on a vehicle's old route that its new route does not hold is still open."""
+    rs = RouteService(
+        {
+            "A1": (Stop("G1", 1, (0.0, 0.0, 1.0), 0.0, False),),
+            "A2": (
+                Stop("G2", 1, (1.0, 0.0, 1.0), 0.0, False),
+                Stop("G3", 2, (2.0, 0.0, 1.0), 0.0, True),
+            ),
+        }
+    )
+    rs.assign("A2", (Stop("G1", 1, (0.0, 0.0, 1.0), 0.0, True),), since_wall_s=1.0)
+    assert set(rs.unserved()) == {"G1", "G2", "G3"}
 
 
 def test_when_rerouting_fails_the_paused_vehicles_fly_on(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -228,7 +228,7 @@ class FleetCore(FleetPlanning, FleetReassign, FleetReroute):
         land_others_on_fault: bool = True,
         reassign: bool = False,
         land_patience_s: float | None = None,
-        on_loss: Callable[[str], None] | None = None,
+        on_loss: Callable[[VehicleRun, str], None] | None = None,
     ) -> oc.FlightResult:
         """Monitor the flight until done or the timeout; the typed result
         (:meth:`Supervisor.fly_until_done`)."""

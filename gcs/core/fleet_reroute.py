@@ -1,14 +1,15 @@
 """Re-routing a routes mission after a loss (a mixin of :class:`gcs.core.fleet.FleetCore`).
 
-When a vehicle is lost or crashes, the goals left unserved (the lost vehicle's, and any
-other) are routed again among the usable vehicles, from where they are, with the flight time
-their batteries have left and the time windows shifted to now (:func:`gcs.routing.remaining
-.remaining_mission`). In the air (``gcs fly`` does this at the loss), the flying vehicles are
-paused first (AUTO.LOITER, as PX4's Hold): they re-plan from where they hold, without a
-take-off, and their routes end back on their pads. Vehicles landing now and vehicles standing
-still (wrecks, held vehicles) are obstacles. The new routes are deconflicted, uploaded and
-flown, and watched like the first ones. When re-routing fails, the paused vehicles resume the
-routes they had.
+The goals left unserved (the lost vehicle's, and any other) are routed again among the
+usable vehicles, from where they are, with the flight time their batteries have left and the
+time windows shifted to now (:func:`gcs.routing.remaining.remaining_mission`). In the air
+(``gcs fly`` does this at a crash), the vehicles on their routes are paused first
+(:mod:`gcs.core.reroute_pause`): they re-plan from where they hold, leave at once (a wait in
+the air is a hover the battery pays), and their routes end back on their pads. Vehicles
+landing now and vehicles standing still (wrecks, held vehicles) are obstacles. The new routes
+are deconflicted, all uploaded, then started together, and watched like the first ones. A
+vehicle whose upload fails is held and the goals are routed around it; when re-routing
+fails, the paused vehicles resume the routes they had.
 """
 
 from __future__ import annotations
@@ -21,18 +22,15 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
-from gcs.core.fleet_commands import FleetCommands
+from gcs.core.reroute_pause import ReroutePause
 from gcs.core.route_missions import RouteMission, plan_flown_routes, route_mission
 from gcs.errors import GcsError
 from gcs.mission.spec import Mission, Vec3
+from gcs.routing.feasible import TIME_TOL_S
 from gcs.routing.mission_plan import RoutePlan
 from gcs.routing.remaining import remaining_mission
 from gcs.routing.route_deconflict import RouteDeconfliction
 
-REROUTE_SETTLE_S = 4.0
-"""Longest wait for the paused vehicles to stand still before re-routing them, s."""
-SETTLED_MPS = 0.3
-"""Speed under which a paused vehicle counts as standing still, m/s."""
 IN_AIR_LIMIT_S = 2.0
 """Longest routing search while vehicles hover for it, s (the mission's limit if lower)."""
 
@@ -51,7 +49,7 @@ def endurance_left_s(run: VehicleRun, battery_pct: int) -> float:
     return max(0.0, full - (run.flight_time_s or 0.0))
 
 
-class FleetReroute(FleetCommands):
+class FleetReroute(ReroutePause):
     """Re-routing after a loss (its state lives in FleetCore)."""
 
     reroutes: list[str]
@@ -68,15 +66,17 @@ class FleetReroute(FleetCommands):
     def reroute(
         self, reason: str, *, deconflict: bool = True, in_air: bool = True
     ) -> RouteDeconfliction | None:
-        """Route the unserved goals again among the usable vehicles (``in_air``: those flying
-        too, paused first; else those on the ground) and fly them; the new routes as flown,
-        or None (an Alert says why) when there is nothing to fly."""
+        """Route the unserved goals again among the usable vehicles (``in_air``: those on
+        their routes too, paused first; else those on the ground) and fly them; the new
+        routes as flown, or None (an Alert says why) when there is nothing to fly."""
         routes = self.route_service
         assert routes is not None
         open_ = routes.unserved()
         if not open_:
             return None
         paused = self._pause_for_reroute(reason) if in_air else []
+        if paused is None:
+            return None
         try:
             dec = self._reroute(reason, open_, paused, deconflict=deconflict)
         except BaseException:
@@ -85,41 +85,6 @@ class FleetReroute(FleetCommands):
         if dec is None:
             self._resume_paused(paused, f"{reason}: ")
         return dec
-
-    def _pause_for_reroute(self, reason: str) -> list[str]:
-        """Hold every usable vehicle on its route, in the air or armed on its pad (not those
-        landing), and wait until they stand still (REROUTE_SETTLE_S at most); the agents
-        paused."""
-        link = self.require_link()
-        heard = set(link.sysids())
-
-        def on_route(aid: str) -> bool:
-            snap = link.snapshot(self.runs[aid].sysid)
-            return (snap.armed or not snap.on_ground) and not self.landing_now(aid)
-
-        chosen = [
-            aid for aid, run in self.runs.items()
-            if run.sysid in heard and not (run.crashed or run.lost or run.held) and on_route(aid)
-        ]  # fmt: skip
-        if not chosen:
-            return []
-        self.bus.emit(ev.Info(message=f"{reason}: {', '.join(chosen)} hold to re-route"))
-        self.for_each(chosen, lambda a: link.hold(self.runs[a].sysid), "hold")
-        deadline = time.monotonic() + REROUTE_SETTLE_S
-        while time.monotonic() < deadline:
-            speeds = [link.snapshot(self.runs[a].sysid).v_world_mps for a in chosen]
-            if all(v is not None and math.hypot(*v) < SETTLED_MPS for v in speeds):
-                break
-            time.sleep(0.1)
-        return chosen
-
-    def _resume_paused(self, paused: list[str], why: str) -> None:
-        """The paused vehicles without a new route fly on with the mission they had."""
-        link = self.require_link()
-        again = [a for a in paused if link.snapshot(self.runs[a].sysid).mode == "AUTO.LOITER"]
-        if again:
-            self.bus.emit(ev.Info(message=f"{why}{', '.join(again)} fly on their routes"))
-            self.for_each(again, lambda a: link.resume_mission(self.runs[a].sysid), "resume")
 
     def _reroute(
         self, reason: str, open_: Sequence[str], paused: list[str], *, deconflict: bool
@@ -174,17 +139,33 @@ class FleetReroute(FleetCommands):
             pairs = ", ".join(f"{c.a}-{c.b}" for c in dec.unresolved[:4])
             self.bus.emit(ev.Alert(message=f"{reason}: the new routes conflict ({pairs})"))
             return None
+        short = _hover_beyond_battery(plan, dec, mission)
+        if short:
+            self.bus.emit(ev.Alert(message=f"{reason}: the start delays would run "
+                                   f"{', '.join(short)} out of battery"))  # fmt: skip
+            return None
         new = {aid: route_mission(rl, mission) for aid, rl in dec.routes.items()}
         if not any(rm.stops for rm in new.values()):
             self.bus.emit(ev.Alert(message=f"{reason}: no vehicle can serve {', '.join(open_)}"))
             return None
-        idle = [a for a in airborne if a not in new]  # in the air, no goal, no way home: lands
-        self.for_each(
-            list(new), lambda aid: self._fly_route(aid, new[aid], aid in rest.airborne), "reroute"
-        )
-        if idle:
-            self.bus.emit(ev.Info(message=f"{reason}: no goal left for {', '.join(idle)}: landing"))
-            self.land_all(idle)
+        failed = self._upload_routes(new)
+        if failed:  # they hover where they paused: plan again around them, held
+            for aid in failed:
+                self.hold_for_good(aid, "did not take its new route: holding it")
+            why = f"{reason}; upload to {', '.join(failed)} failed"
+            left = [a for a in paused if a not in failed]
+            again = self._reroute(why, open_, left, deconflict=deconflict)
+            if again is None:  # their new routes are on board, unchecked: never resumed
+                for aid in [a for a in new if a not in failed]:
+                    self.hold_for_good(aid, "could not be re-routed again: holding it")
+            return again
+        now = time.monotonic()
+        for aid, rm in new.items():
+            self.runs[aid].take_mission(rm.end, None, rm.mission, now)
+            routes.assign(aid, rm.stops, now)
+        self._start_routes(list(new), rest.airborne)
+        for aid in [a for a in airborne if a not in new]:  # no goal, no way home
+            self.hold_for_good(aid, "has no goal left: holding it (landed at the end)")
         for aid in [a for a in paused if a not in new and a not in airborne]:  # armed on its pad
             self.bus.emit(ev.Info(message=f"{reason}: no goal left for {aid}: it stays on its pad"))
             self.runs[aid].stand_down()
@@ -203,21 +184,52 @@ class FleetReroute(FleetCommands):
         self.changed()
         return dec
 
-    def _fly_route(self, aid: str, rm: RouteMission, airborne: bool) -> None:
-        """Upload one vehicle's new route, watch it, arm (on the ground) and start it; a
-        vehicle that then fails to start is held (the flight does not wait for it)."""
-        routes, link, run = self.route_service, self.require_link(), self.runs[aid]
-        assert routes is not None
-        retries = link.upload_mission(run.sysid, rm.mission.items)
-        n = len(rm.mission.items)
-        self.bus.emit(ev.MissionUploaded(agent=aid, sysid=run.sysid, items=n, retries=retries))
-        now = time.monotonic()
-        run.take_mission(rm.end, None, rm.mission, now)
-        routes.assign(aid, rm.stops, now)
-        try:
-            if not airborne:
+    def _upload_routes(self, new: dict[str, RouteMission]) -> list[str]:
+        """Upload every new route, all at once; the agents whose upload failed."""
+        link, failed = self.require_link(), []
+
+        def upload(aid: str) -> None:
+            run = self.runs[aid]
+            try:
+                retries = link.upload_mission(run.sysid, new[aid].mission.items)
+            except Exception:
+                failed.append(aid)
+                raise
+            n = len(new[aid].mission.items)
+            self.bus.emit(ev.MissionUploaded(agent=aid, sysid=run.sysid, items=n, retries=retries))
+
+        self.for_each(list(new), upload, "upload")
+        return sorted(failed)
+
+    def _start_routes(self, agents: list[str], airborne: frozenset[str]) -> None:
+        """Start the uploaded routes together (a vehicle on the ground armed first); one that
+        fails to start is held (the flight does not wait for it)."""
+        link = self.require_link()
+        for aid in [a for a in agents if a not in airborne]:
+            try:
                 self.arm_vehicle(link, aid)
-            link.start_mission(run.sysid)
-        except Exception:
-            self.hold_for_good(aid, "did not start its new route: holding it")
-            raise
+            except GcsError:
+                self.hold_for_good(aid, "did not arm for its new route: holding it")
+        go = [a for a in agents if not self.runs[a].held]
+
+        def start(aid: str) -> None:
+            try:
+                link.start_mission(self.runs[aid].sysid)
+            except Exception:
+                self.hold_for_good(aid, "did not start its new route: holding it")
+                raise
+
+        self.for_each(go, start, "reroute")
+
+
+def _hover_beyond_battery(plan: RoutePlan, dec: RouteDeconfliction, mission: Mission) -> list[str]:
+    """The airborne agents whose start delay (a hover) and route end beyond the flight time
+    their battery has left (the routing kept the route itself within it)."""
+    out = []
+    for v, agent in enumerate(mission.agents):
+        if agent.id not in plan.airborne or agent.id not in dec.routes:
+            continue
+        end_s = plan.solution.routes[v].end_s + dec.added_delay_s.get(agent.id, 0.0)
+        if end_s > agent.endurance_s + TIME_TOL_S:
+            out.append(agent.id)
+    return out

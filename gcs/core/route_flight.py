@@ -18,6 +18,7 @@ from gcs.routing.route_deconflict import RouteDeconfliction
 
 if TYPE_CHECKING:
     from gcs.core.flight import FlyOptions
+    from gcs.core.monitor import VehicleRun
 
 ROUTING_PROGRESS_S = 1.0
 """Least time between two progress lines of the routing solver, s."""
@@ -70,12 +71,21 @@ def plan_routes_stage(core: FleetCore, options: FlyOptions) -> tuple[RoutePlan, 
 
 
 def fly_routes(core: FleetCore, options: FlyOptions, limit_s: float) -> FlightResult:
-    """Monitor the routes; at a loss (unless re-assignment is off) the goals left are
-    re-routed among the others in the air and flown; what is still left once every vehicle
-    has finished is re-routed from the ground, at most once per vehicle."""
+    """Monitor the routes; at a crash (unless re-assignment is off) the goals left are
+    re-routed among the others in the air and flown, and the flight's time limit grows to
+    the new routes' end; what is still left once every vehicle has finished is re-routed
+    from the ground, at most once per vehicle. A vehicle lost to its link may still fly its
+    route (no failsafe need stop it): its goals wait until the others have landed."""
 
-    def on_loss(why: str) -> None:
-        core.reroute(why, deconflict=options.deconflict, in_air=True)
+    def on_loss(run: VehicleRun, why: str) -> None:
+        if not run.crashed:
+            core.bus.emit(ev.Info(message=f"{why}: its goals are re-routed once the others "
+                                  "have landed (it may still fly its route)"))  # fmt: skip
+            return
+        dec = core.reroute(why, deconflict=options.deconflict, in_air=True)
+        if dec is not None:
+            wave_s = routes_time_s(0.0, dec.predicted_end_s) / max(options.speed, 1e-6)
+            core.supervisor.extend_wait(time.monotonic() + wave_s)
 
     result = core.fly_until_done(
         limit_s, land_others_on_fault=False, reassign=False,

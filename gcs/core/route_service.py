@@ -70,8 +70,10 @@ class RouteService:
 
     @property
     def goals(self) -> tuple[str, ...]:
-        """Every goal of every route (once), agent by agent in route order."""
-        return tuple(dict.fromkeys(s.goal for w in self._watch.values() for s in w.stops))
+        """Every goal of every route (once), agent by agent in route order, then the goals
+        the first plan gave that no route holds now (a re-routing left them out)."""
+        on_routes = (s.goal for w in self._watch.values() for s in w.stops)
+        return tuple(dict.fromkeys([*on_routes, *self.planned_for]))
 
     def route(self, agent: str) -> tuple[str, ...]:
         """The goals of ``agent``'s route in order (empty if it has none)."""

@@ -43,6 +43,8 @@ class Supervisor:
         """Lines from the link's receive threads (dropped packets), emitted by poll()."""
         self._last_progress: dict[str, float] = {}
         self._last_gcs_heartbeat = 0.0
+        self._deadline = 0.0
+        """When the wait in progress times out (``time.monotonic``)."""
 
     def poll(self) -> None:
         """Run the poll checks, then read every vehicle's new state once (:meth:`read`)."""
@@ -102,7 +104,7 @@ class Supervisor:
         is called once for each vehicle that crashes or is lost meanwhile."""
         pause_s = self.period_s if period_s is None else period_s
         runs = self.core.runs
-        deadline = time.monotonic() + timeout_s
+        self._deadline = time.monotonic() + timeout_s
         faulted = {a for a, r in runs.items() if r.crashed or r.lost}
         while True:
             self.poll()
@@ -118,9 +120,14 @@ class Supervisor:
                 # not yet in the runs): read once more, so what ends the wait is recorded
                 self.read()
                 return True
-            if time.monotonic() >= deadline:
+            if time.monotonic() >= self._deadline:
                 return False
             time.sleep(pause_s)
+
+    def extend_wait(self, until_s: float) -> None:
+        """The wait in progress lasts at least until ``until_s`` (``time.monotonic``): a
+        re-routing in flight gives the new routes their time."""
+        self._deadline = max(self._deadline, until_s)
 
     def fly_until_done(
         self,
@@ -129,14 +136,15 @@ class Supervisor:
         land_others_on_fault: bool = True,
         reassign: bool = False,
         land_patience_s: float | None = None,
-        on_loss: Callable[[str], None] | None = None,
+        on_loss: Callable[[VehicleRun, str], None] | None = None,
     ) -> oc.FlightResult:
         """Monitor the flight until every assigned vehicle is done or the timeout.
 
         A vehicle that crashes or is lost is reported. With ``reassign`` the goals not yet
         reached are assigned again and the flight goes on (a vehicle heard again is held;
-        freed vehicles take unserved goals); with ``on_loss`` that is called with what
-        happened (a routes mission re-routes in the air); otherwise, unless told to go on,
+        freed vehicles take unserved goals); with ``on_loss`` that is called with the run and
+        what happened (a routes mission re-routes in the air, :meth:`extend_wait` gives the
+        new routes their time); otherwise, unless told to go on,
         every other vehicle is landed. At the end, held vehicles still in the air are landed
         and waited for (``land_patience_s``; default: what is left of the timeout, at least
         HELD_LANDING_PATIENCE_S); one that does not land fails the flight."""
@@ -148,7 +156,7 @@ class Supervisor:
             if reassign:
                 core.reassign(f"{run.agent.id} {what}")
             elif on_loss is not None:
-                on_loss(f"{run.agent.id} {what}")
+                on_loss(run, f"{run.agent.id} {what}")
             elif land_others_on_fault:
                 core.bus.emit(ev.Alert(message="landing every other vehicle"))
                 core.land_all()

@@ -107,9 +107,12 @@ class RoutePlan:
         }
 
 
-def routing_problem(mission: Mission, cost_m: NDArray[np.float64]) -> RoutingProblem:
+def routing_problem(
+    mission: Mission, cost_m: NDArray[np.float64], airborne: Collection[str] = ()
+) -> RoutingProblem:
     """The mission's fleet and goals as a routing problem on the all-points costs; each
-    vehicle's endurance less the mission's battery reserve."""
+    vehicle's endurance less the mission's battery reserve; ``airborne``: the agents that
+    start in the air."""
     vehicles = tuple(
         RouteVehicle(
             name=a.id,
@@ -118,6 +121,7 @@ def routing_problem(mission: Mission, cost_m: NDArray[np.float64]) -> RoutingPro
             payload_kg=a.payload_kg,
             endurance_s=a.endurance_s * (1.0 - mission.flight.battery_reserve),
             return_to=a.return_to,
+            airborne=a.id in airborne,
         )
         for a in mission.agents
     )
@@ -187,7 +191,7 @@ def plan_routes(
         cost, np.concatenate([starts, ends[apart]]), goals, world.resolution_m, nearest
     )
     timings["costs"] = time.perf_counter() - t0
-    problem = routing_problem(mission, _with_ends(pc.cost_m, len(starts), apart))
+    problem = routing_problem(mission, _with_ends(pc.cost_m, len(starts), apart), airborne)
     solution = solve(problem, mission.planner.time_limit_s, progress)
     timings["routes"] = solution.solve_s
     t0 = time.perf_counter()

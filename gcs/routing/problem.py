@@ -38,6 +38,9 @@ class RouteVehicle:
     """Longest route from take-off to its end (flight, waits and service), seconds."""
     return_to: ReturnMode = "start"
     """``start``: the route ends back at the start; ``stay``: it ends at its last goal."""
+    airborne: bool = False
+    """It starts in the air (re-routed in flight): it leaves at once, and any wait is a hover
+    that its endurance counts (on the ground the take-off waits instead)."""
 
 
 @dataclass(frozen=True)
@@ -136,7 +139,7 @@ class VehicleRoute:
     vehicle: int
     stops: tuple[RouteStop, ...]
     depart_s: float
-    """Take-off time (a delay on the pad rather than a wait in the air)."""
+    """Take-off time (a delay on the pad rather than a wait in the air; 0 in the air)."""
     end_s: float
     """When the route ends: back at the start, or service done at the last goal."""
     flight_s: float

@@ -102,8 +102,9 @@ class _Stop:
             self._best_seen, self._stalled = best_cost, 0
         else:
             self._stalled += 1
-        if self._stall_after is not None and self._stalled >= self._stall_after:
-            return best_cost < self._empty_cost
+        stalled = self._stall_after is not None and self._stalled >= self._stall_after
+        if stalled and best_cost < self._empty_cost:
+            return True  # with nothing placed yet, the deadline decides
         # past the deadline, but never with nothing placed yet while the search has had less
         # than the time limit itself (a big problem can use the whole limit on set-up)
         return now > self.deadline and (
@@ -204,6 +205,7 @@ def build_data(
                 end_depot=v if veh.return_to == "start" or stay_loc is None else n_v,
                 shift_duration=_units(veh.endurance_s, up=False),
                 tw_late=_units(deadline_s, up=False),
+                start_late=0 if veh.airborne else None,  # in the air: no later start
                 profile=profile_of[v],
                 name=veh.name,
             )

@@ -3,7 +3,8 @@
 The solver decides the order; the times are computed here once, the same way for every
 solver, so what is reported, checked and flown never depends on a solver's rounding. The
 vehicle takes off as late as it can without missing a time window or lengthening the route
-(a wait on the pad instead of in the air: the endurance counts from take-off).
+(a wait on the pad instead of in the air: the endurance counts from take-off); a vehicle
+already in the air leaves at once.
 """
 
 from __future__ import annotations
@@ -50,6 +51,8 @@ def route_times(problem: RoutingProblem, v: int, order: Sequence[int]) -> Vehicl
         waited += s.start_s - s.arrive_s
         depart = min(depart, waited + problem.goals[s.goal].latest_s - s.start_s)
     depart = max(0.0, min(waited, depart)) if stops else 0.0
+    if problem.vehicles[v].airborne:  # a wait in the air is a hover: it leaves at once
+        depart = 0.0
     stops, end, flight = _forward(problem, v, order, depart)
     return VehicleRoute(
         vehicle=v, stops=tuple(stops), depart_s=depart, end_s=end if stops else 0.0, flight_s=flight
