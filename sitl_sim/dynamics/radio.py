@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from sitl_sim.dynamics.contact import BoolArray
 from sitl_sim.dynamics.contact_board import RADIO_COLUMNS, RADIO_STAGES
 from sitl_sim.dynamics.plant import FloatArray
 
@@ -81,3 +82,14 @@ class Radio:
             return None
         positions = copy[IX_POS : IX_POS + 3 * rows].reshape(rows, 3)
         return Broadcast(index, float(copy[IX_STAMP]), float(copy[IX_TS]), positions)
+
+    def read_all(self) -> tuple[BoolArray, FloatArray]:
+        """Every row at once, as one sequence-locked copy: (consistent (n,) bool, the copy
+        (n, RADIO_COLUMNS)). A row not consistent was being written (keep what you had);
+        a consistent row with ``rows = 0`` is not flying. What :meth:`read` says of each row,
+        without one Python call (and Broadcast) per vehicle."""
+        before = self.table[:, IX_SEQ].copy()
+        copy = self.table.copy()
+        after = self.table[:, IX_SEQ]
+        consistent: BoolArray = (before == after) & (np.fmod(before, 2.0) == 0.0)
+        return consistent, copy

@@ -33,7 +33,7 @@ MAX_GROWTH_M = 2.0
 """Largest growth of a silent neighbour's distance, m."""
 KEEP_RIGHT_M = 0.2
 """Default sideways shift of the right-of-way rule, m."""
-__all__ = ["Broadcast", "aligned", "broadcast_positions", "pick"]
+__all__ = ["Broadcast", "aligned", "aligned_many", "broadcast_positions", "pick"]
 
 MIN_HEADING = 0.1
 """A wanted velocity below this has no direction: no shift (hover, holds), m/s."""
@@ -72,6 +72,53 @@ def aligned(b: Broadcast, t_s: float, n: int, ts_s: float) -> tuple[FloatArray, 
         velocity = (rows[-1] - rows[-2]) / b.ts_s
         out[past] = rows[-1] + np.outer(times[past] - stage_t[-1], velocity)
     return out, 0.0
+
+
+def aligned_many(
+    stamps_s: FloatArray, ts_each_s: FloatArray, rows_m: FloatArray, t_s: float, n: int, ts_s: float
+) -> tuple[FloatArray, FloatArray]:
+    """:func:`aligned` of h broadcasts of the same length at once: their stamps (h,), stage
+    periods (h,) and positions (h, L, 3) -> positions (h, n, 3) and growths (h,). One numpy
+    pass for every broadcast a worker heard (not one Python call per vehicle and neighbour);
+    the same numbers as :func:`aligned` (interpolation as ``np.interp`` computes it)."""
+    rows = np.asarray(rows_m, dtype=np.float64)
+    stamps = np.asarray(stamps_s, dtype=np.float64).reshape(-1)
+    period = np.asarray(ts_each_s, dtype=np.float64).reshape(-1)
+    h, length = rows.shape[0], rows.shape[1]
+    out = np.empty((h, n, 3))
+    grow = np.zeros(h)
+    if h == 0:
+        return out, grow
+    times = t_s + ts_s * np.arange(1, n + 1, dtype=np.float64)
+    if length == 1:
+        out[:] = rows[:, :1]
+    else:
+        stage_t = stamps[:, None] + period[:, None] * np.arange(length, dtype=np.float64)
+        # segment j of each time: stage_t[j] <= time < stage_t[j + 1] (clamped to the ends)
+        j = (stage_t[:, None, :] <= times[None, :, None]).sum(axis=2) - 1
+        j = np.clip(j, 0, length - 2)
+        at = np.arange(h)[:, None]
+        x0, x1 = stage_t[at, j], stage_t[at, j + 1]
+        y0, y1 = rows[at, j], rows[at, j + 1]
+        slope = (y1 - y0) / (x1 - x0)[..., None]
+        out[:] = slope * (times[None, :] - x0)[..., None] + y0
+        before = times[None, :] < stage_t[:, :1]
+        out[before] = np.broadcast_to(rows[:, :1], out.shape)[before]
+        last_t = stage_t[:, -1]
+        past = times[None, :] > last_t[:, None]
+        if past.any():
+            velocity = (rows[:, -1] - rows[:, -2]) / period[:, None]
+            tail = (
+                rows[:, -1][:, None, :]
+                + (times[None, :] - last_t[:, None])[..., None] * velocity[:, None, :]
+            )
+            out[past] = tail[past]
+    age = t_s - stamps
+    stale = age > STALE_S
+    if stale.any():
+        out[stale] = rows[stale, :1]
+        grow[stale] = np.minimum(MAX_GROWTH_M, GROWTH_MPS * (age[stale] - STALE_S))
+    return out, grow
 
 
 def pick(

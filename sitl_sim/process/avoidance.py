@@ -24,7 +24,7 @@ import numpy as np
 from sitl_sim.dynamics.contact import IN_AIR
 from sitl_sim.dynamics.contact_board import ContactBoard
 from sitl_sim.dynamics.plant import FloatArray
-from sitl_sim.dynamics.radio import Radio
+from sitl_sim.dynamics.radio import IX_POS, IX_ROWS, IX_STAMP, IX_TS, MAX_ROWS, Radio
 from sitl_sim.mavlink.impairment import ImpairedLink
 from sitl_sim.mavlink.telemetry import TRAJECTORY_RATE_HZ, trajectory_waypoints
 from sitl_sim.nmpc.avoid_model import FAR_AWAY_M
@@ -34,7 +34,7 @@ from sitl_sim.nmpc.model import NmpcConfig
 from sitl_sim.nmpc.neighbours import (
     MAX_GROWTH_M,
     Broadcast,
-    aligned,
+    aligned_many,
     broadcast_positions,
     pick,
 )
@@ -55,11 +55,23 @@ class WorkerAvoidance:
         self.indices = [int(i) for i in indices]
         self.vehicles = vehicles
         self.solvers: list[AvoidingSolver] = []
-        self.heard: dict[int, Broadcast] = {}
-        self._heard: list[Broadcast] = []
-        self._heard_p0: FloatArray = np.empty((0, 3))
+        n_all = len(self.radio.table)
+        # what this worker last heard from every vehicle (fleet index), kept across ticks:
+        # a row being written when read keeps the previous broadcast
+        self._heard_valid = np.zeros(n_all, dtype=bool)
+        self._heard_stamp: FloatArray = np.zeros(n_all)
+        self._heard_ts: FloatArray = np.zeros(n_all)
+        self._heard_rows: Any = np.zeros(n_all, dtype=np.int64)
+        self._heard_pos: FloatArray = np.zeros((n_all, MAX_ROWS, 3))
         self._heard_from: Any = np.empty(0, dtype=np.int64)
+        """Fleet indices of the vehicles heard flying (the rows of the arrays below)."""
+        self._heard_p0: FloatArray = np.empty((0, 3))
         self._heard_reach: FloatArray = np.empty(0)
+        self._aligned_at: float | None = None
+        """Simulated time the aligned views below are of (None: not aligned this tick)."""
+        self._aligned: FloatArray = np.empty((0, 0, 3))
+        self._grown: FloatArray = np.empty(0)
+        self._own_aligned: FloatArray = np.empty((len(vehicles), 0, 3))
         self._pending: list[list[tuple[float, Broadcast]]] = [[] for _ in vehicles]
         self._rng = [random.Random(f"sitl-radio:{v.sysid}") for v in vehicles]
         self._used_avoid = [False] * len(vehicles)
@@ -109,17 +121,56 @@ class WorkerAvoidance:
             self.closest_at = (t_s, int(own[r]), int(c))
 
     def refresh(self) -> None:
-        """Read every vehicle's newest broadcast, this worker's own included (once per tick)."""
-        for j in range(len(self.radio.table)):
-            got = self.radio.read(j)
-            if got is None:
-                self.heard.pop(j, None)
-            elif isinstance(got, Broadcast):
-                self.heard[j] = got
-        self._heard = list(self.heard.values())
-        self._heard_p0 = np.array([b.positions_m[0] for b in self._heard]).reshape(-1, 3)
-        self._heard_from = np.array([b.sender for b in self._heard], dtype=np.int64)
-        self._heard_reach = np.array([_reach_m(b) for b in self._heard])
+        """Read every vehicle's newest broadcast, this worker's own included (once per tick):
+        the whole radio table in one sequence-locked copy, kept as arrays."""
+        consistent, copy = self.radio.read_all()
+        rows = np.where(consistent, copy[:, IX_ROWS], 0.0).astype(np.int64)
+        self._heard_valid[consistent & (rows <= 0)] = False  # landed, a wreck: withdrawn
+        new = consistent & (rows > 0)
+        if new.any():
+            self._heard_valid[new] = True
+            self._heard_stamp[new] = copy[new, IX_STAMP]
+            self._heard_ts[new] = copy[new, IX_TS]
+            self._heard_rows[new] = np.minimum(rows[new], MAX_ROWS)
+            positions = copy[new, IX_POS : IX_POS + 3 * MAX_ROWS]
+            self._heard_pos[new] = positions.reshape(-1, MAX_ROWS, 3)
+        heard = np.flatnonzero(self._heard_valid)
+        self._heard_from = heard
+        pos = self._heard_pos[heard]
+        self._heard_p0 = pos[:, 0]
+        # how far each sender may get from its first position over its prediction, and then
+        # some while it is silent (held positions grow), m
+        spread = np.linalg.norm(pos - pos[:, :1], axis=2)
+        spread[np.arange(MAX_ROWS)[None, :] >= self._heard_rows[heard][:, None]] = 0.0
+        self._heard_reach = spread.max(axis=1, initial=0.0) + MAX_GROWTH_M
+        self._aligned_at = None
+
+    def _align(self, t_s: float, config: NmpcConfig) -> None:
+        """Every heard broadcast and every own prediction at this tick's stage times, once
+        per tick (one numpy pass per broadcast length, not one call per vehicle and
+        neighbour)."""
+        n, ts = config.horizon, config.ts_s
+        heard = self._heard_from
+        self._aligned = np.empty((len(heard), n, 3))
+        self._grown = np.zeros(len(heard))
+        counts = self._heard_rows[heard]
+        for length in np.unique(counts):
+            sel = np.flatnonzero(counts == length)
+            at = heard[sel]
+            self._aligned[sel], self._grown[sel] = aligned_many(
+                self._heard_stamp[at], self._heard_ts[at],
+                self._heard_pos[at, : int(length)], t_s, n, ts,
+            )  # fmt: skip
+        self._own_aligned = np.empty((len(self.vehicles), n, 3))
+        casts = [(k, c) for k, c in enumerate(self._own_cast) if c is not None]
+        for length in {len(c.positions_m) for _, c in casts}:
+            group = [(k, c) for k, c in casts if len(c.positions_m) == length]
+            stamps = np.array([c.stamp_s for _, c in group])
+            periods = np.array([c.ts_s for _, c in group])
+            rows = np.stack([c.positions_m for _, c in group])
+            views, _ = aligned_many(stamps, periods, rows, t_s, n, ts)
+            self._own_aligned[[k for k, _ in group]] = views
+        self._aligned_at = t_s
 
     def solver_for(
         self, i: int, t_s: float, x_ref: FloatArray, plain: NmpcSolver, config: NmpcConfig
@@ -150,7 +201,7 @@ class WorkerAvoidance:
         d = float(v.params.get("CA_DIST_M"))
         radius = float(v.params.get("CA_RADIUS_M"))
         p0 = v.x[0:3]
-        if not self._heard:
+        if len(self._heard_from) == 0:
             return None
         own_reach = float(np.linalg.norm(v.x[3:6])) * config.horizon * config.ts_s
         reach = radius + d + PREFILTER_MARGIN_M + own_reach + self._heard_reach
@@ -158,22 +209,22 @@ class WorkerAvoidance:
         close = np.flatnonzero(within & (self._heard_from != self.indices[i]))  # not itself
         if len(close) == 0:
             return None
-        near = [self._heard[j] for j in close]
-        n, ts = config.horizon, config.ts_s
-        views = [aligned(b, t_s, n, ts) for b in near]
-        others = np.stack([view[0] for view in views])
+        if self._aligned_at != t_s:
+            self._align(t_s, config)
+        n = config.horizon
+        others = self._aligned[close]
         # a silent neighbour's distance grows only as far as this vehicle is from it now: the
         # growth must not close in on a vehicle that is already flying around it
         now_m = np.linalg.norm(others[:, 0] - p0, axis=1)
-        grown = np.array([view[1] for view in views])
+        grown = self._grown[close]
         dists = d + np.minimum(grown, np.maximum(0.0, now_m - d - GROWTH_CLEARANCE_M))
         mine = self._own_cast[i]
-        own = aligned(mine, t_s, n, ts)[0] if mine is not None else np.repeat(p0[None], n, 0)
+        own = self._own_aligned[i] if mine is not None else np.repeat(p0[None], n, 0)
         heading = x_ref[:, 3:5].mean(axis=0)
         slots, dist = pick(own, others, dists, self.solvers[i].avoid.neighbours, radius, heading)
         if len(slots) == 0:
             return None
-        stages = round(float(v.params.get("CA_HORIZON_S")) / ts)
+        stages = round(float(v.params.get("CA_HORIZON_S")) / config.ts_s)
         slots[:, max(1, stages) :] = FAR_AWAY_M
         return slots, dist
 
@@ -192,6 +243,7 @@ class WorkerAvoidance:
         if flying:
             seqs = np.stack([used[k].predicted_inputs for k in flying])  # type: ignore[union-attr]
             rows = broadcast_positions(x[flying], seqs, config)
+        self._aligned_at = None  # the own predictions change below
         period = max(1, round(1.0 / (TRAJECTORY_RATE_HZ * config.ts_s)))
         row_of = {k: r for r, k in enumerate(flying)}
         for k, v in enumerate(self.vehicles):
@@ -241,10 +293,3 @@ class WorkerAvoidance:
             if not self._braking[k]:
                 v.record("ca_brake", t=t_s, message=solver.last_status.message)
         self._braking[k] = braked
-
-
-def _reach_m(b: Broadcast) -> float:
-    """How far a broadcast's sender may get from its first position over its prediction,
-    and then some while it is silent (held positions grow), m."""
-    rows = b.positions_m
-    return float(np.linalg.norm(rows - rows[0], axis=1).max()) + MAX_GROWTH_M
