@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from sitl_sim.process.ports import lock_dir, reserve_block
+from sitl_sim.process.procgroup import group_pids, stop_process_group
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = ROOT / "tests" / "data"
@@ -97,6 +98,17 @@ def wait_for(cond: Any, timeout_s: float, what: str = "a condition") -> None:
             return
         time.sleep(0.1)
     raise AssertionError(f"timed out waiting for {what}")
+
+
+@contextmanager
+def reaped(sim_pid: int) -> Iterator[None]:
+    """On the way out, stop the simulator process group ``sim_pid`` if any of it still runs
+    (a resume that failed, or a test that failed, would leave it behind)."""
+    try:
+        yield
+    finally:
+        if group_pids(sim_pid):
+            stop_process_group(sim_pid)
 
 
 def read_state(run_dir: Path) -> dict[str, Any]:

@@ -13,14 +13,14 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from fly_support import DATA, assert_no_traceback, gcs, read_state, wait_for
+from fly_support import DATA, assert_no_traceback, gcs, read_state, reaped, wait_for
 from lifecycle_support import all_airborne, lock_holders, start_fly, vehicle_log
 
 from gcs.core.events import EventBus
 from gcs.core.flight import Flight, FlyOptions
 from gcs.mission.spec import load_mission
 from gcs.planning.plan import plan_mission
-from sitl_sim.process.procgroup import group_pids, pid_alive, stop_process_group
+from sitl_sim.process.procgroup import group_pids, pid_alive
 
 pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
@@ -82,7 +82,7 @@ def test_killed_gcs_vehicles_land_on_datalink_loss_and_sim_exits_after_window(
         out, "0.5", "--param COM_DL_LOSS_T=5 --resume-window-s 20", _in_the_air,
         _hover_mission(tmp_path),
     )  # fmt: skip
-    try:
+    with reaped(sim_pid):
         assert group_pids(sim_pid) and sim_pid in lock_holders(offset, 2, out), "kept, locked"
         for sysid in (1, 2):  # both vehicles: failsafe, landed, disarmed, while it runs
             wait_for(
@@ -97,9 +97,6 @@ def test_killed_gcs_vehicles_land_on_datalink_loss_and_sim_exits_after_window(
         assert not lock_holders(offset, 2, out), "its port block is released"
         log = (out / "sim" / "sitl-sim.log").read_text()
         assert "(resume window): stopping" in log, log[-2000:]
-    finally:
-        if group_pids(sim_pid):
-            stop_process_group(sim_pid)
 
 
 def test_resume_after_the_vehicles_finished_counts_the_goals_reached(tmp_path: Path) -> None:
@@ -107,7 +104,7 @@ def test_resume_after_the_vehicles_finished_counts_the_goals_reached(tmp_path: P
     item while no ground station runs; the resume finds them so and succeeds at once."""
     out = tmp_path / "run"
     sim_pid, _ = _kill_in_flight(out, "4", "--param NAV_DLL_ACT=0", _under_way)
-    try:
+    with reaped(sim_pid):
         for sysid in (1, 2):
             wait_for(
                 lambda s=sysid: _events(out, s, "disarmed"),  # type: ignore[misc]
@@ -116,9 +113,6 @@ def test_resume_after_the_vehicles_finished_counts_the_goals_reached(tmp_path: P
         assert not any(r["goal_reached"] for r in read_state(out)["runs"].values())
         # without recognising the finished missions it would run to this timeout: exit 1
         proc = gcs("fly", "--resume", str(out), "--json", "--timeout", "90", timeout_s=150.0)
-    finally:
-        if group_pids(sim_pid):
-            stop_process_group(sim_pid)
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout)

@@ -20,6 +20,7 @@ from fly_support import (
     block_locked,
     gcs,
     read_state,
+    reaped,
     tlog_messages,
     wait_for,
 )
@@ -60,7 +61,6 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
     with the key moved (given again: used); the report's tracks hold the flight before the
     kill too."""
     from gcs.mission.spec import load_mission
-    from sitl_sim.process.procgroup import stop_process_group
 
     mission = load_mission(DATA / "fly_2v2g.toml")
     (tmp_path / "fleet.key").write_text("the fleet's passphrase\n")
@@ -76,7 +76,7 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
         first.wait()
     state = read_state(out)
     sim_pid = state["sim"]["pid"]
-    try:
+    with reaped(sim_pid):
         assert pid_alive(sim_pid), "the simulator must outlive the killed ground station"
         assert state["options"]["signing_key_file"] == str(tmp_path / "fleet.key")
         k = state["options"]["port_offset"]
@@ -89,9 +89,8 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
         (tmp_path / "fleet.key").rename(tmp_path / "moved.key")
         proc = gcs("fly", "--resume", str(out), "--json",
                    "--signing-key-file", str(tmp_path / "moved.key"), timeout_s=180.0)  # fmt: skip
-    finally:
-        if pid_alive(sim_pid):  # the resume failed: do not leave its simulator behind
-            stop_process_group(sim_pid)
+        if proc.returncode == 0:  # it stops the simulator it adopted (before reaped() would)
+            wait_for(lambda: not pid_alive(sim_pid), 15.0, "the adopted simulator stopped")
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout)
@@ -112,7 +111,6 @@ def test_gcs_killed_in_flight_is_resumed_and_the_flight_completes(tmp_path: Path
         assert len(tlog_messages(out / name)) > 0
     assert (out / "report.png").stat().st_size > 0
     assert read_state(out)["stage"] == "ended"
-    wait_for(lambda: not pid_alive(sim_pid), 15.0)
     again = gcs("fly", "--resume", str(out))
     assert again.returncode == 2 and "nothing to resume" in again.stderr
     assert os.path.exists(out / "plan.json")

@@ -13,9 +13,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from fly_support import DATA, assert_no_traceback, gcs, read_state, wait_for
-
-from sitl_sim.process.procgroup import pid_alive, stop_process_group
+from fly_support import DATA, assert_no_traceback, gcs, read_state, reaped, wait_for
 
 pytestmark = pytest.mark.sitl  # starts simulator or gcs processes
 
@@ -44,11 +42,8 @@ def test_a_routes_flight_killed_mid_route_is_resumed_and_every_goal_served(
     before = state["routes"]["served"]
     assert 2 <= len(before) < 9, before
     sim_pid = state["sim"]["pid"]
-    try:
+    with reaped(sim_pid):
         proc = gcs("fly", "--resume", str(out), "--json", timeout_s=240.0)
-    finally:
-        if pid_alive(sim_pid):
-            stop_process_group(sim_pid)
     assert_no_traceback(proc)
     assert proc.returncode == 0, proc.stderr[-3000:]
     report = json.loads(proc.stdout)
