@@ -28,6 +28,19 @@ BRAKE_TIME_S = 0.4
 """Velocity time constant of the braking input, s."""
 BRAKE_MAX_ACCEL_MPS2 = 4.0
 """Largest horizontal deceleration of the braking input, m/s^2."""
+CLEAR_MARGIN_M = 0.05
+"""A plain solution whose predicted path keeps every slot's distance by this much is the
+avoiding problem's solution too (its separation rows are zero around it), m."""
+
+
+def slots_gap_m(path_m: FloatArray, slots_m: FloatArray, separation_m: FloatArray) -> float:
+    """Smallest |p_k - q_j,k| - d_j of a path (N, 3) over slots (k, N, 3) and their
+    distances (k,), stages of far-away (unused) positions left out (inf if none), m."""
+    live = slots_m[:, :, 0] < FAR_AWAY_M * 0.5
+    if not live.any():
+        return float("inf")
+    gaps = np.linalg.norm(slots_m - path_m[None], axis=2) - separation_m[:, None]
+    return float(np.where(live, gaps, np.inf).min())
 
 
 def brake_input(x: FloatArray, config: NmpcConfig) -> FloatArray:
@@ -86,10 +99,7 @@ class AvoidingSolver(NmpcSolver):
             return float("inf")
         seq = self.predicted_inputs[None]
         path = broadcast_positions(np.asarray(x0)[None], seq, self.config)[0, 1:]
-        slots = self._slots[active]
-        live = slots[:, :, 0] < FAR_AWAY_M * 0.5
-        gaps = np.linalg.norm(slots - path[None], axis=2) - self._separation_m[active][:, None]
-        return float(np.where(live, gaps, np.inf).min())
+        return slots_gap_m(path, self._slots[active], self._separation_m[active])
 
     def solve(
         self,

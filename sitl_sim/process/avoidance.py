@@ -5,7 +5,12 @@ newest broadcasts of the other vehicles (:mod:`sitl_sim.dynamics.radio`, also th
 workers) are aligned to its stage times, the nearest ones within ``CA_RADIUS_M`` get the
 slots of the avoiding NMPC with distance ``CA_DIST_M`` (stages past ``CA_HORIZON_S`` free),
 and the avoiding solver flies it; with no neighbour near, the plain solver does (same
-problem, cheaper), the warm start carried across. After the solves every flying vehicle
+problem, cheaper), the warm start carried across. With neighbours near, the plain solution
+is tried first: when its predicted path keeps every slot's distance (by CLEAR_MARGIN_M) it is
+the avoiding problem's optimum too (the separation rows are zero around it) and is flown
+without an avoiding solve; only the others solve the avoiding problem (:meth:`settle`).
+Neighbours are aligned once per tick for the whole worker (one numpy pass), the radio table
+read in one sequence-locked copy. After the solves every flying vehicle
 broadcasts its predicted trajectory, through its own link's impairment (loss, and delay in
 wall time) and silenced by an injected link loss; a landed vehicle or a wreck withdraws.
 The predicted trajectory also goes to the ground station as
@@ -28,9 +33,14 @@ from sitl_sim.dynamics.radio import IX_POS, IX_ROWS, IX_STAMP, IX_TS, MAX_ROWS, 
 from sitl_sim.mavlink.impairment import ImpairedLink
 from sitl_sim.mavlink.telemetry import TRAJECTORY_RATE_HZ, trajectory_waypoints
 from sitl_sim.nmpc.avoid_model import FAR_AWAY_M
-from sitl_sim.nmpc.avoid_solver import STATUS_BRAKED, AvoidingSolver
+from sitl_sim.nmpc.avoid_solver import (
+    CLEAR_MARGIN_M,
+    STATUS_BRAKED,
+    AvoidingSolver,
+    slots_gap_m,
+)
 from sitl_sim.nmpc.base import NmpcSolver
-from sitl_sim.nmpc.model import NmpcConfig
+from sitl_sim.nmpc.model import NmpcConfig, NmpcWeights
 from sitl_sim.nmpc.neighbours import (
     MAX_GROWTH_M,
     Broadcast,
@@ -79,8 +89,13 @@ class WorkerAvoidance:
         self._flying = [False] * len(vehicles)
         self._own_cast: list[Broadcast | None] = [None] * len(vehicles)
         """Each vehicle's own last prediction: it ranks the neighbours by predicted gap."""
+        self._candidate: list[tuple[FloatArray, FloatArray] | None] = [None] * len(vehicles)
+        """Each vehicle's neighbour slots this tick (None: nobody near), for :meth:`settle`."""
         self.brakes = 0
         self.avoid_solves = 0
+        self.plain_kept = 0
+        """Solves with neighbours in the slots whose plain solution kept every distance (by
+        CLEAR_MARGIN_M): flown as the avoiding problem's solution, no avoiding solve."""
         self.closest_m = float("inf")
         """Smallest distance between centres of one of these vehicles and any other, both
         in the air, over every tick so far (what the worker's stats report), m."""
@@ -144,6 +159,7 @@ class WorkerAvoidance:
         spread[np.arange(MAX_ROWS)[None, :] >= self._heard_rows[heard][:, None]] = 0.0
         self._heard_reach = spread.max(axis=1, initial=0.0) + MAX_GROWTH_M
         self._aligned_at = None
+        self._candidate = [None] * len(self.vehicles)
 
     def _align(self, t_s: float, config: NmpcConfig) -> None:
         """Every heard broadcast and every own prediction at this tick's stage times, once
@@ -175,25 +191,63 @@ class WorkerAvoidance:
     def solver_for(
         self, i: int, t_s: float, x_ref: FloatArray, plain: NmpcSolver, config: NmpcConfig
     ) -> NmpcSolver:
-        """The solver vehicle i flies this tick: the avoiding one (neighbours set) when it
-        has CA_ENABLE and a neighbour near, else the plain one; warm start carried over."""
+        """The solver vehicle i solves with first this tick: the plain one. When it has
+        CA_ENABLE and neighbours near, their slots are kept for :meth:`settle`, which flies
+        the plain solution if its path keeps every distance (then it is the avoiding
+        problem's optimum too: the separation rows are zero around it, and the avoiding cost
+        is never below the plain one), else solves the avoiding problem. Warm starts follow
+        what was flown: the plain try starts from the avoiding solution when that was flown."""
         v = self.vehicles[i]
         use = bool(self.solvers) and v.params.get("CA_ENABLE") >= 0.5
-        slots: tuple[FloatArray, FloatArray] | None = None
-        if use:
-            slots = self._slots(i, v, t_s, x_ref, config)
-        if slots is None:
-            if self._used_avoid[i]:
-                plain.warm_start_from(self.solvers[i])
-            self._used_avoid[i] = False
-            return plain
-        solver = self.solvers[i]
-        if not self._used_avoid[i]:
-            solver.warm_start_from(plain)
-        self._used_avoid[i] = True
-        solver.set_neighbours(*slots)
-        self.avoid_solves += 1
-        return solver
+        slots = self._slots(i, v, t_s, x_ref, config) if use else None
+        self._candidate[i] = slots
+        if self._used_avoid[i]:
+            plain.warm_start_from(self.solvers[i])
+            if slots is None:
+                self._used_avoid[i] = False
+        elif slots is not None:
+            self.solvers[i].warm_start_from(plain)  # before the plain try changes it
+        return plain
+
+    def settle(
+        self,
+        x: FloatArray,
+        used: list[NmpcSolver | None],
+        u: FloatArray,
+        u_prev: FloatArray,
+        refs: list[FloatArray | None],
+        weights: list[NmpcWeights | None],
+        config: NmpcConfig,
+    ) -> FloatArray | None:
+        """After the plain solves of a tick: the avoiding solve of each vehicle whose plain
+        path cuts a neighbour's distance (``u`` and ``used`` updated); the predicted
+        positions of every flying vehicle (one batch, rows in the order of the flying
+        vehicles), for :meth:`after_solves`. None when nobody flies."""
+        flying = [k for k, s in enumerate(used) if s is not None]
+        if not flying:
+            return None
+        rows = broadcast_positions(x[flying], _inputs(used, flying), config)
+        redo: list[int] = []
+        for r, k in enumerate(flying):
+            candidate = self._candidate[k]
+            if candidate is None:
+                continue
+            slots, dist = candidate
+            if slots_gap_m(rows[r, 1:], slots, dist) >= CLEAR_MARGIN_M:
+                self._used_avoid[k] = False
+                self.plain_kept += 1
+                continue
+            solver = self.solvers[k]
+            solver.set_neighbours(slots, dist)
+            u[k] = solver.solve(x[k], u_prev[k], refs[k], weights[k])  # type: ignore[arg-type]
+            used[k] = solver
+            self._used_avoid[k] = True
+            self.avoid_solves += 1
+            redo.append(r)
+        if redo:
+            again = [flying[r] for r in redo]
+            rows[redo] = broadcast_positions(x[again], _inputs(used, again), config)
+        return rows
 
     def _slots(
         self, i: int, v: Any, t_s: float, x_ref: FloatArray, config: NmpcConfig
@@ -236,13 +290,13 @@ class WorkerAvoidance:
         used: list[NmpcSolver | None],
         tick: int,
         config: NmpcConfig,
+        rows: FloatArray | None = None,
     ) -> None:
-        """Count brakes, broadcast every flying vehicle's prediction, send the MAVLink one."""
+        """Count brakes, broadcast every flying vehicle's prediction, send the MAVLink one
+        (``rows``: the predictions :meth:`settle` computed, else computed here)."""
         flying = [k for k, s in enumerate(used) if s is not None]
-        rows = None
-        if flying:
-            seqs = np.stack([used[k].predicted_inputs for k in flying])  # type: ignore[union-attr]
-            rows = broadcast_positions(x[flying], seqs, config)
+        if flying and rows is None:
+            rows = broadcast_positions(x[flying], _inputs(used, flying), config)
         self._aligned_at = None  # the own predictions change below
         period = max(1, round(1.0 / (TRAJECTORY_RATE_HZ * config.ts_s)))
         row_of = {k: r for r, k in enumerate(flying)}
@@ -293,3 +347,8 @@ class WorkerAvoidance:
             if not self._braking[k]:
                 v.record("ca_brake", t=t_s, message=solver.last_status.message)
         self._braking[k] = braked
+
+
+def _inputs(used: list[NmpcSolver | None], which: list[int]) -> FloatArray:
+    """The predicted input sequences (k, N, 3) of the solvers vehicles ``which`` flew."""
+    return np.stack([s.predicted_inputs for k in which if (s := used[k]) is not None])

@@ -181,6 +181,8 @@ class Worker:
         ms = self.clock.time_boot_ms
         cfg = self.nmpc_config
         used: list[Any] = [None] * self.n
+        refs: list[Any] = [None] * self.n
+        weights: list[Any] = [None] * self.n
         self.avoidance.refresh()
         for i, v in enumerate(self.vehicles):
             v.set_time(t, ms)
@@ -192,11 +194,14 @@ class Worker:
                     self.solvers[i].reset()
             else:
                 solver = self.avoidance.solver_for(i, t, ref, self.solvers[i], cfg)
-                self.u[i] = solver.solve(v.x, self.u_prev[i], ref, self._weights_for(i))
+                refs[i], weights[i] = ref, self._weights_for(i)
+                self.u[i] = solver.solve(v.x, self.u_prev[i], ref, weights[i])
                 used[i] = solver
         if cfg is not None:
             x = np.stack([v.x for v in self.vehicles])
-            self.avoidance.after_solves(t, wall, x, used, self.clock.tick, cfg)
+            # avoiding solves where a plain path cuts a neighbour's distance, then broadcasts
+            rows = self.avoidance.settle(x, used, self.u, self.u_prev, refs, weights, cfg)
+            self.avoidance.after_solves(t, wall, x, used, self.clock.tick, cfg, rows)
         self.u_prev[:] = self.u
         self._integrate()
         if self.lockstep is not None:
@@ -281,6 +286,7 @@ class Worker:
             "tick_ms_median": median_ms,
             "tick_ms_p99": p99_ms,
             "ca_avoiding_solves": self.avoidance.avoid_solves,
+            "ca_plain_kept": self.avoidance.plain_kept,
             "ca_brakes": self.avoidance.brakes,
             "closest_approach_m": self.avoidance.closest_m,
             "closest_approach_at": self.avoidance.closest_at,
