@@ -5,8 +5,12 @@ and two scenarios (hover at 2 m; a long back-and-forth mission), the simulator r
 at --speed 1 (does it hold real time?) and free-running (--speed 1000: how much faster than
 real time can it go?). The real-time factor is measured from the vehicles' own ATTITUDE
 time_boot_ms as received on the ground-station port, over a wall-clock window after every
-vehicle is airborne. Last: the paper's 4 vehicles at --speed 20. Prints a table and, last,
-one JSON line. Usage: python bench/sitl_scale.py [--quick]
+vehicle is airborne. Then the avoidance scenario (issue 13): the same missions with
+``CA_ENABLE = 1`` at N = 16 and 64 (the grid's neighbours come within 2 m of each other, so
+every vehicle flies the avoiding NMPC with neighbours over the radio, also between the
+worker processes), repeated and reported as medians. Last: the paper's 4 vehicles at
+--speed 20. Prints a table and, last, one JSON line. Usage: python bench/sitl_scale.py
+[--quick] [--avoid-only] [--avoid-counts 16,64] [--repeat R] [--window S]
 """
 
 from __future__ import annotations
@@ -16,9 +20,11 @@ import json
 import os
 import signal
 import socket
+import statistics
 import struct
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
@@ -101,35 +107,42 @@ def command(conn: Any, sysid: int, cmd: int, *params: float) -> int:
     raise RuntimeError(f"command {cmd} refused by {sysid}")
 
 
-def upload(conn: Any, sysid: int, points: list[tuple[float, float, float]]) -> None:
-    conn.mav.mission_count_send(sysid, 1, len(points), 0)
-    while True:
-        msg = conn.recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=True, timeout=5)
-        if msg is None:
-            raise RuntimeError("mission upload stalled")
-        if msg.get_type() == "MISSION_ACK":
-            if msg.type != 0:
-                raise RuntimeError(f"mission refused: {msg.type}")
-            return
-        lat, lon, _ = ORIGIN.world_to_global(points[msg.seq])
-        cmd = 22 if msg.seq == 0 else 16
-        conn.mav.mission_item_int_send(
-            sysid,
-            1,
-            msg.seq,
-            6,
-            cmd,
-            0,
-            1,
-            0,
-            0,
-            0,
-            0,
-            degE7(lat),
-            degE7(lon),
-            points[msg.seq][2],
-            0,
-        )
+def item_int(conn: Any, sysid: int, seq: int, point: tuple[float, float, float]) -> None:
+    lat, lon, _ = ORIGIN.world_to_global(point)
+    cmd = 22 if seq == 0 else 16
+    conn.mav.mission_item_int_send(
+        sysid, 1, seq, 6, cmd, 0, 1, 0, 0, 0, 0, degE7(lat), degE7(lon), point[2], 0
+    )
+
+
+def upload_all(conns: list[Any], missions: list[list[tuple[float, float, float]]]) -> None:
+    """Upload every vehicle's mission at once, answering whichever vehicle asks next (one
+    after the other, a worker stepping many vehicles answers one request per vehicle per
+    tick: 64 missions of 41 items took minutes when free-running)."""
+    for i, (conn, points) in enumerate(zip(conns, missions, strict=True)):
+        conn.mav.mission_count_send(i + 1, 1, len(points), 0)
+    pending = set(range(len(conns)))
+    last = time.monotonic()
+    while pending:
+        heard = False
+        for i in sorted(pending):
+            msg = conns[i].recv_match(type=["MISSION_REQUEST_INT", "MISSION_ACK"], blocking=False)
+            if msg is None:
+                continue
+            heard = True
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type != 0:
+                    raise RuntimeError(f"mission of vehicle {i + 1} refused: {msg.type}")
+                pending.discard(i)
+            else:
+                item_int(conns[i], i + 1, msg.seq, missions[i][msg.seq])
+        now = time.monotonic()
+        if heard:
+            last = now
+        elif now - last > 10.0:
+            raise RuntimeError(f"mission upload stalled ({len(pending)} vehicles)")
+        else:
+            time.sleep(0.0005)
 
 
 def back_and_forth(
@@ -147,9 +160,9 @@ def fly(
     n: int, starts: list[tuple[float, float, float]], scenario: str, amplitude_m: float
 ) -> list[Any]:
     conns = [connect(i) for i in range(n)]
+    if scenario == "mission":
+        upload_all(conns, [back_and_forth(s, amplitude_m) for s in starts])
     for i, conn in enumerate(conns):
-        if scenario == "mission":
-            upload(conn, i + 1, back_and_forth(starts[i], amplitude_m))
         command(conn, i + 1, 400, 1.0)
         if scenario == "mission":
             command(conn, i + 1, 300, 0.0)
@@ -192,21 +205,100 @@ GRID_SPACING_M = 10.0
 (the simulator crashes vehicles whose bodies touch)."""
 
 
-def grid_starts(n: int) -> list[tuple[float, float, float]]:
+CA_GRID_SPACING_M = 4.0
+"""Start grid spacing of the avoidance scenario: every vehicle's grid neighbours (diagonals
+too) are within CA_RADIUS_M (5 m) + CA_DIST_M of it, so interior vehicles fill all six
+neighbour slots of the avoiding NMPC on every tick."""
+CA_AMPLITUDE_M = 2.0
+"""Leg length of the avoidance scenario: vehicles of one column stay CA_GRID_SPACING_M -
+CA_AMPLITUDE_M = 2 m apart whatever their phase (separation CA_DIST_M = 1 m)."""
+
+
+def grid_starts(n: int, spacing_m: float = GRID_SPACING_M) -> list[tuple[float, float, float]]:
     side = max(1, int(n**0.5 + 0.999))
-    d = GRID_SPACING_M
+    d = spacing_m
     return [(d * (i % side), d * (i // side), 0.0) for i in range(n)]
+
+
+def worker_stats(log_dir: Path) -> dict[str, Any]:
+    """Avoiding solves, brakes and the closest approach over the workers' stats files."""
+    files = sorted(log_dir.glob("worker-*.json"))
+    stats = [json.loads(f.read_text()) for f in files]
+    return {
+        "ca_avoiding_solves": sum(int(s.get("ca_avoiding_solves", 0)) for s in stats),
+        "ca_plain_kept": sum(int(s.get("ca_plain_kept", 0)) for s in stats),
+        "ca_brakes": sum(int(s.get("ca_brakes", 0)) for s in stats),
+        "closest_approach_m": min((float(s["closest_approach_m"]) for s in stats), default=None),
+        "tick_ms_median": [s.get("tick_ms_median") for s in stats],
+    }
+
+
+def measure_avoid(n: int, speed: float, window_s: float) -> dict[str, Any]:
+    """One run of the avoidance scenario: missions with CA_ENABLE = 1 on the dense grid."""
+    starts = grid_starts(n, CA_GRID_SPACING_M)
+    args = ["--vehicles", str(n), "--speed", f"{speed:g}", "--param", "CA_ENABLE=1"]
+    for s in starts:
+        args += ["--start-m", ",".join(f"{v:g}" for v in s)]
+    with tempfile.TemporaryDirectory(prefix="sitl-scale-") as tmp:
+        rtf, crashed = measure(
+            [*args, "--log-dir", tmp], n, starts, "mission", window_s, CA_AMPLITUDE_M
+        )
+        out = {"rtf": rtf, "crashed": crashed, **worker_stats(Path(tmp))}
+    return out
+
+
+def avoid_rows(counts: list[int], repeat: int, window_s: float) -> list[dict[str, Any]]:
+    """The avoidance scenario at each N: medians over ``repeat`` runs at --speed 1 and 1000."""
+    rows: list[dict[str, Any]] = []
+    for n in counts:
+        rt = [measure_avoid(n, 1.0, window_s) for _ in range(repeat)]
+        mx = [measure_avoid(n, 1000.0, window_s) for _ in range(repeat)]
+        runs = rt + mx
+        row = {
+            "n": n,
+            "scenario": "mission+ca",
+            "rtf_speed_1": statistics.median(r["rtf"] for r in rt),
+            "max_rtf": statistics.median(r["rtf"] for r in mx),
+            "rtf_speed_1_runs": [round(r["rtf"], 3) for r in rt],
+            "max_rtf_runs": [round(r["rtf"], 3) for r in mx],
+            "crashed": max(r["crashed"] for r in runs),
+            "ca_avoiding_solves": min(r["ca_avoiding_solves"] for r in runs),
+            "ca_with_neighbours": min(r["ca_avoiding_solves"] + r["ca_plain_kept"] for r in runs),
+            "ca_brakes": max(r["ca_brakes"] for r in runs),
+            "closest_approach_m": min(
+                (r["closest_approach_m"] for r in runs if r["closest_approach_m"] is not None),
+                default=None,
+            ),
+        }
+        rows.append(row)
+        print(
+            f"{n:>4} {'ca':>8} {row['rtf_speed_1']:>13.2f} {row['max_rtf']:>8.2f} "
+            f"{row['crashed']:>8}   solves with neighbours >= {row['ca_with_neighbours']} "
+            f"(avoiding >= {row['ca_avoiding_solves']}), "
+            f"brakes <= {row['ca_brakes']}, closest {row['closest_approach_m']}",
+            flush=True,
+        )
+    return rows
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--quick", action="store_true", help="N = 1, 4, 16 only, short windows")
+    ap.add_argument(
+        "--avoid-only", action="store_true", help="only the avoidance scenario (CA_ENABLE=1)"
+    )
+    ap.add_argument(
+        "--avoid-counts", default="16,64", help="vehicle counts of the avoidance scenario"
+    )
+    ap.add_argument("--repeat", type=int, default=3, help="runs per avoidance row (median)")
+    ap.add_argument("--window", type=float, default=None, help="measuring window, s")
     opts = ap.parse_args()
     counts = [1, 4, 16] if opts.quick else [1, 4, 16, 64]
-    window = 4.0 if opts.quick else 8.0
+    window = opts.window or (4.0 if opts.quick else 8.0)
+    avoid_counts = [int(c) for c in opts.avoid_counts.split(",") if c.strip()]
     rows: list[dict[str, Any]] = []
     print(f"{'N':>4} {'scenario':>8} {'RTF @speed 1':>13} {'max RTF':>8} {'crashed':>8}")
-    for n in counts:
+    for n in [] if opts.avoid_only else counts:
         starts = grid_starts(n)
         base = ["--vehicles", str(n)]
         for s in starts:
@@ -218,9 +310,12 @@ def main() -> int:
             row["crashed"] = max(c1, c2)
             rows.append(row)
             print(f"{n:>4} {scenario:>8} {rt:>13.2f} {mx:>8.2f} {row['crashed']:>8}", flush=True)
+    avoidance = avoid_rows(avoid_counts, max(1, opts.repeat), window)
     mission_path = ROOT / "missions" / "paper_4uav.toml"
     paper: dict[str, Any] = {}
-    if mission_path.is_file():
+    if opts.avoid_only:
+        pass
+    elif mission_path.is_file():
         mission = load_mission(mission_path)
         starts = [a.start_m for a in mission.agents]
         args = ["--mission", str(mission_path), "--speed", "20"]
@@ -230,11 +325,15 @@ def main() -> int:
     else:
         print(f"paper mission {mission_path} missing: skipped")
     n64 = [r for r in rows if r["n"] == 64]
+    ca64 = [r for r in avoidance if r["n"] == 64]
     result = {
         "cores": os.cpu_count(),
+        "load_avg_1m": os.getloadavg()[0],
         "rows": rows,
+        "avoidance": avoidance,
         "paper_speed_20": paper,
         "target_64_real_time": bool(n64) and all(r["rtf_speed_1"] >= 0.98 for r in n64),
+        "target_64_avoidance_real_time": bool(ca64) and all(r["rtf_speed_1"] >= 0.98 for r in ca64),
     }
     print(json.dumps(result))
     return 0
