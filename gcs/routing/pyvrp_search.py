@@ -5,9 +5,9 @@ problem within a few seconds it gets far fewer, and their time goes to wide pert
 to an exhaustive local search of the whole solution on every new best. Here the start (already
 feasible, see :mod:`gcs.routing.insertion`) gets one exhaustive local search, then the
 iterations are made small and cheap: fewer neighbours per goal (by distance only), few
-perturbed goals, no exhaustive search on each new best. A last exhaustive search of the best
-solution puts back goals a cheap iteration may have left out, kept only if feasible and
-better.
+perturbed goals, no swaps of two goals for one or two, no exhaustive search on each new best.
+A last exhaustive search of the best solution puts back goals a cheap iteration may have left
+out, kept only if feasible and better.
 """
 
 from __future__ import annotations
@@ -23,6 +23,8 @@ from pyvrp.search import (
     LocalSearch,
     PerturbationManager,
     PerturbationParams,
+    Swap21,
+    Swap22,
 )
 from pyvrp.stop import StoppingCriterion
 
@@ -30,6 +32,9 @@ NEIGHBOURS = 30
 """Goals near each goal the local search tries moves with (PyVRP's default: 50)."""
 MAX_PERTURBED = 5
 """Goals an iteration perturbs at most (PyVRP's default: 25)."""
+SKIPPED = (Swap21, Swap22)
+"""Operators left out: on a thousand goals within seconds their moves cost more search time
+than they gain (bench/routes.py's 50 x 1000 instance, over seeds)."""
 START_SEARCH_SHARE = 0.4
 """The start's exhaustive search runs only if this share of the time limit is left."""
 
@@ -76,7 +81,7 @@ def search_large(
     perturb = PerturbationManager(PerturbationParams(1, MAX_PERTURBED))
     ls = LocalSearch(data, rng, neighbours(data), perturb)
     for op in OPERATORS:
-        if op.supports(data):
+        if op.supports(data) and op not in SKIPPED:
             ls.add_operator(op(data))
     params = PenaltyParams()
     penalties = PenaltyManager(params.midpoint_penalties(data), params)
