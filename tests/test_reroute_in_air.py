@@ -4,8 +4,9 @@ end back on their own pads (not where they hold), and a vehicle left without goa
 gets its way home. On a fake fleet: the flying vehicles are held before the planning, one armed
 on its pad is armed afresh, a vehicle that does not hold stops the re-routing, a failed
 upload holds that vehicle and the goals are routed around it, and they fly on with their old
-routes when re-routing fails. In the air a wait is a hover the battery pays for. The flight
-itself is tested on sitl-sim in ``test_fly_reroute.py``."""
+routes when re-routing fails; a resume after a kill during the pause lets them fly on. In the
+air a wait is a hover the battery pays for. The flight itself is tested on sitl-sim in
+``test_fly_reroute.py``."""
 
 from __future__ import annotations
 
@@ -19,7 +20,9 @@ from fly_support import DATA
 
 from gcs.core import events as ev
 from gcs.core import fleet_reroute
+from gcs.core.checkpoint import restore, state_json
 from gcs.core.fleet import FleetCore
+from gcs.core.resume_progress import resume_paused_routes
 from gcs.core.route_missions import plan_flown_routes, route_mission
 from gcs.core.route_service import RouteService, Stop
 from gcs.errors import PlanningError
@@ -233,3 +236,23 @@ def test_when_rerouting_fails_the_paused_vehicles_fly_on(monkeypatch: pytest.Mon
     alerts = [e.message for e in seen if isinstance(e, ev.Alert)]
     assert "A1 crashed: re-routing failed: no path" in alerts
     assert not core.reroutes
+
+
+def test_a_resume_after_a_kill_during_the_pause_lets_the_held_fly_on() -> None:
+    """Killed while A2 and A3 held for a re-routing: ``gcs fly --resume`` (its missions on
+    board checked) resumes them with the routes they hold, instead of leaving them hovering
+    until the time limit."""
+    core, link, _seen = _routes_core()
+    link.crash(1)
+    core.supervisor.poll()
+    for sysid in (2, 3):
+        link.hold(sysid)
+    state = state_json(core, "fly", {"urls": []})
+    fresh = FleetCore(core.mission, separation_watch=False)
+    restore(fresh, state)
+    fresh.attach(link, 1.0)
+    link.sent.clear()
+    assert resume_paused_routes(fresh) == ["A2", "A3"]
+    assert sorted(link.sent) == [(2, "resume"), (3, "resume")]
+    assert link.vehicles[2].mode == link.vehicles[3].mode == "AUTO.MISSION"
+    assert resume_paused_routes(fresh) == []  # flying again: nothing more to do

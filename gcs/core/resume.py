@@ -25,7 +25,7 @@ from typing import Any
 from gcs.core import events as ev
 from gcs.core.checkpoint import ResumeError, items_of, restore, validate_state
 from gcs.core.flight import Flight, FlyOptions
-from gcs.core.resume_progress import recognise_unwatched_progress
+from gcs.core.resume_progress import recognise_unwatched_progress, resume_paused_routes
 from gcs.mission.spec import load_mission
 from gcs.run.folder import STATE_FILE, RunFolder
 from gcs.signing.key import SigningKey, load_signing_key
@@ -219,6 +219,7 @@ class ResumedFlight(Flight):
                 ev.Info(message=f"{aid}: mission on board matches the run ({len(got)} items)")
             )
         recognise_unwatched_progress(self.core)  # e.g. finished while nobody watched
+        resume_paused_routes(self.core)  # killed while they held for a re-routing
 
     def _go_rest(self) -> None:
         """After a kill in the "go" stage: arm and start the vehicles that had not started

@@ -77,3 +77,26 @@ def _count_unwatched_stops(core: FleetCore, runs: dict[str, VehicleRun]) -> None
         for goal in routes.passed_unwatched(aid, snap.mission_seq, track[-1].t_boot_s):
             core.bus.emit(ev.Info(message=f"{aid}: past the waypoint of {goal} while no ground "
                                   f"station ran: {goal} counts served"))  # fmt: skip
+
+
+def resume_paused_routes(core: FleetCore) -> list[str]:
+    """A routes run killed while its vehicles held for a re-routing in the air: the vehicles
+    still holding (AUTO.LOITER, in the air, not held for good) with goals left on the route
+    they hold on board (the run's: the missions were checked) fly on with it; the goals left
+    unserved are re-routed from the ground at the end. Returns the agents resumed."""
+    routes, link = core.route_service, core.require_link()
+    if routes is None:
+        return []
+    paused = []
+    for aid, run in core.runs.items():
+        if run.held or run.lost or run.crashed or run.mission is None:
+            continue
+        snap = link.snapshot(run.sysid)
+        left = [g for g in routes.route(aid) if g not in routes.served]
+        if snap.mode == "AUTO.LOITER" and not snap.on_ground and left:
+            paused.append(aid)
+    if paused:
+        core.bus.emit(ev.Info(message=f"{', '.join(paused)} held for a re-routing when the "
+                              "ground station stopped: they fly on with their routes"))  # fmt: skip
+        core.for_each(paused, lambda a: link.resume_mission(core.runs[a].sysid), "resume")
+    return paused
