@@ -106,8 +106,9 @@ def test_sitl_sim_exit_with_parent_ends_when_its_parent_is_killed(
     that would break) and is SIGKILLed; with --exit-with-parent the simulator notices and
     stops, without it it runs on (its resume window is 10 minutes)."""
     pid_file = tmp_path / "sim.pid"
-    block = reserve_block(1)  # a free block (a fixed offset collided with other tests')
-    block.release()  # the simulator locks it itself
+    # a free block, kept locked until the simulator has bound its ports: sitl-sim run by hand
+    # does not lock, so a released block could be taken by another test's gcs meanwhile
+    block = reserve_block(1)
     args = [
         sys.executable,
         "-m",
@@ -134,6 +135,7 @@ def test_sitl_sim_exit_with_parent_ends_when_its_parent_is_killed(
         sim_pid = int(pid_file.read_text())
         log = Path(f"{pid_file}.log")
         wait_for(lambda: "ready" in log.read_text(), 60.0, "the simulator ready")
+        block.release()  # its ports are bound: a probe of the block now finds them taken
         parent.kill()
         parent.wait()
         if flag:
@@ -143,4 +145,5 @@ def test_sitl_sim_exit_with_parent_ends_when_its_parent_is_killed(
             with pytest.raises(AssertionError):
                 wait_for(lambda: not group_pids(sim_pid), 3.0, "the simulator gone")
     finally:
+        block.release()
         _end(parent, sim_pid)
