@@ -132,9 +132,12 @@ class FleetCore(FleetPlanning, FleetReassign, FleetReroute):
             hook()
 
     # --- upload and go --------------------------------------------------------------------
-    def upload(self, items_of: dict[str, Sequence[MissionItem]] | None = None) -> None:
-        """Upload every assigned vehicle's mission, all at once (first failure raised)."""
-        link = self.require_link()
+    def upload(
+        self, items_of: dict[str, Sequence[MissionItem]] | None = None, *, strict: bool = True
+    ) -> list[str]:
+        """Upload every assigned vehicle's mission (or ``items_of``), all at once: the first
+        failure raised (``strict``), else the agents whose upload failed."""
+        link, failed = self.require_link(), []
         if items_of is None:
             items_of = {aid: m.items for aid, m in self.missions().items()}
 
@@ -142,14 +145,16 @@ class FleetCore(FleetPlanning, FleetReassign, FleetReroute):
 
         def one(aid: str) -> None:
             run = self.runs[aid]
-            retries = link.upload_mission(run.sysid, items_of[aid])
-            self.bus.emit(
-                ev.MissionUploaded(
-                    agent=aid, sysid=run.sysid, items=len(items_of[aid]), retries=retries
-                )
-            )
+            try:
+                retries = link.upload_mission(run.sysid, items_of[aid])
+            except Exception:
+                failed.append(aid)
+                raise
+            n = len(items_of[aid])
+            self.bus.emit(ev.MissionUploaded(agent=aid, sysid=run.sysid, items=n, retries=retries))
 
-        self.for_each(list(items_of), one, "upload", strict=True)
+        self.for_each(list(items_of), one, "upload", strict=strict)
+        return sorted(failed)
 
     def go(self, agents: Sequence[str] | None = None) -> None:
         """Arm the assigned vehicles, then start all their missions together.

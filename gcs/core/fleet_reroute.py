@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 from gcs.core import events as ev
 from gcs.core.reroute_pause import ReroutePause
-from gcs.core.route_missions import RouteMission, plan_flown_routes, route_mission
+from gcs.core.route_missions import plan_flown_routes, route_mission
 from gcs.errors import GcsError
 from gcs.mission.spec import Mission, Vec3
 from gcs.routing.feasible import TIME_TOL_S
@@ -37,6 +37,7 @@ IN_AIR_LIMIT_S = 2.0
 if TYPE_CHECKING:
     from gcs.core.monitor import VehicleRun
     from gcs.core.route_service import RouteService
+    from gcs.mission.items import MissionItem
     from gcs.planning.world import VoxelWorld
 
 
@@ -62,6 +63,10 @@ class FleetReroute(ReroutePause):
     if TYPE_CHECKING:
 
         def world(self) -> VoxelWorld: ...
+
+        def upload(
+            self, items_of: dict[str, Sequence[MissionItem]] | None = None, *, strict: bool = True
+        ) -> list[str]: ...
 
     def reroute(
         self, reason: str, *, deconflict: bool = True, in_air: bool = True
@@ -148,7 +153,7 @@ class FleetReroute(ReroutePause):
         if not any(rm.stops for rm in new.values()):
             self.bus.emit(ev.Alert(message=f"{reason}: no vehicle can serve {', '.join(open_)}"))
             return None
-        failed = self._upload_routes(new)
+        failed = self.upload({a: rm.mission.items for a, rm in new.items()}, strict=False)
         if failed:  # they hover where they paused: plan again around them, held
             for aid in failed:
                 self.hold_for_good(aid, "did not take its new route: holding it")
@@ -183,23 +188,6 @@ class FleetReroute(ReroutePause):
         )
         self.changed()
         return dec
-
-    def _upload_routes(self, new: dict[str, RouteMission]) -> list[str]:
-        """Upload every new route, all at once; the agents whose upload failed."""
-        link, failed = self.require_link(), []
-
-        def upload(aid: str) -> None:
-            run = self.runs[aid]
-            try:
-                retries = link.upload_mission(run.sysid, new[aid].mission.items)
-            except Exception:
-                failed.append(aid)
-                raise
-            n = len(new[aid].mission.items)
-            self.bus.emit(ev.MissionUploaded(agent=aid, sysid=run.sysid, items=n, retries=retries))
-
-        self.for_each(list(new), upload, "upload")
-        return sorted(failed)
 
     def _start_routes(self, agents: list[str], airborne: frozenset[str]) -> None:
         """Start the uploaded routes together (a vehicle on the ground armed first); one that

@@ -114,7 +114,7 @@ class Flight:
         self.core.on_change.append(self.checkpoint)
         self.core.poll_checks.append(self.folder.fault.raise_pending)  # a full disk ends it
 
-    def stages(self) -> list[tuple[str, Callable[[], None]]]:
+    def stages(self) -> list[tuple[str, Callable[[], object]]]:
         """The stages of the flight, in order (a resumed flight has its own)."""
         return [
             ("plan", self._plan),

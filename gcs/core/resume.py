@@ -163,9 +163,9 @@ class ResumedFlight(Flight):
             port_offset=offset,
         )  # fmt: skip
 
-    def stages(self) -> list[tuple[str, Callable[[], None]]]:
+    def stages(self) -> list[tuple[str, Callable[[], object]]]:
         recorded = self.state["stage"]
-        out: list[tuple[str, Callable[[], None]]] = [("connect", self._reconnect)]
+        out: list[tuple[str, Callable[[], object]]] = [("connect", self._reconnect)]
         if recorded == "fly":
             out.append(("check", self._check_missions))
         elif recorded == "go":
