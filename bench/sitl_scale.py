@@ -8,9 +8,12 @@ time_boot_ms as received on the ground-station port, over a wall-clock window af
 vehicle is airborne. Then the avoidance scenario (issue 13): the same missions with
 ``CA_ENABLE = 1`` at N = 16 and 64 (the grid's neighbours come within 2 m of each other, so
 every vehicle flies the avoiding NMPC with neighbours over the radio, also between the
-worker processes), repeated and reported as medians. Last: the paper's 4 vehicles at
---speed 20. Prints a table and, last, one JSON line. Usage: python bench/sitl_scale.py
-[--quick] [--avoid-only] [--avoid-counts 16,64] [--repeat R] [--window S]
+worker processes), repeated and reported as medians. That friendly case never needs an
+avoiding solve (the plain paths keep their distance); next to it the conflict case
+(``ca-cross``): neighbouring columns fly east-west head-on towards points 1 m apart, so every
+pair must avoid on every leg. Last: the paper's 4 vehicles at --speed 20. Prints a table and,
+last, one JSON line. Usage: python bench/sitl_scale.py [--quick] [--avoid-only]
+[--avoid-counts 16,64] [--repeat R] [--window S]
 """
 
 from __future__ import annotations
@@ -156,15 +159,31 @@ def back_and_forth(
     return pts
 
 
+def crossing(
+    start_m: tuple[float, float, float], column: int, reach_m: float
+) -> list[tuple[float, float, float]]:
+    """Take-off to 1 m, then 40 legs east-west: even columns go reach_m east and back, odd
+    ones reach_m west, so two neighbouring columns meet head-on on every outbound leg."""
+    x, y, z = start_m
+    sign = 1.0 if column % 2 == 0 else -1.0
+    pts = [(x, y, z + 1.0)]
+    for k in range(40):
+        pts.append((x + (sign * reach_m if k % 2 == 0 else 0.0), y, z + 1.0))
+    return pts
+
+
 def fly(
     n: int, starts: list[tuple[float, float, float]], scenario: str, amplitude_m: float
 ) -> list[Any]:
     conns = [connect(i) for i in range(n)]
+    side = max(1, int(n**0.5 + 0.999))
     if scenario == "mission":
         upload_all(conns, [back_and_forth(s, amplitude_m) for s in starts])
+    elif scenario == "cross":
+        upload_all(conns, [crossing(s, i % side, amplitude_m) for i, s in enumerate(starts)])
     for i, conn in enumerate(conns):
         command(conn, i + 1, 400, 1.0)
-        if scenario == "mission":
+        if scenario in ("mission", "cross"):
             command(conn, i + 1, 300, 0.0)
         else:
             command(conn, i + 1, 22, *[0.0] * 6, ORIGIN.alt_m + starts[i][2] + 1.0)
@@ -233,30 +252,37 @@ def worker_stats(log_dir: Path) -> dict[str, Any]:
     }
 
 
-def measure_avoid(n: int, speed: float, window_s: float) -> dict[str, Any]:
-    """One run of the avoidance scenario: missions with CA_ENABLE = 1 on the dense grid."""
+CROSS_REACH_M = 1.5
+"""Leg of the conflict case: columns CA_GRID_SPACING_M apart head for points 1 m apart."""
+
+
+def measure_avoid(n: int, speed: float, window_s: float, cross: bool = False) -> dict[str, Any]:
+    """One run of the avoidance scenario: missions with CA_ENABLE = 1 on the dense grid
+    (``cross``: the conflict case)."""
     starts = grid_starts(n, CA_GRID_SPACING_M)
     args = ["--vehicles", str(n), "--speed", f"{speed:g}", "--param", "CA_ENABLE=1"]
     for s in starts:
         args += ["--start-m", ",".join(f"{v:g}" for v in s)]
     with tempfile.TemporaryDirectory(prefix="sitl-scale-") as tmp:
-        rtf, crashed = measure(
-            [*args, "--log-dir", tmp], n, starts, "mission", window_s, CA_AMPLITUDE_M
-        )
+        scenario, leg_m = ("cross", CROSS_REACH_M) if cross else ("mission", CA_AMPLITUDE_M)
+        rtf, crashed = measure([*args, "--log-dir", tmp], n, starts, scenario, window_s, leg_m)
         out = {"rtf": rtf, "crashed": crashed, **worker_stats(Path(tmp))}
     return out
 
 
-def avoid_rows(counts: list[int], repeat: int, window_s: float) -> list[dict[str, Any]]:
-    """The avoidance scenario at each N: medians over ``repeat`` runs at --speed 1 and 1000."""
+def avoid_rows(
+    counts: list[int], repeat: int, window_s: float, cross: bool = False
+) -> list[dict[str, Any]]:
+    """The avoidance scenario (``cross``: its conflict case) at each N: medians over
+    ``repeat`` runs at --speed 1 and 1000."""
     rows: list[dict[str, Any]] = []
     for n in counts:
-        rt = [measure_avoid(n, 1.0, window_s) for _ in range(repeat)]
-        mx = [measure_avoid(n, 1000.0, window_s) for _ in range(repeat)]
+        rt = [measure_avoid(n, 1.0, window_s, cross) for _ in range(repeat)]
+        mx = [measure_avoid(n, 1000.0, window_s, cross) for _ in range(repeat)]
         runs = rt + mx
         row = {
             "n": n,
-            "scenario": "mission+ca",
+            "scenario": "ca-cross" if cross else "mission+ca",
             "rtf_speed_1": statistics.median(r["rtf"] for r in rt),
             "max_rtf": statistics.median(r["rtf"] for r in mx),
             "rtf_speed_1_runs": [round(r["rtf"], 3) for r in rt],
@@ -272,7 +298,8 @@ def avoid_rows(counts: list[int], repeat: int, window_s: float) -> list[dict[str
         }
         rows.append(row)
         print(
-            f"{n:>4} {'ca':>8} {row['rtf_speed_1']:>13.2f} {row['max_rtf']:>8.2f} "
+            f"{n:>4} {'ca-cross' if cross else 'ca':>8} {row['rtf_speed_1']:>13.2f} "
+            f"{row['max_rtf']:>8.2f} "
             f"{row['crashed']:>8}   solves with neighbours >= {row['ca_with_neighbours']} "
             f"(avoiding >= {row['ca_avoiding_solves']}), "
             f"brakes <= {row['ca_brakes']}, closest {row['closest_approach_m']}",
@@ -311,6 +338,7 @@ def main() -> int:
             rows.append(row)
             print(f"{n:>4} {scenario:>8} {rt:>13.2f} {mx:>8.2f} {row['crashed']:>8}", flush=True)
     avoidance = avoid_rows(avoid_counts, max(1, opts.repeat), window)
+    crossing_rows = avoid_rows(avoid_counts, max(1, opts.repeat), window, cross=True)
     mission_path = ROOT / "missions" / "paper_4uav.toml"
     paper: dict[str, Any] = {}
     if opts.avoid_only:
@@ -331,9 +359,12 @@ def main() -> int:
         "load_avg_1m": os.getloadavg()[0],
         "rows": rows,
         "avoidance": avoidance,
+        "avoidance_conflict": crossing_rows,
         "paper_speed_20": paper,
         "target_64_real_time": bool(n64) and all(r["rtf_speed_1"] >= 0.98 for r in n64),
         "target_64_avoidance_real_time": bool(ca64) and all(r["rtf_speed_1"] >= 0.98 for r in ca64),
+        "target_64_avoidance_conflict_real_time": any(r["n"] == 64 for r in crossing_rows)
+        and all(r["rtf_speed_1"] >= 0.98 for r in crossing_rows if r["n"] == 64),
     }
     print(json.dumps(result))
     return 0
