@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from sitl_sim.autopilot.reference import PathReference
+from sitl_sim.errors import ConfigError
 from sitl_sim.nmpc.avoid_model import FAR_AWAY_M, AvoidConfig, AvoidLayout
 from sitl_sim.nmpc.avoid_solver import STATUS_BRAKED, brake_input
 from sitl_sim.nmpc.fleet_loop import fly_fleet
@@ -56,7 +57,8 @@ def test_head_on_pair_keeps_its_distance_only_with_avoidance(
 
 def test_unconverged_solve_brakes_and_is_counted(open_solver_type: type) -> None:
     """A neighbour sitting on the vehicle over the whole horizon: no input separates them
-    within the iteration limits, so the vehicle brakes instead of flying the iterate."""
+    within the horizon, so the solution's path cuts through the neighbour and the vehicle
+    brakes instead of flying it (the smooth penalty converges; it is checked all the same)."""
     solver = open_solver_type(AvoidConfig())
     x0 = np.zeros(8)
     x0[0:3] = (0.0, 0.0, 2.0)
@@ -71,6 +73,38 @@ def test_unconverged_solve_brakes_and_is_counted(open_solver_type: type) -> None
     assert solver.brakes == 1
     np.testing.assert_allclose(u, brake_input(x0, solver.config))
     assert u[2] < 0.0  # pitched back: decelerating along +x
+
+
+def test_a_converged_smooth_solve_is_checked_on_the_path_it_is_given(
+    open_solver_type: type,
+) -> None:
+    """The smooth penalty can be outweighed, so a converged solve is checked on the predicted
+    path the vehicle computed for its broadcast: one that cuts a distance brakes, one that
+    keeps them is flown."""
+    solver = open_solver_type(AvoidConfig())
+    assert solver.avoid.soft
+    x0 = np.zeros(8)
+    x0[0:3] = (0.0, 0.0, 2.0)
+    n = solver.config.horizon
+    neighbour = np.tile([3.0, 0.0, 2.0], (n, 1))  # hovering 3 m ahead
+    solver.set_neighbours(neighbour[None], SEPARATION_M)
+    ref = PathReference(np.vstack([x0[0:3], [0.0, 5.0, 2.0]]), 1.0)
+    u = solver.solve(x0, solver.config.u_hover, ref.horizon(0.0, n, 0.05), check=False)
+    assert solver.last_status.status == "converged"
+    solver.last_cost = 2.0 * solver.soft_safe_cost()  # too costly to rule a cut out
+    clear = np.tile(x0[0:3], (n, 1))
+    assert solver.checked(x0, u, clear) is u  # 3 m away from it all along: flown
+    assert solver.brakes == 0
+    cutting = clear.copy()
+    cutting[-5:] = neighbour[-5:] + np.array([0.3, 0.0, 0.0])  # ends 0.3 m from it
+    braked = solver.checked(x0, u, cutting)
+    assert solver.brakes == 1 and solver.last_status.status == STATUS_BRAKED
+    np.testing.assert_allclose(braked, brake_input(x0, solver.config))
+
+
+def test_an_unknown_avoidance_method_is_refused() -> None:
+    with pytest.raises(ConfigError, match="avoidance method"):
+        AvoidConfig(method="barrier")
 
 
 def test_brake_input_stops_in_a_straight_line_and_holds_height() -> None:

@@ -1,11 +1,12 @@
-"""OpEn backend of the avoiding NMPC: PANOC inside OpEn's penalty method, built and cached.
+"""OpEn backend of the avoiding NMPC: PANOC on the smooth-penalty cost (or inside OpEn's
+penalty method or augmented Lagrangian), built and cached.
 
 Built exactly as :mod:`sitl_sim.nmpc.open_backend` builds the base problem (opengen generates
 the crate with Python bindings, cargo builds it, the module is cached under a hash of the
-problem), with the separation rows of :mod:`sitl_sim.nmpc.avoid_model` as penalty
-constraints. The penalty weight of a solve warm-starts the next one (divided by the update
-factor, never below the initial weight), so a constraint that stays active costs few outer
-iterations.
+problem), with the distance term of :mod:`sitl_sim.nmpc.avoid_model`: in the cost ("smooth"),
+or as penalty ("pm") or augmented Lagrangian ("alm") constraints. For those, the penalty
+weight of a solve warm-starts the next one (divided by the update factor, never below the
+initial weight), so a constraint that stays active costs few outer iterations.
 """
 
 from __future__ import annotations
@@ -72,6 +73,8 @@ def _generate(config: AvoidConfig, build_dir: Path, name: str) -> None:
     u, p = avoid_model.symbols(config)
     cost, positions = avoid_model.rollout(u, p, config.base)
     lo, hi = config.base.bounds()
+    if config.method == "smooth":
+        cost = cost + avoid_model.smooth_penalty(positions, p, config)
     problem = og.builder.Problem(u, p, cost).with_constraints(og.constraints.Rectangle(lo, hi))
     if config.method == "alm":
         rows = config.neighbours * config.base.horizon
@@ -80,7 +83,7 @@ def _generate(config: AvoidConfig, build_dir: Path, name: str) -> None:
             og.constraints.Rectangle(None, [0.0] * rows),
             og.constraints.Rectangle([0.0] * rows, [ALM_MAX_MULTIPLIER] * rows),
         )
-    else:
+    elif config.method == "pm":
         problem.with_penalty_constraints(avoid_model.penalty_rows(positions, p, config))
     meta = og.config.OptimizerMeta().with_optimizer_name(name)
     build_config = (
@@ -122,7 +125,7 @@ def load_module(config: AvoidConfig) -> ModuleType:
 
 
 class AvoidOpenSolver(AvoidingSolver):
-    """PANOC with OpEn's penalty method for the avoiding problem."""
+    """OpEn's PANOC for the avoiding problem (the method of its :class:`AvoidConfig`)."""
 
     def __init__(self, config: AvoidConfig | None = None) -> None:
         super().__init__(config if config is not None else AvoidConfig())
@@ -148,6 +151,7 @@ class AvoidOpenSolver(AvoidingSolver):
             return RawSolution(None, False, 0, f"OpEn error {result.code}: {result.message}")
         u_seq = np.asarray(result.solution, dtype=np.float64)
         self.last_f2_norm = float(result.f2_norm)
+        self.last_cost = float(result.cost)
         self.last_outer_iterations = int(result.num_outer_iterations)
         cfg = self.avoid
         penalty = float(result.penalty) / cfg.penalty_update_factor
@@ -155,7 +159,9 @@ class AvoidOpenSolver(AvoidingSolver):
         if cfg.method == "alm":
             self._multipliers = [float(y) for y in result.lagrange_multipliers]
         exit_status = str(result.exit_status)
-        violation = float(result.f1_infeasibility) if cfg.method == "alm" else self.last_f2_norm
+        violation = {"alm": float(result.f1_infeasibility), "pm": self.last_f2_norm}.get(
+            cfg.method, 0.0
+        )
         self.last_f2_norm = violation
         converged = exit_status == "Converged" and violation <= cfg.delta_tolerance
         return RawSolution(u_seq, converged, int(result.num_inner_iterations), exit_status)

@@ -1,7 +1,8 @@
 """Converged CasADi IPOPT solve of the avoiding problem: the oracle of tests and benchmark.
 
-The same cost and dynamics as the OpEn backend (:mod:`sitl_sim.nmpc.avoid_model`), with the
-separation rows as hard inequalities ``|p_k - q_j,k|^2 - d^2 >= 0`` instead of a penalty.
+The same cost and dynamics as the OpEn backend (:mod:`sitl_sim.nmpc.avoid_model`): the
+"smooth" penalty in the same cost, or ("pm", "alm") the separation rows as hard inequalities
+``|p_k - q_j,k|^2 - d^2 >= 0``.
 """
 
 from __future__ import annotations
@@ -22,7 +23,11 @@ from sitl_sim.nmpc.model import FloatArray
 def _make_nlpsol(config: AvoidConfig) -> Any:
     u, p = avoid_model.symbols(config)
     cost, positions = avoid_model.rollout(u, p, config.base)
-    nlp = {"x": u, "p": p, "f": cost, "g": avoid_model.margin_rows(positions, p, config)}
+    if config.soft:
+        cost = cost + avoid_model.smooth_penalty(positions, p, config)
+        nlp = {"x": u, "p": p, "f": cost}
+    else:
+        nlp = {"x": u, "p": p, "f": cost, "g": avoid_model.margin_rows(positions, p, config)}
     tol = config.base.ipopt_tolerance
     options: dict[str, Any] = {
         "print_time": False,
@@ -48,7 +53,7 @@ class AvoidIpoptSolver(AvoidingSolver):
         lo, hi = self.avoid.base.bounds()
         self._lbx = cs.DM(lo)
         self._ubx = cs.DM(hi)
-        rows = self.avoid.neighbours * self.avoid.base.horizon
+        rows = 0 if self.avoid.soft else self.avoid.neighbours * self.avoid.base.horizon
         self._lbg = cs.DM.zeros(rows)
         self._ubg = cs.DM.inf(rows)
 
@@ -61,6 +66,7 @@ class AvoidIpoptSolver(AvoidingSolver):
         except RuntimeError as exc:
             return RawSolution(None, False, 0, f"IPOPT error: {exc}")
         stats = self._nlpsol.stats()
+        self.last_cost = float(result["f"])
         u_seq = np.asarray(result["x"], dtype=np.float64).reshape(-1)
         iterations = int(stats.get("iter_count", 0))
         return RawSolution(

@@ -2,10 +2,11 @@
 
 A solve that does not converge within its budget is checked: its predicted path is flown if
 it keeps every neighbour's distance (within GAP_TOLERANCE_M); otherwise the vehicle brakes
-along its path instead (:func:`brake_input`), and the solver counts it in ``brakes``. Why:
-an unconverged iterate of the penalty method may cut through a neighbour's predicted
-positions; braking in a straight line is what the neighbours' own predictions of this
-vehicle can best absorb.
+along its path instead (:func:`brake_input`), and the solver counts it in ``brakes``. With the
+"smooth" penalty (:attr:`AvoidConfig.soft`) a converged solve is checked the same way: a
+penalty can be outweighed (a neighbour already on top of the vehicle), hard rows cannot. Why:
+an unchecked solution may cut through a neighbour's predicted positions; braking in a
+straight line is what the neighbours' own predictions of this vehicle can best absorb.
 """
 
 from __future__ import annotations
@@ -31,6 +32,13 @@ BRAKE_MAX_ACCEL_MPS2 = 4.0
 CLEAR_MARGIN_M = 0.05
 """A plain solution whose predicted path keeps every slot's distance by this much is the
 avoiding problem's solution too (its separation rows are zero around it), m."""
+
+
+def clear_margin_m(config: AvoidConfig) -> float:
+    """How far outside every distance a plain solution's path must keep to be the avoiding
+    problem's solution too: the distance term is zero around it (the "smooth" penalty starts
+    at its margin), m."""
+    return max(CLEAR_MARGIN_M, config.smooth_margin_m) if config.soft else CLEAR_MARGIN_M
 
 
 def slots_gap_m(path_m: FloatArray, slots_m: FloatArray, separation_m: FloatArray) -> float:
@@ -71,6 +79,8 @@ class AvoidingSolver(NmpcSolver):
         self._separation_m = np.zeros(config.neighbours)
         self.brakes = 0
         """Solves that did not converge in budget and were replaced by braking."""
+        self.last_cost = math.inf
+        """Cost of the last solve's solution (the backends set it)."""
 
     def set_neighbours(self, slots_m: FloatArray, separation_m: FloatArray | float) -> None:
         """Neighbour slots (k <= M, N, 3) and their distances d (k,) or one for all, for the
@@ -91,15 +101,22 @@ class AvoidingSolver(NmpcSolver):
         """The avoiding problem's parameter vector from the base one."""
         return self.avoid_layout.pack_neighbours(base, self._separation_m, self._slots)
 
-    def predicted_gap_m(self, x0: FloatArray) -> float:
+    def soft_safe_cost(self) -> float:
+        """A "smooth" solution that costs less than this keeps every distance: a stage closer
+        than d_j to a neighbour alone costs w * margin^2 (every other term is >= 0)."""
+        return self.avoid.smooth_weight * self.avoid.smooth_margin_m**2
+
+    def predicted_gap_m(self, x0: FloatArray, path_m: FloatArray | None = None) -> float:
         """Smallest |p_k - q_j,k| - d_j over the slots and stages of the last sequence's
-        predicted path from x0 (inf without neighbours), m."""
+        predicted path from x0 (``path_m``: its positions p_1..p_N when the caller has them;
+        inf without neighbours), m."""
         active = self._slots[:, 0, 0] < FAR_AWAY_M * 0.5
         if not active.any():
             return float("inf")
-        seq = self.predicted_inputs[None]
-        path = broadcast_positions(np.asarray(x0)[None], seq, self.config)[0, 1:]
-        return slots_gap_m(path, self._slots[active], self._separation_m[active])
+        if path_m is None:
+            seq = self.predicted_inputs[None]
+            path_m = broadcast_positions(np.asarray(x0)[None], seq, self.config)[0, 1:]
+        return slots_gap_m(path_m, self._slots[active], self._separation_m[active])
 
     def solve(
         self,
@@ -107,16 +124,33 @@ class AvoidingSolver(NmpcSolver):
         u_prev: FloatArray,
         x_ref: FloatArray,
         weights: NmpcWeights | None = None,
+        *,
+        check: bool = True,
     ) -> FloatArray:
-        """As :meth:`NmpcSolver.solve`; an unconverged solve brakes (counted in ``brakes``)."""
+        """As :meth:`NmpcSolver.solve`; a solve whose path is not known to keep the distances
+        brakes (counted in ``brakes``). ``check=False`` leaves that to :meth:`checked`, for a
+        caller that predicts the path anyway (a vehicle does, for its broadcast)."""
         u0 = super().solve(x0, u_prev, x_ref, weights)
+        return self.checked(x0, u0) if check else u0
+
+    def checked(
+        self, x0: FloatArray, u0: FloatArray, path_m: FloatArray | None = None
+    ) -> FloatArray:
+        """``u0`` of the last solve from x0, or the braking input (counted in ``brakes``) when
+        that solve's path is not known to keep the distances: not converged and cutting a
+        distance, or (soft) converged but too costly to rule it out and cutting one.
+        ``path_m``: the solve's predicted positions p_1..p_N if the caller has them."""
         status = self.last_status
-        if status.status == STATUS_CONVERGED or np.shape(x0) != (NX,):
+        converged = status.status == STATUS_CONVERGED
+        if (converged and not self.avoid.soft) or np.shape(x0) != (NX,):
             return u0
         if not np.isfinite(x0).all():
             return u0
-        if status.status == STATUS_NOT_CONVERGED and self.predicted_gap_m(x0) >= -GAP_TOLERANCE_M:
-            return u0  # stopped early, but its predicted path keeps every distance: fly it
+        if converged and self.last_cost < self.soft_safe_cost():
+            return u0  # no stage's penalty reaches the margin's: every distance holds
+        flown = converged or status.status == STATUS_NOT_CONVERGED
+        if flown and self.predicted_gap_m(x0, path_m) >= -GAP_TOLERANCE_M:
+            return u0  # its predicted path keeps every distance: fly it
         self.brakes += 1
         self.last_status = SolveStatus(STATUS_BRAKED, status.iterations, status.message, True)
         u_brake = brake_input(np.asarray(x0, dtype=np.float64), self.config)

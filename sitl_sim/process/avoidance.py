@@ -6,7 +6,7 @@ workers) are aligned to its stage times, the nearest ones within ``CA_RADIUS_M``
 slots of the avoiding NMPC with distance ``CA_DIST_M`` (stages past ``CA_HORIZON_S`` free),
 and the avoiding solver flies it; with no neighbour near, the plain solver does (same
 problem, cheaper), the warm start carried across. With neighbours near, the plain solution
-is tried first: when its predicted path keeps every slot's distance (by CLEAR_MARGIN_M) it is
+is tried first: when its predicted path keeps every slot's distance (by clear_margin_m) it is
 the avoiding problem's optimum too (the separation rows are zero around it) and is flown
 without an avoiding solve; only the others solve the avoiding problem (:meth:`settle`).
 Neighbours are aligned once per tick for the whole worker (one numpy pass), the radio table
@@ -34,9 +34,9 @@ from sitl_sim.mavlink.impairment import ImpairedLink
 from sitl_sim.mavlink.telemetry import TRAJECTORY_RATE_HZ, trajectory_waypoints
 from sitl_sim.nmpc.avoid_model import FAR_AWAY_M
 from sitl_sim.nmpc.avoid_solver import (
-    CLEAR_MARGIN_M,
     STATUS_BRAKED,
     AvoidingSolver,
+    clear_margin_m,
     slots_gap_m,
 )
 from sitl_sim.nmpc.base import NmpcSolver
@@ -95,7 +95,7 @@ class WorkerAvoidance:
         self.avoid_solves = 0
         self.plain_kept = 0
         """Solves with neighbours in the slots whose plain solution kept every distance (by
-        CLEAR_MARGIN_M): flown as the avoiding problem's solution, no avoiding solve."""
+        clear_margin_m): flown as the avoiding problem's solution, no avoiding solve."""
         self.closest_m = float("inf")
         """Smallest distance between centres of one of these vehicles and any other, both
         in the air, over every tick so far (what the worker's stats report), m."""
@@ -233,13 +233,15 @@ class WorkerAvoidance:
             if candidate is None:
                 continue
             slots, dist = candidate
-            if slots_gap_m(rows[r, 1:], slots, dist) >= CLEAR_MARGIN_M:
+            if slots_gap_m(rows[r, 1:], slots, dist) >= clear_margin_m(self.solvers[k].avoid):
                 self._used_avoid[k] = False
                 self.plain_kept += 1
                 continue
             solver = self.solvers[k]
             solver.set_neighbours(slots, dist)
-            u[k] = solver.solve(x[k], u_prev[k], refs[k], weights[k])  # type: ignore[arg-type]
+            ref = refs[k]
+            assert ref is not None  # a vehicle with a solver flies a reference
+            u[k] = solver.solve(x[k], u_prev[k], ref, weights[k], check=False)
             used[k] = solver
             self._used_avoid[k] = True
             self.avoid_solves += 1
@@ -247,6 +249,16 @@ class WorkerAvoidance:
         if redo:
             again = [flying[r] for r in redo]
             rows[redo] = broadcast_positions(x[again], _inputs(used, again), config)
+            braked = []
+            for r, k in zip(redo, again, strict=True):  # the solve's check, on its broadcast
+                solver = self.solvers[k]
+                flown = solver.checked(x[k], u[k], rows[r, 1:])
+                if flown is not u[k]:
+                    u[k] = flown
+                    braked.append(r)
+            if braked:
+                gone = [flying[r] for r in braked]
+                rows[braked] = broadcast_positions(x[gone], _inputs(used, gone), config)
         return rows
 
     def _slots(
