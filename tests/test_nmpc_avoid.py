@@ -156,3 +156,40 @@ def test_pick_takes_the_nearest_within_radius_and_keeps_right() -> None:
     unshifted, dist = pick(own, others, np.ones(3), 1, 5.0, None)
     np.testing.assert_allclose(unshifted[:, 0], [[1.5, 0.0, 2.0]])
     np.testing.assert_allclose(dist, 1.0)
+
+
+def test_the_simulator_brakes_a_solve_whose_broadcast_path_cuts_a_distance(
+    open_solver_type: type,
+) -> None:
+    """sitl-sim's worker checks an avoiding solve on the path it predicts for the broadcast
+    (not inside the solve): a neighbour on top of the vehicle over the whole horizon cannot
+    be separated from, so the vehicle brakes and broadcasts the braking path."""
+    from types import SimpleNamespace
+
+    from sitl_sim.dynamics.contact_board import ContactBoard
+    from sitl_sim.nmpc import make_solver
+    from sitl_sim.nmpc.neighbours import broadcast_positions
+    from sitl_sim.process.avoidance import WorkerAvoidance
+
+    config = NmpcConfig()
+    worker = WorkerAvoidance(ContactBoard.local(2), [0], [SimpleNamespace(sysid=1)])
+    worker.solvers = [open_solver_type(AvoidConfig())]
+    plain = make_solver(config)
+    x = np.zeros((1, 8))
+    x[0, 0:3] = (0.0, 0.0, 2.0)
+    x[0, 3] = 2.0  # flying +x at 2 m/s
+    n = config.horizon
+    ref = PathReference(np.vstack([x[0, 0:3], [10.0, 0.0, 2.0]]), 2.0).horizon(0.0, n, 0.05)
+    u = plain.solve(x[0], config.u_hover, ref)[None].copy()
+    ahead = np.tile(x[0, 0:3], (n, 1))
+    ahead[:, 0] += 0.1 * np.arange(1, n + 1)  # it sits on the vehicle, moving like it
+    worker._candidate[0] = (ahead[None], np.array([SEPARATION_M]))
+    used: list = [plain]
+    rows = worker.settle(x, used, u, config.u_hover[None], [ref], [None], config)
+    solver = worker.solvers[0]
+    assert used[0] is solver and worker.avoid_solves == 1
+    assert solver.brakes == 1 and solver.last_status.status == STATUS_BRAKED
+    np.testing.assert_allclose(u[0], brake_input(x[0], config))
+    assert rows is not None  # what it broadcasts is the braking path
+    braking = broadcast_positions(x, np.tile(u[0], n)[None], config)
+    np.testing.assert_allclose(rows, braking)

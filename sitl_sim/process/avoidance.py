@@ -252,8 +252,9 @@ class WorkerAvoidance:
             braked = []
             for r, k in zip(redo, again, strict=True):  # the solve's check, on its broadcast
                 solver = self.solvers[k]
+                brakes = solver.brakes
                 flown = solver.checked(x[k], u[k], rows[r, 1:])
-                if flown is not u[k]:
+                if solver.brakes != brakes:
                     u[k] = flown
                     braked.append(r)
             if braked:
