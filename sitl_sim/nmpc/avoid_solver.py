@@ -78,7 +78,7 @@ class AvoidingSolver(NmpcSolver):
         self._slots = empty_slots(config)
         self._separation_m = np.zeros(config.neighbours)
         self.brakes = 0
-        """Solves that did not converge in budget and were replaced by braking."""
+        """Solves replaced by braking: not converged in budget, or (smooth) cutting a distance."""
         self.last_cost = math.inf
         """Cost of the last solve's solution (the backends set it)."""
 
