@@ -13,8 +13,9 @@ Reported per neighbour count: median and p99 time per step (the best of ``--repe
 per step, which filters preemption on a shared machine; ``p99_raw_ms`` over every sample),
 the max distance between the OpEn and the converged IPOPT closed-loop paths, the smallest
 distance to a neighbour, and the braking fallbacks (solves not converged in the iteration
-limits; see BENCH_BUDGET_US for the time budget). ``--method`` measures another way of holding
-the distance than the vehicles' default (sitl_sim.nmpc.avoid_model: "smooth", "pm", "alm").
+limits, or whose path cuts a distance; see BENCH_BUDGET_US for the time budget).
+``--method`` measures another way of holding the distance than the vehicles' default
+(sitl_sim.nmpc.avoid_model: "smooth", "pm", "alm").
 Prints a table, then ONE JSON line with the key ``avoidance``.
 Run: ``.venv/bin/python bench/nmpc_avoid.py`` (pinned to one core).
 """
