@@ -7,8 +7,13 @@ simulator drains the battery by rotor power, thrust^1.5 in units of hover power
 less, idling armed on the pad costs 5 %. This bench flies a routes mission on a real
 ``sitl-sim`` (``gcs fly``, accelerated) and, per vehicle, sets the charge the simulator
 reported used (BATTERY_STATUS.current_consumed of its .tlog, in hover seconds) against the
-route's planned duration (plan.json) and against the time it was armed. Prints a table, then
-ONE JSON line (key ``vehicles``; ``max_abs_error_pct``: the worst |used / planned - 1|).
+route's planned duration (plan.json) and against the time it was armed.
+
+Two cases: the mission as it is, and the hard case for the power model next to it
+(``climb``): every other goal raised to CLIMB_ALT_M, above every building, so the routes climb
+and descend several metres between goals (``--no-climb`` leaves it out). Prints a table per
+case, then ONE JSON line (key ``cases``; per case ``vehicles`` and ``max_abs_error_pct``, the
+worst |used / armed - 1|, the power model against flight time).
 
     .venv/bin/python bench/energy.py [missions/inspection_4uav.toml] [--speed 4]
 """
@@ -17,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import re
 import subprocess
 import sys
 import tempfile
@@ -31,6 +37,28 @@ from pymavlink.dialects.v20 import common  # noqa: E402
 from gcs.link.tlog import iter_tlog  # noqa: E402
 from gcs.mission.spec import load_mission  # noqa: E402
 from sitl_sim.dynamics.battery import CAPACITY_MAH  # noqa: E402
+
+CLIMB_ALT_M = 13.5
+"""Height of every other goal in the ``climb`` case (inspection_4uav's tallest block: 10.5 m)."""
+
+
+def climb_variant(mission: Path, out: Path) -> Path:
+    """A copy of ``mission`` (next to its original, so relative paths hold) whose every other
+    goal is raised to CLIMB_ALT_M."""
+    count = 0
+
+    def raise_goal(m: re.Match[str]) -> str:
+        nonlocal count
+        count += 1
+        if count % 2:
+            return m.group(0)
+        return f"{m.group(1)}{m.group(2)}, {m.group(3)}, {CLIMB_ALT_M}]"
+
+    text = mission.read_text()
+    goals = text.index("[[goals]]")
+    pattern = r"(position_m = \[)([-\d.]+), ([-\d.]+), [-\d.]+\]"
+    out.write_text(text[:goals] + re.sub(pattern, raise_goal, text[goals:]))
+    return out
 
 
 def used_and_armed(tlog: Path) -> tuple[float, float]:
@@ -93,19 +121,8 @@ def measure(mission_path: Path, run: Path) -> dict[str, dict[str, Any]]:
     return out
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mission", nargs="?", default="missions/inspection_4uav.toml")
-    parser.add_argument("--speed", type=float, default=4.0, help="simulation speed-up")
-    parser.add_argument("--out", type=Path, help="run folder (default: a temporary one)")
-    args = parser.parse_args(argv)
-    mission = (ROOT / args.mission).resolve()
-    with tempfile.TemporaryDirectory() as tmp:
-        run = args.out or Path(tmp) / "run"
-        code = fly(mission, args.speed, run)
-        if code != 0:
-            print(f"gcs fly exited {code}; run folder {run}", file=sys.stderr)
-        vehicles = measure(mission, run)
+def print_case(name: str, vehicles: dict[str, dict[str, Any]]) -> None:
+    print(f"{name}:")
     print(
         f"{'agent':>6} {'planned s':>10} {'armed s':>8} {'used hover s':>13}"
         f" {'used/planned':>13} {'used/armed':>11}"
@@ -116,17 +133,51 @@ def main(argv: list[str] | None = None) -> int:
             f"{aid:>6} {v['planned_s']:10.1f} {v['armed_s']:8.1f} {v['used_hover_s']:13.1f}"
             f" {v['used_over_planned']:13.3f} {per_armed if per_armed else float('nan'):11.3f}"
         )
-    errors = [abs(v["used_over_planned"] - 1.0) for v in vehicles.values()]
-    summary = {
-        "bench": "energy",
-        "mission": args.mission,
-        "speed": args.speed,
-        "flight_exit_code": code,
-        "vehicles": vehicles,
-        "max_abs_error_pct": 100 * max(errors) if errors else None,
-    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("mission", nargs="?", default="missions/inspection_4uav.toml")
+    parser.add_argument("--speed", type=float, default=4.0, help="simulation speed-up")
+    parser.add_argument("--no-climb", action="store_true", help="leave out the climb case")
+    args = parser.parse_args(argv)
+    mission = (ROOT / args.mission).resolve()
+    cases: dict[str, Any] = {}
+    failed = False
+    with tempfile.TemporaryDirectory() as tmp:
+        missions = {"as given": mission}
+        if not args.no_climb:
+            climb = mission.with_name(f".energy-climb-{Path(tmp).name}.toml")
+            missions["climb"] = climb_variant(mission, climb)
+        try:
+            for name, path in missions.items():
+                run = Path(tmp) / name.replace(" ", "-")
+                code = fly(path, args.speed, run)
+                if code != 0:
+                    print(f"{name}: gcs fly exited {code}", file=sys.stderr)
+                    failed = True
+                vehicles = measure(path, run)
+                print_case(name, vehicles)
+                errors = [
+                    abs(v["used_over_armed"] - 1.0)
+                    for v in vehicles.values()
+                    if v["used_over_armed"] is not None
+                ]
+                cases[name] = {
+                    "flight_exit_code": code,
+                    "vehicles": vehicles,
+                    "max_abs_error_pct": 100 * max(errors) if errors else None,
+                    "used_over_planned_min": min(
+                        (v["used_over_planned"] for v in vehicles.values()), default=None
+                    ),
+                }
+        finally:
+            for path in missions.values():
+                if path != mission:
+                    path.unlink(missing_ok=True)
+    summary = {"bench": "energy", "mission": args.mission, "speed": args.speed, "cases": cases}
     print(json.dumps(summary))
-    return 0 if code == 0 else 1
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":
