@@ -158,3 +158,38 @@ def test_rate_mismatch_raises(plant_hz: float, control_hz: float) -> None:
 def test_plant_rate_below_100_hz_is_refused() -> None:
     with pytest.raises(ConfigError):
         Plant(PARAMS, 50.0)
+
+
+def test_compiled_derivative_is_eq_4_written_out() -> None:
+    rng = np.random.default_rng(4)
+    x, u, wind = rng.normal(size=(5, NX)), rng.normal(size=(5, NU)), rng.normal(size=(5, 3))
+    roll, pitch, thrust = x[:, 6], x[:, 7], u[:, 0]
+    want = np.empty_like(x)
+    want[:, 0:3] = x[:, 3:6]
+    want[:, 3:6] = thrust[:, None] * np.stack(
+        [np.cos(roll) * np.sin(pitch), -np.sin(roll), np.cos(roll) * np.cos(pitch)], axis=1
+    )
+    want[:, 5] -= G
+    want[:, 3:6] -= np.array(PARAMS.drag_per_s) * (x[:, 3:6] - wind)
+    want[:, 6] = (PARAMS.roll_gain * u[:, 1] - roll) / PARAMS.roll_tau_s
+    want[:, 7] = (PARAMS.pitch_gain * u[:, 2] - pitch) / PARAMS.pitch_tau_s
+    np.testing.assert_allclose(dynamics(x, u, PARAMS, wind), want, rtol=1e-12, atol=1e-12)
+
+
+def test_broadcast_rollout_equals_the_plants_rk4_steps() -> None:
+    from sitl_sim.dynamics.plant import rk4_step
+    from sitl_sim.nmpc.model import NmpcConfig
+    from sitl_sim.nmpc.neighbours import broadcast_positions
+
+    cfg = NmpcConfig()
+    rng = np.random.default_rng(5)
+    x = rng.normal(size=(3, NX))
+    u_seqs = rng.normal(size=(3, cfg.horizon, NU)) + np.array([G, 0.0, 0.0])
+    got = broadcast_positions(x, u_seqs, cfg)
+    h, xs = cfg.ts_s / cfg.rk4_substeps, x.copy()
+    assert got.shape == (3, cfg.horizon + 1, 3)
+    np.testing.assert_array_equal(got[:, 0], x[:, 0:3])
+    for k in range(cfg.horizon):
+        for _ in range(cfg.rk4_substeps):
+            xs = rk4_step(xs, u_seqs[:, k], cfg.plant, h)
+        np.testing.assert_allclose(got[:, k + 1], xs[:, 0:3], rtol=0, atol=1e-12)

@@ -1,4 +1,4 @@
-"""Vehicle dynamics of the simulator: the paper's model, eq. (4), vectorised over vehicles.
+"""Vehicle dynamics of the simulator: the paper's model, eq. (4), over n vehicles at once.
 
 State ``x = [px, py, pz, vx, vy, vz, roll, pitch]`` in the WORLD frame, ENU (x east,
 y north, z up), metres, m/s and radians; yaw is held at 0. Input
@@ -20,7 +20,8 @@ Sign convention (ENU, yaw 0): a POSITIVE PITCH accelerates towards +x (east); a 
 ROLL accelerates towards -y (south).
 
 The plant is integrated with classic RK4 at ``rate_hz`` (>= 100 Hz) on arrays of shape
-``(n, 8)`` / ``(n, 3)`` so that many vehicles step at once. Ground contact: z never goes
+``(n, 8)`` / ``(n, 3)`` so that many vehicles step at once, in compiled loops
+(:mod:`sitl_sim.dynamics.plant_kernel`: numpy's call overhead dominates on a few vehicles). Ground contact: z never goes
 below a per-vehicle ground height; a vehicle resting on the ground with thrust below g stays
 put (landed).
 """
@@ -28,10 +29,12 @@ put (landed).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 import numpy.typing as npt
 
+from sitl_sim.dynamics import plant_kernel
 from sitl_sim.errors import ConfigError, RateMismatchError
 
 FloatArray = npt.NDArray[np.float64]
@@ -98,25 +101,42 @@ def substeps(plant_rate_hz: float, control_rate_hz: float) -> int:
     return int(count)
 
 
+@lru_cache(maxsize=64)
+def _param_vector(params: PlantParams) -> FloatArray:
+    return np.array(
+        [
+            params.gravity_mps2,
+            *params.drag_per_s,
+            params.roll_gain,
+            params.roll_tau_s,
+            params.pitch_gain,
+            params.pitch_tau_s,
+        ],
+        dtype=np.float64,
+    )
+
+
+def param_vector(params: PlantParams) -> FloatArray:
+    """The constants as the kernels take them (:mod:`sitl_sim.dynamics.plant_kernel`)."""
+    return _param_vector(params)
+
+
+def _rows(a: FloatArray | None, n: int, width: int) -> FloatArray:
+    if a is None:
+        return np.zeros((n, width))
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), (n, width)))
+
+
 def dynamics(
     x: FloatArray, u: FloatArray, params: PlantParams, wind_mps: FloatArray | None = None
 ) -> FloatArray:
     """Time derivative of eq. (4) for states (n, 8), inputs (n, 3), winds (n, 3) or None."""
-    roll = x[:, IX_ROLL]
-    pitch = x[:, IX_PITCH]
-    thrust = u[:, IU_THRUST]
-    drag = np.asarray(params.drag_per_s)
-    dx = np.empty_like(x)
-    dx[:, IX_P] = x[:, IX_V]
-    cos_roll = np.cos(roll)
-    dx[:, 3] = thrust * cos_roll * np.sin(pitch)
-    dx[:, 4] = -thrust * np.sin(roll)
-    dx[:, 5] = thrust * cos_roll * np.cos(pitch) - params.gravity_mps2
-    air_velocity = x[:, IX_V] if wind_mps is None else x[:, IX_V] - wind_mps
-    dx[:, IX_V] -= drag * air_velocity
-    dx[:, IX_ROLL] = (params.roll_gain * u[:, IU_ROLL] - roll) / params.roll_tau_s
-    dx[:, IX_PITCH] = (params.pitch_gain * u[:, IU_PITCH] - pitch) / params.pitch_tau_s
-    return dx
+    xs = np.ascontiguousarray(x, dtype=np.float64)
+    n = len(xs)
+    out: FloatArray = plant_kernel.deriv_rows(
+        xs, _rows(u, n, NU), _rows(wind_mps, n, 3), param_vector(params)
+    )
+    return out
 
 
 def rk4_step(
@@ -127,12 +147,12 @@ def rk4_step(
     wind_mps: FloatArray | None = None,
 ) -> FloatArray:
     """One classic RK4 step of eq. (4) over dt_s with input and wind held (zero-order hold)."""
-    k1 = dynamics(x, u, params, wind_mps)
-    k2 = dynamics(x + 0.5 * dt_s * k1, u, params, wind_mps)
-    k3 = dynamics(x + 0.5 * dt_s * k2, u, params, wind_mps)
-    k4 = dynamics(x + dt_s * k3, u, params, wind_mps)
-    result: FloatArray = x + (dt_s / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-    return result
+    xs = np.ascontiguousarray(x, dtype=np.float64)
+    n = len(xs)
+    out: FloatArray = plant_kernel.rk4_rows(
+        xs, _rows(u, n, NU), _rows(wind_mps, n, 3), param_vector(params), float(dt_s)
+    )
+    return out
 
 
 class Plant:
@@ -155,37 +175,31 @@ class Plant:
         u: FloatArray,
         ground_z_m: FloatArray | float = 0.0,
         wind_mps: FloatArray | None = None,
+        periods: int = 1,
     ) -> FloatArray:
-        """State after one plant period for states (n, 8), inputs (n, 3), ground heights (n,)
-        and winds (n, 3) (None: still air). A vehicle resting on the ground stays put."""
-        x = np.asarray(x, dtype=np.float64)
-        u = np.asarray(u, dtype=np.float64)
-        ground = np.broadcast_to(np.asarray(ground_z_m, dtype=np.float64), x.shape[:1])
-        landed = self._landed(x, u, ground)
-        x_next = rk4_step(x, u, self.params, self.dt_s, wind_mps)
-        x_next[landed, 0:6] = x[landed, 0:6]
-        x_next[landed, 3:6] = 0.0
-        return _clip_to_ground(x_next, ground)
+        """State after ``periods`` plant periods for states (n, 8), inputs (n, 3), ground
+        heights (n,) and winds (n, 3) (None: still air), input and wind held. A vehicle
+        resting on the ground with thrust below g stays put (landed)."""
+        xs = np.ascontiguousarray(x, dtype=np.float64)
+        n = len(xs)
+        ground = _rows(np.asarray(ground_z_m, dtype=np.float64).reshape(-1, 1), n, 1)[:, 0]
+        out: FloatArray = plant_kernel.plant_steps(
+            xs,
+            _rows(u, n, NU),
+            np.ascontiguousarray(ground),
+            _rows(wind_mps, n, 3),
+            param_vector(self.params),
+            self.dt_s,
+            int(periods),
+            GROUND_TOLERANCE_M,
+        )
+        return out
 
     def run(
         self, x: FloatArray, u: FloatArray, steps: int, ground_z_m: FloatArray | float = 0.0
     ) -> FloatArray:
         """State after ``steps`` plant periods with the input held."""
-        for _ in range(steps):
-            x = self.step(x, u, ground_z_m)
-        return x
-
-    def _landed(self, x: FloatArray, u: FloatArray, ground: FloatArray) -> npt.NDArray[np.bool_]:
-        on_ground = x[:, IX_Z] <= ground + GROUND_TOLERANCE_M
-        mask: npt.NDArray[np.bool_] = on_ground & (u[:, IU_THRUST] < self.params.gravity_mps2)
-        return mask
-
-
-def _clip_to_ground(x: FloatArray, ground: FloatArray) -> FloatArray:
-    below = x[:, IX_Z] < ground
-    x[below, IX_Z] = ground[below]
-    x[below, IX_VZ] = np.maximum(x[below, IX_VZ], 0.0)
-    return x
+        return self.step(x, u, ground_z_m, periods=steps)
 
 
 def hover_input(n: int, params: PlantParams | None = None) -> FloatArray:

@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from sitl_sim.dynamics.plant import NX, rk4_step
+from sitl_sim.dynamics.plant import NX, param_vector
+from sitl_sim.dynamics.plant_kernel import rollout_positions
 from sitl_sim.dynamics.radio import Broadcast
 from sitl_sim.nmpc.model import FloatArray, NmpcConfig
 
@@ -41,16 +42,13 @@ MIN_HEADING = 0.1
 
 def broadcast_positions(x: FloatArray, u_seqs: FloatArray, config: NmpcConfig) -> FloatArray:
     """What n vehicles broadcast: their positions now and the N positions the model (5)
-    predicts under their input sequences (n, N, 3): (n, N + 1, 3), vectorised (numpy RK4)."""
-    xs = np.asarray(x, dtype=np.float64).reshape(-1, NX)
-    u = np.asarray(u_seqs, dtype=np.float64).reshape(len(xs), -1, 3)
-    out = np.empty((len(xs), u.shape[1] + 1, 3))
-    out[:, 0] = xs[:, 0:3]
+    predicts under their input sequences (n, N, 3): (n, N + 1, 3) (compiled RK4 rollout)."""
+    xs = np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, NX))
+    u = np.ascontiguousarray(np.asarray(u_seqs, dtype=np.float64).reshape(len(xs), -1, 3))
     h = config.ts_s / config.rk4_substeps
-    for k in range(u.shape[1]):
-        for _ in range(config.rk4_substeps):
-            xs = rk4_step(xs, u[:, k], config.plant, h)
-        out[:, k + 1] = xs[:, 0:3]
+    out: FloatArray = rollout_positions(
+        xs, u, param_vector(config.plant), float(h), int(config.rk4_substeps)
+    )
     return out
 
 

@@ -218,8 +218,7 @@ class Worker:
         )
         self.disturbances.step()
         wind = self.disturbances.wind_mps if self.disturbances.has_wind else None
-        for _ in range(self.rates.substeps):
-            x = self.plant.step(x, self.u, ground, wind)
+        x = self.plant.step(x, self.u, ground, wind, periods=self.rates.substeps)
         self.clock.advance()
         t = self.clock.sim_time_s
         ms = self.clock.time_boot_ms
