@@ -16,9 +16,10 @@ import time
 import routes_ortools
 from route_instances import random_problem
 
+from gcs.mission.spec import DEFAULT_ROUTE_TIME_LIMIT_S
 from gcs.routing.feasible import allowed_pairs
 from gcs.routing.problem import RoutingProblem, RoutingSolution
-from gcs.routing.solve import DEFAULT_TIME_LIMIT_S, solution_from_orders
+from gcs.routing.solve import solution_from_orders
 from gcs.routing.solve import solve as solve_pyvrp
 
 
@@ -36,7 +37,7 @@ def solve(problem: RoutingProblem, limit_s: float, solver: str) -> RoutingSoluti
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--sizes", default="4x40,16x200,50x1000")
-    ap.add_argument("--limit", type=float, default=DEFAULT_TIME_LIMIT_S)
+    ap.add_argument("--limit", type=float, default=DEFAULT_ROUTE_TIME_LIMIT_S)
     ap.add_argument("--seed", type=int, default=1)
     args = ap.parse_args()
     rows = []

@@ -12,21 +12,19 @@ import time
 from collections.abc import Callable
 
 from gcs.errors import AssignmentError
+from gcs.mission.spec import DEFAULT_ROUTE_TIME_LIMIT_S
 from gcs.routing import pyvrp_model
 from gcs.routing.feasible import allowed_pairs
 from gcs.routing.makespan import solve_makespan
 from gcs.routing.problem import RoutingProblem, RoutingSolution, UnservedGoal, VehicleRoute
 from gcs.routing.schedule import route_times, route_violations
 
-DEFAULT_TIME_LIMIT_S = 3.0
-"""Time limit of the solver when the mission sets none."""
-
 NOT_FITTED = "fits no route together with the other goals (payload, endurance or time windows)"
 
 
 def solve(
     problem: RoutingProblem,
-    time_limit_s: float = DEFAULT_TIME_LIMIT_S,
+    time_limit_s: float = DEFAULT_ROUTE_TIME_LIMIT_S,
     progress: Callable[[float], None] | None = None,
     seed: int = 0,
 ) -> RoutingSolution:
