@@ -21,9 +21,9 @@ ROLL accelerates towards -y (south).
 
 The plant is integrated with classic RK4 at ``rate_hz`` (>= 100 Hz) on arrays of shape
 ``(n, 8)`` / ``(n, 3)`` so that many vehicles step at once, in compiled loops
-(:mod:`sitl_sim.dynamics.plant_kernel`: numpy's call overhead dominates on a few vehicles). Ground contact: z never goes
-below a per-vehicle ground height; a vehicle resting on the ground with thrust below g stays
-put (landed).
+(:mod:`sitl_sim.dynamics.plant_kernel`: numpy's call overhead dominates on a few vehicles).
+Ground contact: z never goes below a per-vehicle ground height; a vehicle resting on the
+ground with thrust below g stays put (landed).
 """
 
 from __future__ import annotations
