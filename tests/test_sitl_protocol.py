@@ -419,6 +419,11 @@ def test_set_message_interval_and_autopilot_version(v1: Client) -> None:
     # simulated time, whatever the machine's load: 1000 ms apart (the default is 50 ms)
     assert [b - a for a, b in itertools.pairwise(stamps)] == [1000] * 3, stamps
     assert v1.command(511, 30, 0).result == 0  # back to the default
+    # GET_MESSAGE_INTERVAL of an id MESSAGE_INTERVAL's uint16 cannot hold: denied, answered
+    assert v1.command(510, 70_000).result == 2
+    assert v1.command(510, 30).result == 0
+    answer = v1.recv("MESSAGE_INTERVAL", 5.0)
+    assert answer is not None and answer.message_id == 30
     assert v1.command(512, 148).result == 0
     version = v1.recv("AUTOPILOT_VERSION")
     assert version is not None

@@ -136,6 +136,10 @@ def _set_current(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     return MAV_RESULT_ACCEPTED
 
 
+MESSAGE_INTERVAL_MAX_ID = 0xFFFF
+"""MESSAGE_INTERVAL's message_id is a uint16, though MAVLink 2 message ids have 24 bits."""
+
+
 def _msg_id(value: float) -> int | None:
     if not math.isfinite(value) or not 0 <= value < 1 << 24:
         return None
@@ -154,8 +158,8 @@ def _set_interval(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
 
 def _get_interval(v: CommandTarget, cmd: Command, t: float, wall: float) -> int:
     msg_id = _msg_id(cmd.params[0])
-    if msg_id is None:
-        return MAV_RESULT_DENIED
+    if msg_id is None or msg_id > MESSAGE_INTERVAL_MAX_ID:
+        return MAV_RESULT_DENIED  # MESSAGE_INTERVAL cannot name it: no answer to send
     v.send_after_ack(v.mav.message_interval_encode(msg_id, v.scheduler.interval_us(msg_id)))
     return MAV_RESULT_ACCEPTED
 
