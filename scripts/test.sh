@@ -9,8 +9,14 @@ export PYTHONDONTWRITEBYTECODE=
 python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e '.[dev]'
+# the planner's kernels built ahead of time (gcs.planning.aot_build; a no-op once cached),
+# on the core the linters leave idle: without them every gcs process of the suite pays
+# numba's start-up before it plans
+.venv/bin/python -m gcs.planning.aot_build >/dev/null &
+aot_build=$!
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy
 .venv/bin/lint-imports
+wait "$aot_build"
 .venv/bin/pytest -n 2 --durations=15 "$@"
