@@ -30,11 +30,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import lru_cache
+from types import ModuleType
 
 import numpy as np
 import numpy.typing as npt
 
-from sitl_sim.dynamics import plant_kernel
 from sitl_sim.errors import ConfigError, RateMismatchError
 
 FloatArray = npt.NDArray[np.float64]
@@ -121,6 +121,15 @@ def param_vector(params: PlantParams) -> FloatArray:
     return _param_vector(params)
 
 
+def kernels() -> ModuleType:
+    """:mod:`sitl_sim.dynamics.plant_kernel`, imported on first use: numba's start-up is
+    paid by the processes that integrate (the workers), not by every importer of the
+    constants here (the simulator's parent process, the ground station's tests)."""
+    from sitl_sim.dynamics import plant_kernel
+
+    return plant_kernel
+
+
 def _rows(a: FloatArray | None, n: int, width: int) -> FloatArray:
     if a is None:
         return np.zeros((n, width))
@@ -133,7 +142,7 @@ def dynamics(
     """Time derivative of eq. (4) for states (n, 8), inputs (n, 3), winds (n, 3) or None."""
     xs = np.ascontiguousarray(x, dtype=np.float64)
     n = len(xs)
-    out: FloatArray = plant_kernel.deriv_rows(
+    out: FloatArray = kernels().deriv_rows(
         xs, _rows(u, n, NU), _rows(wind_mps, n, 3), param_vector(params)
     )
     return out
@@ -149,7 +158,7 @@ def rk4_step(
     """One classic RK4 step of eq. (4) over dt_s with input and wind held (zero-order hold)."""
     xs = np.ascontiguousarray(x, dtype=np.float64)
     n = len(xs)
-    out: FloatArray = plant_kernel.rk4_rows(
+    out: FloatArray = kernels().rk4_rows(
         xs, _rows(u, n, NU), _rows(wind_mps, n, 3), param_vector(params), float(dt_s)
     )
     return out
@@ -183,7 +192,7 @@ class Plant:
         xs = np.ascontiguousarray(x, dtype=np.float64)
         n = len(xs)
         ground = _rows(np.asarray(ground_z_m, dtype=np.float64).reshape(-1, 1), n, 1)[:, 0]
-        out: FloatArray = plant_kernel.plant_steps(
+        out: FloatArray = kernels().plant_steps(
             xs,
             _rows(u, n, NU),
             np.ascontiguousarray(ground),
@@ -194,6 +203,11 @@ class Plant:
             GROUND_TOLERANCE_M,
         )
         return out
+
+    def warm(self) -> None:
+        """Load the compiled kernels now (numba's start-up, once per process) with a step
+        of one hovering vehicle, rather than on the first period flown."""
+        self.step(np.zeros((1, NX)), hover_input(1, self.params), 0.0)
 
     def run(
         self, x: FloatArray, u: FloatArray, steps: int, ground_z_m: FloatArray | float = 0.0

@@ -21,8 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from sitl_sim.dynamics.plant import NX, param_vector
-from sitl_sim.dynamics.plant_kernel import rollout_positions
+from sitl_sim.dynamics.plant import NX, kernels, param_vector
 from sitl_sim.dynamics.radio import Broadcast
 from sitl_sim.nmpc.model import FloatArray, NmpcConfig
 
@@ -46,7 +45,7 @@ def broadcast_positions(x: FloatArray, u_seqs: FloatArray, config: NmpcConfig) -
     xs = np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, NX))
     u = np.ascontiguousarray(np.asarray(u_seqs, dtype=np.float64).reshape(len(xs), -1, 3))
     h = config.ts_s / config.rk4_substeps
-    out: FloatArray = rollout_positions(
+    out: FloatArray = kernels().rollout_positions(
         xs, u, param_vector(config.plant), float(h), int(config.rk4_substeps)
     )
     return out
