@@ -1,15 +1,15 @@
 """Routing bench (issue 15): seeded heterogeneous instances, 4 x 40, 16 x 200 and 50 x 1000
 goals on city maps (D*+ costs between all points) or random points.
 
-Per instance: the time the all-points costs took; the routes at the time limit (default: the
-missions' default) with their solve time (wall, and the CPU the solver got: on a loaded
-machine far less than the wall time, and the result is worse for it) and flight-time sum;
-the best sum of a run 10 x as long and the gap to it; the goals left unserved; and the
-one-goal-per-vehicle baseline: today's Hungarian method run in rounds (each round gives every
-vehicle at most one more goal, from where it is), which keeps capabilities and payloads but
-not time windows nor endurance (its routes that break them are counted). A table, then one
-JSON line. Usage: ``python bench/routes.py [--sizes 4x40,16x200,50x1000] [--map city|random]
-[--limit S] [--seed N] [--no-ref]``.
+Per instance: the time the all-points costs took; the routes at the time limit (default: what
+a mission file without one gets for that many goals) with their solve time (wall, and the CPU
+the solver got: on a loaded machine far less than the wall time, and the result is worse for
+it) and flight-time sum; the best sum of a run 10 x as long and the gap to it; the goals left
+unserved; and the one-goal-per-vehicle baseline: today's Hungarian method run in rounds (each
+round gives every vehicle at most one more goal, from where it is), which keeps capabilities
+and payloads but not time windows nor endurance (its routes that break them are counted). A
+table, then one JSON line. Usage: ``python bench/routes.py [--sizes 4x40,16x200,50x1000]
+[--map city|random] [--limit S] [--seed N] [--no-ref]``.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from route_instances import city_costs, heterogeneous, random_problem
 from scipy.optimize import linear_sum_assignment
 
-from gcs.mission.spec import DEFAULT_ROUTE_TIME_LIMIT_S
+from gcs.mission.spec import default_route_time_limit_s
 from gcs.routing.feasible import allowed_pairs
 from gcs.routing.problem import RoutingProblem
 from gcs.routing.schedule import route_times, route_violations
@@ -71,10 +71,12 @@ def run_one(n_v: int, n_g: int, args: argparse.Namespace) -> dict[str, object]:
         problem = random_problem(n_v, n_g, args.seed)
         costs_s = time.perf_counter() - t0
     cpu0 = time.process_time()
-    sol = solve(problem, args.limit, seed=args.seed)
+    limit_s = args.limit or default_route_time_limit_s(n_g)
+    sol = solve(problem, limit_s, seed=args.seed)
     cpu_s = time.process_time() - cpu0
     row: dict[str, object] = {
         "size": f"{n_v}x{n_g}",
+        "limit_s": limit_s,
         "map": args.map,
         "costs_s": round(costs_s, 2),
         "solve_s": round(sol.solve_s, 2),
@@ -84,7 +86,7 @@ def run_one(n_v: int, n_g: int, args: argparse.Namespace) -> dict[str, object]:
         "unserved": len(sol.unserved),
     }
     if not args.no_ref:
-        ref = solve(problem, 10 * args.limit, seed=args.seed)
+        ref = solve(problem, 10 * limit_s, seed=args.seed)
         best = min(ref.sum_flight_s, sol.sum_flight_s)
         row["ref_sum_flight_s"] = round(ref.sum_flight_s, 1)
         row["ref_unserved"] = len(ref.unserved)
@@ -100,12 +102,15 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--sizes", default="4x40,16x200,50x1000")
     ap.add_argument("--map", choices=("city", "random"), default="city")
-    ap.add_argument("--limit", type=float, default=DEFAULT_ROUTE_TIME_LIMIT_S)
+    ap.add_argument(
+        "--limit", type=float, default=None, help="solver time limit (default: the missions')"
+    )
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-ref", action="store_true", help="skip the 10x reference runs")
     args = ap.parse_args()
     rows = []
-    cols = ("size", "costs_s", "solve_s", "solve_cpu_s", "planned_s", "sum_flight_s", "unserved")
+    cols = ("size", "limit_s", "costs_s", "solve_s", "solve_cpu_s", "planned_s")
+    cols += ("sum_flight_s", "unserved")
     cols += ("ref_sum_flight_s", "gap_pct", "baseline_sum_flight_s", "baseline_served")
     print(" ".join(f"{c:>14}" for c in cols), flush=True)
     for size in args.sizes.split(","):

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from gcs.errors import MissionError
-from gcs.mission.spec import load_mission
+from gcs.mission.spec import DEFAULT_ROUTE_TIME_LIMIT_S, load_mission
 from gcs.planning.costmatrix import full_matrix
 from gcs.planning.costmodel import cell_costs
 from gcs.planning.plan import plan_mission
@@ -349,3 +349,24 @@ def test_route_figure_is_drawn(tmp_path: Path) -> None:
     world = VoxelWorld.from_spec(mission.world)
     out = plot_routes(tmp_path / "routes.png", mission, world, plan_routes(mission, world=world))
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_the_default_time_limit_grows_with_the_goals(tmp_path: Path) -> None:
+    def mission(n_goals: int, extra: str = "") -> Path:
+        goals = "".join(
+            f'[[goals]]\nid = "G{i}"\nposition_m = [{0.2 + 0.4 * (i % 10):.1f}, '
+            f"{0.6 + 0.4 * (i // 10 % 8):.1f}, {0.2 + 0.4 * (i // 80):.1f}]\n"
+            for i in range(n_goals)
+        )
+        path = tmp_path / f"m{n_goals}{len(extra)}.toml"
+        head = BASE.split("[[goals]]")[0].replace(
+            "bounds_max_m = [4.0, 4.0, 2.0]", "bounds_max_m = [4.0, 4.0, 3.2]"
+        )
+        path.write_text(
+            head.replace('assignment = "routes"', 'assignment = "routes"' + extra) + goals
+        )
+        return path
+
+    assert load_mission(mission(40)).planner.time_limit_s == DEFAULT_ROUTE_TIME_LIMIT_S
+    assert load_mission(mission(600)).planner.time_limit_s == pytest.approx(3.6)
+    assert load_mission(mission(600, "\ntime_limit_s = 2")).planner.time_limit_s == 2.0

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 import re
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +24,7 @@ from gcs.mission.spec import (
     SimSpec,
     Vec3,
     WorldSpec,
+    default_route_time_limit_s,
 )
 
 MAX_VOXELS = 500_000_000
@@ -139,6 +141,8 @@ def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
     routes = planner.assignment == "routes"
     agents = _agents(ctx, data.get("agents", []), world, routes)
     goals = _goals(ctx, data.get("goals", []), world, routes)
+    if routes and "time_limit_s" not in data.get("planner", {}):
+        planner = replace(planner, time_limit_s=default_route_time_limit_s(len(goals)))
     route_fields.check_requirements(ctx, agents, goals)
     _check_pins(ctx, agents, goals)
     if not agents:

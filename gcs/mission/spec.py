@@ -24,7 +24,17 @@ Assignment = Literal["one-to-one", "routes"]
 RouteObjective = Literal["sum", "makespan"]
 ReturnMode = Literal["start", "stay"]
 DEFAULT_ROUTE_TIME_LIMIT_S = 3.0
-"""Time the routing solver may take when the mission sets no [planner] time_limit_s."""
+"""Time the routing solver may take when the mission sets no [planner] time_limit_s (at
+least: a large problem gets ROUTE_TIME_PER_GOAL_S per goal, see default_route_time_limit_s)."""
+ROUTE_TIME_PER_GOAL_S = 0.006
+"""The default limit's time per goal: 6 s for a thousand goals, 3 s up to five hundred."""
+
+
+def default_route_time_limit_s(n_goals: int) -> float:
+    """The routing solver's time limit when the mission sets none, for ``n_goals`` goals:
+    the search of a large problem needs time in proportion to its size for the same quality."""
+    return max(DEFAULT_ROUTE_TIME_LIMIT_S, ROUTE_TIME_PER_GOAL_S * n_goals)
+
 
 INSIDE_TOL_M = 1e-9
 """A point this close to an obstacle's surface counts as inside (voxel centres computed in
@@ -147,7 +157,8 @@ class PlannerSpec:
     """Routes: "sum" (total flight time) or "makespan" (when the last route ends); the
     file's ``objective`` key when ``assignment = "routes"``."""
     time_limit_s: float = DEFAULT_ROUTE_TIME_LIMIT_S
-    """Routes: how long the routing solver may search, seconds."""
+    """Routes: how long the routing solver may search, seconds (a mission file that sets
+    none gets default_route_time_limit_s of its goal count)."""
 
 
 @dataclass(frozen=True)

@@ -12,7 +12,7 @@ import time
 from collections.abc import Callable
 
 from gcs.errors import AssignmentError
-from gcs.mission.spec import DEFAULT_ROUTE_TIME_LIMIT_S
+from gcs.mission.spec import default_route_time_limit_s
 from gcs.routing import pyvrp_model
 from gcs.routing.feasible import allowed_pairs
 from gcs.routing.makespan import solve_makespan
@@ -24,12 +24,15 @@ NOT_FITTED = "fits no route together with the other goals (payload, endurance or
 
 def solve(
     problem: RoutingProblem,
-    time_limit_s: float = DEFAULT_ROUTE_TIME_LIMIT_S,
+    time_limit_s: float | None = None,
     progress: Callable[[float], None] | None = None,
     seed: int = 0,
 ) -> RoutingSolution:
-    """Routes for every vehicle, within ``time_limit_s``; ``progress`` gets each better cost."""
+    """Routes for every vehicle, within ``time_limit_s`` (None: the missions' default for
+    the problem's goal count); ``progress`` gets each better cost."""
     t0 = time.perf_counter()
+    if time_limit_s is None:
+        time_limit_s = default_route_time_limit_s(problem.n_goals)
     allowed, dead = allowed_pairs(problem)
     goals = [g for g in range(problem.n_goals) if g not in dead]
     left_s = max(0.0, time_limit_s - (time.perf_counter() - t0))  # the limit is for all of it
