@@ -131,16 +131,18 @@ def kernels() -> ModuleType:
 
 
 def _rows(a: FloatArray | None, n: int, width: int) -> FloatArray:
+    """A fresh C-ordered, writable (n, width) copy: the one array type the kernels are
+    compiled for (a read-only view would be another type, compiled again)."""
     if a is None:
         return np.zeros((n, width))
-    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), (n, width)))
+    return np.array(np.broadcast_to(np.asarray(a, dtype=np.float64), (n, width)), order="C")
 
 
 def dynamics(
     x: FloatArray, u: FloatArray, params: PlantParams, wind_mps: FloatArray | None = None
 ) -> FloatArray:
     """Time derivative of eq. (4) for states (n, 8), inputs (n, 3), winds (n, 3) or None."""
-    xs = np.ascontiguousarray(x, dtype=np.float64)
+    xs = np.array(x, dtype=np.float64, order="C")
     n = len(xs)
     out: FloatArray = kernels().deriv_rows(
         xs, _rows(u, n, NU), _rows(wind_mps, n, 3), param_vector(params)
@@ -156,7 +158,7 @@ def rk4_step(
     wind_mps: FloatArray | None = None,
 ) -> FloatArray:
     """One classic RK4 step of eq. (4) over dt_s with input and wind held (zero-order hold)."""
-    xs = np.ascontiguousarray(x, dtype=np.float64)
+    xs = np.array(x, dtype=np.float64, order="C")
     n = len(xs)
     out: FloatArray = kernels().rk4_rows(
         xs, _rows(u, n, NU), _rows(wind_mps, n, 3), param_vector(params), float(dt_s)
@@ -189,13 +191,13 @@ class Plant:
         """State after ``periods`` plant periods for states (n, 8), inputs (n, 3), ground
         heights (n,) and winds (n, 3) (None: still air), input and wind held. A vehicle
         resting on the ground with thrust below g stays put (landed)."""
-        xs = np.ascontiguousarray(x, dtype=np.float64)
+        xs = np.array(x, dtype=np.float64, order="C")
         n = len(xs)
         ground = _rows(np.asarray(ground_z_m, dtype=np.float64).reshape(-1, 1), n, 1)[:, 0]
         out: FloatArray = kernels().plant_steps(
             xs,
             _rows(u, n, NU),
-            np.ascontiguousarray(ground),
+            ground,
             _rows(wind_mps, n, 3),
             param_vector(self.params),
             self.dt_s,
@@ -205,9 +207,14 @@ class Plant:
         return out
 
     def warm(self) -> None:
-        """Load the compiled kernels now (numba's start-up, once per process) with a step
-        of one hovering vehicle, rather than on the first period flown."""
-        self.step(np.zeros((1, NX)), hover_input(1, self.params), 0.0)
+        """Load the compiled kernels now (numba's start-up, once per process; on the first
+        run after an install or an edit, their compilation), rather than on the first
+        period flown: a step of one hovering vehicle and a one-stage broadcast rollout."""
+        u = hover_input(1, self.params)
+        self.step(np.zeros((1, NX)), u, 0.0)
+        kernels().rollout_positions(
+            np.zeros((1, NX)), u[:, None, :].copy(), param_vector(self.params), self.dt_s, 1
+        )
 
     def run(
         self, x: FloatArray, u: FloatArray, steps: int, ground_z_m: FloatArray | float = 0.0

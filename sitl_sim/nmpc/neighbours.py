@@ -42,8 +42,8 @@ MIN_HEADING = 0.1
 def broadcast_positions(x: FloatArray, u_seqs: FloatArray, config: NmpcConfig) -> FloatArray:
     """What n vehicles broadcast: their positions now and the N positions the model (5)
     predicts under their input sequences (n, N, 3): (n, N + 1, 3) (compiled RK4 rollout)."""
-    xs = np.ascontiguousarray(np.asarray(x, dtype=np.float64).reshape(-1, NX))
-    u = np.ascontiguousarray(np.asarray(u_seqs, dtype=np.float64).reshape(len(xs), -1, 3))
+    xs = np.array(np.reshape(x, (-1, NX)), dtype=np.float64, order="C")
+    u = np.array(np.reshape(u_seqs, (len(xs), -1, 3)), dtype=np.float64, order="C")
     h = config.ts_s / config.rk4_substeps
     out: FloatArray = kernels().rollout_positions(
         xs, u, param_vector(config.plant), float(h), int(config.rk4_substeps)

@@ -105,6 +105,7 @@ def worker_main(
         status.put(("error", worker_id, f"{type(exc).__name__}: {exc}"))
         sys.exit(2)
     lifetime.apply_params(worker.vehicles, config.params)
+    worker.plant.warm()  # numba's start-up (a compile on the first run) before it is ready
     for v in worker.vehicles:
         dests = ", ".join(f"{h}:{p}" for h, p in v.spec.destinations)
         print(

@@ -101,8 +101,7 @@ class Worker:
 
     def load_solvers(self) -> None:
         """Build the world models (crash checker, height map) and one NMPC solver per
-        vehicle (runs in a thread); loads the compiled plant first (numba's start-up)."""
-        self.plant.warm()
+        vehicle (runs in a thread)."""
         try:
             self.crash, height_map = _world_models(self.config)
         except Exception as exc:
