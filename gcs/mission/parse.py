@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import os
 import re
-from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +23,6 @@ from gcs.mission.spec import (
     SimSpec,
     Vec3,
     WorldSpec,
-    default_route_time_limit_s,
 )
 
 MAX_VOXELS = 500_000_000
@@ -141,8 +139,7 @@ def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
     routes = planner.assignment == "routes"
     agents = _agents(ctx, data.get("agents", []), world, routes)
     goals = _goals(ctx, data.get("goals", []), world, routes)
-    if routes and "time_limit_s" not in data.get("planner", {}):
-        planner = replace(planner, time_limit_s=default_route_time_limit_s(len(goals)))
+    planner = route_fields.with_default_limit(planner, data.get("planner", {}), len(goals))
     route_fields.check_requirements(ctx, agents, goals)
     _check_pins(ctx, agents, goals)
     if not agents:
@@ -150,9 +147,8 @@ def parse_mission(path: Path, data: dict[str, Any]) -> Mission:
     if not goals:
         raise ctx.fail("goals", "at least one goal is needed")
     _no_shared_voxel(ctx, world, agents, goals)
-    name = data.get("name", path.stem)
-    sim = _sim(ctx, data.get("sim", {}))
-    return Mission(path, world, planner, flight, agents, goals, ctx.string(name, "name"), sim)
+    name, sim = ctx.string(data.get("name", path.stem), "name"), _sim(ctx, data.get("sim", {}))
+    return Mission(path, world, planner, flight, agents, goals, name, sim)
 
 
 def _world(ctx: ParseContext, raw: Any) -> WorldSpec:

@@ -9,9 +9,16 @@ the one-to-one planner does not do. Every error names the file, the field and th
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any
 
-from gcs.mission.spec import DEFAULT_ROUTE_TIME_LIMIT_S, Agent, Goal
+from gcs.mission.spec import (
+    DEFAULT_ROUTE_TIME_LIMIT_S,
+    Agent,
+    Goal,
+    PlannerSpec,
+    default_route_time_limit_s,
+)
 
 if TYPE_CHECKING:
     from gcs.mission.parse import ParseContext
@@ -50,6 +57,13 @@ def planner_fields(ctx: ParseContext, t: dict[str, Any], objective: Any) -> dict
         "route_objective": objective,
         "time_limit_s": limit,
     }
+
+
+def with_default_limit(planner: PlannerSpec, table: dict[str, Any], n_goals: int) -> PlannerSpec:
+    """A routes planner whose file sets no ``time_limit_s``, with the default for its goals."""
+    if planner.assignment != "routes" or "time_limit_s" in table:
+        return planner
+    return replace(planner, time_limit_s=default_route_time_limit_s(n_goals))
 
 
 def _refuse_unless_routes(
