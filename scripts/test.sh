@@ -9,10 +9,14 @@ export PYTHONDONTWRITEBYTECODE=
 python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e '.[dev]'
-# the planner's kernels built ahead of time (gcs.planning.aot_build; a no-op once cached),
-# on the core the linters leave idle: without them every gcs process of the suite pays
-# numba's start-up before it plans
-.venv/bin/python -m gcs.planning.aot_build >/dev/null &
+# on the core the linters leave idle: the planner's kernels built ahead of time
+# (gcs.planning.aot_build; without them every gcs process of the suite pays numba's
+# start-up before it plans) and the simulator's plant kernels compiled into numba's cache
+# (else the first simulators of the suite compile them); both are no-ops once cached
+{
+    .venv/bin/python -m gcs.planning.aot_build >/dev/null
+    .venv/bin/python -c 'from sitl_sim.dynamics.plant import Plant; Plant().warm()'
+} &
 aot_build=$!
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
