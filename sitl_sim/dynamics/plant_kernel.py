@@ -39,8 +39,9 @@ def _deriv(x, u, wx, wy, wz, p, out):  # type: ignore[no-untyped-def]
 
 
 @numba.njit(cache=True, nogil=True)
-def _rk4_row(x, u, wx, wy, wz, p, dt_s, k1, k2, k3, k4, tmp, out):  # type: ignore[no-untyped-def]
-    """One classic RK4 step of one vehicle from x into out (scratch rows k1..k4, tmp)."""
+def _rk4_row(x, u, wx, wy, wz, p, dt_s, scratch, out):  # type: ignore[no-untyped-def]
+    """One classic RK4 step of one vehicle from x into out (scratch: (5, 8), k1..k4, tmp)."""
+    k1, k2, k3, k4, tmp = scratch[0], scratch[1], scratch[2], scratch[3], scratch[4]
     half = 0.5 * dt_s
     _deriv(x, u, wx, wy, wz, p, k1)
     for i in range(NXK):
@@ -62,15 +63,9 @@ def rk4_rows(x, u, wind, p, dt_s):  # type: ignore[no-untyped-def]
     """RK4 step of n vehicles: states (n, 8), inputs (n, 3), winds (n, 3) -> (n, 8)."""
     n = x.shape[0]
     out = np.empty_like(x)
-    k1 = np.empty(NXK)
-    k2 = np.empty(NXK)
-    k3 = np.empty(NXK)
-    k4 = np.empty(NXK)
-    tmp = np.empty(NXK)
+    scratch = np.empty((5, NXK))
     for r in range(n):
-        _rk4_row(
-            x[r], u[r], wind[r, 0], wind[r, 1], wind[r, 2], p, dt_s, k1, k2, k3, k4, tmp, out[r]
-        )
+        _rk4_row(x[r], u[r], wind[r, 0], wind[r, 1], wind[r, 2], p, dt_s, scratch, out[r])
     return out
 
 
@@ -89,18 +84,12 @@ def plant_steps(x, u, ground, wind, p, dt_s, steps, tol_m):  # type: ignore[no-u
     n = x.shape[0]
     cur = x.copy()
     nxt = np.empty(NXK)
-    k1 = np.empty(NXK)
-    k2 = np.empty(NXK)
-    k3 = np.empty(NXK)
-    k4 = np.empty(NXK)
-    tmp = np.empty(NXK)
+    scratch = np.empty((5, NXK))
     for r in range(n):
         row = cur[r]
         for _ in range(steps):
             landed = row[2] <= ground[r] + tol_m and u[r, 0] < p[0]
-            _rk4_row(
-                row, u[r], wind[r, 0], wind[r, 1], wind[r, 2], p, dt_s, k1, k2, k3, k4, tmp, nxt
-            )
+            _rk4_row(row, u[r], wind[r, 0], wind[r, 1], wind[r, 2], p, dt_s, scratch, nxt)
             if landed:
                 for i in range(3):
                     nxt[i] = row[i]
@@ -122,11 +111,7 @@ def rollout_positions(x, u_seqs, p, h_s, substeps):  # type: ignore[no-untyped-d
     out = np.empty((n, stages + 1, 3))
     row = np.empty(NXK)
     nxt = np.empty(NXK)
-    k1 = np.empty(NXK)
-    k2 = np.empty(NXK)
-    k3 = np.empty(NXK)
-    k4 = np.empty(NXK)
-    tmp = np.empty(NXK)
+    scratch = np.empty((5, NXK))
     for r in range(n):
         for i in range(NXK):
             row[i] = x[r, i]
@@ -135,7 +120,7 @@ def rollout_positions(x, u_seqs, p, h_s, substeps):  # type: ignore[no-untyped-d
         out[r, 0, 2] = row[2]
         for k in range(stages):
             for _ in range(substeps):
-                _rk4_row(row, u_seqs[r, k], 0.0, 0.0, 0.0, p, h_s, k1, k2, k3, k4, tmp, nxt)
+                _rk4_row(row, u_seqs[r, k], 0.0, 0.0, 0.0, p, h_s, scratch, nxt)
                 for i in range(NXK):
                     row[i] = nxt[i]
             out[r, k + 1, 0] = row[0]
