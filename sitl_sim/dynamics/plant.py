@@ -102,7 +102,8 @@ def substeps(plant_rate_hz: float, control_rate_hz: float) -> int:
 
 
 @lru_cache(maxsize=64)
-def _param_vector(params: PlantParams) -> FloatArray:
+def param_vector(params: PlantParams) -> FloatArray:
+    """The constants as the kernels take them (:mod:`sitl_sim.dynamics.plant_kernel`)."""
     return np.array(
         [
             params.gravity_mps2,
@@ -114,11 +115,6 @@ def _param_vector(params: PlantParams) -> FloatArray:
         ],
         dtype=np.float64,
     )
-
-
-def param_vector(params: PlantParams) -> FloatArray:
-    """The constants as the kernels take them (:mod:`sitl_sim.dynamics.plant_kernel`)."""
-    return _param_vector(params)
 
 
 def kernels() -> ModuleType:
