@@ -36,6 +36,7 @@ from gcs.mission.spec import FlightSpec
 from sitl_sim.dynamics import contact_board
 from sitl_sim.dynamics.clock import Rates
 from sitl_sim.dynamics.disturbance import DisturbanceConfig
+from sitl_sim.dynamics.plant import Plant
 from sitl_sim.errors import SimError
 from sitl_sim.mavlink.fault_config import FaultConfig
 from sitl_sim.mavlink.vehicle import VehicleSpec
@@ -96,6 +97,9 @@ def worker_main(
     workers' shared ticks of :mod:`sitl_sim.process.lockstep`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    # numba's start-up (a compile on the first run) before the simulated clock starts: a
+    # stall after it would be caught up in a burst of ticks and of telemetry
+    Plant().warm()
     try:
         worker = Worker(config, specs, worker_id, board, ticks)
     except SimError as exc:
@@ -105,7 +109,6 @@ def worker_main(
         status.put(("error", worker_id, f"{type(exc).__name__}: {exc}"))
         sys.exit(2)
     lifetime.apply_params(worker.vehicles, config.params)
-    worker.plant.warm()  # numba's start-up (a compile on the first run) before it is ready
     for v in worker.vehicles:
         dests = ", ".join(f"{h}:{p}" for h, p in v.spec.destinations)
         print(
