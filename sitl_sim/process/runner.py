@@ -97,10 +97,10 @@ def worker_main(
     workers' shared ticks of :mod:`sitl_sim.process.lockstep`)."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
-    # numba's start-up (a compile on the first run) before the simulated clock starts: a
-    # stall after it would be caught up in a burst of ticks and of telemetry
-    Plant().warm()
     try:
+        # numba's start-up (a compile on the first run) before the simulated clock starts:
+        # a stall after it would be caught up in a burst of ticks and of telemetry
+        Plant().warm()
         worker = Worker(config, specs, worker_id, board, ticks)
     except SimError as exc:
         status.put(("error", worker_id, str(exc)))
