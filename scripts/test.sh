@@ -9,18 +9,19 @@ export PYTHONDONTWRITEBYTECODE=
 python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
 .venv/bin/python -m pip install -q -e '.[dev]'
-# on the core the linters leave idle: the planner's kernels built ahead of time
-# (gcs.planning.aot_build; without them every gcs process of the suite pays numba's
-# start-up before it plans) and the simulator's plant kernels compiled into numba's cache
-# (else the first simulators of the suite compile them); both are no-ops once cached
-{
-    .venv/bin/python -m gcs.planning.aot_build >/dev/null
-    .venv/bin/python -c 'from sitl_sim.dynamics.plant import Plant; Plant().warm()'
-} &
+# beside the linters: the planner's kernels built ahead of time (gcs.planning.aot_build;
+# without them every gcs process of the suite pays numba's start-up before it plans), and
+# what a simulator's first start compiles (sitl_sim.process.prebuild: the OpEn NMPC solvers,
+# whose vehicles refuse to arm until they are built, and the plant's kernels); all cached,
+# no-ops once done
+.venv/bin/python -m gcs.planning.aot_build >/dev/null &
 aot_build=$!
+.venv/bin/python -m sitl_sim.process.prebuild &
+prebuild=$!
 .venv/bin/ruff check .
 .venv/bin/ruff format --check .
 .venv/bin/mypy
 .venv/bin/lint-imports
 wait "$aot_build"
+wait "$prebuild"
 .venv/bin/pytest -n 2 --durations=15 "$@"
