@@ -79,7 +79,7 @@ def test_killed_gcs_vehicles_land_on_datalink_loss_and_sim_exits_after_window(
 ) -> None:
     out = tmp_path / "run"
     sim_pid, offset = _kill_in_flight(
-        out, "0.5", "--param COM_DL_LOSS_T=5 --resume-window-s 20", _in_the_air,
+        out, "2", "--param COM_DL_LOSS_T=5 --resume-window-s 14", _in_the_air,
         _hover_mission(tmp_path),
     )  # fmt: skip
     with reaped(sim_pid):
