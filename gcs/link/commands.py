@@ -100,10 +100,19 @@ def disarm(link: Link, sysid: int) -> None:
 
 
 def set_px4_mode(link: Link, sysid: int, main: int, sub: int = 0) -> None:
-    """DO_SET_MODE with a PX4 main and sub mode."""
+    """DO_SET_MODE with a PX4 main and sub mode. When its ACKs are lost, a heartbeat sent
+    after the first try that shows the mode is as good as an ACK: not sent again."""
+    sent_s = time.monotonic()
+    custom_mode = (main << 16) | (sub << 24)
+
+    def in_mode() -> bool:
+        snap = link.snapshot(sysid)
+        return snap.last_heartbeat_s > sent_s and snap.custom_mode == custom_mode
+
     send_command(
-        link, sysid, MAV.MAV_CMD_DO_SET_MODE, (MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub)
-    )
+        link, sysid, MAV.MAV_CMD_DO_SET_MODE, (MAV.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, main, sub),
+        took_effect=in_mode,
+    )  # fmt: skip
 
 
 def start_mission(link: Link, sysid: int) -> None:
