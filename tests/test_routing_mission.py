@@ -14,7 +14,12 @@ import numpy as np
 import pytest
 
 from gcs.errors import MissionError
-from gcs.mission.spec import DEFAULT_ROUTE_TIME_LIMIT_S, load_mission
+from gcs.mission.spec import (
+    DEFAULT_ROUTE_TIME_LIMIT_S,
+    ROUTE_TIME_MAX_S,
+    default_route_time_limit_s,
+    load_mission,
+)
 from gcs.planning.costmatrix import full_matrix
 from gcs.planning.costmodel import cell_costs
 from gcs.planning.plan import plan_mission
@@ -368,5 +373,7 @@ def test_the_default_time_limit_grows_with_the_goals(tmp_path: Path) -> None:
         return path
 
     assert load_mission(mission(40)).planner.time_limit_s == DEFAULT_ROUTE_TIME_LIMIT_S
-    assert load_mission(mission(600)).planner.time_limit_s == pytest.approx(3.6)
+    assert load_mission(mission(600)).planner.time_limit_s == pytest.approx(18.0)
     assert load_mission(mission(600, "\ntime_limit_s = 2")).planner.time_limit_s == 2.0
+    assert default_route_time_limit_s(200) == pytest.approx(6.0)
+    assert default_route_time_limit_s(5000) == ROUTE_TIME_MAX_S  # a file sets more if it wants

@@ -25,15 +25,19 @@ RouteObjective = Literal["sum", "makespan"]
 ReturnMode = Literal["start", "stay"]
 DEFAULT_ROUTE_TIME_LIMIT_S = 3.0
 """Time the routing solver may take when the mission sets no [planner] time_limit_s (at
-least: a large problem gets ROUTE_TIME_PER_GOAL_S per goal, see default_route_time_limit_s)."""
-ROUTE_TIME_PER_GOAL_S = 0.006
-"""The default limit's time per goal: 6 s for a thousand goals, 3 s up to five hundred."""
+least: a larger problem gets ROUTE_TIME_PER_GOAL_S per goal, see default_route_time_limit_s)."""
+ROUTE_TIME_PER_GOAL_S = 0.03
+"""The default limit's time per goal: 6 s for two hundred goals, 30 s for a thousand, 3 s up
+to a hundred."""
+ROUTE_TIME_MAX_S = 60.0
+"""The default limit's most: a mission with more goals sets its own if it wants more."""
 
 
 def default_route_time_limit_s(n_goals: int) -> float:
     """The routing solver's time limit when the mission sets none, for ``n_goals`` goals:
-    the search of a large problem needs time in proportion to its size for the same quality."""
-    return max(DEFAULT_ROUTE_TIME_LIMIT_S, ROUTE_TIME_PER_GOAL_S * n_goals)
+    the search of a large problem needs time in proportion to its size for the same quality
+    (the gap to a ten times longer search; bench/routes.py)."""
+    return min(ROUTE_TIME_MAX_S, max(DEFAULT_ROUTE_TIME_LIMIT_S, ROUTE_TIME_PER_GOAL_S * n_goals))
 
 
 INSIDE_TOL_M = 1e-9
