@@ -8,9 +8,7 @@ cd "$(dirname "$0")/.."
 export PYTHONDONTWRITEBYTECODE=
 python3 -m venv .venv
 .venv/bin/python -m pip install -q --upgrade pip
-# --no-compile: pip would compile every module of every package (half its time on a clean
-# machine, most of them never imported); the ones imported are compiled on first use
-.venv/bin/python -m pip install -q --no-compile -e '.[dev]'
+.venv/bin/python -m pip install -q -e '.[dev]'
 # beside the linters: the planner's kernels built ahead of time (gcs.planning.aot_build;
 # without them every gcs process of the suite pays numba's start-up before it plans), and
 # what a simulator's first start compiles (sitl_sim.process.prebuild: the OpEn NMPC solvers,
