@@ -168,7 +168,7 @@ class FleetCore(FleetPlanning, FleetReassign, FleetReroute):
         for aid in chosen:
             self.runs[aid].started_wall_s = now
         self.for_each(chosen, lambda a: self.arm_vehicle(link, a), "arm", strict=True)
-        self.for_each(chosen, lambda a: link.start_mission(self.runs[a].sysid), "start", True)
+        self.for_each(chosen, self.start_vehicle_mission, "start", strict=True)
         self.changed()  # the start times go to the checkpoint (a resume knows who flies)
 
     # --- monitoring (the poll loop is the supervisor's) -------------------------------------

@@ -25,6 +25,7 @@ disarms. A start delay waited on the pad (NAV_DELAY) counts against it, so a veh
 delay is longer gets COM_DISARM_PRFLT = delay + this before it is armed."""
 
 if TYPE_CHECKING:
+    from gcs.core.route_service import RouteService
     from gcs.core.separation_guard import SeparationGuard
     from gcs.planning.world import VoxelWorld
 
@@ -39,6 +40,7 @@ class FleetCommands:
     left_hovering: set[str]
     link: LinkPort | None
     separation: SeparationGuard
+    route_service: RouteService | None
 
     if TYPE_CHECKING:
 
@@ -68,6 +70,15 @@ class FleetCommands:
 
         chosen = [a for a in agents if landed_in_mission(a)]
         self.for_each(chosen, lambda a: link.hold(self.runs[a].sysid), "hold", True)
+
+    def start_vehicle_mission(self, aid: str) -> None:
+        """MISSION_START one vehicle; a route's clock starts at the vehicle's time then (its
+        newest position before the ACK), not at its next sample: a vehicle waiting on its
+        pad sends few."""
+        link, sysid = self.require_link(), self.runs[aid].sysid
+        link.start_mission(sysid)
+        if self.route_service is not None:
+            self.route_service.start_clock(aid, link.snapshot(sysid).t_boot_s)
 
     def arm_vehicle(self, link: LinkPort, agent: str, patience_s: float = 180.0) -> None:
         """Arm, retrying while the vehicle answers TEMPORARILY_REJECTED (still starting up:

@@ -188,6 +188,14 @@ class RouteService:
         w = self._watch.get(agent)
         return None if w is None or w.t0_boot_s is None else t_boot_s - w.t0_boot_s
 
+    def start_clock(self, agent: str, t_boot_s: float) -> None:
+        """``agent``'s vehicle time when its mission started (MISSION_START accepted): its
+        served times count from then, pad delay included. Kept once set: a re-routing counts
+        from the flight's go too; without it the first sample since the go starts the clock."""
+        w = self._watch.get(agent)
+        if w is not None and w.t0_boot_s is None and t_boot_s >= 0:
+            w.t0_boot_s = t_boot_s
+
     def unserved(self) -> tuple[str, ...]:
         """Goals of the routes not served yet, in route order."""
         return tuple(g for g in self.goals if g not in self.served)

@@ -78,6 +78,8 @@ class VehicleSnapshot:
     landed_state: str = "UNDEFINED"
     p_world_m: Vec3 | None = None
     v_world_mps: Vec3 | None = None
+    t_boot_s: float = -1.0
+    """Vehicle time of the newest position (GLOBAL_POSITION_INT), s; -1 before one."""
     battery_remaining_pct: int = -1
     battery_voltage_v: float = 0.0
     mission_seq: int = -1
@@ -190,8 +192,9 @@ class VehicleState:
         p_world = (float(p[0]), float(p[1]), float(p[2]))
         ve = ned_to_world(np.array([msg.vx, msg.vy, msg.vz], dtype=np.float64) / 100.0)
         v_world = (float(ve[0]), float(ve[1]), float(ve[2]))
-        self._set(p_world_m=p_world, v_world_mps=v_world)
-        self._record(now, msg.time_boot_ms / 1000.0, p_world)
+        t_boot_s = msg.time_boot_ms / 1000.0
+        self._set(p_world_m=p_world, v_world_mps=v_world, t_boot_s=t_boot_s)
+        self._record(now, t_boot_s, p_world)
 
     def _record(self, now: float, t_boot_s: float, p: Vec3) -> None:
         seq = self._snap.mission_seq
