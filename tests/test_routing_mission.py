@@ -279,10 +279,9 @@ def test_one_goal_per_agent_gives_table_ii(tmp_path: Path) -> None:
     by_routes = {routes.agents[r.vehicle]: routes.goals[r.goals[0]] for r in routes.solution.routes}
     by_hungarian = {paper.agents[i]: paper.goals[j] for i, j in paper.assignment.pairs}
     assert by_routes == by_hungarian
-    speed = load_mission(PAPER).flight.cruise_speed_mps
     res = load_mission(PAPER).world.resolution_m
-    total_s = paper.assignment.total_cost * res / speed
-    assert routes.solution.sum_flight_s == pytest.approx(total_s, rel=1e-9)
+    flown_m = sum(leg.cost_m for legs in routes.legs.values() for leg in legs)
+    assert flown_m == pytest.approx(paper.assignment.total_cost * res, rel=1e-9)  # Table II
 
 
 @pytest.fixture(scope="module")

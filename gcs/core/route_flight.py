@@ -66,7 +66,7 @@ def plan_routes_stage(core: FleetCore, options: FlyOptions) -> tuple[RoutePlan, 
         )
     if dec.late_goals:
         late = ", ".join(dec.late_goals)
-        bus.emit(ev.Alert(message=f"the start delays make {late} miss latest_s"))
+        bus.emit(ev.Alert(message=f"predicted with the start delays, {late} miss latest_s"))
     return plan, dec
 
 

@@ -21,6 +21,10 @@ from numpy.typing import NDArray
 from gcs.mission.spec import PlannerSpec
 from gcs.planning.kernels import kernel
 
+FREE_COST_PER_M = 2.0
+"""D*+ cost of an edge through free space per unit of its length, ``1 + (1 + 1) / 2``: the
+least any edge costs per unit of length, so a path's cost over this bounds its length."""
+
 REFERENCE_OCCUPIED_COST = 2e9
 """Cell value of an occupied voxel in the reference D*+ (``occupied = "reference"``)."""
 

@@ -37,9 +37,7 @@ def allowed_pairs(problem: RoutingProblem) -> tuple[NDArray[np.bool_], dict[int,
     latest = np.array([g.latest_s for g in goals])
     payload = np.array([g.payload_kg for g in goals])
     for v, veh in enumerate(vehicles):
-        cost = problem.vehicle_cost_m(v)
-        out_s = cost[v, n_v:] / veh.speed_mps
-        back_s = cost[n_v:, v] / veh.speed_mps if veh.return_to == "start" else np.zeros(n_g)
+        out_s, back_s = problem.out_back_s(v)
         ok = np.array([g.requires <= veh.capabilities for g in goals], dtype=bool)
         checks = (
             ok,

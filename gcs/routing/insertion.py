@@ -37,12 +37,23 @@ class _Route:
         self.v = v
         self.cost = problem.vehicle_cost_m(v)
         self.speed = veh.speed_mps
+        self.overhead = veh.leg_overhead_s
+        self.takeoff = 0.0 if veh.airborne else veh.takeoff_s
+        self.landing = veh.landing_s
         self.back = veh.return_to == "start"
         self.end_by = min(veh.endurance_s, end_by_s) - pad_s  # from a take-off at 0
         self.pad = pad_s
         self.capacity = veh.payload_kg
         self.load = 0.0
         self.points: list[int] = []
+
+    def leg(self, a: NDArray[np.int64], b: NDArray[np.int64]) -> NDArray[np.float64]:
+        """Flight times from points ``a`` to points ``b`` (broadcast together), s
+        (:meth:`RoutingProblem.leg_s` for many pairs at once)."""
+        t = self.cost[a, b] / self.speed + self.overhead
+        t = t + np.where(a == self.v, self.takeoff, 0.0) + np.where(b == self.v, self.landing, 0.0)
+        out: NDArray[np.float64] = np.where(a == b, 0.0, t)
+        return out
 
     def times(
         self, service: NDArray[np.float64], early: NDArray[np.float64], late: NDArray[np.float64]
@@ -56,13 +67,13 @@ class _Route:
         start = np.zeros(len(pts))
         here, t = self.v, 0.0
         for i, p in enumerate(pts):
-            a = t + float(self.cost[here, p]) / self.speed + self.pad
+            a = t + float(self.leg(np.array(here), np.array(p))) + self.pad
             arr_next[i] = a
             start[i] = max(a, early[i])
             t = start[i] + service[i]
             dep[i + 1] = t
             here = p
-        back = float(self.cost[here, self.v]) / self.speed + self.pad
+        back = float(self.leg(np.array(here), np.array(self.v))) + self.pad
         end = t + (back if self.back and pts else 0.0)
         arr_next[len(pts)] = end
         push = np.empty(len(pts) + 1)
@@ -82,9 +93,7 @@ def _near_vehicles(
     row (-1: not near). A far vehicle's route is rarely a goal's best, and leaving it out
     keeps each step's work small."""
     n_v, n = allowed.shape
-    out = np.stack(
-        [problem.vehicle_cost_m(v)[v, n_v + gs] / problem.vehicles[v].speed_mps for v in range(n_v)]
-    )
+    out = np.stack([problem.out_back_s(v)[0][gs] for v in range(n_v)])
     order = np.argsort(np.where(allowed, out, np.inf), axis=0, kind="stable")
     order = order[: min(NEAR_VEHICLES, n_v)].T
     valid = np.take_along_axis(allowed.T, order, axis=1)
@@ -140,9 +149,9 @@ def regret_insertion(
         here = np.array([r.v, *r.points], dtype=np.int64)
         gp = n_v + gs[idx]
         to = np.where(nxt >= 0, nxt, r.v)  # an open route's end: no flight, zeroed below
-        t_in = r.cost[np.ix_(here, gp)] / r.speed  # (K, m): into the goal after stop k
-        t_out = np.ascontiguousarray(r.cost[np.ix_(gp, to)].T) / r.speed  # out to stop k+1
-        direct = r.cost[here, to] / r.speed
+        t_in = r.leg(here[:, None], gp[None, :])  # (K, m): into the goal after stop k
+        t_out = np.ascontiguousarray(r.leg(gp[None, :], to[:, None]))  # out to stop k+1
+        direct = r.leg(here, to)
         if not r.back:
             t_out[-1] = 0.0
             direct[-1] = 0.0

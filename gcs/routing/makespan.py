@@ -41,9 +41,9 @@ def _lower_bound_s(problem: RoutingProblem, allowed: NDArray[np.bool_], goals: l
         goal = problem.goals[g]
         ends = []
         for v in map(int, np.flatnonzero(allowed[:, g])):
-            cost, veh = problem.vehicle_cost_m(v), problem.vehicles[v]
-            back = float(cost[n_v + g, v]) / veh.speed_mps if veh.return_to == "start" else 0.0
-            out = float(cost[v, n_v + g]) / veh.speed_mps
+            veh = problem.vehicles[v]
+            back = problem.leg_s(v, n_v + g, v) if veh.return_to == "start" else 0.0
+            out = problem.leg_s(v, v, n_v + g)
             ends.append(max(out, goal.earliest_s) + goal.service_s + back)
         best = max(best, min(ends, default=0.0))
     return best

@@ -1,10 +1,13 @@
 """Plan a routes mission (``[planner] assignment = "routes"``): D*+ costs between all points,
 flight times per vehicle (its own speed), the routes, and the flyable path of every leg.
 
-The solver sees D*+ costs (risk included) divided by each vehicle's cruise speed, the same
-costs the one-to-one planner assigns on; the legs of the chosen routes are then searched again
-(A*, one per leg) for their voxel paths and simplified waypoints, as ``gcs plan`` gives them
-for one-to-one missions.
+The solver sees the D*+ costs (risk included, the same costs the one-to-one planner assigns
+on) as lengths: each cost over :data:`gcs.planning.costmodel.FREE_COST_PER_M`, which bounds the
+length of its path from above (a risky leg counts as longer), over each vehicle's cruise speed,
+plus the accelerations, take-off and landing (:mod:`gcs.routing.leg_time`). The legs of the
+chosen routes are then searched again (A*, one per leg) for their voxel paths and simplified
+waypoints, as ``gcs plan`` gives them for one-to-one missions, and the routes are timed again
+on those waypoints as the vehicles fly them.
 """
 
 from __future__ import annotations
@@ -21,11 +24,12 @@ from numpy.typing import NDArray
 
 from gcs.errors import MissionError
 from gcs.mission.spec import Mission, Vec3
-from gcs.planning.costmodel import cell_costs
+from gcs.planning.costmodel import FREE_COST_PER_M, cell_costs
 from gcs.planning.search import astar_pairs, voxel_ids, voxel_indices
 from gcs.planning.simplify import path_length_m, waypoints_m
 from gcs.planning.world import OCCUPIED, VoxelWorld
 from gcs.routing.costs import DEFAULT_NEAREST, point_costs
+from gcs.routing.leg_time import flown_leg_s, leg_overheads
 from gcs.routing.problem import RouteGoal, RouteVehicle, RoutingProblem, RoutingSolution
 from gcs.routing.schedule import route_times
 from gcs.routing.solve import solve
@@ -110,21 +114,27 @@ class RoutePlan:
 def routing_problem(
     mission: Mission, cost_m: NDArray[np.float64], airborne: Collection[str] = ()
 ) -> RoutingProblem:
-    """The mission's fleet and goals as a routing problem on the all-points costs; each
-    vehicle's endurance less the mission's battery reserve; ``airborne``: the agents that
-    start in the air."""
-    vehicles = tuple(
-        RouteVehicle(
-            name=a.id,
-            speed_mps=a.cruise_speed_mps or mission.flight.cruise_speed_mps,
-            capabilities=frozenset(a.capabilities),
-            payload_kg=a.payload_kg,
-            endurance_s=a.endurance_s * (1.0 - mission.flight.battery_reserve),
-            return_to=a.return_to,
-            airborne=a.id in airborne,
+    """The mission's fleet and goals as a routing problem on the all-points D*+ costs (as
+    the lengths they bound); each vehicle's endurance less the mission's battery reserve;
+    ``airborne``: the agents that start in the air."""
+    vehicles = []
+    for a in mission.agents:
+        speed_mps = a.cruise_speed_mps or mission.flight.cruise_speed_mps
+        over = leg_overheads(mission.flight, speed_mps)
+        vehicles.append(
+            RouteVehicle(
+                name=a.id,
+                speed_mps=speed_mps,
+                leg_overhead_s=over.leg_s,
+                takeoff_s=over.takeoff_s,
+                landing_s=over.landing_s,
+                capabilities=frozenset(a.capabilities),
+                payload_kg=a.payload_kg,
+                endurance_s=a.endurance_s * (1.0 - mission.flight.battery_reserve),
+                return_to=a.return_to,
+                airborne=a.id in airborne,
+            )
         )
-        for a in mission.agents
-    )
     goals = tuple(
         RouteGoal(
             name=g.id,
@@ -136,7 +146,8 @@ def routing_problem(
         )
         for g in mission.goals
     )
-    return RoutingProblem(vehicles, goals, cost_m, mission.planner.route_objective)
+    length_m = cost_m / FREE_COST_PER_M
+    return RoutingProblem(tuple(vehicles), goals, length_m, mission.planner.route_objective)
 
 
 def _voxel(world: VoxelWorld, mission: Mission, p: Vec3, fld: str) -> tuple[int, int, int]:
@@ -198,10 +209,9 @@ def plan_routes(
     homing = {  # airborne, and home is where its route ends
         i for i, a in enumerate(mission.agents) if a.id in airborne and a.return_to == "start"
     }
-    legs, leg_costs = _legs(
-        world, cost, problem, solution, np.concatenate([starts, goals]), ends, homing
-    )
-    problem, solution = _exact_legs(problem, solution, leg_costs)
+    legs = _legs(world, cost, problem, solution, np.concatenate([starts, goals]), ends, homing)
+    ends_at = {a.id: (ends_m or {}).get(a.id, a.start_m) for a in mission.agents}
+    problem, solution = _exact_legs(mission, problem, solution, legs, ends_at)
     timings["paths"] = time.perf_counter() - t0
     timings["total"] = sum(timings.values())
     return RoutePlan(
@@ -230,23 +240,37 @@ def _with_ends(cost_m: NDArray[np.float64], n_v: int, apart: list[int]) -> NDArr
 
 
 def _exact_legs(
-    problem: RoutingProblem, solution: RoutingSolution, leg_costs: dict[tuple[int, int], float]
+    mission: Mission,
+    problem: RoutingProblem,
+    solution: RoutingSolution,
+    legs: Mapping[str, tuple[RouteLeg, ...]],
+    ends_m: Mapping[str, Vec3],
 ) -> tuple[RoutingProblem, RoutingSolution]:
-    """The flown legs' searched costs in place of the bounds the solver saw, times again.
+    """The routes timed again on their flown legs: each flown leg's entry becomes the
+    length that gives, at its vehicle's speed and with its overheads, the time its simplified
+    waypoints take (one go-to per waypoint, :func:`gcs.routing.leg_time.flown_leg_s`).
 
-    A searched cost is never above its bound (see :mod:`gcs.routing.costs`), so each route
-    stays within its windows and endurance; only its times get earlier.
+    A leg's waypoints are never longer than the length its D*+ cost bounds, but a leg of
+    several waypoints stops at each of them: a route may end later than the solver saw. What
+    the flight then predicts (windows missed, battery) is checked on the predicted
+    trajectories (:mod:`gcs.routing.route_deconflict`).
     """
     if problem.cost_m.ndim != 2:
         return problem, solution
     cost_m = problem.cost_m.copy()
-    n_v = problem.n_vehicles
-    for (a, b), c in leg_costs.items():
-        if a == b:  # an airborne vehicle's way home without goals: no routing edge
-            continue
-        cost_m[a, b] = min(c, cost_m[a, b])
-        if a >= n_v and b >= n_v:  # between goals D*+ costs are symmetric
-            cost_m[b, a] = cost_m[a, b]
+    n_v, up = problem.n_vehicles, mission.flight.takeoff_alt_m
+    for r in solution.routes:
+        veh, agent = problem.vehicles[r.vehicle], mission.agents[r.vehicle]
+        start, end = agent.start_m, ends_m[agent.id]
+        here = start if veh.airborne else (start[0], start[1], start[2] + up)
+        chain = [r.vehicle] + [n_v + g for g in r.goals] + [r.vehicle]
+        for leg, a, b in zip(legs[agent.id], chain, chain[1:], strict=False):
+            if a == b:  # an airborne vehicle's way home without goals: no routing edge
+                continue
+            there = (end[0], end[1], end[2] + up) if b < n_v else mission.goals[b - n_v].position_m
+            t_s = flown_leg_s([here, *leg.waypoints_m[1:-1], there], veh.speed_mps, mission.flight)
+            cost_m[a, b] = max(0.0, t_s - veh.leg_overhead_s) * veh.speed_mps
+            here = there
     exact = replace(problem, cost_m=cost_m)
     routes = tuple(route_times(exact, r.vehicle, list(r.goals)) for r in solution.routes)
     return exact, replace(solution, routes=routes)
@@ -260,10 +284,10 @@ def _legs(
     points: NDArray[np.int64],
     ends: NDArray[np.int64],
     homing: set[int],
-) -> tuple[dict[str, tuple[RouteLeg, ...]], dict[tuple[int, int], float]]:
-    """The voxel path and waypoints of every leg of every route (one A* per leg), and the
-    searched cost (metres) of each leg by (from point, to point). A leg back to vehicle ``v``
-    ends at ``ends[v]``; a vehicle in ``homing`` without goals flies its leg to its end."""
+) -> dict[str, tuple[RouteLeg, ...]]:
+    """The voxel path and waypoints of every leg of every route (one A* per leg), in route
+    order. A leg back to vehicle ``v`` ends at ``ends[v]``; a vehicle in ``homing`` without
+    goals flies its leg to its end."""
     n_v = problem.n_vehicles
     pairs: list[tuple[int, int, int]] = []  # (vehicle, from point, to point)
     for r in solution.routes:
@@ -282,19 +306,17 @@ def _legs(
         searched, found, _ = astar_pairs(cost, src, dst)
     clearance = world.clearance_m()
     legs: dict[str, list[RouteLeg]] = {v.name: [] for v in problem.vehicles}
-    leg_costs: dict[tuple[int, int], float] = {}
-    for (v, a, b), ids, c in zip(pairs, found, searched, strict=True):
+    for (v, _, b), ids, c in zip(pairs, found, searched, strict=True):
         vox = voxel_indices(world.shape, ids)
         to = problem.vehicles[b].name if b < n_v else problem.goals[b - n_v].name
-        leg_costs[(a, b)] = float(c) * world.resolution_m
         legs[problem.vehicles[v].name].append(
             RouteLeg(
                 to=to,
-                cost_m=leg_costs[(a, b)],
+                cost_m=float(c) * world.resolution_m,
                 length_m=path_length_m(vox, world.resolution_m),
                 waypoints_m=tuple(
                     waypoints_m(vox, cost, clearance, world.origin_m, world.resolution_m)
                 ),
             )
         )
-    return {k: tuple(v) for k, v in legs.items()}, leg_costs
+    return {k: tuple(v) for k, v in legs.items()}

@@ -1,9 +1,12 @@
 """The routing problem as typed, frozen data: vehicles, goals and the costs between all points.
 
 Points are numbered vehicles' starts first (point ``v`` is vehicle ``v``'s start), then the
-goals (point ``n_vehicles + g`` is goal ``g``). Costs are D*+ path costs in metres (or any
-length-like cost); a vehicle's flight time over an edge is the cost divided by its
-``speed_mps``. ``inf`` marks an edge that cannot be flown. The matrix is either shared by all
+goals (point ``n_vehicles + g`` is goal ``g``). Costs are lengths in metres (a routes mission
+gives the length the D*+ cost bounds, :mod:`gcs.routing.mission_plan`); a vehicle's flight time
+over an edge is the cost divided by its ``speed_mps``, plus its ``leg_overhead_s`` (and its
+``takeoff_s`` leaving its start on the ground, its ``landing_s`` back at its start), all in
+:meth:`RoutingProblem.flight_s` and :meth:`RoutingProblem.leg_s`. ``inf`` marks an edge that
+cannot be flown. The matrix is either shared by all
 vehicles (shape ``(P, P)``) or one per vehicle (shape ``(V, P, P)``): one shared matrix keeps a
 1000-goal problem in memory, a per-vehicle one lets vehicles see different worlds.
 """
@@ -29,7 +32,7 @@ class RouteVehicle:
 
     name: str
     speed_mps: float = 5.0
-    """Cruise speed: flight time of an edge = its cost / this speed."""
+    """Cruise speed: flight time of an edge = its cost / this speed + ``leg_overhead_s``."""
     capabilities: frozenset[str] = frozenset()
     """What it carries (e.g. "camera"): a goal's ``requires`` must be a subset."""
     payload_kg: float = math.inf
@@ -41,6 +44,12 @@ class RouteVehicle:
     airborne: bool = False
     """It starts in the air (re-routed in flight): it leaves at once, and any wait is a hover
     that its endurance counts (on the ground the take-off waits instead)."""
+    leg_overhead_s: float = 0.0
+    """What each leg takes beyond its length at cruise speed (from rest to rest), s."""
+    takeoff_s: float = 0.0
+    """Time of the take-off, added to the legs from its start (unless ``airborne``), s."""
+    landing_s: float = 0.0
+    """Time of the landing, added to the legs back to its start, s."""
 
 
 @dataclass(frozen=True)
@@ -88,6 +97,11 @@ class RoutingProblem:
         for v in self.vehicles:
             if not (v.speed_mps > 0 and math.isfinite(v.speed_mps)):
                 raise AssignmentError(f"vehicle {v.name}: speed_mps must be positive and finite")
+            overheads = (v.leg_overhead_s, v.takeoff_s, v.landing_s)
+            if not all(x >= 0 and math.isfinite(x) for x in overheads):
+                raise AssignmentError(
+                    f"vehicle {v.name}: leg_overhead_s, takeoff_s and landing_s must be >= 0"
+                )
             if not v.endurance_s > 0:
                 raise AssignmentError(f"vehicle {v.name}: endurance_s must be > 0")
             if not v.payload_kg >= 0:
@@ -115,8 +129,43 @@ class RoutingProblem:
         return self.cost_m[v] if self.cost_m.ndim == 3 else self.cost_m
 
     def flight_s(self, v: int) -> NDArray[np.float64]:
-        """Vehicle ``v``'s flight times between all points, seconds (inf = cannot be flown)."""
-        return self.vehicle_cost_m(v) / self.vehicles[v].speed_mps
+        """Vehicle ``v``'s flight times between all points, seconds (inf = cannot be flown;
+        0 on the diagonal). Every start counts as ``v``'s own: its take-off on the rows of
+        the starts, its landing on their columns (``v`` flies from and to its own only)."""
+        veh = self.vehicles[v]
+        out = self.vehicle_cost_m(v) / veh.speed_mps + veh.leg_overhead_s
+        n_v = self.n_vehicles
+        if not veh.airborne:
+            out[:n_v] += veh.takeoff_s
+        out[:, :n_v] += veh.landing_s
+        np.fill_diagonal(out, 0.0)
+        return out
+
+    def leg_s(self, v: int, a: int, b: int) -> float:
+        """Vehicle ``v``'s flight time from point ``a`` to point ``b``, s (one entry of
+        :meth:`flight_s`)."""
+        if a == b:
+            return 0.0
+        veh = self.vehicles[v]
+        t = float(self.vehicle_cost_m(v)[a, b]) / veh.speed_mps + veh.leg_overhead_s
+        if a < self.n_vehicles and not veh.airborne:
+            t += veh.takeoff_s
+        if b < self.n_vehicles:
+            t += veh.landing_s
+        return t
+
+    def out_back_s(self, v: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Vehicle ``v``'s flight times (G,) from its start to each goal, and from each goal
+        back to its start (zeros when its route stays at its last goal), s."""
+        veh, n_v = self.vehicles[v], self.n_vehicles
+        cost = self.vehicle_cost_m(v)
+        out = cost[v, n_v:] / veh.speed_mps + veh.leg_overhead_s
+        if not veh.airborne:
+            out = out + veh.takeoff_s
+        if veh.return_to != "start":
+            return out, np.zeros(self.n_goals)
+        back = cost[n_v:, v] / veh.speed_mps + veh.leg_overhead_s + veh.landing_s
+        return out, back
 
 
 @dataclass(frozen=True)

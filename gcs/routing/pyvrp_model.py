@@ -118,8 +118,7 @@ def _base_matrix(
     """Integer duration matrix over the model's locations for vehicle v, before capabilities."""
     n_v = problem.n_vehicles
     points = np.array(list(range(n_v)) + [n_v + g for g in goals])
-    cost = problem.vehicle_cost_m(v)[np.ix_(points, points)]
-    flight = cost / problem.vehicles[v].speed_mps * TIME_UNITS_PER_S
+    flight = problem.flight_s(v)[np.ix_(points, points)] * TIME_UNITS_PER_S
     mat = np.full((n_loc, n_loc), BIG, dtype=np.int64)
     k = len(points)
     finite = np.isfinite(flight)
@@ -139,15 +138,17 @@ def _profiles(
     stays = any(v.return_to == "stay" for v in problem.vehicles)
     n_loc = n_v + len(goals) + (1 if stays else 0)
     stay_loc = n_v + len(goals) if stays else None
-    keys: dict[tuple[int, float, bytes], int] = {}
-    bases: dict[tuple[int, float], NDArray[np.int64]] = {}
+    keys: dict[tuple[int, float, float, float, float, bytes], int] = {}
+    bases: dict[tuple[int, float, float, float, float], NDArray[np.int64]] = {}
     matrices: list[NDArray[np.int64]] = []
     profile_of = []
     for v, veh in enumerate(problem.vehicles):
         # only capabilities need the profile: reach, endurance, windows and payloads are
         # PyVRP's own constraints (BIG edges, shift duration, time windows, capacity)
         capable = np.array([problem.goals[g].requires <= veh.capabilities for g in goals])
-        base = (v if problem.cost_m.ndim == 3 else 0, veh.speed_mps)
+        takeoff_s = 0.0 if veh.airborne else veh.takeoff_s
+        base = (v if problem.cost_m.ndim == 3 else 0, veh.speed_mps, veh.leg_overhead_s,
+                takeoff_s, veh.landing_s)  # fmt: skip
         key = (*base, capable.tobytes())
         if key not in keys:
             if base not in bases:

@@ -9,9 +9,9 @@ A route re-planned in the air (:attr:`RoutePlan.airborne`) starts where the vehi
 without a take-off (its start delay is a hover there), and goes back to its pad
 (:attr:`RoutePlan.ends_m`); such a vehicle left without goals flies its leg home and lands.
 
-A hold is relative to the vehicle's arrival, and a vehicle flies a leg faster than the routing's
-D*+ flight time (which counts risk as distance): the wait of each hold is therefore set from the
-earliest arrival the vehicle can make, the flight prediction
+A hold is relative to the vehicle's arrival, and an autopilot may fly a leg faster than the
+reference sitl-sim follows (PX4 does not stop at every waypoint): the wait of each hold is
+therefore set from the earliest arrival any vehicle can make, the flight prediction
 (:func:`gcs.planning.deconflict.predict.predict`) with unbounded acceleration and no tracking
 lag (never later than the real arrival), so that no service starts before its goal's
 ``earliest_s``; a vehicle that arrives later than that starts its service later.

@@ -20,14 +20,12 @@ def _forward(
     problem: RoutingProblem, v: int, order: Sequence[int], depart_s: float
 ) -> tuple[list[RouteStop], float, float]:
     """Stops, end time and flight time of vehicle v flying ``order`` from ``depart_s``."""
-    cost = problem.vehicle_cost_m(v)
-    speed = problem.vehicles[v].speed_mps
     n_v = problem.n_vehicles
     here, t, flight = v, depart_s, 0.0
     stops: list[RouteStop] = []
     for g in order:
         p = n_v + g
-        leg = float(cost[here, p]) / speed
+        leg = problem.leg_s(v, here, p)
         flight += leg
         arrive = t + leg
         goal = problem.goals[g]
@@ -36,7 +34,7 @@ def _forward(
         stops.append(RouteStop(goal=g, arrive_s=arrive, start_s=start, served_s=t))
         here = p
     if problem.vehicles[v].return_to == "start" and order:
-        leg = float(cost[here, v]) / speed
+        leg = problem.leg_s(v, here, v)
         flight += leg
         t += leg
     return stops, t, flight

@@ -110,6 +110,15 @@ def _arc_m(t_s: FloatArray, length_m: float, speed_mps: float, accel_mps2: float
     return result
 
 
+def go_to_s(length_m: float, speed_mps: float, radius_m: float, profile: VehicleProfile) -> float:
+    """How long one go-to of the reference lasts: a trapezoid from rest over ``length_m``,
+    done once the vehicle (``tracking_lag_s`` behind) is within ``radius_m`` of its end, s."""
+    if length_m < 1e-6 or length_m <= radius_m:
+        return 0.0
+    arc_s = _arc_time_s(length_m - radius_m, length_m, speed_mps, profile.accel_mps2)
+    return arc_s + profile.tracking_lag_s
+
+
 class _Reference:
     """The reference point of the simulator's flight tasks, as knots in time."""
 
@@ -128,11 +137,8 @@ class _Reference:
         if length < 1e-6:
             return
         direction = delta / length
-        a, lag = self.prof.accel_mps2, self.prof.tracking_lag_s
-        if length <= radius_m:
-            done = 0.0
-        else:
-            done = _arc_time_s(length - radius_m, length, speed_mps, a) + lag
+        a = self.prof.accel_mps2
+        done = go_to_s(length, speed_mps, radius_m, self.prof)
         ts = np.append(np.arange(KNOT_DT_S, done, KNOT_DT_S), done)
         s = _arc_m(ts, length, speed_mps, a)
         pts = self.p + s[:, None] * direction
