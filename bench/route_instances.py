@@ -1,6 +1,10 @@
 """Seeded routing instances for the routing benches: on a city map (D*+ costs between all
 points, :mod:`gcs.routing.costs`) or on random points (Euclidean-ish costs, no search).
 
+The vehicles are timed as ``gcs plan`` times them (:mod:`gcs.routing.leg_time`: length over
+speed plus each leg's accelerations, the take-off and the landing), and city costs are the
+lengths the D*+ costs bound, as a routes mission gives the solver.
+
 Heterogeneous on purpose: three cruise speeds, a camera on every other vehicle (and in about
 a third of the goals' requirements), a payload on a fifth of the goals that only the carriers
 (every third vehicle) take, time windows on a tenth of the goals, an endurance that binds, and
@@ -15,10 +19,11 @@ import time
 import numpy as np
 from numpy.typing import NDArray
 
-from gcs.mission.spec import PlannerSpec
+from gcs.mission.spec import FlightSpec, PlannerSpec
 from gcs.planning.citymap import generate_city
-from gcs.planning.costmodel import cell_costs
+from gcs.planning.costmodel import FREE_COST_PER_M, cell_costs
 from gcs.routing.costs import DEFAULT_NEAREST, point_costs
+from gcs.routing.leg_time import leg_overheads
 from gcs.routing.problem import RouteGoal, RouteObjective, RouteVehicle, RoutingProblem
 
 SIZES: tuple[tuple[int, int], ...] = ((4, 40), (16, 200), (50, 1000))
@@ -48,17 +53,23 @@ def heterogeneous(
     endurance_s = 2.0 * per_goal_s * n_goals / n_vehicles + reach_m / min(SPEEDS_MPS)
     carriers = len(range(0, n_vehicles, 3))
     carry_kg = 0.3 * max(4, math.ceil(0.3 * n_goals / carriers))
-    vehicles = tuple(
-        RouteVehicle(
-            name=f"uav{v}",
-            speed_mps=SPEEDS_MPS[v % len(SPEEDS_MPS)],
-            capabilities=frozenset({"camera"}) if v % 2 == 0 else frozenset(),
-            payload_kg=carry_kg if v % 3 == 0 else 0.0,
-            endurance_s=endurance_s,
-            return_to="start" if v % 2 == 0 else "stay",
+    vehicles = []
+    for v in range(n_vehicles):
+        speed_mps = SPEEDS_MPS[v % len(SPEEDS_MPS)]
+        over = leg_overheads(FlightSpec(), speed_mps)
+        vehicles.append(
+            RouteVehicle(
+                name=f"uav{v}",
+                speed_mps=speed_mps,
+                capabilities=frozenset({"camera"}) if v % 2 == 0 else frozenset(),
+                payload_kg=carry_kg if v % 3 == 0 else 0.0,
+                endurance_s=endurance_s,
+                return_to="start" if v % 2 == 0 else "stay",
+                leg_overhead_s=over.leg_s,
+                takeoff_s=over.takeoff_s,
+                landing_s=over.landing_s,
+            )
         )
-        for v in range(n_vehicles)
-    )
     goals = []
     for g in range(n_goals):
         u = rng.uniform()
@@ -76,7 +87,7 @@ def heterogeneous(
                 latest_s=latest,
             )
         )
-    return RoutingProblem(vehicles, tuple(goals), cost_m, objective)
+    return RoutingProblem(tuple(vehicles), tuple(goals), cost_m, objective)
 
 
 def random_problem(
@@ -94,8 +105,9 @@ def random_problem(
 
 
 def city_costs(n_vehicles: int, n_goals: int, seed: int = 0) -> tuple[NDArray[np.float64], float]:
-    """All-points D*+ costs (metres) on a seeded city map, and the seconds they took (nearest
-    mode beyond 2 x DEFAULT_NEAREST goals, as ``gcs plan`` does)."""
+    """All-points lengths (metres: D*+ costs over FREE_COST_PER_M, as a routes mission gives
+    the solver) on a seeded city map, and the seconds the D*+ costs took (nearest mode beyond
+    2 x DEFAULT_NEAREST goals, as ``gcs plan`` does)."""
     shape = CITY_SHAPES.get(n_goals, (100, 100, 20))
     city = generate_city(shape, 1.0, seed=seed, n_agents=n_vehicles, n_goals=n_goals)
     world = city.world
@@ -105,4 +117,4 @@ def city_costs(n_vehicles: int, n_goals: int, seed: int = 0) -> tuple[NDArray[np
     goals = np.array([world.voxel_of(p) for p in city.goals_m])
     nearest = DEFAULT_NEAREST if n_goals > 2 * DEFAULT_NEAREST else None
     pc = point_costs(cost, starts, goals, world.resolution_m, nearest)
-    return pc.cost_m, time.perf_counter() - t0
+    return pc.cost_m / FREE_COST_PER_M, time.perf_counter() - t0

@@ -117,3 +117,21 @@ def test_endurance_counts_the_flight_not_the_d_star_cost(
         end_s = predict(rl.legs, VehicleProfile.from_flight(mission.flight)).end_s
         assert end_s == pytest.approx(route.end_s, abs=PREDICT_TOL_S)
         assert 44.0 < route.end_s < endurance_s
+
+
+def test_a_predicted_flight_beyond_the_battery_is_named(tmp_path: Path) -> None:
+    """The schedule names a vehicle whose predicted flight (about 50 s here) is longer than
+    its endurance_s less the reserve; with the battery it was planned for it names none."""
+    from gcs.routing.route_deconflict import deconflict_routes
+
+    path = tmp_path / "endurance.toml"
+    path.write_text(ENDURANCE_MISSION.format(endurance_s=60.0))
+    mission = load_mission(path)
+    plan = plan_routes(mission)
+    rl = route_legs(plan, mission, "A1", land_z_m=0.0)
+    assert rl is not None
+    assert deconflict_routes({"A1": rl}, mission).beyond_battery == ()
+    weak = dataclasses.replace(mission.agents[0], endurance_s=50.0)
+    reserve = dataclasses.replace(mission.flight, battery_reserve=0.2)  # 40 s to plan with
+    short = dataclasses.replace(mission, agents=(weak,), flight=reserve)
+    assert deconflict_routes({"A1": rl}, short).beyond_battery == ("A1",)

@@ -2,8 +2,8 @@
 sitl-sim (loopback UDP): each vehicle's mission is its planned route, every one of the 40
 points is served by the vehicle the plan chose (so capabilities and payloads hold in flight
 too), each within its time window, each held for its service_s (read back from the vehicles'
-recorded positions in the run's .tlogs), served when the plan says (never earlier, and not
-much later until a wait for a window), and every vehicle lands: exit 0."""
+recorded positions in the run's .tlogs), served when the plan's prediction says (never
+earlier, at most 10 % later), and every vehicle lands: exit 0."""
 
 from __future__ import annotations
 
@@ -28,12 +28,10 @@ WALL_LIMIT_S = 600.0
 HOLD_TOL_S = 0.6
 """Held at least service_s minus this (the acceptance radius is entered before the hold)."""
 EARLY_TOL_S = 1.0
-"""A goal is served no earlier than the plan's served_s minus this: the plan times each leg as
-the vehicle's reference flies it, and the clock starts at MISSION_START (pad delay included)."""
+"""A goal is served no earlier than its predicted time (report.json ``t_planned_s``) minus this:
+the prediction is the reference the vehicle follows, and the clock starts at MISSION_START."""
 LATE_TOL = 0.10
-"""Until a route's first time window, each goal is served at most this fraction (plus
-EARLY_TOL_S) later than planned; after one, a vehicle waits longer than the plan says (the
-wait is set from the earliest arrival any autopilot could make)."""
+"""... and at most this fraction (plus EARLY_TOL_S) later: the vehicle lags its reference."""
 
 
 def test_inspection_routes_fly_and_serve_every_point(tmp_path: Path) -> None:
@@ -81,14 +79,9 @@ def test_inspection_routes_fly_and_serve_every_point(tmp_path: Path) -> None:
     for v in report["vehicles"]:
         assert v["landed"] and not v["crashed"], v
         assert sorted(v["served"]) == sorted(v["route"]) and v["endurance_left_s"] > 0, v
-    early_ok = {g.id: g.earliest_s <= 0 for g in mission.goals}
-    for route in plan["routes"].values():
-        waited = False
-        for stop in route["stops"]:
-            served_s = report["goals"][stop["goal"]]["t_served_s"]
-            assert served_s >= stop["served_s"] - EARLY_TOL_S, (stop, served_s)
-            waited = waited or not early_ok[stop["goal"]]
-            if not waited:
-                assert served_s <= stop["served_s"] * (1 + LATE_TOL) + EARLY_TOL_S, (stop, served_s)
+    for goal_id, entry in report["goals"].items():
+        planned_s, served_s = entry["t_planned_s"], entry["t_served_s"]
+        assert planned_s - EARLY_TOL_S <= served_s, (goal_id, entry)
+        assert served_s <= planned_s * (1 + LATE_TOL) + EARLY_TOL_S, (goal_id, entry)
     windowed = [g for g in mission.goals if np.isfinite(g.latest_s)]
     assert len(windowed) == 2  # the mission's two time windows were checked above

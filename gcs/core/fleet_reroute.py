@@ -26,7 +26,6 @@ from gcs.core.reroute_pause import ReroutePause
 from gcs.core.route_missions import plan_flown_routes, route_mission
 from gcs.errors import GcsError
 from gcs.mission.spec import Mission, Vec3
-from gcs.routing.feasible import TIME_TOL_S
 from gcs.routing.mission_plan import RoutePlan
 from gcs.routing.remaining import remaining_mission
 from gcs.routing.route_deconflict import RouteDeconfliction
@@ -144,10 +143,9 @@ class FleetReroute(ReroutePause):
             pairs = ", ".join(f"{c.a}-{c.b}" for c in dec.unresolved[:4])
             self.bus.emit(ev.Alert(message=f"{reason}: the new routes conflict ({pairs})"))
             return None
-        short = _hover_beyond_battery(plan, dec, mission)
-        if short:
-            self.bus.emit(ev.Alert(message=f"{reason}: the start delays would run "
-                                   f"{', '.join(short)} out of battery"))  # fmt: skip
+        if dec.beyond_battery:  # its battery less the reserve, as the flight predicts
+            self.bus.emit(ev.Alert(message=f"{reason}: the new routes would run "
+                                   f"{', '.join(dec.beyond_battery)} out of battery"))  # fmt: skip
             return None
         new = {aid: route_mission(rl, mission) for aid, rl in dec.routes.items()}
         if not any(rm.stops for rm in new.values()):
@@ -208,16 +206,3 @@ class FleetReroute(ReroutePause):
                 raise
 
         self.for_each(go, start, "reroute")
-
-
-def _hover_beyond_battery(plan: RoutePlan, dec: RouteDeconfliction, mission: Mission) -> list[str]:
-    """The airborne agents whose start delay (a hover) and route end beyond the flight time
-    their battery has left (the routing kept the route itself within it)."""
-    out = []
-    for v, agent in enumerate(mission.agents):
-        if agent.id not in plan.airborne or agent.id not in dec.routes:
-            continue
-        end_s = plan.solution.routes[v].end_s + dec.added_delay_s.get(agent.id, 0.0)
-        if end_s > agent.endurance_s + TIME_TOL_S:
-            out.append(agent.id)
-    return out

@@ -98,14 +98,17 @@ def write_report(
 
 
 def add_routes(report: dict[str, Any], core: FleetCore) -> None:
-    """A routes mission's report: per goal who served it and when (``goals``), per vehicle
+    """A routes mission's report: per goal who served it and when (``goals``; ``t_planned_s``:
+    when the first plan's flight predicted it, for the vehicle it was planned for), per vehicle
     the goals its routes gave it (``route``), those it served and the flight time its
     battery had left (``endurance_left_s``)."""
     routes = core.route_service
     assert routes is not None
+    predicted = core.route_schedule.served_s if core.route_schedule is not None else {}
     report["goals"] = {
         g.id: {
             "planned_for": routes.planned_for.get(g.id),
+            "t_planned_s": predicted.get(g.id),
             "served_by": routes.served[g.id].agent if g.id in routes.served else None,
             "t_served_s": routes.served[g.id].t_served_s if g.id in routes.served else None,
         }

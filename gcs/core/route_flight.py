@@ -64,6 +64,9 @@ def plan_routes_stage(core: FleetCore, options: FlyOptions) -> tuple[RoutePlan, 
                 f"{dec.predicted_min_separation_m:.2f} m)"
             )
         )
+    if dec.beyond_battery:
+        who = ", ".join(dec.beyond_battery)
+        bus.emit(ev.Alert(message=f"predicted: the flight of {who} eats into the battery reserve"))
     if dec.late_goals:
         late = ", ".join(dec.late_goals)
         bus.emit(ev.Alert(message=f"predicted with the start delays, {late} miss latest_s"))

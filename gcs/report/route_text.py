@@ -24,7 +24,8 @@ def print_routes(plan: RoutePlan, con: Console, schedule: RouteDeconfliction | N
     """Routes table, unserved goals, totals, the routes' deconfliction and timings."""
     sol = plan.solution
     what = "minimum total flight time" if sol.objective == "sum" else "earliest end (makespan)"
-    table = Table(title=f"Routes ({what}; times in s from the common start)")
+    when = "predicted with the start delays, " if schedule is not None else ""
+    table = Table(title=f"Routes ({what}; times {when}in s from the common start)")
     for col in ("Agent", "Goals", "Take-off", "Route: goal (served at)", "Ends", "Flight"):
         table.add_column(
             col, justify="left" if col in ("Agent", "Route: goal (served at)") else "right"
@@ -32,16 +33,23 @@ def print_routes(plan: RoutePlan, con: Console, schedule: RouteDeconfliction | N
     for r in itertools.islice(sol.routes, MAX_ROWS):
         agent = plan.agents[r.vehicle]
         back = plan.problem.vehicles[r.vehicle].return_to == "start" and r.stops
-        stops = [f"{plan.goals[s.goal]} ({s.served_s:.1f})" for s in r.stops[:MAX_STOPS]]
+        depart_s, end_s, served_s = r.depart_s, r.end_s, {}
+        if schedule is not None and agent in schedule.routes:
+            depart_s = schedule.routes[agent].legs.start_delay_s
+            end_s, served_s = schedule.ends_s.get(agent, end_s), schedule.served_s
+        stops = [
+            f"{plan.goals[s.goal]} ({served_s.get(plan.goals[s.goal], s.served_s):.1f})"
+            for s in r.stops[:MAX_STOPS]
+        ]
         if len(r.stops) > MAX_STOPS:
             stops.append(f"... {len(r.stops) - MAX_STOPS} more")
         route = " > ".join(stops) + (" > start" if back else "") if r.stops else "(none)"
         table.add_row(
             agent,
             str(len(r.stops)),
-            f"{r.depart_s:.1f}" if r.stops else "",
+            f"{depart_s:.1f}" if r.stops else "",
             route,
-            f"{r.end_s:.1f}" if r.stops else "",
+            f"{end_s:.1f}" if r.stops else "",
             f"{r.flight_s:.1f}",
         )
     con.print(table)
@@ -78,3 +86,8 @@ def print_schedule(schedule: RouteDeconfliction, con: Console) -> None:
         )
     if schedule.late_goals:
         con.print(f"[yellow]late[/yellow] with the delays: {', '.join(schedule.late_goals)}")
+    if schedule.beyond_battery:
+        who = ", ".join(schedule.beyond_battery)
+        con.print(
+            f"[bold red]battery[/bold red]: the predicted flight of {who} eats into the reserve"
+        )

@@ -52,6 +52,16 @@ class RouteDeconfliction:
     late_goals: tuple[str, ...]
     """Goals whose ``latest_s`` the delayed route misses (predicted)."""
     enabled: bool
+    served_s: dict[str, float] = dataclasses.field(default_factory=dict)
+    """Goal id -> when its hold is done, predicted with the delays and the holds as flown
+    (a wait for ``earliest_s`` is set from the earliest arrival: it may end later than the
+    routing's time), s after go."""
+    ends_s: dict[str, float] = dataclasses.field(default_factory=dict)
+    """Agent id -> when its route comes to rest (landed, or holding at its last goal),
+    predicted, s after go."""
+    beyond_battery: tuple[str, ...] = ()
+    """Agents whose predicted flight (from take-off, or from the start in the air, to rest)
+    is longer than their ``endurance_s`` less ``[flight] battery_reserve``."""
 
     def to_json(self) -> dict[str, Any]:
         """What plan.json says about the routes' schedule (inf as null)."""
@@ -69,6 +79,9 @@ class RouteDeconfliction:
             "unresolved": [conflict(c) for c in self.unresolved],
             "changes": [c.describe() for c in self.changes],
             "late_goals": list(self.late_goals),
+            "served_s": self.served_s,
+            "ends_s": self.ends_s,
+            "beyond_battery": list(self.beyond_battery),
         }
 
 
@@ -116,6 +129,9 @@ def deconflict_routes(
         predicted_end_s=max((t.end_s for t in trajs.values()), default=0.0),
         late_goals=_late_goals(new_routes, trajs, mission),
         enabled=enabled,
+        served_s=_served_s(new_routes, trajs),
+        ends_s={a: t.end_s for a, t in trajs.items()},
+        beyond_battery=_beyond_battery(final, trajs, mission),
     )
 
 
@@ -132,6 +148,34 @@ def _samples(trajs: dict[str, Trajectory], parked: dict[str, Vec3]) -> Samples:
     """Flying and parked vehicles on one time grid, with who moves and who rests when."""
     horizon_s = max((t.end_s for t in trajs.values()), default=0.0) + 1.0
     return trajectory_samples(trajs, parked, horizon_s)
+
+
+def _served_s(routes: dict[str, RouteLegs], trajs: dict[str, Trajectory]) -> dict[str, float]:
+    """Goal id -> predicted end of its hold (arrival at its waypoint, then the hold)."""
+    out: dict[str, float] = {}
+    for a, r in routes.items():
+        first = 1 if r.legs.takeoff_z_m is not None else 0  # waypoint_times_s: take-off first
+        for goal, k in r.goal_waypoints.items():
+            out[goal] = trajs[a].waypoint_times_s[first + k] + r.legs.hold_at(k)
+    return out
+
+
+def _beyond_battery(
+    legs: dict[str, FlightLegs], trajs: dict[str, Trajectory], mission: Mission
+) -> tuple[str, ...]:
+    """Agents whose predicted flight outlasts the flight time their battery may give: a
+    hold's wait set from the earliest arrival, or a start delay hovered in the air, can make
+    a route longer than the routing's."""
+    budget = 1.0 - mission.flight.battery_reserve
+    out = []
+    for a in mission.agents:
+        if a.id not in legs or not math.isfinite(a.endurance_s):
+            continue
+        lg = legs[a.id]
+        takeoff_s = lg.start_delay_s if lg.takeoff_z_m is not None else 0.0
+        if trajs[a.id].end_s - takeoff_s > a.endurance_s * budget + SAMPLE_DT_S:
+            out.append(a.id)
+    return tuple(out)
 
 
 def _late_goals(

@@ -10,7 +10,8 @@ from gcs.tui.view_models import RoutesModel, RouteView, Vec3
 
 
 def routes_model(planned: PlannedRoutes, mission: Mission) -> RoutesModel:
-    """The view model of planned routes."""
+    """The view model of planned routes (times as the flight predicts them: delays and
+    holds as flown)."""
     plan, dec = planned.plan, planned.schedule
     starts = {a.id: a.start_m for a in mission.agents}
     views = []
@@ -25,8 +26,10 @@ def routes_model(planned: PlannedRoutes, mission: Mission) -> RoutesModel:
             RouteView(
                 agent=aid,
                 goals=tuple(plan.goals[g] for g in route.goals),
-                served_s=tuple(s.served_s + delay for s in route.stops),
-                end_s=route.end_s + delay,
+                served_s=tuple(
+                    dec.served_s.get(plan.goals[s.goal], s.served_s + delay) for s in route.stops
+                ),
+                end_s=dec.ends_s.get(aid, route.end_s + delay),
                 delay_s=delay,
                 points_m=points,
             )
