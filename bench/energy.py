@@ -7,7 +7,9 @@ simulator drains the battery by rotor power, thrust^1.5 in units of hover power
 less, idling armed on the pad costs 5 %. This bench flies a routes mission on a real
 ``sitl-sim`` (``gcs fly``, accelerated) and, per vehicle, sets the charge the simulator
 reported used (BATTERY_STATUS.current_consumed of its .tlog, in hover seconds) against the
-route's planned duration (plan.json) and against the time it was armed.
+route's planned duration (plan.json's routes: the routing's times), against the flight's
+prediction (plan.json's deconfliction: take-off to rest, holds as flown) and against the time
+it was armed.
 
 Two cases: the mission as it is, and the hard case for the power model next to it
 (``climb``): every other goal raised to CLIMB_ALT_M, above every building, so the routes climb
@@ -111,11 +113,16 @@ def measure(mission_path: Path, run: Path) -> dict[str, dict[str, Any]]:
         used_frac, armed_s = used_and_armed(tlogs[0])
         used_s = used_frac * agent.endurance_s
         planned_s = float(route["duration_s"])
+        dec = plan["deconfliction"]
+        takeoff_s = float(route["depart_s"]) + float(dec["added_delay_s"].get(agent.id, 0.0))
+        predicted_s = float(dec["ends_s"][agent.id]) - takeoff_s
         out[agent.id] = {
             "planned_s": planned_s,
+            "predicted_s": predicted_s,
             "armed_s": armed_s,
             "used_hover_s": used_s,
             "used_over_planned": used_s / planned_s,
+            "used_over_predicted": used_s / predicted_s,
             "used_over_armed": used_s / armed_s if armed_s > 0 else None,
         }
     return out
@@ -124,14 +131,15 @@ def measure(mission_path: Path, run: Path) -> dict[str, dict[str, Any]]:
 def print_case(name: str, vehicles: dict[str, dict[str, Any]]) -> None:
     print(f"{name}:")
     print(
-        f"{'agent':>6} {'planned s':>10} {'armed s':>8} {'used hover s':>13}"
-        f" {'used/planned':>13} {'used/armed':>11}"
+        f"{'agent':>6} {'planned s':>10} {'predicted s':>12} {'armed s':>8} {'used hover s':>13}"
+        f" {'used/planned':>13} {'used/predicted':>15} {'used/armed':>11}"
     )
     for aid, v in vehicles.items():
         per_armed = v["used_over_armed"]
         print(
-            f"{aid:>6} {v['planned_s']:10.1f} {v['armed_s']:8.1f} {v['used_hover_s']:13.1f}"
-            f" {v['used_over_planned']:13.3f} {per_armed if per_armed else float('nan'):11.3f}"
+            f"{aid:>6} {v['planned_s']:10.1f} {v['predicted_s']:12.1f} {v['armed_s']:8.1f}"
+            f" {v['used_hover_s']:13.1f} {v['used_over_planned']:13.3f}"
+            f" {v['used_over_predicted']:15.3f} {per_armed if per_armed else float('nan'):11.3f}"
         )
 
 

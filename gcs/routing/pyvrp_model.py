@@ -36,9 +36,13 @@ G_PER_KG = 1000
 BIG = 1 << 40
 """An edge no route can take (a duration beyond every shift)."""
 NO_LIMIT = (1 << 62) - 1
-RANDOM_START_MAX_GOALS = 300
+RANDOM_START_MAX_GOALS = 100
 """Up to this many goals the search starts from PyVRP's own (random, improved) solution;
-above, from regret insertion and with cheaper iterations (:mod:`gcs.routing.pyvrp_search`)."""
+above, from regret insertion and with cheaper iterations (:mod:`gcs.routing.pyvrp_search`),
+which within the default time limit come closer to a ten times longer run already at a
+couple of hundred goals (bench/routes.py's 16 x 200)."""
+UNCUT_INSERTION_MAX_GOALS = 300
+"""Up to this many goals the regret insertion runs to its end whatever the time limit."""
 SEARCH_SHARE = 0.3
 """Share of a large problem's time limit kept for the search: the insertion stops before."""
 POLISH_SHARE = 0.05
@@ -258,7 +262,10 @@ def solve_orders(
         # problems, but not bounded by the time limit (seconds on a thousand goals)
         best = pyvrp.solve(data, stop=stop, seed=seed, collect_stats=False, display=False).best
     else:
-        insert_by = deadline - SEARCH_SHARE * time_limit_s
+        # up to UNCUT_INSERTION_MAX_GOALS the insertion is never cut (a fraction of a
+        # second): a limit shorter than the set-up still gives every goal a route
+        cut = len(goals) > UNCUT_INSERTION_MAX_GOALS
+        insert_by = deadline - SEARCH_SHARE * time_limit_s if cut else math.inf
         pad_s = 1.0 / TIME_UNITS_PER_S
         start = solution_of(
             data, goals, regret_insertion(problem, goals, insert_by, deadline_s, pad_s)

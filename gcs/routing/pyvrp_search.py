@@ -4,8 +4,8 @@ PyVRP's defaults suit a search that has time for many thousands of iterations. O
 problem within a few seconds it gets far fewer, and their time goes to wide perturbations and
 to an exhaustive local search of the whole solution on every new best. Here the start (already
 feasible, see :mod:`gcs.routing.insertion`) gets one exhaustive local search, then the
-iterations are made small and cheap: fewer neighbours per goal (by distance only), few
-perturbed goals, no swaps of two goals for one or two, no exhaustive search on each new best.
+iterations are kept small: neighbours per goal by distance only, few perturbed goals, no
+exhaustive search on each new best.
 A last exhaustive search of the best solution puts back goals a cheap iteration may have left
 out, kept only if feasible and better.
 """
@@ -23,24 +23,21 @@ from pyvrp.search import (
     LocalSearch,
     PerturbationManager,
     PerturbationParams,
-    Swap21,
-    Swap22,
 )
 from pyvrp.stop import StoppingCriterion
 
-NEIGHBOURS = 30
+NEIGHBOURS = 50
 """Goals near each goal the local search tries moves with (PyVRP's default: 50)."""
-MAX_PERTURBED = 5
+MAX_PERTURBED = 10
 """Goals an iteration perturbs at most (PyVRP's default: 25)."""
-SKIPPED = (Swap21, Swap22)
-"""Operators left out: on a thousand goals within seconds their moves cost more search time
-than they gain (bench/routes.py's 50 x 1000 instance, over seeds)."""
 START_SEARCH_SHARE = 0.4
 """The start's exhaustive search runs only if this share of the time limit is left."""
 
 
-def neighbours(data: pyvrp.ProblemData) -> dict[pyvrp.Activity, list[pyvrp.Activity]]:
-    """The NEIGHBOURS goals nearest each goal, nearest first (the shorter way between them, on
+def neighbours(
+    data: pyvrp.ProblemData, count: int = NEIGHBOURS
+) -> dict[pyvrp.Activity, list[pyvrp.Activity]]:
+    """The ``count`` goals nearest each goal, nearest first (the shorter way between them, on
     the matrix of any profile). PyVRP's own neighbourhood also weighs waits and lateness, and
     takes several times as long to build; its search is no better for it within seconds."""
     locs = np.array([c.location for c in data.clients()], dtype=np.int64)
@@ -56,7 +53,7 @@ def neighbours(data: pyvrp.ProblemData) -> dict[pyvrp.Activity, list[pyvrp.Activ
         )
         near = np.minimum(near, np.minimum(m, m.T))
     np.fill_diagonal(near, np.iinfo(np.int64).max)
-    k = min(NEIGHBOURS, n - 1)
+    k = min(count, n - 1)
     acts = [pyvrp.Activity(pyvrp.ActivityType.CLIENT, i) for i in range(n)]
     if k <= 0:
         return {a: [] for a in acts}
@@ -81,7 +78,7 @@ def search_large(
     perturb = PerturbationManager(PerturbationParams(1, MAX_PERTURBED))
     ls = LocalSearch(data, rng, neighbours(data), perturb)
     for op in OPERATORS:
-        if op.supports(data) and op not in SKIPPED:
+        if op.supports(data):
             ls.add_operator(op(data))
     params = PenaltyParams()
     penalties = PenaltyManager(params.midpoint_penalties(data), params)
