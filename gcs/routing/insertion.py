@@ -35,6 +35,7 @@ class _Route:
     def __init__(self, problem: RoutingProblem, v: int, end_by_s: float, pad_s: float) -> None:
         veh = problem.vehicles[v]
         self.v = v
+        self.problem = problem
         self.cost = problem.vehicle_cost_m(v)
         self.speed = veh.speed_mps
         self.overhead = veh.leg_overhead_s
@@ -67,13 +68,13 @@ class _Route:
         start = np.zeros(len(pts))
         here, t = self.v, 0.0
         for i, p in enumerate(pts):
-            a = t + float(self.leg(np.array(here), np.array(p))) + self.pad
+            a = t + self.problem.leg_s(self.v, here, p) + self.pad
             arr_next[i] = a
             start[i] = max(a, early[i])
             t = start[i] + service[i]
             dep[i + 1] = t
             here = p
-        back = float(self.leg(np.array(here), np.array(self.v))) + self.pad
+        back = self.problem.leg_s(self.v, here, self.v) + self.pad
         end = t + (back if self.back and pts else 0.0)
         arr_next[len(pts)] = end
         push = np.empty(len(pts) + 1)

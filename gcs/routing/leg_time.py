@@ -56,4 +56,6 @@ def flown_leg_s(points_m: Sequence[Vec3], speed_mps: float, flight: FlightSpec) 
         agent="", start_m=points_m[0], waypoints_m=tuple(points_m[1:]), takeoff_z_m=None,
         land_z_m=None, lands=False, speed_mps=speed_mps,
     )  # fmt: skip
-    return predict(legs, VehicleProfile.from_flight(flight)).waypoint_times_s[-1]
+    # uncached: one-off legs would push the deconfliction's routes out of predict's cache
+    trajectory = predict.__wrapped__(legs, VehicleProfile.from_flight(flight))
+    return trajectory.waypoint_times_s[-1]
